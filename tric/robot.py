@@ -1,0 +1,357 @@
+"""The robot: URDF loading and validation, joint coupling and batched forward kinematics.
+
+Forward kinematics goes through pytorch-kinematics (``pk.build_chain_from_urdf``). Two things
+the library does not do are done here:
+
+* ``<mimic>`` joints are parsed but ignored by pytorch-kinematics; :class:`Robot` maps the
+  actuated vector ``q`` (one entry per non-mimic joint, in file order) to the chain's joint
+  vector with a fixed linear map ``th = q @ E.T + c``.
+* Chains are built in float32; ``.to(float64)`` keeps float32-rounded offsets. The float64
+  chain here gets its static offsets and axes rebuilt from the URDF numbers in float64.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import logging
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from tric.errors import RobotModelError
+
+LANDMARK_FRAMES = ("tip_1", "tip_2", "tip_3", "digit_1", "digit_2", "digit_3", "palm_center")
+"""The paper's robot landmarks a2..a8 (Sec. 4.1); a1 is the target object."""
+
+_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
+
+
+def default_urdf_path() -> Path:
+    """Path of the bundled ``lwa3_sdh.urdf`` (installed copy first, then the source tree)."""
+    try:
+        packaged = resources.files("tric") / "_urdf" / "lwa3_sdh.urdf"
+        if packaged.is_file():
+            return Path(str(packaged))
+    except (ModuleNotFoundError, FileNotFoundError):  # pragma: no cover - broken install
+        pass
+    return Path(__file__).resolve().parent.parent / "urdf" / "lwa3_sdh.urdf"
+
+
+@dataclass(frozen=True)
+class CollisionPrimitive:
+    """One ``<collision>`` primitive of a link, in the link frame.
+
+    Attributes
+    ----------
+    link : str
+        Name of the link carrying it.
+    shape : str
+        ``"sphere"``, ``"box"`` or ``"cylinder"`` (a cylinder's axis is its local z).
+    size : tuple of float
+        Sphere ``(r,)``, box ``(sx, sy, sz)`` full edge lengths, cylinder ``(r, length)``.
+    origin : (4, 4) ndarray
+        Pose of the primitive in the link frame.
+    """
+
+    link: str
+    shape: str
+    size: tuple
+    origin: np.ndarray
+
+
+def _strict_parse(path: Path, text: str):
+    from lxml import etree
+
+    try:
+        root = etree.fromstring(text.encode())
+    except etree.XMLSyntaxError as exc:
+        raise RobotModelError(path, f"malformed XML: {exc}") from None
+    if root.tag != "robot":
+        raise RobotModelError(path, f"root element is <{root.tag}>, expected <robot>")
+    links = [el.get("name") for el in root.findall("link")]
+    if not links:
+        raise RobotModelError(path, "no <link> elements")
+    if len(set(links)) != len(links):
+        dup = sorted({n for n in links if links.count(n) > 1})
+        raise RobotModelError(path, f"duplicate link names {dup}")
+    joints = root.findall("joint")
+    if not joints:
+        raise RobotModelError(path, "no <joint> elements")
+    names = set()
+    for j in joints:
+        name, typ = j.get("name"), j.get("type")
+        if not name:
+            raise RobotModelError(path, "a <joint> has no name")
+        if name in names:
+            raise RobotModelError(path, f"duplicate joint name '{name}'")
+        names.add(name)
+        if typ not in _JOINT_TYPES:
+            raise RobotModelError(path, f"joint '{name}' has unknown type '{typ}' (expected one of {_JOINT_TYPES})")
+        for tag in ("parent", "child"):
+            el = j.find(tag)
+            if el is None or el.get("link") is None:
+                raise RobotModelError(path, f"joint '{name}' has no <{tag} link=...>")
+            if el.get("link") not in links:
+                raise RobotModelError(path, f"joint '{name}' names missing {tag} link '{el.get('link')}'")
+        if typ != "fixed":
+            if j.find("axis") is None:
+                raise RobotModelError(path, f"joint '{name}' has no <axis> (tools disagree on the default: write it)")
+            if typ in ("revolute", "prismatic"):
+                lim = j.find("limit")
+                if lim is None or lim.get("lower") is None or lim.get("upper") is None:
+                    raise RobotModelError(path, f"joint '{name}' has no <limit lower=... upper=...>")
+        mim = j.find("mimic")
+        if mim is not None and mim.get("joint") not in {jj.get("name") for jj in joints}:
+            raise RobotModelError(path, f"joint '{name}' mimics unknown joint '{mim.get('joint')}'")
+
+
+class Robot:
+    """A kinematic tree from a URDF, with coupled joints and batched FK.
+
+    Use :meth:`load`. ``q`` is always the actuated vector: one entry per movable joint that is
+    not a ``<mimic>``, in the order the joints appear in the file (:attr:`joint_names`).
+
+    Parameters
+    ----------
+    text : str
+        URDF XML.
+    path : str or Path
+        Where it came from (used in messages).
+    landmarks : sequence of str
+        Frames that must exist (the robot landmarks of Sec. 4.1).
+    dof : int or None
+        Required number of actuated joints (``None``: any).
+    """
+
+    def __init__(self, text: str, path="<string>", landmarks: Sequence[str] = LANDMARK_FRAMES, dof: int | None = 14):
+        import pytorch_kinematics as pk
+        import yourdfpy
+
+        path = Path(path) if not isinstance(path, Path) else path
+        self.path = path
+        _strict_parse(path, text)
+        # yourdfpy logs (does not raise) on problems; the strict parse above already ran
+        logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
+        try:
+            urdf = yourdfpy.URDF.load(io.BytesIO(text.encode()), load_meshes=False, build_scene_graph=False)
+        except Exception as exc:  # noqa: BLE001 - any parser failure is a bad file
+            raise RobotModelError(path, f"yourdfpy cannot read it: {exc}") from None
+        self.name = urdf.robot.name
+        try:
+            chain = pk.build_chain_from_urdf(text)
+        except Exception as exc:  # noqa: BLE001
+            raise RobotModelError(path, f"pytorch-kinematics cannot build a chain: {type(exc).__name__}: {exc}") from None
+        roots = {j.parent for j in urdf.robot.joints} - {j.child for j in urdf.robot.joints}
+        if len(roots) != 1:
+            raise RobotModelError(path, f"expected one root link, found {sorted(roots)}")
+
+        joints = {j.name: j for j in urdf.robot.joints}
+        movable = [j for j in urdf.robot.joints if j.type != "fixed"]
+        self.joint_names = [j.name for j in movable if j.mimic is None]
+        if dof is not None and len(self.joint_names) != dof:
+            raise RobotModelError(
+                path, f"has {len(self.joint_names)} actuated (non-mimic) joints, expected {dof}: {self.joint_names}")
+        for j in movable:
+            if j.mimic is not None:
+                src = joints[j.mimic.joint]
+                if src.type == "fixed" or src.mimic is not None:
+                    raise RobotModelError(path, f"joint '{j.name}' mimics '{src.name}', which is not an actuated joint")
+        frames = set(chain.frame_to_idx)
+        missing = [f for f in landmarks if f not in frames]
+        if missing:
+            raise RobotModelError(path, f"missing landmark frame(s) {missing}")
+        self.landmarks = tuple(landmarks)
+
+        # limits of the actuated joints (continuous joints: +-inf)
+        def limits(j):
+            if j.type == "continuous" or j.limit is None:
+                return -np.inf, np.inf
+            return float(j.limit.lower), float(j.limit.upper)
+
+        lim = np.array([limits(joints[n]) for n in self.joint_names], dtype=np.float64).reshape(-1, 2)
+        if np.any(lim[:, 0] > lim[:, 1]):
+            bad = [n for n, (lo, hi) in zip(self.joint_names, lim) if lo > hi]
+            raise RobotModelError(path, f"joint limits with lower > upper: {bad}")
+        self.lower = torch.tensor(lim[:, 0], dtype=torch.float64)
+        self.upper = torch.tensor(lim[:, 1], dtype=torch.float64)
+
+        # coupling: th = q @ E.T + c, chain joints in pytorch-kinematics' depth-first order
+        self.chain_joint_names = chain.get_joint_parameter_names()
+        E = np.zeros((len(self.chain_joint_names), len(self.joint_names)))
+        c = np.zeros(len(self.chain_joint_names))
+        for r, name in enumerate(self.chain_joint_names):
+            j = joints[name]
+            if j.mimic is None:
+                E[r, self.joint_names.index(name)] = 1.0
+            else:
+                E[r, self.joint_names.index(j.mimic.joint)] = j.mimic.multiplier or 1.0
+                c[r] = j.mimic.offset or 0.0
+        self._E = torch.tensor(E, dtype=torch.float64)
+        self._c = torch.tensor(c, dtype=torch.float64)
+
+        # rebuild static offsets and axes in float64 from the URDF numbers
+        chain = chain.to(dtype=torch.float64)
+        child_joint = {j.child: j for j in urdf.robot.joints}
+        offsets = chain._static_offsets.clone()
+        for name, idx in chain.frame_to_idx.items():
+            j = child_joint.get(name)
+            exact = np.eye(4) if j is None or j.origin is None else np.asarray(j.origin, dtype=np.float64)
+            offsets[idx] = torch.from_numpy(exact)
+        if (offsets - chain._static_offsets).abs().max() > 1e-5:  # link origins would break this rebuild
+            raise RobotModelError(path, "pytorch-kinematics offsets disagree with the URDF joint origins")
+        chain._static_offsets = offsets
+        axes = chain.axes.clone()
+        for r, name in enumerate(self.chain_joint_names):
+            a = np.asarray(joints[name].axis, dtype=np.float64)
+            axes[r] = torch.from_numpy(a / np.linalg.norm(a))
+        chain.axes = axes
+        self._chain64 = chain
+        self._chains = {(torch.float64, torch.device("cpu")): chain}
+        self.frame_to_idx = dict(chain.frame_to_idx)
+
+        # parent link of every frame, for adjacency in the collision model
+        self.parent_link = {j.child: j.parent for j in urdf.robot.joints}
+        self.collision_primitives = self._collision_primitives(urdf)
+        self.fingerprint = hashlib.sha256(
+            ("|".join(self.joint_names) + "#" + "|".join(self.landmarks) + "#" + text).encode()).hexdigest()[:16]
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def load(cls, path=None, landmarks: Sequence[str] = LANDMARK_FRAMES, dof: int | None = 14) -> "Robot":
+        """Load a URDF file (default: the bundled LWA 3 + SDH).
+
+        Raises
+        ------
+        RobotModelError
+            Naming the file and the problem, for anything it cannot use.
+        """
+        path = Path(path) if path is not None else default_urdf_path()
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise RobotModelError(path, f"cannot read: {exc.strerror or exc}") from None
+        return cls(text, path, landmarks=landmarks, dof=dof)
+
+    @staticmethod
+    def _collision_primitives(urdf) -> list[CollisionPrimitive]:
+        out = []
+        for link in urdf.robot.links:
+            for col in link.collisions:
+                g = col.geometry
+                origin = np.eye(4) if col.origin is None else np.asarray(col.origin, dtype=np.float64)
+                if g.sphere is not None:
+                    out.append(CollisionPrimitive(link.name, "sphere", (float(g.sphere.radius),), origin))
+                elif g.box is not None:
+                    out.append(CollisionPrimitive(link.name, "box", tuple(float(v) for v in g.box.size), origin))
+                elif g.cylinder is not None:
+                    out.append(CollisionPrimitive(
+                        link.name, "cylinder", (float(g.cylinder.radius), float(g.cylinder.length)), origin))
+                # meshes are not used for collision checking here
+        return out
+
+    # ------------------------------------------------------------------ kinematics
+    @property
+    def dof(self) -> int:
+        return len(self.joint_names)
+
+    def chain_for(self, dtype: torch.dtype, device) -> "object":
+        """The pytorch-kinematics chain in ``dtype`` on ``device`` (built once, cached)."""
+        if not dtype.is_floating_point:
+            raise TypeError(f"joint configurations must be a floating-point tensor, got {dtype}")
+        if dtype not in (torch.float32, torch.float64):
+            raise TypeError(f"forward kinematics supports float32 and float64, got {dtype}")
+        key = (dtype, torch.device(device))
+        if key not in self._chains:
+            import copy
+
+            ch = copy.deepcopy(self._chain64)
+            self._chains[key] = ch.to(dtype=dtype, device=key[1])
+        return self._chains[key]
+
+    def check_q(self, q: torch.Tensor) -> torch.Tensor:
+        """Validate ``q`` and return it as ``(B, dof)``."""
+        if not isinstance(q, torch.Tensor):
+            raise TypeError(f"q must be a torch.Tensor, got {type(q).__name__}")
+        if q.shape[-1] != self.dof or q.dim() not in (1, 2):
+            raise ValueError(f"q must have shape (B, {self.dof}) or ({self.dof},), got {tuple(q.shape)}")
+        self.chain_for(q.dtype, q.device)  # refuses unsupported dtypes
+        return q.reshape(-1, self.dof)
+
+    def expand(self, q: torch.Tensor) -> torch.Tensor:
+        """Actuated ``q`` (B, dof) to the chain's joint vector (B, n_chain), applying ``<mimic>``."""
+        E = self._E.to(q.dtype).to(q.device)
+        return q @ E.T + self._c.to(q.dtype).to(q.device)
+
+    def forward_kinematics(self, q: torch.Tensor) -> torch.Tensor:
+        """World poses of every frame.
+
+        Parameters
+        ----------
+        q : (B, dof) tensor
+
+        Returns
+        -------
+        (F, B, 4, 4) tensor
+            Indexed by :attr:`frame_to_idx`.
+        """
+        q = self.check_q(q)
+        return self.chain_for(q.dtype, q.device).forward_kinematics_tensor(self.expand(q))
+
+    def frame_indices(self, names: Sequence[str]) -> list[int]:
+        missing = [n for n in names if n not in self.frame_to_idx]
+        if missing:
+            raise KeyError(f"unknown frame(s) {missing} in {self.path}")
+        return [self.frame_to_idx[n] for n in names]
+
+    def link_poses(self, q: torch.Tensor, names: Sequence[str]) -> torch.Tensor:
+        """World poses of the named links/frames.
+
+        Parameters
+        ----------
+        q : (B, dof) or (dof,) tensor
+        names : sequence of str
+
+        Returns
+        -------
+        (B, len(names), 4, 4) tensor
+        """
+        idx = self.frame_indices(names)
+        T = self.forward_kinematics(q)
+        return T[idx].transpose(0, 1)
+
+    def joint_axes_world(self, T: torch.Tensor):
+        """World axis and origin of every chain joint from an FK result.
+
+        Parameters
+        ----------
+        T : (F, B, 4, 4) tensor from :meth:`forward_kinematics`
+
+        Returns
+        -------
+        z : (n_chain, B, 3) tensor, o : (n_chain, B, 3) tensor
+        """
+        ch = self.chain_for(T.dtype, T.device)
+        Tj = T[ch._dof_frame_indices]
+        z = (Tj[..., :3, :3] @ ch.axes.unsqueeze(1).unsqueeze(-1)).squeeze(-1)
+        return z, Tj[..., :3, 3]
+
+    def ancestor_mask(self, dtype=torch.float64, device="cpu") -> torch.Tensor:
+        """(n_chain, F) mask: 1 where chain joint j moves frame f."""
+        return self.chain_for(dtype, device)._dof_ancestor_mask
+
+    def coupling(self, dtype=torch.float64, device="cpu") -> torch.Tensor:
+        """(n_chain, dof) matrix E with d(th)/d(q) = E."""
+        return self._E.to(dtype=dtype, device=device)
+
+    def clamp(self, q: torch.Tensor) -> torch.Tensor:
+        """Clamp ``q`` (B, dof) into the joint limits."""
+        return torch.clamp(q, self.lower.to(q), self.upper.to(q))
+
+    def within_limits(self, q: torch.Tensor, tol: float = 1e-9) -> torch.Tensor:
+        """(B,) bool: every joint within its limits (up to ``tol``)."""
+        return ((q >= self.lower.to(q) - tol) & (q <= self.upper.to(q) + tol)).all(-1)
