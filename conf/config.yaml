@@ -1,0 +1,17 @@
+# python train.py [overrides]: train a method on the training scenes, evaluate it, print the table.
+defaults:
+  - robot: lwa3_sdh
+  - scene: grid          # training scenes (grid: the paper's 27 demonstrations)
+  - data: default
+  - model: tric
+  - loss: default
+  - train: default
+  - control: default
+  - teacher: default
+  - eval: default
+  - logger: tensorboard
+  - experiment: null
+  - _self_
+
+seed: 0          # training seed (cost / policy initialisation)
+threads: 2       # torch intra-op threads

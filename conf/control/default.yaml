@@ -1,0 +1,11 @@
+# Controller core (tric.control.ControllerConfig), shared by every method
+steps: 200
+record_every: 5
+damping: 0.2
+max_step: 0.05
+limit_margin: 0.1
+limit_precision: 1000.0
+collision_margin: 0.03
+collision_precision: 10000.0
+prior_gain: 0.5
+backtrack: [1.0, 0.5, 0.25, 0.1]

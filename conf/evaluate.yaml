@@ -1,0 +1,14 @@
+# python evaluate.py method=teacher scene=validation
+# python evaluate.py checkpoint=RUN_DIR scene=validation   (or eval.scenes_file=PATH)
+defaults:
+  - robot: lwa3_sdh
+  - scene: validation    # the scenes to evaluate on
+  - control: default
+  - teacher: default
+  - eval: default
+  - logger: tensorboard
+  - _self_
+
+method: null       # teacher (a built-in method) when no checkpoint is given
+checkpoint: null   # a training run directory (or its checkpoint.pt)
+threads: 2

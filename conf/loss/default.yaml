@@ -1,0 +1,4 @@
+# Eq. (11) weights (paper Sec. 4.2 defaults); alpha_g: 0 switches L_g off
+alpha_n: 2.0
+alpha_g: 0.4
+alpha_w: 0.001

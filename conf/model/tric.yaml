@@ -1,0 +1,6 @@
+# The learned cost of Eqs. (19)-(20) and its controller (Eq. 8-10)
+name: tric
+K: 30              # sigmoid units; 0 is the linear model
+delta1: 1000.0     # Eq. (8) precision
+delta2: 0.03       # Eq. (8) decrease of f per control cycle
+prune_threshold: 0.98   # correlation above which a feature is redundant (Sec. 4.1)

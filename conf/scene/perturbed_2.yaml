@@ -1,0 +1,11 @@
+# DPL comparison set (Fig. 7): 30 grid points (the same in perturbed_0/2/4: same seed) moved by
+# Gaussian offsets of 2 cm standard deviation per axis.
+name: perturbed_2
+kind: perturbed
+box:
+  low: [0.35, -0.25, 0.15]
+  high: [0.75, 0.25, 0.55]
+radius: 0.05
+count: 30
+sigma: 0.02
+seed: 201

@@ -1,0 +1,10 @@
+# Task precisions of the teacher (tric.teacher.TeacherConfig)
+scale: 10.0
+gain: 0.1
+palm_offset: 0.05
+palm: 1000.0
+opposition: 10.0
+zero_level: 2000.0
+tip_alignment: 1000.0
+digit_alignment: 300.0
+posture: 0.1

@@ -1,0 +1,1 @@
+iterations: 100    # L-BFGS iterations (the paper: 100 BFGS iterations)

@@ -1,0 +1,84 @@
+"""Shared fixtures: the bundled robot, an independent yourdfpy model of the same file, and
+seeded reference configurations with their yourdfpy poses.
+
+The reference poses come from yourdfpy (its own URDF parser and its own NumPy forward
+kinematics, mimic joints included), so tests that compare against them check
+:class:`tric.robot.Robot` against code that shares nothing with pytorch-kinematics.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+import torch
+
+from tric.robot import Robot, default_urdf_path
+
+REF_SEED = 20110628
+N_REF = 100
+
+
+@pytest.fixture(scope="session")
+def urdf_path():
+    """Path of the bundled ``lwa3_sdh.urdf``."""
+    return default_urdf_path()
+
+
+@pytest.fixture(scope="session")
+def urdf_text(urdf_path):
+    """Text of the bundled URDF (tests derive broken variants from it)."""
+    return urdf_path.read_text()
+
+
+@pytest.fixture(scope="session")
+def robot():
+    """The bundled LWA 3 + SDH, loaded once per session."""
+    return Robot.load()
+
+
+@pytest.fixture(scope="session")
+def yourdfpy_model(urdf_path):
+    """yourdfpy's model of the bundled URDF (no meshes)."""
+    import yourdfpy
+
+    logging.getLogger("yourdfpy").setLevel(logging.ERROR)
+    return yourdfpy.URDF.load(str(urdf_path), load_meshes=False)
+
+
+def _random_q(robot: Robot, n: int, seed: int) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    u = torch.rand(n, robot.dof, generator=g, dtype=torch.float64)
+    return robot.lower + (robot.upper - robot.lower) * u
+
+
+@pytest.fixture(scope="session")
+def random_q():
+    """``random_q(robot, n, seed) -> (n, dof)`` float64 configurations uniform within the limits."""
+    return _random_q
+
+
+@pytest.fixture(scope="session")
+def yourdfpy_poses():
+    """``poses(model, joint_names, q, frames) -> (B, F, 4, 4) ndarray`` of world poses by yourdfpy."""
+
+    def poses(model, joint_names, q, frames):
+        q = np.asarray(q, dtype=np.float64).reshape(-1, len(joint_names))
+        out = np.empty((q.shape[0], len(frames), 4, 4))
+        for b in range(q.shape[0]):
+            model.update_cfg(dict(zip(joint_names, q[b])))
+            for i, f in enumerate(frames):
+                out[b, i] = model.get_transform(f)
+        return out
+
+    return poses
+
+
+@pytest.fixture(scope="session")
+def ref_fk(robot, yourdfpy_model, yourdfpy_poses):
+    """Seeded reference set: ``q`` (N_REF, 14) float64, ``frames`` (every link), ``T`` (N_REF, F, 4, 4) ndarray."""
+    q = _random_q(robot, N_REF, REF_SEED)
+    frames = sorted(yourdfpy_model.link_map)
+    T = yourdfpy_poses(yourdfpy_model, robot.joint_names, q.numpy(), frames)
+    return {"q": q, "frames": frames, "T": T}

@@ -1,0 +1,262 @@
+"""The motion-rate controller core: one batched, linearised step of Eq. (8) with C_prior.
+
+Every method (the teacher, TRIC's learned cost, the DPL policies) drives the robot through
+:func:`rollout`. A method contributes weighted task terms; each step solves
+
+    min_dq  dq' H0 dq + sum_k || sqrt(w_k) (A_k dq - r_k) ||^2 + C_prior(q + dq)
+
+where ``A_k`` is a task Jacobian (B, m, 14), ``r_k`` the change of the task value wanted in
+this step and ``w_k`` its precision. With one scalar task ``A = J = d(f o phi)/dq``,
+``r = -delta_2`` and ``w = delta_1`` this is the linearisation of Eq. (8); without priors its
+solution is the pseudo-inverse step of Eq. (9).
+
+C_prior (linearised the same way, active only inside their margins):
+
+* joint limits: for a joint closer than ``limit_margin`` to a limit, a task pushing it back
+  to the margin;
+* collisions: for every robot-vs-scene and robot-vs-robot distance below
+  ``collision_margin``, a task raising it to the margin.
+
+Hard guarantees, independent of the weights: the step is scaled to at most ``max_step`` rad
+per joint (velocity limit), the result is clamped into the joint limits, and a batched
+backtracking over ``backtrack`` step fractions keeps the largest fraction whose minimum
+clearance is not below zero (or, if a start is already in contact, not below its current
+value). Fraction 0 is always admissible, so joint limits are never exceeded and a
+collision-free start stays collision-free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, Sequence
+
+import torch
+
+
+@dataclass
+class Task:
+    """One weighted task term of the linearised Eq. (8).
+
+    Attributes
+    ----------
+    A : (B, m, n) tensor
+        Jacobian of the task variable with respect to q.
+    r : (B, m) tensor
+        Change of the task variable wanted in this step.
+    w : (B, m) or (B, 1) tensor
+        Precision (non-negative).
+    """
+
+    A: torch.Tensor
+    r: torch.Tensor
+    w: torch.Tensor
+
+
+class Clearance(Protocol):
+    """Signed distances used by C_prior and the safety check (see :meth:`tric.world.World.clearance_fn`)."""
+
+    def __call__(self, q: torch.Tensor, index: torch.Tensor | None = None, jacobian: bool = True):
+        """Distances for configurations ``q`` (B', n) of scenes ``index`` (B',) (None: row i is scene i).
+
+        Returns
+        -------
+        d : (B', P) tensor
+            Signed distances (m); ``+inf`` for padded slots.
+        J : (B', P, n) tensor or None
+            ``dd/dq`` when ``jacobian``.
+        kind : (P,) long tensor
+            :data:`SCENE`, :data:`TARGET` or :data:`SELF` for each pair (selects its margin).
+        """
+
+
+SCENE, TARGET, SELF = 0, 1, 2
+"""Kinds of distance pairs: robot vs. table and obstacles, robot vs. target, robot vs. itself."""
+
+
+@dataclass
+class ControllerConfig:
+    """Numbers of the controller core (``conf/control/default.yaml``)."""
+
+    steps: int = 200                 # control cycles in the 5 s horizon (25 ms each)
+    record_every: int = 5            # 200 / 5 = 40 recorded samples, every 125 ms
+    damping: float = 0.2             # H0 = damping * I: the step-length term of Eq. (8)
+    max_step: float = 0.05           # rad per joint and cycle (2 rad/s velocity limit x 25 ms)
+    limit_margin: float = 0.1        # rad
+    limit_precision: float = 1e3
+    collision_margin: float = 0.03   # m, robot vs. table and obstacles
+    target_margin: float = 0.01      # m, palm and arm vs. the target (the fingers may touch it)
+    self_margin: float = 0.01        # m, robot vs. itself
+    collision_precision: float = 1e4
+    prior_gain: float = 0.5          # fraction of a prior violation removed per step
+    backtrack: Sequence[float] = field(default_factory=lambda: (1.0, 0.5, 0.25, 0.1))
+
+    @classmethod
+    def from_dict(cls, d) -> "ControllerConfig":
+        d = dict(d or {})
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown controller setting(s) {sorted(unknown)}; known: {sorted(cls.__dataclass_fields__)}")
+        if "backtrack" in d:
+            d["backtrack"] = tuple(float(a) for a in d["backtrack"])
+        return cls(**d)
+
+
+@dataclass
+class Rollout:
+    """Result of :func:`rollout`.
+
+    Attributes
+    ----------
+    q : (B, steps + 1, n) tensor
+        Every control cycle's configuration, the start included.
+    min_clearance : (B, steps + 1) tensor
+        Smallest signed distance (m) at each cycle.
+    limit_margin : (B, steps + 1) tensor
+        Smallest distance (rad) of any joint to its limit at each cycle.
+    step_fraction : (B, steps) tensor
+        The backtracking fraction taken at each cycle.
+    """
+
+    q: torch.Tensor
+    min_clearance: torch.Tensor
+    limit_margin: torch.Tensor
+    step_fraction: torch.Tensor
+
+    def recorded(self, every: int) -> torch.Tensor:
+        """(B, steps // every + 1, n): the samples a demonstration keeps (t = 0 included)."""
+        return self.q[:, ::every]
+
+
+def limit_margin(q: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
+    """(B,) smallest distance of any joint to its limits (negative if outside)."""
+    return torch.minimum(q - lower, upper - q).min(-1).values
+
+
+def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=None, cfg=ControllerConfig()):
+    """The joint step minimising the linearised Eq. (8) with C_prior.
+
+    Parameters
+    ----------
+    q : (B, n) tensor
+    tasks : list of Task
+    lower, upper : (n,) tensors
+    clearance : tuple (d (B, P), J (B, P, n), kind (P,)) or None
+    cfg : ControllerConfig
+
+    Returns
+    -------
+    (B, n) tensor
+    """
+    B, n = q.shape
+    H = cfg.damping * torch.eye(n, dtype=q.dtype, device=q.device).expand(B, n, n).clone()
+    g = torch.zeros(B, n, dtype=q.dtype, device=q.device)
+    for t in tasks:
+        w = t.w.expand_as(t.r)
+        Aw = t.A * w.unsqueeze(-1)
+        H = H + Aw.transpose(1, 2) @ t.A
+        g = g + (Aw.transpose(1, 2) @ t.r.unsqueeze(-1)).squeeze(-1)
+    # joint limits: diagonal tasks pushing joints back inside the margin
+    lo_gap = torch.relu(cfg.limit_margin - (q - lower))
+    hi_gap = torch.relu(cfg.limit_margin - (upper - q))
+    active = ((lo_gap > 0) | (hi_gap > 0)).to(q.dtype)
+    H = H + torch.diag_embed(cfg.limit_precision * active)
+    g = g + cfg.limit_precision * cfg.prior_gain * (lo_gap - hi_gap)
+    if clearance is not None:
+        d, Jd, kind = clearance
+        gap = torch.relu(margins(kind, cfg, d) - d)
+        w = cfg.collision_precision * (gap > 0).to(q.dtype)
+        Jw = Jd * w.unsqueeze(-1)
+        H = H + Jw.transpose(1, 2) @ Jd
+        g = g + (Jw.transpose(1, 2) @ (cfg.prior_gain * gap).unsqueeze(-1)).squeeze(-1)
+    L, info = torch.linalg.cholesky_ex(H)
+    dq = torch.cholesky_solve(g.unsqueeze(-1), L).squeeze(-1)
+    if bool((info != 0).any()):  # H is damping * I + PSD terms: only non-finite input gets here
+        raise FloatingPointError("controller step: the normal equations are not positive definite (non-finite task?)")
+    scale = (dq.abs().max(-1, keepdim=True).values / cfg.max_step).clamp_min(1.0)
+    return dq / scale
+
+
+def margins(kind: torch.Tensor, cfg: ControllerConfig, like: torch.Tensor) -> torch.Tensor:
+    """(P,) the margin of each distance pair from its kind."""
+    m = torch.tensor([cfg.collision_margin, cfg.target_margin, cfg.self_margin], dtype=like.dtype, device=like.device)
+    return m[kind]
+
+
+def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | None = None,
+            cfg: ControllerConfig = ControllerConfig()) -> Rollout:
+    """Run the controller for ``cfg.steps`` cycles on a batch of scenes.
+
+    Each cycle: task terms at ``q``, the step of :func:`solve_step`, then the safety check.
+    The full step is tried first (its distances, with Jacobian, are reused by the next cycle);
+    only the scenes where it would bring the clearance below zero (or below its current value,
+    if already in contact) try the smaller fractions of ``cfg.backtrack``, then 0.
+
+    Parameters
+    ----------
+    tasks_fn : callable ``(q (B, n), step) -> list[Task]``
+        The method: the teacher's task set, the learned cost's Eq. (8) term, a policy's step.
+    q0 : (B, n) tensor
+        Start configurations (the home posture, repeated).
+    robot : Robot
+        For the joint limits.
+    clearance : Clearance or None
+        Bound to the batch of scenes.
+    cfg : ControllerConfig
+
+    Returns
+    -------
+    Rollout
+    """
+    lower, upper = robot.lower.to(q0), robot.upper.to(q0)
+    q = q0.clone()
+    B = q.shape[0]
+    rows = torch.arange(B, device=q.device)
+    inf = torch.full((B,), float("inf"), dtype=q.dtype, device=q.device)
+    cl = clearance(q, None, True) if clearance is not None else None
+    d_now = cl[0].min(-1).values if cl is not None else inf
+    qs, dmins, lms, fracs = [q], [d_now], [limit_margin(q, lower, upper)], []
+    alphas = [a for a in cfg.backtrack if a != 1.0]
+    for step in range(cfg.steps):
+        dq = solve_step(q, tasks_fn(q, step), lower, upper, cl, cfg)
+        cand = torch.clamp(q + dq, lower, upper)
+        frac = torch.ones(B, dtype=q.dtype, device=q.device)
+        if clearance is None:
+            q = cand
+        else:
+            floor = torch.minimum(d_now, torch.zeros_like(d_now))
+            cl_new = clearance(cand, None, True)
+            d_new = cl_new[0].min(-1).values
+            bad = d_new < floor
+            if bool(bad.any()):
+                idx = rows[bad]
+                q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper)
+                cand = cand.clone()
+                cand[idx], frac[idx] = q_fix, f_fix
+                sub = clearance(q_fix, idx, True)
+                d_all, J_all = cl_new[0].clone(), cl_new[1].clone()
+                d_all[idx], J_all[idx] = sub[0], sub[1]
+                cl_new = (d_all, J_all, cl_new[2])
+                d_new = d_all.min(-1).values
+            q, cl, d_now = cand, cl_new, d_new
+        qs.append(q)
+        dmins.append(d_now)
+        lms.append(limit_margin(q, lower, upper))
+        fracs.append(frac)
+    return Rollout(torch.stack(qs, 1), torch.stack(dmins, 1), torch.stack(lms, 1), torch.stack(fracs, 1))
+
+
+def _backtrack(q, dq, idx, floor, alphas, clearance, lower, upper):
+    """Largest admissible fraction among ``alphas`` (else 0) for the rows ``idx``."""
+    n_b = q.shape[0]
+    if not alphas:
+        return q, torch.zeros(n_b, dtype=q.dtype, device=q.device)
+    a = torch.tensor(alphas, dtype=q.dtype, device=q.device)
+    A = a.numel()
+    cand = torch.clamp(q.unsqueeze(0) + a.view(A, 1, 1) * dq.unsqueeze(0), lower, upper)  # (A, b, n)
+    d, _, _ = clearance(cand.reshape(A * n_b, -1), idx.repeat(A), False)
+    ok = d.min(-1).values.reshape(A, n_b) >= floor.unsqueeze(0)
+    first = ok.to(torch.int64).argmax(0)
+    take = ok.any(0)
+    r = torch.arange(n_b, device=q.device)
+    q_new = torch.where(take.unsqueeze(-1), cand[first, r], q)
+    return q_new, torch.where(take, a[first], torch.zeros_like(a[first]))

@@ -1,0 +1,354 @@
+"""The demonstration data set: teacher demonstrations, noisy samples and their weights.
+
+For a scene set, :func:`build_dataset` runs the teacher (one batch, all scenes), records its
+trajectory every ``record_every`` control cycles (T = 40 samples over 5 s: every 125 ms) and
+draws, for every recorded time step t = 1..T, M noisy samples (Eq. 12)
+
+    q~_{t,m} = q_{t-1} + N(0, sigma^2 I),     sigma = 0.05 rad,
+
+redrawn (batched, in rounds) until every one is within the joint limits and collision-free.
+Features (Eq. 13, 18) of demonstrations and samples and the feature Jacobians of the
+demonstrations are stored raw (before the fitted preprocessing, which training fits on the
+training data only); the weights of Eq. (14) come from :func:`tric.losses.sample_weights`.
+
+Caching: a data set is stored under ``cache_dir`` in a file named by a key derived from
+everything that made it (the data config, the scenes, the robot's URDF fingerprint, the
+teacher and controller configs and the format version), written atomically, and rebuilt when
+any of these change.
+
+Users' own demonstrations (:func:`load_demonstrations`) come as an ``.npz`` file with
+
+* ``q``: float array (N, T_max + 1, 14), joint trajectories in the robot's joint order,
+  padded after each demonstration's end (any finite padding value);
+* ``lengths``: int array (N,), the number of steps T_i of each (T_i + 1 samples, T_i >= 1);
+* ``scenes``: a string holding the scenes in the scene-file YAML format (:mod:`tric.scenes`),
+  one scene per demonstration, in the same order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from tric.features import TaskFeatures, atomic_torch_save
+from tric.losses import Steps, sample_weights
+
+FORMAT_VERSION = 1
+
+
+class DemonstrationError(ValueError):
+    """A demonstration file that cannot be used (names the file and the problem)."""
+
+    def __init__(self, path, problem):
+        super().__init__(f"{path}: {problem}")
+
+
+@dataclass
+class DataConfig:
+    """``conf/data/default.yaml``."""
+
+    M: int = 60                 # noisy samples per time step (a subset is taken with data.M)
+    M_build: int = 60           # samples drawn and cached (data.M <= M_build)
+    N: int = 27                 # demonstrations (3, 9 or 27: nested subsets of the grid)
+    sigma: float = 0.05         # rad, Eq. (12)
+    seed: int = 0
+    max_rounds: int = 200       # redraw rounds for the noisy samples
+    cache_dir: str = ".cache/tric"
+    demonstrations: str | None = None   # an .npz of users' demonstrations instead of the teacher
+
+    @classmethod
+    def from_dict(cls, d) -> "DataConfig":
+        d = dict(d or {})
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown data setting(s) {sorted(unknown)}; known: {sorted(cls.__dataclass_fields__)}")
+        out = cls(**d)
+        if out.M < 1 or out.M > out.M_build:
+            raise ValueError(f"data.M={out.M} must be between 1 and data.M_build={out.M_build}")
+        return out
+
+
+@dataclass
+class DemoSet:
+    """Demonstrations and noisy samples, raw features.
+
+    Attributes
+    ----------
+    q : (N, T+1, 14) tensor
+        Demonstrations, padded after ``lengths``.
+    lengths : (N,) long tensor
+        Steps T_i of each demonstration.
+    y : (N, T+1, 224) tensor
+        Raw features of the demonstration states.
+    J : (N, T+1, 224, 14) tensor
+        Raw feature Jacobians at the demonstration states.
+    q_noise : (N, T, M, 14) tensor
+        Noisy samples for t = 1..T (index t - 1), Eq. (12).
+    y_noise : (N, T, M, 224) tensor
+        Their raw features, Eq. (13).
+    eps : (N, T, M) tensor
+        Their weights, Eq. (14); zero on padded steps.
+    scenes : list of dict
+        The scenes (scene-file dicts), one per demonstration.
+    feature_names : list of str
+    """
+
+    q: torch.Tensor
+    lengths: torch.Tensor
+    y: torch.Tensor
+    J: torch.Tensor
+    q_noise: torch.Tensor
+    y_noise: torch.Tensor
+    eps: torch.Tensor
+    scenes: list
+    feature_names: list
+
+    _TENSORS = ("q", "lengths", "y", "J", "q_noise", "y_noise", "eps")
+
+    @property
+    def N(self) -> int:
+        return self.q.shape[0]
+
+    def subset(self, index: Sequence[int]) -> "DemoSet":
+        idx = torch.as_tensor(list(index), dtype=torch.long)
+        return DemoSet(*(getattr(self, t)[idx] for t in self._TENSORS),
+                       [self.scenes[i] for i in idx.tolist()], self.feature_names)
+
+    def state_dict(self) -> dict:
+        d = {t: getattr(self, t) for t in self._TENSORS}
+        d["scenes_json"] = json.dumps(self.scenes)
+        d["feature_names"] = list(self.feature_names)
+        d["format_version"] = FORMAT_VERSION
+        return d
+
+    @classmethod
+    def from_state_dict(cls, d) -> "DemoSet":
+        return cls(*(d[t] for t in cls._TENSORS), json.loads(d["scenes_json"]), list(d["feature_names"]))
+
+    def steps(self, pre, M: int | None = None, dtype=torch.float32) -> Steps:
+        """Flatten the valid steps into :class:`tric.losses.Steps` through the preprocessing.
+
+        Parameters
+        ----------
+        pre : FeaturePreprocessor
+        M : int, optional
+            Keep the first M noisy samples.
+        """
+        N, T1, n = self.q.shape
+        T = T1 - 1
+        t = torch.arange(1, T + 1)
+        valid = t.unsqueeze(0) <= self.lengths.unsqueeze(1)  # (N, T)
+        ii, tt = torch.nonzero(valid, as_tuple=True)
+        y = pre.transform(self.y[ii, tt + 1])
+        J = pre.transform_jacobian(self.J[ii, tt + 1])
+        dq = self.q[ii, tt + 1] - self.q[ii, tt]
+        yn = self.y_noise[ii, tt]
+        eps = self.eps[ii, tt]
+        if M is not None:
+            yn, eps = yn[:, :M], eps[:, :M]
+        yn = pre.transform(yn)
+        return Steps(y.to(dtype), J.to(dtype), dq.to(dtype), yn.to(dtype), eps.to(dtype), ii.clone(), (tt + 1).clone())
+
+    def raw_training_features(self, M: int | None = None) -> torch.Tensor:
+        """(S, 224) every valid raw feature vector (demonstrations and samples) for fitting."""
+        N, T1, _ = self.q.shape
+        mask = torch.arange(T1).unsqueeze(0) <= self.lengths.unsqueeze(1)
+        yn_mask = (torch.arange(1, T1).unsqueeze(0) <= self.lengths.unsqueeze(1))
+        yn = self.y_noise[yn_mask]
+        if M is not None:
+            yn = yn[:, :M]
+        return torch.cat([self.y[mask], yn.reshape(-1, yn.shape[-1])]).to(torch.float64)
+
+
+def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: torch.Generator, valid_fn,
+                       max_rounds: int = 200) -> torch.Tensor:
+    """Eq. (12): M samples around each configuration, redrawn until ``valid_fn`` accepts them.
+
+    Parameters
+    ----------
+    q_prev : (P, n) tensor
+        The configurations q_{t-1}.
+    valid_fn : callable ``(q (K, n), owner (K,) long) -> (K,) bool``
+        Within limits and collision-free for the scene of configuration ``owner``.
+
+    Returns
+    -------
+    (P, M, n) tensor
+    """
+    P, n = q_prev.shape
+    out = q_prev.unsqueeze(1) + sigma * torch.randn(P, M, n, generator=generator, dtype=q_prev.dtype)
+    owner = torch.arange(P).unsqueeze(1).expand(P, M).reshape(-1)
+    flat = out.reshape(P * M, n)
+    bad = ~valid_fn(flat, owner)
+    for _ in range(max_rounds):
+        if not bool(bad.any()):
+            return flat.reshape(P, M, n)
+        idx = torch.nonzero(bad).squeeze(1)
+        flat[idx] = q_prev[owner[idx]] + sigma * torch.randn(idx.numel(), n, generator=generator, dtype=q_prev.dtype)
+        bad[idx] = ~valid_fn(flat[idx], owner[idx])
+    raise RuntimeError(f"{int(bad.sum())} noisy samples still invalid after {max_rounds} redraw rounds "
+                       f"(sigma={sigma}); a demonstration state may be in collision")
+
+
+def cache_key(parts: dict) -> str:
+    """A stable hash of the JSON-serialisable ``parts``."""
+    blob = json.dumps(parts, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:20]
+
+
+def build_dataset(robot, scenes, demos_q: torch.Tensor, lengths: torch.Tensor, valid_fn, cfg: DataConfig,
+                  progress: bool = True) -> DemoSet:
+    """Features, Jacobians, noisy samples and weights for given demonstrations.
+
+    Parameters
+    ----------
+    robot : Robot
+    scenes : list of Scene
+    demos_q : (N, T+1, 14) float64 tensor
+    lengths : (N,) long tensor
+    valid_fn : callable, see :func:`draw_noisy_samples` (owner indexes the scenes)
+    cfg : DataConfig
+    """
+    from tric.scenes import batch
+
+    tf = TaskFeatures(robot)
+    N, T1, n = demos_q.shape
+    T = T1 - 1
+    sb = batch(scenes, dtype=torch.float64)
+    obj = sb.target_pose  # (N, 4, 4)
+    gen = torch.Generator().manual_seed(int(cfg.seed))
+    bar = _progress(progress, total=3, desc="data set")
+    y, J = tf.features_and_jacobian(demos_q.reshape(-1, n), obj.repeat_interleave(T1, 0))
+    y, J = y.reshape(N, T1, -1), J.reshape(N, T1, -1, n)
+    bar.update(1)
+    q_prev = demos_q[:, :T].reshape(-1, n)
+    owner_scene = torch.arange(N).repeat_interleave(T)
+
+    def valid_owner(q, owner):
+        return valid_fn(q, owner_scene[owner])
+
+    q_noise = draw_noisy_samples(q_prev, cfg.M_build, cfg.sigma, gen, valid_owner, cfg.max_rounds)
+    q_noise = q_noise.reshape(N, T, cfg.M_build, n)
+    bar.update(1)
+    flat = q_noise.reshape(-1, n).to(torch.float32)
+    owners = torch.arange(N).repeat_interleave(T * cfg.M_build)
+    chunks = []
+    with torch.inference_mode():
+        for s in range(0, flat.shape[0], 8192):
+            chunks.append(tf(flat[s:s + 8192], obj.to(torch.float32)[owners[s:s + 8192]]))
+    y_noise = torch.cat(chunks).reshape(N, T, cfg.M_build, -1)
+    eps = sample_weights(demos_q, q_noise, lengths)
+    bar.update(1)
+    bar.close()
+    return DemoSet(demos_q, lengths, y.to(torch.float32), J.to(torch.float32), q_noise, y_noise, eps.to(torch.float32),
+                   [s.to_dict() for s in scenes], list(tf.names))
+
+
+def cached(key_parts: dict, cache_dir, build, progress: bool = True) -> DemoSet:
+    """Load the data set for ``key_parts`` from ``cache_dir`` or build and store it atomically."""
+    key = cache_key({**key_parts, "format_version": FORMAT_VERSION})
+    path = Path(cache_dir) / f"dataset-{key}.pt"
+    if path.is_file():
+        try:
+            return DemoSet.from_state_dict(torch.load(path, weights_only=True))
+        except Exception:  # noqa: BLE001 - a corrupt cache entry is rebuilt, never trusted
+            pass
+    ds = build()
+    atomic_torch_save(ds.state_dict(), path)
+    return ds
+
+
+def _progress(enabled: bool, **kw):
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        enabled = False
+    if not enabled:
+        class _Null:
+            def update(self, *_):
+                pass
+
+            def close(self):
+                pass
+
+        return _Null()
+    return tqdm(**kw)
+
+
+def load_demonstrations(path, robot):
+    """Read users' demonstrations from an ``.npz`` (format in the module docstring).
+
+    Returns
+    -------
+    q : (N, T+1, 14) float64 tensor, lengths : (N,) long tensor, scenes : list of Scene
+
+    Raises
+    ------
+    DemonstrationError
+        Naming the file and the problem: missing keys, wrong shapes, non-finite values, joints
+        outside the limits, bad lengths, scenes that do not match.
+    """
+    from tric.scenes import SceneError, parse_scenes
+
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in f.files}
+    except (OSError, ValueError) as exc:
+        raise DemonstrationError(path, f"cannot read as .npz: {exc}") from None
+    missing = {"q", "lengths", "scenes"} - set(data)
+    if missing:
+        raise DemonstrationError(path, f"missing array(s) {sorted(missing)} (need q, lengths, scenes)")
+    q, lengths = data["q"], data["lengths"]
+    n = robot.dof
+    if q.ndim != 3 or q.shape[2] != n or q.shape[1] < 2:
+        raise DemonstrationError(path, f"q must have shape (N, T+1, {n}) with T >= 1, got {q.shape}")
+    if not np.issubdtype(q.dtype, np.floating):
+        raise DemonstrationError(path, f"q must be floating point, got {q.dtype}")
+    N, T1, _ = q.shape
+    if lengths.shape != (N,) or not np.issubdtype(lengths.dtype, np.integer):
+        raise DemonstrationError(path, f"lengths must be an integer array of shape ({N},), got {lengths.dtype} {lengths.shape}")
+    if (lengths < 1).any() or (lengths > T1 - 1).any():
+        raise DemonstrationError(path, f"lengths must be between 1 and {T1 - 1}, got {lengths.tolist()}")
+    lo, hi = robot.lower.numpy(), robot.upper.numpy()
+    for i in range(N):
+        qi = q[i, : lengths[i] + 1]
+        if not np.isfinite(qi).all():
+            r, c = np.argwhere(~np.isfinite(qi))[0]
+            raise DemonstrationError(path, f"demonstration {i}: q[{r}] joint '{robot.joint_names[c]}' is not finite")
+        out = (qi < lo - 1e-9) | (qi > hi + 1e-9)
+        if out.any():
+            r, c = np.argwhere(out)[0]
+            raise DemonstrationError(path, f"demonstration {i}: q[{r}] joint '{robot.joint_names[c]}' = {qi[r, c]:.4f} "
+                                           f"outside its limits [{lo[c]:.4f}, {hi[c]:.4f}]")
+    import yaml
+
+    try:
+        scenes = parse_scenes(yaml.safe_load(str(data["scenes"])), source=f"{path}[scenes]")
+    except SceneError:
+        raise
+    except yaml.YAMLError as exc:
+        raise DemonstrationError(path, f"scenes is not valid YAML: {exc}") from None
+    if len(scenes) != N:
+        raise DemonstrationError(path, f"{len(scenes)} scenes for {N} demonstrations")
+    qt = torch.from_numpy(np.where(np.isfinite(q), q, 0.0).astype(np.float64))
+    for i in range(N):  # pad with the last state: padded entries never enter training
+        qt[i, lengths[i] + 1:] = qt[i, lengths[i]]
+    return qt, torch.from_numpy(lengths.astype(np.int64)), scenes
+
+
+def save_demonstrations(path, q: torch.Tensor, lengths: torch.Tensor, scenes) -> None:
+    """Write demonstrations in the ``.npz`` format of :func:`load_demonstrations`."""
+    import yaml
+
+    text = yaml.safe_dump({"scenes": [s.to_dict() for s in scenes]}, sort_keys=False)
+    tmp = Path(str(path) + ".tmp.npz")
+    np.savez(tmp, q=q.detach().cpu().numpy(), lengths=lengths.cpu().numpy().astype(np.int64), scenes=np.array(text))
+    os.replace(tmp, path)

@@ -1,0 +1,1187 @@
+"""Batched, differentiable signed distances: primitives, capsules and the robot's collision model.
+
+These are the distances behind the collision term of the controllers' prior cost
+:math:`C_\\text{prior}(q)` in Eq. (8) and the teacher's "collisions" task.
+
+Conventions
+-----------
+* A signed distance is negative inside (penetration), positive outside.
+* Points are ``(..., 3)`` tensors; every function broadcasts over any leading batch dims and
+  works in float32 and float64 (the dtype of its inputs).
+* A primitive is given by its world pose ``(..., 4, 4)`` and its size ``(..., 3)`` with the
+  URDF conventions of :class:`tric.robot.CollisionPrimitive`: sphere ``(r, -, -)``, box
+  ``(sx, sy, sz)`` full edge lengths, cylinder ``(r, length, -)`` with its axis along the
+  primitive's local z. Shape codes: :data:`SPHERE`, :data:`BOX`, :data:`CYLINDER`.
+* A capsule is a segment ``a -> b`` plus a radius.
+
+Accuracy of the capsule distances
+---------------------------------
+Capsule-sphere, capsule-plane and capsule-capsule distances are exact (closed form).
+Capsule-box and capsule-cylinder distances minimise the primitive's signed distance along the
+segment, :math:`f(t) = \\mathrm{sdf}(a + t(b - a))`, which is convex in ``t`` because the signed
+distance of a convex body is a convex function. The search is a fixed number of vectorised
+steps: ``iters`` rounds of an ``points``-point grid on the current bracket, each shrinking the
+bracket around the best grid point to its two neighbours (for a convex ``f`` the minimiser stays
+inside), then one parabolic step through the best point and its neighbours. The returned value
+is ``f`` *evaluated* at the chosen ``t``, so it is never below the true distance, and it exceeds
+it by at most ``L * h / 2`` with ``L = |b - a|`` and final grid spacing
+``h = (1 / (points - 1)) * (2 / (points - 1)) ** (iters - 1)``: for the defaults (16 points,
+4 rounds) ``h = 1.6e-4``, i.e. at most 8e-5 * L (2.4e-5 m for a 0.3 m segment). That bound is
+reached only where ``f`` has a kink at its minimum (penetration, where the interior signed
+distance is a max of planes); for a segment outside the body ``f`` is continuously
+differentiable and the parabolic step brings the error to ~1e-9 m (measured in
+``tests/test_geometry.py``). Gradients use the envelope theorem: ``t`` is treated as a
+constant, so the gradient is the exact gradient of the distance at the chosen ``t``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import torch
+
+SPHERE, BOX, CYLINDER = 0, 1, 2
+"""Shape codes used in :class:`Primitives` (and in ``shape`` arguments)."""
+
+SHAPE_CODES = {"sphere": SPHERE, "box": BOX, "cylinder": CYLINDER}
+
+_BIG = 1.0e6  # a size that never binds (unused q-components of spheres and cylinders)
+
+
+# ====================================================================== small helpers
+def shape_code(name) -> int:
+    """Shape code of ``"sphere"``, ``"box"`` or ``"cylinder"`` (ints pass through)."""
+    if isinstance(name, (int, np.integer)):
+        if int(name) not in SHAPE_CODES.values():
+            raise ValueError(f"unknown shape code {name}")
+        return int(name)
+    try:
+        return SHAPE_CODES[name]
+    except KeyError:
+        raise ValueError(f"unknown shape '{name}' (expected one of {sorted(SHAPE_CODES)})") from None
+
+
+def _safe_norm(v: torch.Tensor) -> torch.Tensor:
+    """Euclidean norm over the last dim with a finite (zero) gradient at the origin."""
+    sq = (v * v).sum(-1)
+    return torch.sqrt(sq.clamp(min=torch.finfo(v.dtype).tiny))
+
+
+def _unit(v: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
+    """``v / |v|``, or ``fallback`` where ``v`` is zero."""
+    sq = (v * v).sum(-1, keepdim=True)
+    ok = sq > torch.finfo(v.dtype).tiny
+    return torch.where(ok, v / torch.sqrt(torch.where(ok, sq, torch.ones_like(sq))), fallback)
+
+
+def _to_local(x: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+    """Points ``x`` (..., 3) in the frame of ``pose`` (..., 4, 4): ``R^T (x - t)``."""
+    return ((x - pose[..., :3, 3]).unsqueeze(-2) @ pose[..., :3, :3]).squeeze(-2)
+
+
+def _as(t, like: torch.Tensor) -> torch.Tensor:
+    return torch.as_tensor(t, dtype=like.dtype, device=like.device)
+
+
+def _half_dims(code: torch.Tensor, size: torch.Tensor) -> torch.Tensor:
+    """Per-shape "q-vector" sizes (..., 3) used by :func:`_local_sdf`.
+
+    box: half edges; cylinder: (r, length / 2, BIG); sphere: (r, BIG, BIG).
+    """
+    big = torch.full_like(size[..., 0], _BIG)
+    box = 0.5 * size
+    cyl = torch.stack([size[..., 0], 0.5 * size[..., 1], big], -1)
+    sph = torch.stack([size[..., 0], big, big], -1)
+    c = code.unsqueeze(-1)
+    return torch.where(c == BOX, box, torch.where(c == CYLINDER, cyl, sph))
+
+
+def _local_sdf(p: torch.Tensor, code: torch.Tensor, h: torch.Tensor, with_grad: bool = False):
+    """Signed distance of sphere/box/cylinder in their own frame, one formula for all three.
+
+    Each shape is written as ``q = u(p) - h`` with nonnegative "coordinates" ``u`` whose
+    gradients are orthonormal: box ``|p|``; cylinder ``(|p_xy|, |p_z|, 0)``; sphere
+    ``(|p|, 0, 0)``. Then ``sdf = |max(q, 0)| + min(max_i q_i, 0)`` (exact).
+
+    Parameters
+    ----------
+    p : (..., 3) tensor
+    code : (...) long tensor
+    h : (..., 3) tensor from :func:`_half_dims`
+    with_grad : bool
+        Also return the analytic unit gradient (outward normal) in the local frame.
+
+    Returns
+    -------
+    f : (...) tensor, and g : (..., 3) tensor when ``with_grad``
+    """
+    ax = p.abs()
+    rxy = _safe_norm(p[..., :2])
+    rn = _safe_norm(p)
+    zero = torch.zeros_like(rn)
+    c = code.unsqueeze(-1)
+    is_box, is_cyl = c == BOX, c == CYLINDER
+    u = torch.where(is_box, ax, torch.where(is_cyl, torch.stack([rxy, ax[..., 2], zero], -1),
+                                            torch.stack([rn, zero, zero], -1)))
+    q = u - h
+    qp = q.clamp(min=0)
+    out = _safe_norm(qp)
+    qmax, imax = q.max(-1)
+    f = out + qmax.clamp(max=0)
+    if not with_grad:
+        return f
+    outside = (qmax > 0).unsqueeze(-1)
+    onehot = torch.nn.functional.one_hot(imax, 3).to(p.dtype)
+    w = torch.where(outside, qp / out.unsqueeze(-1), onehot)
+    one = torch.ones_like(p)
+    sgn = torch.where(p >= 0, one, -one)
+    ex = torch.zeros_like(p)
+    ex[..., 0] = 1.0
+    ez = torch.zeros_like(p)
+    ez[..., 2] = 1.0
+    radial = _unit(torch.cat([p[..., :2], torch.zeros_like(p[..., 2:])], -1), ex)
+    g_box = w * sgn
+    g_cyl = w[..., :1] * radial + w[..., 1:2] * sgn * ez
+    g_sph = w[..., :1] * _unit(p, ez)
+    g = torch.where(is_box, g_box, torch.where(is_cyl, g_cyl, g_sph))
+    return f, g
+
+
+# ====================================================================== primitive SDFs
+def sdf_sphere(x: torch.Tensor, pose: torch.Tensor, radius) -> torch.Tensor:
+    """Signed distance to a sphere.
+
+    Parameters
+    ----------
+    x : (..., 3) tensor
+        Query points (world).
+    pose : (..., 4, 4) tensor
+        World pose of the sphere (its translation is the centre).
+    radius : float or (...) tensor
+
+    Returns
+    -------
+    (...) tensor
+    """
+    return _safe_norm(x - pose[..., :3, 3]) - _as(radius, x)
+
+
+def sdf_box(x: torch.Tensor, pose: torch.Tensor, size) -> torch.Tensor:
+    """Signed distance to a box (exact, also inside).
+
+    Parameters
+    ----------
+    x : (..., 3) tensor
+    pose : (..., 4, 4) tensor
+        World pose of the box centre.
+    size : (..., 3) tensor or sequence
+        Full edge lengths along the box's local x, y, z.
+
+    Returns
+    -------
+    (...) tensor
+    """
+    p = _to_local(x, pose)
+    q = p.abs() - 0.5 * _as(size, x)
+    return _safe_norm(q.clamp(min=0)) + q.max(-1).values.clamp(max=0)
+
+
+def sdf_cylinder(x: torch.Tensor, pose: torch.Tensor, radius, length) -> torch.Tensor:
+    """Signed distance to a solid cylinder whose axis is the pose's local z (exact).
+
+    Parameters
+    ----------
+    x : (..., 3) tensor
+    pose : (..., 4, 4) tensor
+        World pose of the cylinder's centre.
+    radius, length : float or (...) tensor
+        Radius and full length.
+
+    Returns
+    -------
+    (...) tensor
+    """
+    p = _to_local(x, pose)
+    q = torch.stack([_safe_norm(p[..., :2]) - _as(radius, x), p[..., 2].abs() - 0.5 * _as(length, x)], -1)
+    return _safe_norm(q.clamp(min=0)) + q.max(-1).values.clamp(max=0)
+
+
+def sdf_plane(x: torch.Tensor, point, normal) -> torch.Tensor:
+    """Signed distance to the half-space behind a plane (positive on the normal's side).
+
+    Parameters
+    ----------
+    x : (..., 3) tensor
+    point : (..., 3) tensor or sequence
+        A point on the plane.
+    normal : (..., 3) tensor or sequence
+        Plane normal (need not be unit). The table is ``point = (0, 0, 0)``, ``normal = (0, 0, 1)``.
+
+    Returns
+    -------
+    (...) tensor
+    """
+    n = _as(normal, x)
+    n = n / _safe_norm(n).unsqueeze(-1)
+    return ((x - _as(point, x)) * n).sum(-1)
+
+
+def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_normal: bool = False):
+    """Signed distance to a sphere, box or cylinder selected per element by ``shape``.
+
+    Parameters
+    ----------
+    x : (..., 3) tensor
+    shape : int, str or (...) long tensor of shape codes
+    pose : (..., 4, 4) tensor
+    size : (..., 3) tensor (see the module conventions)
+    return_normal : bool
+        Also return the analytic unit gradient of the distance (world frame, outward).
+
+    Returns
+    -------
+    d : (...) tensor, and n : (..., 3) tensor when ``return_normal``
+    """
+    if not isinstance(shape, torch.Tensor):
+        shape = torch.tensor(shape_code(shape), device=x.device)
+    size = _as(size, x)
+    p = _to_local(x, pose)
+    batch = torch.broadcast_shapes(p.shape[:-1], shape.shape, size.shape[:-1])
+    p, shape, size = p.expand(*batch, 3), shape.expand(batch), size.expand(*batch, 3)
+    h = _half_dims(shape, size)
+    if not return_normal:
+        return _local_sdf(p, shape, h)
+    f, g = _local_sdf(p, shape, h, with_grad=True)
+    return f, (pose[..., :3, :3] @ g.unsqueeze(-1)).squeeze(-1)
+
+
+# ====================================================================== capsule distances
+def _point_segment_t(a: torch.Tensor, d: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+    """Parameter in [0, 1] of the point of segment ``a + t d`` closest to ``c``."""
+    dd = (d * d).sum(-1)
+    num = ((c - a) * d).sum(-1)
+    ok = dd > torch.finfo(d.dtype).tiny
+    return torch.where(ok, num / torch.where(ok, dd, torch.ones_like(dd)), torch.zeros_like(dd)).clamp(0, 1)
+
+
+def _convex_segment_search(a_l, b_l, code, h, points: int, iters: int) -> torch.Tensor:
+    """Minimiser ``t`` in [0, 1] of the convex ``f(t) = sdf(a + t (b - a))`` (no gradient).
+
+    See the module docstring for the method and its accuracy.
+    """
+    with torch.no_grad():
+        a_l, d_l = a_l.detach(), (b_l - a_l).detach()
+        h, code = h.detach(), code.unsqueeze(-1)
+        m1 = points - 1
+        grid = torch.arange(points, dtype=a_l.dtype, device=a_l.device)
+        lo = torch.zeros(a_l.shape[:-1], dtype=a_l.dtype, device=a_l.device)
+        sp = torch.full_like(lo, 1.0 / m1)
+        hh = h.unsqueeze(-2)
+        for _ in range(iters):
+            t = lo.unsqueeze(-1) + sp.unsqueeze(-1) * grid                    # (..., M)
+            p = a_l.unsqueeze(-2) + t.unsqueeze(-1) * d_l.unsqueeze(-2)       # (..., M, 3)
+            f = _local_sdf(p, code, hh)                                       # (..., M)
+            i = f.argmin(-1)
+            ilo, ihi = (i - 1).clamp(min=0), (i + 1).clamp(max=m1)
+            t_best = lo + i * sp
+            sp_old = sp
+            lo, sp = lo + ilo * sp, (ihi - ilo) * sp / m1
+        # parabolic step through the best point of the last grid and its neighbours
+        f0 = f.gather(-1, i.unsqueeze(-1)).squeeze(-1)
+        fm = f.gather(-1, ilo.unsqueeze(-1)).squeeze(-1)
+        fp = f.gather(-1, ihi.unsqueeze(-1)).squeeze(-1)
+        curv = fm - 2 * f0 + fp
+        interior = (i > 0) & (i < m1) & (curv > 0)
+        delta = torch.where(interior, 0.5 * sp_old * (fm - fp) / torch.where(interior, curv, torch.ones_like(curv)),
+                            torch.zeros_like(curv))
+        t_par = (t_best + delta.clamp(-sp_old, sp_old)).clamp(0, 1)
+    return torch.stack([t_best, t_par], -1)
+
+
+def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, pose: torch.Tensor, size,
+                               points: int = 16, iters: int = 4, return_witness: bool = False):
+    """Signed distance between capsules and spheres/boxes/cylinders (selected per element).
+
+    Sphere: exact. Box and cylinder: convex search along the segment, see the module docstring
+    (never below the true distance; error <= 8e-5 |b - a| with the defaults, ~1e-9 m when the
+    segment is outside the body).
+
+    Parameters
+    ----------
+    a, b : (..., 3) tensor
+        Segment endpoints (world).
+    radius : float or (...) tensor
+        Capsule radius.
+    shape : int, str or (...) long tensor of shape codes
+    pose : (..., 4, 4) tensor
+    size : (..., 3) tensor
+    points, iters : int
+        Grid points per round and number of rounds of the search.
+    return_witness : bool
+        Also return ``s`` (..., 3), the point on the segment where the distance is attained,
+        and ``n`` (..., 3), the primitive's unit outward normal direction at ``s`` (world; it
+        points from the primitive toward the capsule, so ``d(distance) = n . ds`` for a motion
+        of the capsule).
+
+    Returns
+    -------
+    d : (...) tensor, and ``(s, n)`` when ``return_witness``
+    """
+    if not isinstance(shape, torch.Tensor):
+        shape = torch.tensor(shape_code(shape), device=a.device)
+    size, radius = _as(size, a), _as(radius, a)
+    batch = torch.broadcast_shapes(a.shape[:-1], b.shape[:-1], radius.shape, shape.shape, pose.shape[:-2],
+                                   size.shape[:-1])
+    a, b = a.expand(*batch, 3), b.expand(*batch, 3)
+    shape, size, pose = shape.expand(batch), size.expand(*batch, 3), pose.expand(*batch, 4, 4)
+    ab_l = _to_local(torch.stack([a, b], -2), pose.unsqueeze(-3))            # (..., 2, 3)
+    a_l, b_l = ab_l[..., 0, :], ab_l[..., 1, :]
+    h = _half_dims(shape, size)
+    tc = _convex_segment_search(a_l, b_l, shape, h, points, iters)           # (..., 2)
+    t_sph = _point_segment_t(a_l.detach(), (b_l - a_l).detach(), torch.zeros_like(a_l))
+    tc = torch.where((shape == SPHERE).unsqueeze(-1), t_sph.unsqueeze(-1), tc)
+    p = a_l.unsqueeze(-2) + tc.unsqueeze(-1) * (b_l - a_l).unsqueeze(-2)       # (..., 2, 3)
+    if return_witness:
+        f, g = _local_sdf(p, shape.unsqueeze(-1), h.unsqueeze(-2), with_grad=True)
+    else:
+        f = _local_sdf(p, shape.unsqueeze(-1), h.unsqueeze(-2))
+    k = f.detach().argmin(-1, keepdim=True)
+    d = f.gather(-1, k).squeeze(-1) - radius
+    if not return_witness:
+        return d
+    t = tc.gather(-1, k)
+    s = a + t * (b - a)
+    g = g.gather(-2, k.unsqueeze(-1).expand(*batch, 1, 3)).squeeze(-2)
+    n = (pose[..., :3, :3] @ g.unsqueeze(-1)).squeeze(-1)
+    return d, (s, n)
+
+
+def capsule_sphere_distance(a, b, radius, pose, sphere_radius, return_witness: bool = False):
+    """Capsule-sphere signed distance (exact). Shapes as in :func:`capsule_primitive_distance`;
+    ``sphere_radius`` : float or (...) tensor."""
+    r = _as(sphere_radius, a)
+    size = torch.stack([r, torch.zeros_like(r), torch.zeros_like(r)], -1)
+    return capsule_primitive_distance(a, b, radius, SPHERE, pose, size, return_witness=return_witness)
+
+
+def capsule_box_distance(a, b, radius, pose, size, points: int = 16, iters: int = 4, return_witness: bool = False):
+    """Capsule-box signed distance (convex search; accuracy in the module docstring).
+    ``size`` : (..., 3) full edge lengths."""
+    return capsule_primitive_distance(a, b, radius, BOX, pose, size, points, iters, return_witness)
+
+
+def capsule_cylinder_distance(a, b, radius, pose, cyl_radius, length, points: int = 16, iters: int = 4,
+                              return_witness: bool = False):
+    """Capsule-cylinder signed distance (convex search; accuracy in the module docstring).
+    ``cyl_radius``, ``length`` : float or (...) tensor; the axis is the pose's local z."""
+    r, L = torch.broadcast_tensors(_as(cyl_radius, a), _as(length, a))
+    size = torch.stack([r, L, torch.zeros_like(r)], -1)
+    return capsule_primitive_distance(a, b, radius, CYLINDER, pose, size, points, iters, return_witness)
+
+
+def capsule_plane_distance(a, b, radius, point, normal, return_witness: bool = False):
+    """Capsule-plane signed distance (exact: the lower endpoint decides).
+
+    Parameters
+    ----------
+    a, b : (..., 3) tensor
+    radius : float or (...) tensor
+    point, normal : (..., 3) tensor or sequence
+    return_witness : bool
+        Also return ``(s, n)``: the lower endpoint and the unit plane normal.
+
+    Returns
+    -------
+    d : (...) tensor, and ``(s, n)`` when ``return_witness``
+    """
+    n = _as(normal, a)
+    n = n / _safe_norm(n).unsqueeze(-1)
+    da, db = sdf_plane(a, point, n), sdf_plane(b, point, n)
+    d = torch.minimum(da, db) - _as(radius, a)
+    if not return_witness:
+        return d
+    s = torch.where((da <= db).unsqueeze(-1), a, b)
+    return d, (s, n.expand_as(s))
+
+
+def segment_closest_params(a1, b1, a2, b2):
+    """Parameters ``(s, t)`` in [0, 1] of the closest points ``a1 + s (b1 - a1)``, ``a2 + t (b2 - a2)``.
+
+    Exact and robust to parallel and zero-length segments: the squared distance is a convex
+    quadratic on the unit square, so its minimum is either the interior stationary point or lies
+    on one of the four edges, where it is a point-segment projection. All five candidates are
+    feasible; the best one is returned (no gradient flows through ``s``, ``t``).
+
+    Parameters
+    ----------
+    a1, b1, a2, b2 : (..., 3) tensor
+
+    Returns
+    -------
+    s, t : (...) tensor
+    """
+    with torch.no_grad():
+        d1, d2, r = b1 - a1, b2 - a2, a1 - a2
+        A, E, Bv = (d1 * d1).sum(-1), (d2 * d2).sum(-1), (d1 * d2).sum(-1)
+        C, F = (d1 * r).sum(-1), (d2 * r).sum(-1)
+        tiny = torch.finfo(d1.dtype).tiny
+        eps = 64 * torch.finfo(d1.dtype).eps
+        one = torch.ones_like(A)
+        As, Es = torch.where(A > tiny, A, one), torch.where(E > tiny, E, one)
+        den = A * E - Bv * Bv
+        ok = den > eps * A * E
+        s0 = torch.where(ok, (Bv * F - C * E) / torch.where(ok, den, one), torch.zeros_like(A)).clamp(0, 1)
+        t0 = ((Bv * s0 + F) / Es).clamp(0, 1)
+        s0 = ((Bv * t0 - C) / As).clamp(0, 1)
+        zero = torch.zeros_like(A)
+        S = torch.stack([s0, zero, one, (-C / As).clamp(0, 1), ((Bv - C) / As).clamp(0, 1)], -1)
+        T = torch.stack([t0, (F / Es).clamp(0, 1), ((Bv + F) / Es).clamp(0, 1), zero, one], -1)
+        diff = r.unsqueeze(-2) + S.unsqueeze(-1) * d1.unsqueeze(-2) - T.unsqueeze(-1) * d2.unsqueeze(-2)
+        k = (diff * diff).sum(-1).argmin(-1, keepdim=True)
+        return S.gather(-1, k).squeeze(-1), T.gather(-1, k).squeeze(-1)
+
+
+def capsule_capsule_distance(a1, b1, r1, a2, b2, r2, return_witness: bool = False):
+    """Signed distance between two capsules (exact).
+
+    Parameters
+    ----------
+    a1, b1 : (..., 3) tensor
+        First segment.
+    r1 : float or (...) tensor
+    a2, b2 : (..., 3) tensor
+        Second segment.
+    r2 : float or (...) tensor
+    return_witness : bool
+        Also return ``(p1, p2, n)``: the closest points on the two segments and the unit
+        direction ``n = (p1 - p2) / |p1 - p2|`` (from capsule 2 toward capsule 1). Where the
+        segments intersect, ``n`` is the unit common normal ``d1 x d2`` (or any unit vector
+        orthogonal to segment 1 when that vanishes).
+
+    Returns
+    -------
+    d : (...) tensor, and ``(p1, p2, n)`` when ``return_witness``
+    """
+    batch = torch.broadcast_shapes(a1.shape, b1.shape, a2.shape, b2.shape)
+    a1, b1, a2, b2 = (x.expand(batch) for x in (a1, b1, a2, b2))
+    s, t = segment_closest_params(a1, b1, a2, b2)
+    p1 = a1 + s.unsqueeze(-1) * (b1 - a1)
+    p2 = a2 + t.unsqueeze(-1) * (b2 - a2)
+    diff = p1 - p2
+    d = _safe_norm(diff) - _as(r1, a1) - _as(r2, a1)
+    if not return_witness:
+        return d
+    with torch.no_grad():
+        d1 = b1 - a1
+        ex = torch.zeros_like(d1)
+        ex[..., 0] = 1.0
+        ey = torch.zeros_like(d1)
+        ey[..., 1] = 1.0
+        ez = torch.zeros_like(d1)
+        ez[..., 2] = 1.0
+        perp = _unit(torch.linalg.cross(d1, ex), _unit(torch.linalg.cross(d1, ey), ez))
+        fallback = _unit(torch.linalg.cross(d1, b2 - a2), perp)
+    n = _unit(diff, fallback)
+    return d, (p1, p2, n)
+
+
+# ====================================================================== scenes
+@dataclass(frozen=True)
+class Primitives:
+    """A padded batch of primitive shapes (obstacles or targets), ``O`` slots per scene.
+
+    Attributes
+    ----------
+    shape : (B, O) long tensor
+        Shape codes (:data:`SPHERE`, :data:`BOX`, :data:`CYLINDER`).
+    pose : (B, O, 4, 4) tensor
+        World poses.
+    size : (B, O, 3) tensor
+        Sizes (sphere ``(r, 0, 0)``, box full edges, cylinder ``(r, length, 0)``).
+    valid : (B, O) bool tensor or None
+        Which slots hold a shape (``None``: all of them).
+    """
+
+    shape: torch.Tensor
+    pose: torch.Tensor
+    size: torch.Tensor
+    valid: torch.Tensor | None = None
+
+    def __post_init__(self):
+        B, O = self.shape.shape
+        if self.pose.shape != (B, O, 4, 4) or self.size.shape != (B, O, 3):
+            raise ValueError(f"Primitives: shape {tuple(self.shape.shape)}, pose {tuple(self.pose.shape)}, "
+                             f"size {tuple(self.size.shape)} do not agree on (B, O)")
+        if self.valid is not None and self.valid.shape != (B, O):
+            raise ValueError(f"Primitives: valid has shape {tuple(self.valid.shape)}, expected {(B, O)}")
+
+    @property
+    def batch(self) -> int:
+        return self.shape.shape[0]
+
+    @property
+    def num(self) -> int:
+        return self.shape.shape[1]
+
+    def mask(self) -> torch.Tensor:
+        """(B, O) bool validity mask."""
+        if self.valid is None:
+            return torch.ones(self.shape.shape, dtype=torch.bool, device=self.shape.device)
+        return self.valid
+
+    @classmethod
+    def empty(cls, batch: int, dtype=torch.float64, device="cpu") -> "Primitives":
+        """No shapes (O = 0)."""
+        return cls(torch.zeros(batch, 0, dtype=torch.long, device=device),
+                   torch.zeros(batch, 0, 4, 4, dtype=dtype, device=device),
+                   torch.zeros(batch, 0, 3, dtype=dtype, device=device))
+
+    @classmethod
+    def single(cls, shape, pose: torch.Tensor, size) -> "Primitives":
+        """One shape per scene (O = 1), e.g. the target object.
+
+        Parameters
+        ----------
+        shape : str, int or (B,) long tensor
+        pose : (B, 4, 4) tensor
+        size : (B, 3) or (3,) tensor or sequence
+        """
+        B = pose.shape[0]
+        if not isinstance(shape, torch.Tensor):
+            shape = torch.full((B,), shape_code(shape), dtype=torch.long, device=pose.device)
+        size = _as(size, pose).expand(B, 3)
+        return cls(shape.reshape(B, 1).long(), pose.reshape(B, 1, 4, 4), size.reshape(B, 1, 3).contiguous())
+
+    def to(self, dtype=None, device=None) -> "Primitives":
+        return Primitives(self.shape.to(device=device), self.pose.to(dtype=dtype, device=device),
+                          self.size.to(dtype=dtype, device=device),
+                          None if self.valid is None else self.valid.to(device=device))
+
+
+@dataclass(frozen=True)
+class CollisionScene:
+    """What the robot must keep away from, for a batch of ``B`` scenes.
+
+    Attributes
+    ----------
+    obstacles : Primitives or None
+        Checked against every robot capsule.
+    target : Primitives or None
+        The object to grasp, checked against the capsules not in
+        :attr:`RobotCollisionModel.target_exempt_links` (the fingers may touch it).
+    table_height : float or None
+        The table is the plane ``z = table_height`` with normal +z (``None``: no table).
+    """
+
+    obstacles: Primitives | None = None
+    target: Primitives | None = None
+    table_height: float | None = 0.0
+
+
+@dataclass
+class CollisionDistances:
+    """Result of :meth:`RobotCollisionModel.evaluate`: ``P`` signed distances per scene.
+
+    Attributes
+    ----------
+    d : (B, P) tensor
+        Signed distances (m). Padded (invalid) slots hold ``pad_distance`` with a zero Jacobian.
+    J : (B, P, 14) tensor or None
+        ``d(d)/d(q)`` (analytic).
+    valid : (B, P) bool tensor
+    groups : dict of str to slice
+        ``"table"``, ``"obstacles"``, ``"target"``, ``"self"``: where each kind of pair sits in P.
+        Obstacle pairs are capsule-major (``p = start + c * O + o`` over the capsules checked),
+        likewise target pairs.
+    capsule : (P,) long tensor
+        Robot capsule of each pair (the first capsule for self pairs).
+    other : (P,) long tensor
+        Obstacle or target slot, second capsule (self pairs), or -1 (table).
+    points : (B, P, 3) tensor
+        Witness point on the axis segment of the capsule ``capsule[p]``.
+    normals : (B, P, 3) tensor
+        Unit direction in which the distance grows fastest when that point moves.
+    """
+
+    d: torch.Tensor
+    J: torch.Tensor | None
+    valid: torch.Tensor
+    groups: dict
+    capsule: torch.Tensor
+    other: torch.Tensor
+    points: torch.Tensor
+    normals: torch.Tensor
+
+
+# ====================================================================== robot model
+@dataclass(frozen=True)
+class CapsuleFit:
+    """How one capsule covers (part of) a URDF collision primitive, in the link frame.
+
+    Attributes
+    ----------
+    link : str
+    shape : str
+        The URDF primitive it covers.
+    part : tuple of int
+        ``(i, n)``: capsule ``i`` of the ``n`` that cover the primitive together.
+    a, b : (3,) ndarray
+        Segment endpoints in the link frame.
+    radius : float
+    overshoot : float
+        Largest distance from a point of this capsule to the primitive (one-sided Hausdorff
+        distance): how much free space it gives away at worst.
+    extent_overshoot : (3,) ndarray
+        How far the capsule reaches beyond the primitive's faces along the primitive's local
+        x, y, z (max over both signs of the support-function difference); e.g. for the palm
+        cylinder the z entry is the inflation of its top face.
+    volume_ratio : float
+        Capsule volume / primitive volume (for a split primitive: summed over its capsules,
+        overlaps counted twice).
+    """
+
+    link: str
+    shape: str
+    part: tuple
+    a: np.ndarray
+    b: np.ndarray
+    radius: float
+    overshoot: float
+    extent_overshoot: np.ndarray
+    volume_ratio: float
+
+
+def _min_volume_segment(rho: float, c: float, samples: int = 4001):
+    """Half-length ``e`` and radius ``R`` of the smallest-volume capsule containing a box or
+    cylinder of half-length ``c`` along the capsule axis and cross-section radius ``rho``.
+
+    A capsule with half-segment ``e <= c`` and ``R = sqrt(rho^2 + (c - e)^2)`` passes exactly
+    through the end rims (cylinder) or corners (box); being convex it contains their convex
+    hull, the primitive. ``e`` is picked on a grid over [0, c].
+    """
+    es = np.linspace(0.0, c, samples)
+    Rs = np.sqrt(rho ** 2 + (c - es) ** 2)
+    i = int(np.argmin(2 * np.pi * Rs ** 2 * es + 4.0 / 3.0 * np.pi * Rs ** 3))
+    return float(es[i]), float(Rs[i]) * (1 + 1e-12)  # rounding: corners stay inside
+
+
+def _fit_capsules(prim, n: int = 1):
+    """Capsules (link frame) that together contain ``prim``.
+
+    ``n = 1``: one capsule along the primitive's long axis: cylinders along their axis
+    (``rho = r``), boxes along their longest edge (``rho`` = half-diagonal of the
+    cross-section), spheres as zero-length capsules; segment length by
+    :func:`_min_volume_segment`.
+
+    ``n > 1`` ("slab cover"): the primitive is cut into ``n`` equal slabs and each slab's
+    bounding box gets its own full-length capsule whose radius is the box's cross-section
+    half-diagonal, so the radius shrinks toward the primitive's half-thickness. Box: capsules along the longest edge, slabs stacked across the middle
+    edge. Flat cylinder (``2 r > length``): capsules along local x lying in the disc's plane,
+    slabs stacked along local y (slab ``i`` spans ``y in [y_i - w, y_i + w]``, ``w = r / n``, and
+    its part of the disc fits in ``|x| <= sqrt(r^2 - m_i^2)`` with ``m_i`` the slab's smallest
+    ``|y|``).
+
+    Returns
+    -------
+    list of (a, b, R) in the link frame, and the volume ratio (sum of capsule volumes over the
+    primitive's volume)
+    """
+    sz = np.asarray(prim.size, dtype=np.float64)
+    boxes = []  # (centre (3,), capsule axis (3,), rho, half-length) in the primitive frame
+    if prim.shape == "sphere":
+        if n != 1:
+            raise ValueError(f"{prim.link}: a sphere cannot be split into capsules")
+        vol = 4.0 / 3.0 * np.pi * sz[0] ** 3
+        parts = [(np.zeros(3), np.zeros(3), float(sz[0]))]
+    else:
+        if prim.shape == "cylinder":
+            r, c = float(sz[0]), 0.5 * float(sz[1])
+            vol = np.pi * r * r * 2 * c
+            if n == 1:
+                boxes.append((np.zeros(3), np.array([0.0, 0.0, 1.0]), r, c))
+            else:
+                if not 2 * r > 2 * c:
+                    raise ValueError(f"{prim.link}: only a flat cylinder (diameter > length) can be split")
+                w = r / n
+                for i in range(n):
+                    y = -r + (2 * i + 1) * w
+                    m = 0.0 if abs(y) <= w else abs(y) - w
+                    boxes.append((np.array([0.0, y, 0.0]), np.array([1.0, 0.0, 0.0]),
+                                  float(np.hypot(w, c)), float(np.sqrt(r * r - m * m))))
+        elif prim.shape == "box":
+            h = 0.5 * sz
+            vol = float(np.prod(sz))
+            order = np.argsort(-h, kind="stable")  # longest, middle, thinnest
+            k, j, l = (int(v) for v in order)
+            w = h[j] / n
+            for i in range(n):
+                centre = np.zeros(3)
+                centre[j] = -h[j] + (2 * i + 1) * w
+                boxes.append((centre, np.eye(3)[k], float(np.hypot(w, h[l])), float(h[k])))
+        else:  # pragma: no cover - Robot only produces the three shapes
+            raise ValueError(f"unknown collision primitive shape '{prim.shape}'")
+        parts = []
+        for centre, axis, rho, c in boxes:
+            # one capsule: smallest volume; a slab cover: full-length segments, so the radius is
+            # the slab's cross-section half-diagonal (the point of splitting is a thin radius)
+            e, R = _min_volume_segment(rho, c) if n == 1 else (c, rho * (1 + 1e-12))
+            parts.append((centre - e * axis, centre + e * axis, R))
+    Rm, tm = prim.origin[:3, :3], prim.origin[:3, 3]
+    out = [(tm + Rm @ a, tm + Rm @ b, R) for a, b, R in parts]
+    cap_vol = sum(np.pi * R * R * np.linalg.norm(b - a) + 4.0 / 3.0 * np.pi * R ** 3 for a, b, R in parts)
+    return out, cap_vol / vol
+
+
+def _extent_overshoot(prim, a, b, R) -> np.ndarray:
+    """(3,) support-function excess of the capsule over the primitive along its local +-x, y, z."""
+    Rm, tm = prim.origin[:3, :3], prim.origin[:3, 3]
+    al, bl = Rm.T @ (a - tm), Rm.T @ (b - tm)
+    out = np.zeros(3)
+    for i in range(3):
+        cap = max(abs(al[i]), abs(bl[i])) + R  # both signs: max |coordinate| + R
+        if prim.shape == "sphere":
+            ext = prim.size[0]
+        elif prim.shape == "box":
+            ext = 0.5 * prim.size[i]
+        else:
+            ext = prim.size[0] if i < 2 else 0.5 * prim.size[1]
+        out[i] = cap - ext
+    return out
+
+
+def _capsule_surface_samples(a, b, r, n: int = 4000, seed: int = 0) -> np.ndarray:
+    """Points on a capsule's surface (Fibonacci directions offset onto the two caps and the side)."""
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    th = np.pi * (1 + 5 ** 0.5) * i
+    u = np.stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)], -1)
+    ax = b - a
+    L = np.linalg.norm(ax)
+    if L == 0:
+        return a + r * u
+    z = ax / L
+    x = np.cross(z, [1.0, 0, 0]) if abs(z[0]) < 0.9 else np.cross(z, [0, 1.0, 0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z], -1)
+    uw = u @ R.T
+    cap = np.where((uw @ z)[:, None] >= 0, b, a) + r * uw
+    rng = np.random.default_rng(seed)
+    ang, s = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, 1, n)
+    side = a + s[:, None] * ax + r * (np.cos(ang)[:, None] * x + np.sin(ang)[:, None] * y)
+    return np.concatenate([cap, side])
+
+
+class RobotCollisionModel:
+    """Capsule model of the robot and its signed distances to scenes and to itself.
+
+    Every URDF collision primitive (:attr:`tric.robot.Robot.collision_primitives`) becomes one
+    capsule that contains it (:func:`_fit_capsule`): cylinders along their axis, boxes along
+    their longest edge with a radius covering the cross-section's diagonal, spheres as
+    zero-length capsules; the segment length is chosen to minimise the capsule's volume.
+    :attr:`fits` lists, per capsule, how far it reaches beyond the primitive (``overshoot``)
+    and its volume ratio. For the bundled LWA 3 + SDH the arm modules overshoot by 9-49 mm
+    (the squat shoulder cylinder most), the finger boxes by 20-23 mm at their ends and 6.5 mm
+    beside the pads (see :meth:`describe`).
+
+    Pairs
+    -----
+    * table: capsules not in ``table_exempt`` vs the plane ``z = table_height``;
+    * obstacles: every capsule vs every obstacle slot;
+    * target: capsules not in :attr:`target_exempt_links` vs the target;
+    * self: capsule pairs not excluded at construction. Excluded are (1) capsules on the same
+      link, (2) parent/child links (through links without capsules), (3) every link pair with
+      a capsule pair closer than ``self_margin`` at ``q = 0`` (all capsule pairs of those two
+      links; this covers overlapping siblings and links one joint apart that overlap near the
+      joint), (4) ``extra_self_exclusions``. :attr:`self_excluded` records each excluded
+      capsule pair with its reason; :attr:`self_pair_links` names the pairs kept.
+
+    Jacobians (:meth:`evaluate`) are analytic. For a witness point ``p`` moving with its link and
+    the unit normal ``n`` of the distance at ``p``, ``d(dist)/d(theta_j) = n . (z_j x (p - o_j))``
+    for the chain joints ``j`` that move the link (revolute; ``n . z_j`` for prismatic), written
+    as the product of the wrench ``(p x n, n)`` with the joint twist ``(z_j, o_j x z_j)``; the chain
+    joints map to the actuated ones by ``robot.coupling()``. For a self pair the two links'
+    contributions share the wrench and their common ancestors cancel.
+
+    Parameters
+    ----------
+    robot : tric.robot.Robot
+    table_exempt : sequence of str
+        Links not checked against the table (default: the base column and shoulder, which
+        stand on it).
+    target_exempt : sequence of str or None
+        Links not checked against the target. ``None``: every ``sdh_*`` link whose name
+        contains ``finger`` or ``thumb`` (fingers and knuckles): fingertip contact with the
+        target is the goal, while palm and arm must stay out of it.
+    self_collision : bool
+        Include self-collision pairs.
+    self_margin : float
+        Pairs closer than this at ``q = 0`` are excluded from self-collision.
+    extra_self_exclusions : sequence of (str, str)
+        More link pairs to exclude.
+    points, iters : int
+        Capsule-box/cylinder search resolution (module docstring).
+    splits : dict of str to int or None
+        Cover a link's primitive by that many side-by-side capsules (:func:`_fit_capsules`).
+        ``None``: ``{"sdh_palm_link": 3}`` where that link exists: one capsule would inflate the
+        flat palm's top face by 32 mm (the target sphere at ``palm_center`` would penetrate
+        it), three inflate it by 3.9 mm. ``{}``: one capsule per primitive.
+    pad_distance : float
+        Distance reported for padded (invalid) obstacle slots.
+    """
+
+    def __init__(self, robot, table_exempt: Sequence[str] = ("arm_0_link", "arm_1_link"),
+                 target_exempt: Sequence[str] | None = None, self_collision: bool = True,
+                 self_margin: float = 0.0, extra_self_exclusions: Sequence[tuple] = (),
+                 splits: dict | None = None, points: int = 16, iters: int = 4, pad_distance: float = 10.0):
+        self.robot = robot
+        splits_default = splits is None
+        prims = list(robot.collision_primitives)
+        if not prims:
+            raise ValueError(f"{robot.path}: no collision primitives to build a collision model from")
+        links = set(robot.frame_to_idx)
+        for name, arg in (("table_exempt", table_exempt), ("target_exempt", target_exempt or ()),
+                          ("extra_self_exclusions", [x for p in extra_self_exclusions for x in p])):
+            bad = sorted(set(arg) - links)
+            if bad:
+                raise ValueError(f"{name}: unknown link(s) {bad}")
+        self.points, self.iters, self.pad_distance = int(points), int(iters), float(pad_distance)
+        if self.points < 3 or self.iters < 1:
+            raise ValueError("the capsule search needs points >= 3 and iters >= 1")
+
+        splits = {"sdh_palm_link": 3} if splits is None else dict(splits)
+        splits = {k: v for k, v in splits.items() if k in {p.link for p in prims}} if splits_default else splits
+        bad = sorted(set(splits) - {p.link for p in prims})
+        if bad:
+            raise ValueError(f"splits: link(s) {bad} have no collision primitive")
+        self.fits, ends_local, radii = [], [], []
+        for p in prims:
+            n = int(splits.get(p.link, 1))
+            parts, vr = _fit_capsules(p, n)
+            for i, (a, b, R) in enumerate(parts):
+                self.fits.append(CapsuleFit(p.link, p.shape, (i, n), a, b, R, self._overshoot(p, a, b, R),
+                                            _extent_overshoot(p, a, b, R), vr))
+                ends_local.append(np.stack([a, b]))
+                radii.append(R)
+        self.capsule_links = [f.link for f in self.fits]
+        self.radii64 = torch.tensor(radii, dtype=torch.float64)
+        self.ends_local64 = torch.tensor(np.stack(ends_local), dtype=torch.float64)
+        self.capsule_frames = torch.tensor(robot.frame_indices(self.capsule_links), dtype=torch.long)
+
+        C = len(self.capsule_links)
+        cap_links = set(self.capsule_links)
+        self.table_exempt_links = tuple(table_exempt)
+        if target_exempt is None:
+            target_exempt = [n for n in robot.frame_to_idx
+                             if n.startswith("sdh_") and ("finger" in n or "thumb" in n)]
+        self.target_exempt_links = tuple(target_exempt)
+        self.table_capsules = torch.tensor([c for c in range(C) if self.capsule_links[c] not in table_exempt],
+                                           dtype=torch.long)
+        self.target_capsules = torch.tensor([c for c in range(C) if self.capsule_links[c] not in target_exempt],
+                                            dtype=torch.long)
+
+        # joint masks: which chain joints move each capsule's link
+        A = robot.ancestor_mask(torch.float64).to(torch.float64)
+        self._cap_joint_mask64 = A[:, self.capsule_frames].T.contiguous()           # (C, n_chain)
+        self.self_pairs = torch.zeros(0, 2, dtype=torch.long)
+        self._cache = {}
+        ch = robot.chain_for(torch.float64, "cpu")
+        rev = getattr(ch, "_dof_is_revolute", None)
+        self._revolute = (torch.ones(A.shape[0], dtype=torch.bool) if rev is None else rev.to(torch.bool).cpu())
+
+        # self-collision pairs
+        def capsule_parent(link):
+            p = robot.parent_link.get(link)
+            while p is not None and p not in cap_links:
+                p = robot.parent_link.get(p)
+            return p
+
+        extra = {frozenset(p) for p in extra_self_exclusions}
+        self.self_excluded = []
+        candidates = []
+        for i in range(C):
+            for j in range(i + 1, C):
+                li, lj = self.capsule_links[i], self.capsule_links[j]
+                if li == lj:
+                    self.self_excluded.append((li, lj, "same link"))
+                elif capsule_parent(li) == lj or capsule_parent(lj) == li:
+                    self.self_excluded.append((li, lj, "parent/child"))
+                elif frozenset((li, lj)) in extra:
+                    self.self_excluded.append((li, lj, "extra"))
+                else:
+                    candidates.append((i, j))
+        pairs = []
+        if candidates:
+            q0 = torch.zeros(1, robot.dof, dtype=torch.float64)
+            ends = self.capsules(robot.forward_kinematics(q0))[0][0]
+            ci = torch.tensor(candidates, dtype=torch.long)
+            d0 = capsule_capsule_distance(ends[ci[:, 0], 0], ends[ci[:, 0], 1], self.radii64[ci[:, 0]],
+                                          ends[ci[:, 1], 0], ends[ci[:, 1], 1], self.radii64[ci[:, 1]])
+            closest = {}  # per link pair: the smallest capsule distance at q = 0
+            for (i, j), dist in zip(candidates, d0.tolist()):
+                key = (self.capsule_links[i], self.capsule_links[j])
+                closest[key] = min(dist, closest.get(key, np.inf))
+            for (i, j) in candidates:
+                key = (self.capsule_links[i], self.capsule_links[j])
+                if closest[key] < self_margin:
+                    self.self_excluded.append((*key, f"within {self_margin:g} m at q = 0 ({closest[key]:+.4f} m)"))
+                else:
+                    pairs.append((i, j))
+        if not self_collision:
+            pairs = []
+        self.self_pairs = torch.tensor(pairs, dtype=torch.long).reshape(-1, 2)
+        self.self_pair_links = [(self.capsule_links[i], self.capsule_links[j]) for i, j in pairs]
+        self._cache = {}  # pairs changed: rebuild the cached index tensors
+
+    # ------------------------------------------------------------------ construction helpers
+    @staticmethod
+    def _overshoot(prim, a, b, R) -> float:
+        pts = torch.from_numpy(_capsule_surface_samples(a, b, R))
+        o = torch.from_numpy(np.asarray(prim.origin, dtype=np.float64))
+        size = list(prim.size) + [0.0] * (3 - len(prim.size))
+        return float(sdf_primitive(pts, prim.shape, o, torch.tensor(size, dtype=torch.float64)).max())
+
+    def describe(self) -> str:
+        """A table of the capsules: radius, segment length, overshoot, per-axis extent overshoot, volume ratio."""
+        rows = [f"{'link':22s} {'shape':8s} {'part':4s} {'radius':>7s} {'seg':>7s} {'oversh':>7s} "
+                f"{'ext x':>7s} {'ext y':>7s} {'ext z':>7s} {'vol x':>6s}"]
+        for f in self.fits:
+            ex = f.extent_overshoot
+            rows.append(f"{f.link:22s} {f.shape:8s} {f.part[0] + 1}/{f.part[1]:<2d} {f.radius:7.4f} "
+                        f"{np.linalg.norm(f.b - f.a):7.4f} {f.overshoot:7.4f} {ex[0]:7.4f} {ex[1]:7.4f} {ex[2]:7.4f} "
+                        f"{f.volume_ratio:6.2f}")
+        return "\n".join(rows)
+
+    @property
+    def num_capsules(self) -> int:
+        return len(self.capsule_links)
+
+    def _consts(self, dtype, device):
+        key = (dtype, torch.device(device))
+        if key not in self._cache:
+            self._cache[key] = dict(
+                ends=self.ends_local64.to(dtype=dtype, device=device),
+                radii=self.radii64.to(dtype=dtype, device=device),
+                frames=self.capsule_frames.to(device),
+                table=self.table_capsules.to(device),
+                target=self.target_capsules.to(device),
+                pairs=self.self_pairs.to(device),
+                capmask=self._cap_joint_mask64.to(dtype=dtype, device=device),
+                revolute=self._revolute.to(device),
+                E=self.robot.coupling(dtype, device),
+                layouts={},
+            )
+        return self._cache[key]
+
+    # ------------------------------------------------------------------ capsules
+    def capsules(self, T: torch.Tensor):
+        """World capsules from an FK result.
+
+        Parameters
+        ----------
+        T : (F, B, 4, 4) tensor from ``robot.forward_kinematics(q)``
+
+        Returns
+        -------
+        ends : (B, C, 2, 3) tensor
+            Segment endpoints (world).
+        radii : (C,) tensor
+            Same order as :attr:`capsule_links`.
+        """
+        k = self._consts(T.dtype, T.device)
+        Tc = T.index_select(0, k["frames"])                                      # (C, B, 4, 4)
+        ends = torch.einsum("cbij,ckj->bcki", Tc[..., :3, :3], k["ends"]) + Tc[..., :3, 3].transpose(0, 1).unsqueeze(2)
+        return ends, k["radii"]
+
+    # ------------------------------------------------------------------ distances (autograd-friendly)
+    def primitive_distances(self, T: torch.Tensor, prims: Primitives) -> torch.Tensor:
+        """Every capsule against every slot of ``prims`` (no exemptions).
+
+        Parameters
+        ----------
+        T : (F, B, 4, 4) tensor
+        prims : Primitives with batch B (or 1)
+
+        Returns
+        -------
+        (B, C, O) tensor
+            Invalid slots hold ``pad_distance``. Differentiable by autograd.
+        """
+        ends, radii = self.capsules(T)
+        B, C = ends.shape[:2]
+        prims = self._batch(prims, B, T)
+        d = capsule_primitive_distance(ends[:, :, None, 0], ends[:, :, None, 1], radii[None, :, None],
+                                       prims.shape[:, None], prims.pose[:, None], prims.size[:, None],
+                                       self.points, self.iters)
+        return torch.where(prims.mask()[:, None], d, torch.full_like(d, self.pad_distance))
+
+    def table_distances(self, T: torch.Tensor, table_height: float = 0.0) -> torch.Tensor:
+        """(B, C_t) signed heights above the table of the capsules in :attr:`table_capsules`."""
+        ends, radii = self.capsules(T)
+        k = self._consts(T.dtype, T.device)
+        return ends[:, k["table"], :, 2].min(-1).values - table_height - radii[k["table"]]
+
+    def self_distances(self, T: torch.Tensor) -> torch.Tensor:
+        """(B, S) signed distances of the pairs in :attr:`self_pairs`."""
+        ends, radii = self.capsules(T)
+        i, j = self._consts(T.dtype, T.device)["pairs"].unbind(-1)
+        return capsule_capsule_distance(ends[:, i, 0], ends[:, i, 1], radii[i], ends[:, j, 0], ends[:, j, 1], radii[j])
+
+    # ------------------------------------------------------------------ flattened pairs + Jacobian
+    @staticmethod
+    def _batch(prims: Primitives, B: int, like: torch.Tensor) -> Primitives:
+        prims = prims.to(dtype=like.dtype, device=like.device)
+        if prims.batch == B:
+            return prims
+        if prims.batch != 1:
+            raise ValueError(f"scene has batch {prims.batch}, configurations have batch {B}")
+        ex = lambda x: None if x is None else x.expand(B, *x.shape[1:])  # noqa: E731
+        return Primitives(ex(prims.shape), ex(prims.pose), ex(prims.size), ex(prims.valid))
+
+    def _layout(self, k, n_obs: int, n_tgt: int, table: bool):
+        key = (n_obs, n_tgt, table)
+        if key not in k["layouts"]:
+            dev = k["frames"].device
+            C = self.num_capsules
+            tab = k["table"] if table else k["table"][:0]
+            obs_c = torch.arange(C, device=dev).repeat_interleave(n_obs)
+            obs_o = torch.arange(n_obs, device=dev).repeat(C)
+            tgt_c = k["target"].repeat_interleave(n_tgt)
+            tgt_o = torch.arange(n_tgt, device=dev).repeat(len(k["target"]))
+            pi, pj = k["pairs"].unbind(-1)
+            sizes = [len(tab), len(obs_c), len(tgt_c), len(pi)]
+            starts = np.cumsum([0] + sizes)
+            groups = {g: slice(int(starts[n]), int(starts[n + 1]))
+                      for n, g in enumerate(("table", "obstacles", "target", "self"))}
+            capsule = torch.cat([tab, obs_c, tgt_c, pi])
+            other = torch.cat([torch.full_like(tab, -1), obs_o, tgt_o, pj])
+            cm = k["capmask"]
+            jmask = torch.cat([cm[tab], cm[obs_c], cm[tgt_c], cm[pi] - cm[pj]])        # (P, n_chain)
+            k["layouts"][key] = dict(groups=groups, capsule=capsule, other=other, jmask=jmask,
+                                     prim_c=torch.cat([obs_c, tgt_c]), prim_o=torch.cat([obs_o, tgt_o + n_obs]),
+                                     tab=tab)
+        return k["layouts"][key]
+
+    def evaluate(self, q: torch.Tensor, scene: CollisionScene | None = None, T: torch.Tensor | None = None,
+                 jacobian: bool = True) -> CollisionDistances:
+        """All signed distances robot-vs-scene and self, flattened to ``P`` pairs, with ``d/dq``.
+
+        Parameters
+        ----------
+        q : (B, 14) tensor
+        scene : CollisionScene or None
+            ``None``: table at z = 0 and self-collision only.
+        T : (F, B, 4, 4) tensor or None
+            ``robot.forward_kinematics(q)`` if already computed.
+        jacobian : bool
+            Compute the analytic Jacobian.
+
+        Returns
+        -------
+        CollisionDistances
+            ``d`` is differentiable by autograd as well (through FK).
+        """
+        scene = CollisionScene() if scene is None else scene
+        q = self.robot.check_q(q)
+        if T is None:
+            T = self.robot.forward_kinematics(q)
+        B = q.shape[0]
+        k = self._consts(T.dtype, T.device)
+        ends, radii = self.capsules(T)
+        obs = scene.obstacles if scene.obstacles is not None else Primitives.empty(B, T.dtype, T.device)
+        tgt = scene.target if scene.target is not None else Primitives.empty(B, T.dtype, T.device)
+        obs, tgt = self._batch(obs, B, T), self._batch(tgt, B, T)
+        table = scene.table_height is not None
+        lay = self._layout(k, obs.num, tgt.num, table)
+
+        ds, ss, ns, vs = [], [], [], []
+        # table: the lower endpoint decides (exact)
+        tab = lay["tab"]
+        if len(tab):
+            e = ends[:, tab]                                                        # (B, Ct, 2, 3)
+            z = e[..., 2]
+            low = (z[..., 0] <= z[..., 1]).unsqueeze(-1)
+            ds.append(torch.minimum(z[..., 0], z[..., 1]) - scene.table_height - radii[tab])
+            s = torch.where(low, e[..., 0, :], e[..., 1, :])
+            ss.append(s)
+            nz = torch.zeros_like(s)
+            nz[..., 2] = 1.0
+            ns.append(nz)
+            vs.append(torch.ones(ds[-1].shape, dtype=torch.bool, device=T.device))
+        # obstacles and target: one batched capsule-primitive call
+        pc, po = lay["prim_c"], lay["prim_o"]
+        if len(pc):
+            shape = torch.cat([obs.shape, tgt.shape], 1).index_select(1, po)
+            pose = torch.cat([obs.pose, tgt.pose], 1).index_select(1, po)
+            size = torch.cat([obs.size, tgt.size], 1).index_select(1, po)
+            valid = torch.cat([obs.mask(), tgt.mask()], 1).index_select(1, po)
+            e = ends.index_select(1, pc)
+            d, (s, n) = capsule_primitive_distance(e[:, :, 0], e[:, :, 1], radii[pc], shape, pose, size,
+                                                   self.points, self.iters, return_witness=True)
+            ds.append(torch.where(valid, d, torch.full_like(d, self.pad_distance)))
+            ss.append(s)
+            ns.append(n)
+            vs.append(valid)
+        # self
+        pi, pj = k["pairs"].unbind(-1)
+        if len(pi):
+            d, (p1, _, n) = capsule_capsule_distance(ends[:, pi, 0], ends[:, pi, 1], radii[pi],
+                                                     ends[:, pj, 0], ends[:, pj, 1], radii[pj], return_witness=True)
+            ds.append(d)
+            ss.append(p1)
+            ns.append(n)
+            vs.append(torch.ones(d.shape, dtype=torch.bool, device=T.device))
+        if ds:
+            d, s, n, valid = torch.cat(ds, 1), torch.cat(ss, 1), torch.cat(ns, 1), torch.cat(vs, 1)
+        else:
+            d = T.new_zeros(B, 0)
+            s = n = T.new_zeros(B, 0, 3)
+            valid = torch.zeros(B, 0, dtype=torch.bool, device=T.device)
+        J = None
+        if jacobian:
+            J = self._jacobian(T, s.detach(), n.detach(), lay["jmask"], k)
+            J = torch.where(valid.unsqueeze(-1), J, torch.zeros_like(J))
+        return CollisionDistances(d, J, valid, lay["groups"], lay["capsule"], lay["other"], s, n)
+
+    def _jacobian(self, T, s, n, jmask, k):
+        """(B, P, 14) from witness points ``s`` and normals ``n`` (B, P, 3)."""
+        z, o = self.robot.joint_axes_world(T)                                     # (n_chain, B, 3)
+        rev = k["revolute"].view(-1, 1, 1)
+        twist = torch.cat([torch.where(rev, z, torch.zeros_like(z)),
+                           torch.where(rev, torch.linalg.cross(o, z), z)], -1).transpose(0, 1)   # (B, n, 6)
+        wrench = torch.cat([torch.linalg.cross(s, n), n], -1)                    # (B, P, 6)
+        Jc = wrench @ twist.transpose(1, 2)                                      # (B, P, n)
+        return (Jc * jmask) @ k["E"]
+
+    def distances_and_jacobian(self, q: torch.Tensor, scene: CollisionScene | None = None,
+                               T: torch.Tensor | None = None):
+        """Signed distances and their analytic Jacobian.
+
+        Parameters
+        ----------
+        q : (B, 14) tensor
+        scene : CollisionScene or None
+        T : (F, B, 4, 4) tensor or None
+
+        Returns
+        -------
+        d : (B, P) tensor
+        J : (B, P, 14) tensor
+            Pair layout in :meth:`layout`; padded slots hold ``pad_distance`` and zero rows.
+        """
+        r = self.evaluate(q, scene, T, jacobian=True)
+        return r.d, r.J
+
+    def distances(self, q: torch.Tensor, scene: CollisionScene | None = None, T: torch.Tensor | None = None):
+        """(B, P) signed distances (no Jacobian; differentiable by autograd)."""
+        return self.evaluate(q, scene, T, jacobian=False).d
+
+    def layout(self, scene: CollisionScene | None = None) -> dict:
+        """Where each group of pairs sits in ``P`` for ``scene`` (dict of str to slice)."""
+        scene = CollisionScene() if scene is None else scene
+        k = self._consts(torch.float64, "cpu")
+        n_obs = 0 if scene.obstacles is None else scene.obstacles.num
+        n_tgt = 0 if scene.target is None else scene.target.num
+        return dict(self._layout(k, n_obs, n_tgt, scene.table_height is not None)["groups"])

@@ -1,0 +1,71 @@
+"""TRIC's learned controller: motion-rate control on f o phi, Eqs. (8)-(10).
+
+Each control cycle asks f o phi to decrease by ``delta_2`` with precision ``delta_1``
+
+    C(q) = ||q - q_t||^2 + delta_1 || f(phi(q)) - f(phi(q_t)) + delta_2 ||^2 + C_prior(q)     (8)
+
+linearised with the gradient J = (df/dy)(dphi/dq) of Eq. (10), through the same controller
+core, C_prior and home posture as the teacher (:mod:`tric.control`). Without C_prior the step
+is Eq. (9)'s pseudo-inverse step ``-delta_2 J / ||J||^2`` (damped by the step-length term).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from tric.control import Task
+from tric.features import TaskFeatures
+
+
+class CostController:
+    """A trained cost and its feature map as a method for :func:`tric.evaluation.run_method`.
+
+    Parameters
+    ----------
+    robot : Robot
+    cost : tric.cost.Cost
+        Normalised (Sec. 4.1: W2, W3 divided by |W2| + |W3|).
+    pre : tric.features.FeaturePreprocessor
+    delta1, delta2 : float
+        Precision and per-cycle decrease of Eq. (8) (the paper: 1000 and 0.03).
+    name : str
+    """
+
+    def __init__(self, robot, cost, pre, delta1: float = 1000.0, delta2: float = 0.03, name: str = "tric"):
+        self.robot, self.cost, self.pre = robot, cost, pre
+        self.delta1, self.delta2, self.name = float(delta1), float(delta2), name
+        self.features = TaskFeatures(robot)
+
+    def gradient(self, q: torch.Tensor, object_pose: torch.Tensor):
+        """f o phi and its gradient J of Eq. (10).
+
+        Parameters
+        ----------
+        q : (B, 14) tensor
+        object_pose : (B, 4, 4) tensor
+
+        Returns
+        -------
+        f : (B,) tensor, J : (B, 14) tensor
+        """
+        y, Jy = self.features.features_and_jacobian(q, object_pose.to(q))
+        yp = self.pre.transform(y)
+        Jp = self.pre.transform_jacobian(Jy)
+        dt = next(self.cost.parameters()).dtype
+        with torch.no_grad():
+            f = self.cost(yp.to(dt))
+            J = self.cost.grad_q(yp.to(dt), Jp.to(dt))
+        return f.to(q.dtype), J.to(q.dtype)
+
+    def tasks_for(self, sb, world):
+        """Task function of Eq. (8) for a scene batch."""
+        obj = sb.target_pose
+
+        def tasks(q, step):
+            _, J = self.gradient(q, obj)
+            B = q.shape[0]
+            r = torch.full((B, 1), -self.delta2, dtype=q.dtype, device=q.device)
+            w = torch.full((B, 1), self.delta1, dtype=q.dtype, device=q.device)
+            return [Task(J.unsqueeze(1), r, w)]
+
+        return tasks

@@ -1,0 +1,203 @@
+"""The teacher: an implicit-surface grasp controller after Dragiev et al. (2011).
+
+The target's signed distance ``sdf(x)`` (> 0 outside) defines the potential
+
+    d = s * sdf(x),   phi(x) = 1 - e^(1/2) * exp(-(d + 1)^2 / 2)        (s = 10 / m)
+
+which is 0 on the surface, tends to 1 far away and is negative inside; ``grad phi`` points
+along the outward surface normal. With ``n(x) = grad phi / |grad phi|`` and phi_palm, phi_tip,
+phi_fing the potential at the palm centre and its means over the fingertips and the lower
+digits, the task variables (target; precision) recomputed every control cycle are
+
+=================  =========================================  ======  ===========================================
+task               value y                                    target  precision
+=================  =========================================  ======  ===========================================
+palm position      palm-centre position                       y - 0.05 n      1e3 * max(phi_palm, 0)
+opposition         || z_tip1 + z_tip2 + z_tip3 ||^2           0       10
+zero level         phi at each fingertip (3)                  0       4e2 * (1 - max(phi_tip, 0))
+tip alignment      <n, z_tip> per fingertip                   -1      1e3 * (1 - max(phi_tip, 0))
+digit alignment    <n, z_digit> per lower digit               -1      max(1e3 * sin(pi * phi_fing), 0)
+posture            q                                          home    0.1
+=================  =========================================  ======  ===========================================
+
+Each task moves ``gain`` = 0.1 of the way to its target per cycle; collisions and joint limits
+are the controller core's C_prior (:mod:`tric.control`). The alignment tasks hold the surface
+normal fixed over one step (its change with position is neglected in the linearisation).
+All of it runs on :func:`tric.control.rollout`, one batch for many scenes, from the home posture.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+
+from tric.control import Task
+
+HOME_ARM = (0.0, 0.52, 0.0, -1.06, 0.0, -1.57, 0.0)
+"""Arm part of the home posture: the hand 0.7 m up, in front of the shoulder, palm forward-down."""
+HOME_HAND = (math.pi / 3, -0.35, 0.35, -0.35, 0.35, -0.35, 0.35)
+"""Hand part: knuckle at 60 degrees (fingers 120 degrees apart), fingers opened."""
+
+
+def home_posture(dtype=torch.float64, device="cpu") -> torch.Tensor:
+    """(14,) the fixed start posture of every method."""
+    return torch.tensor(HOME_ARM + HOME_HAND, dtype=dtype, device=device)
+
+
+@dataclass
+class TeacherConfig:
+    """Task precisions of the teacher (``conf/teacher/default.yaml``)."""
+
+    scale: float = 10.0          # s, 1/m
+    gain: float = 0.1            # fraction of the way to the target per cycle
+    palm_offset: float = 0.05    # m: palm target moves along -n by this
+    palm: float = 1e3
+    opposition: float = 10.0
+    zero_level: float = 2e3      # lab: 4e2 (see module docstring)
+    tip_alignment: float = 1e3
+    digit_alignment: float = 3e2  # lab: 1e3
+    posture: float = 0.1
+    home: tuple = field(default_factory=lambda: HOME_ARM + HOME_HAND)
+
+    @classmethod
+    def from_dict(cls, d) -> "TeacherConfig":
+        d = dict(d or {})
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown teacher setting(s) {sorted(unknown)}; known: {sorted(cls.__dataclass_fields__)}")
+        if "home" in d:
+            d["home"] = tuple(float(v) for v in d["home"])
+        return cls(**d)
+
+
+def potential(sdf: torch.Tensor, scale: float = 10.0):
+    """phi of the signed distance and d(phi)/d(sdf).
+
+    Parameters
+    ----------
+    sdf : (...) tensor, metres
+
+    Returns
+    -------
+    phi, dphi : (...) tensors
+    """
+    d = scale * sdf
+    e = math.exp(0.5) * torch.exp(-0.5 * (d + 1.0) ** 2)
+    return 1.0 - e, e * (d + 1.0) * scale
+
+
+def frame_jacobians(robot, T: torch.Tensor, names):
+    """Positions, rotations and their Jacobians for named frames.
+
+    Parameters
+    ----------
+    robot : Robot
+    T : (F, B, 4, 4) tensor, from ``robot.forward_kinematics(q)``
+    names : sequence of str
+
+    Returns
+    -------
+    p : (B, L, 3) tensor
+    R : (B, L, 3, 3) tensor
+    Jv : (B, L, 3, n) tensor
+        d p / dq (n actuated joints).
+    Jw : (B, L, 3, n) tensor
+        Angular velocity per unit joint rate; d(R e_k)/dq_j = Jw[..., j] x (R e_k).
+    """
+    idx = robot.frame_indices(names)
+    Tl = T[idx].transpose(0, 1)
+    p, R = Tl[..., :3, 3], Tl[..., :3, :3]
+    z, o = robot.joint_axes_world(T)  # (nj, B, 3)
+    mask = robot.ancestor_mask(T.dtype, T.device)[:, idx].T  # (L, nj)
+    zb = z.transpose(0, 1).unsqueeze(1)  # (B, 1, nj, 3)
+    lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3)
+    m = mask.unsqueeze(0).unsqueeze(-1)
+    E = robot.coupling(T.dtype, T.device)  # (nj, n)
+    v = torch.cross(zb.expand_as(lever), lever, dim=-1) * m
+    w = zb * m
+    Jv = torch.einsum("bljc,jk->blck", v, E)
+    Jw = torch.einsum("bljc,jk->blck", w.expand_as(v), E)
+    return p, R, Jv, Jw
+
+
+def axis_jacobian(Jw: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:
+    """d(axis)/dq from the angular Jacobian: (..., 3, n) given axis (..., 3)."""
+    return torch.cross(Jw, axis.unsqueeze(-1).expand_as(Jw), dim=-2)
+
+
+TIPS = ("tip_1", "tip_2", "tip_3")
+DIGITS = ("digit_1", "digit_2", "digit_3")
+
+
+class Teacher:
+    """The hand-designed grasp controller: task terms for :func:`tric.control.rollout`.
+
+    Parameters
+    ----------
+    robot : Robot
+    target_sdf : callable ``(points (B, k, 3)) -> (sdf (B, k), grad (B, k, 3))``
+        Signed distance of the batch's target objects and its spatial gradient.
+    cfg : TeacherConfig
+    """
+
+    def __init__(self, robot, target_sdf, cfg: TeacherConfig = TeacherConfig()):
+        self.robot = robot
+        self.target_sdf = target_sdf
+        self.cfg = cfg
+        self._names = ("palm_center",) + TIPS + DIGITS
+
+    def tasks(self, q: torch.Tensor, step: int = 0) -> list[Task]:
+        """The teacher's task terms at ``q`` (B, 14)."""
+        c = self.cfg
+        T = self.robot.forward_kinematics(q)
+        p, R, Jv, Jw = frame_jacobians(self.robot, T, self._names)
+        sdf, grad = self.target_sdf(p)
+        phi, dphi = potential(sdf, c.scale)
+        gphi = dphi.unsqueeze(-1) * grad  # (B, 7, 3)
+        normal = grad / torch.linalg.vector_norm(grad, dim=-1, keepdim=True).clamp_min(1e-12)
+        phi_palm, phi_tip, phi_fing = phi[:, 0], phi[:, 1:4].mean(-1), phi[:, 4:7].mean(-1)
+        tasks = []
+        # palm position: target y - 0.05 n, precision 1e3 max(phi_palm, 0)
+        w_palm = (c.palm * phi_palm.clamp_min(0)).unsqueeze(-1)
+        tasks.append(Task(Jv[:, 0], c.gain * (-c.palm_offset) * normal[:, 0], w_palm))
+        # opposition: || sum of fingertip z axes ||^2 -> 0
+        zt = R[:, 1:4, :, 2]  # (B, 3, 3)
+        dz = axis_jacobian(Jw[:, 1:4], zt)  # (B, 3, 3, n)
+        s = zt.sum(1)
+        y_opp = (s * s).sum(-1, keepdim=True)
+        A_opp = 2.0 * torch.einsum("bc,bcn->bn", s, dz.sum(1)).unsqueeze(1)
+        tasks.append(Task(A_opp, c.gain * (0.0 - y_opp), torch.full_like(y_opp, c.opposition)))
+        # zero level: phi at the fingertips -> 0
+        near = 1.0 - phi_tip.clamp_min(0)
+        A_zero = torch.einsum("bkc,bkcn->bkn", gphi[:, 1:4], Jv[:, 1:4])
+        tasks.append(Task(A_zero, c.gain * (0.0 - phi[:, 1:4]), (c.zero_level * near).unsqueeze(-1)))
+        # tip alignment: <n, z_tip> -> -1
+        y_al = (normal[:, 1:4] * zt).sum(-1)
+        A_al = torch.einsum("bkc,bkcn->bkn", normal[:, 1:4], dz)
+        tasks.append(Task(A_al, c.gain * (-1.0 - y_al), (c.tip_alignment * near).unsqueeze(-1)))
+        # digit alignment: <n, z_digit> -> -1
+        zd = R[:, 4:7, :, 2]
+        dzd = axis_jacobian(Jw[:, 4:7], zd)
+        y_dg = (normal[:, 4:7] * zd).sum(-1)
+        A_dg = torch.einsum("bkc,bkcn->bkn", normal[:, 4:7], dzd)
+        w_dg = (c.digit_alignment * torch.sin(math.pi * phi_fing)).clamp_min(0).unsqueeze(-1)
+        tasks.append(Task(A_dg, c.gain * (-1.0 - y_dg), w_dg))
+        # posture: q -> home
+        home = torch.tensor(c.home, dtype=q.dtype, device=q.device)
+        eye = torch.eye(q.shape[1], dtype=q.dtype, device=q.device).expand(q.shape[0], -1, -1)
+        tasks.append(Task(eye, c.gain * (home - q), torch.full((q.shape[0], 1), c.posture, dtype=q.dtype)))
+        return tasks
+
+
+class TeacherMethod:
+    """The teacher as a method for :func:`tric.evaluation.run_method`."""
+
+    name = "teacher"
+
+    def __init__(self, robot, cfg: TeacherConfig = TeacherConfig()):
+        self.robot, self.cfg = robot, cfg
+
+    def tasks_for(self, sb, world):
+        return Teacher(self.robot, world.target_sdf(sb), self.cfg).tasks

@@ -1,0 +1,105 @@
+"""The scene-dependent functions every controller and the evaluator share.
+
+:class:`World` holds the robot, its capsule collision model and the feature map, and turns a
+:class:`tric.scenes.SceneBatch` into
+
+* a clearance function ``(q, scenes, jacobian) -> (d, J)`` for the controller core's C_prior and
+  safety check (robot vs. table, obstacles, target and itself; the fingers may touch the target);
+* the target's signed distance and normal at query points (the teacher's potential and the
+  grasp metric).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from tric.control import SCENE, SELF, TARGET
+from tric.geometry import CollisionScene, Primitives, RobotCollisionModel, sdf_primitive
+from tric.scenes import SceneBatch
+
+
+def collision_scene(sb: SceneBatch) -> CollisionScene:
+    """The geometry module's view of a scene batch (table at z = 0)."""
+    obstacles = Primitives(sb.obstacle_code.clamp_min(0), sb.obstacle_pose, sb.obstacle_size, sb.obstacle_valid)
+    target = Primitives.single(sb.target_code, sb.target_pose, sb.target_size)
+    return CollisionScene(obstacles=obstacles, target=target, table_height=0.0)
+
+
+LWA3_SDH_SELF_EXCLUSIONS = (
+    ("arm_2_link", "arm_4_link"),          # upper arm / forearm around the elbow module
+    ("arm_4_link", "arm_6_link"),          # forearm / wrist link around the wrist module
+    ("sdh_palm_link", "sdh_finger_12_link"),  # proximal phalanges pivot above the palm:
+    ("sdh_palm_link", "sdh_finger_22_link"),  # only the capsules' overshoot can touch it
+    ("sdh_palm_link", "sdh_thumb_2_link"),
+)
+"""Self-collision pairs of the bundled robot that only the capsules' overshoot (their round
+ends reach 4-6 cm past the modules) brings into contact: neighbours around one joint module."""
+
+
+class World:
+    """Robot + collision model, the shared physical setting of all methods.
+
+    Parameters
+    ----------
+    robot : Robot
+    extra_self_exclusions : sequence of (str, str)
+        Link pairs left out of self-collision (default: :data:`LWA3_SDH_SELF_EXCLUSIONS`, only
+        the pairs whose links the robot has).
+    **collision_kw
+        Passed to :class:`tric.geometry.RobotCollisionModel`.
+    """
+
+    def __init__(self, robot, extra_self_exclusions=None, **collision_kw):
+        self.robot = robot
+        if extra_self_exclusions is None:
+            extra_self_exclusions = [p for p in LWA3_SDH_SELF_EXCLUSIONS
+                                     if p[0] in robot.frame_to_idx and p[1] in robot.frame_to_idx]
+        self.collision = RobotCollisionModel(robot, extra_self_exclusions=[tuple(p) for p in extra_self_exclusions],
+                                             **collision_kw)
+
+    def clearance(self, q: torch.Tensor, sb: SceneBatch, index: torch.Tensor | None = None, jacobian: bool = True):
+        """Signed distances for configurations of scenes.
+
+        Parameters
+        ----------
+        q : (B', 14) tensor
+        sb : SceneBatch
+        index : (B',) long tensor or None
+            Scene of each row of ``q`` (None: row i is scene i).
+        jacobian : bool
+
+        Returns
+        -------
+        d : (B', P) tensor
+            ``+inf`` in padded obstacle slots.
+        J : (B', P, 14) tensor or None
+        kind : (P,) long tensor
+            :data:`tric.control.SCENE`, ``TARGET`` or ``SELF`` per pair.
+        """
+        if index is not None:
+            sb = sb[index]
+        if len(sb) != q.shape[0]:
+            raise ValueError(f"{q.shape[0]} configurations for {len(sb)} scenes")
+        sb = sb.to(dtype=q.dtype, device=q.device)
+        r = self.collision.evaluate(q, collision_scene(sb), jacobian=jacobian)
+        d = torch.where(r.valid, r.d, torch.full_like(r.d, float("inf")))
+        kind = torch.full((d.shape[1],), SCENE, dtype=torch.long, device=d.device)
+        kind[r.groups["target"]] = TARGET
+        kind[r.groups["self"]] = SELF
+        return d, r.J, kind
+
+    def clearance_fn(self, sb: SceneBatch):
+        """:meth:`clearance` bound to a scene batch: the controller core's :class:`tric.control.Clearance`."""
+        return lambda q, index=None, jacobian=True: self.clearance(q, sb, index, jacobian)
+
+    @staticmethod
+    def target_sdf(sb: SceneBatch):
+        """``points (B, k, 3) -> (sdf (B, k), outward unit normal (B, k, 3))`` for the batch's targets."""
+
+        def f(points: torch.Tensor):
+            s = sb.to(dtype=points.dtype, device=points.device)
+            k = points.shape[1]
+            return sdf_primitive(points, s.target_code.view(-1, 1).expand(-1, k), s.target_pose.unsqueeze(1),
+                                 s.target_size.unsqueeze(1), return_normal=True)
+
+        return f
