@@ -213,24 +213,19 @@ def test_jacobian_structure(robot, feats, jac_case):
     assert J[:, f2, k].abs().min().item() > 1e-4
 
 
-@pytest.mark.xfail(strict=True, reason="bug: TaskFeatures.features_and_jacobian treats every joint as revolute "
-                                       "(v = z x lever, w = z); a prismatic joint needs v = z, w = 0")
-def test_jacobian_prismatic_joint(urdf_text, tmp_path, random_q):
+def test_prismatic_joint_refused(urdf_text, tmp_path):
+    """The analytic Jacobians assume revolute joints: a prismatic joint is refused at load."""
     from lxml import etree
+
+    from tric.errors import RobotModelError
 
     root = etree.fromstring(urdf_text.encode())
     (j,) = root.xpath("/robot/joint[@name='sdh_finger_13_joint']")
     j.set("type", "prismatic")
-    j.find("limit").set("lower", "-0.02")
-    j.find("limit").set("upper", "0.02")
     path = tmp_path / "prismatic.urdf"
     path.write_text(etree.tostring(root, encoding="unicode"))
-    rob = Robot.load(path)
-    f = TaskFeatures(rob)
-    q = random_q(rob, 2, seed=5)
-    obj = torch.eye(4, dtype=torch.float64)
-    J_fd = fd_jacobian(lambda qq: f(qq, obj), q)
-    assert_jacobian_close(f.jacobian(q, obj), J_fd)
+    with pytest.raises(RobotModelError, match="sdh_finger_13_joint.*prismatic"):
+        Robot.load(path)
 
 
 # ---------------------------------------------------------------------------------- preprocessing

@@ -240,7 +240,6 @@ def test_mimic_multiplier_and_offset(urdf_text, tmp_path, random_q, yourdfpy_pos
     np.testing.assert_allclose(rob.link_poses(q, frames).numpy(), ref, rtol=0, atol=TIGHT64)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: Robot uses `mimic.multiplier or 1.0`, so multiplier 0 becomes 1")
 def test_mimic_multiplier_zero(urdf_text, tmp_path, random_q, yourdfpy_poses):
     import yourdfpy
 
@@ -279,8 +278,6 @@ def test_wrong_shape_refused(robot, shape):
         robot.forward_kinematics(torch.zeros(shape, dtype=torch.float64))
 
 
-@pytest.mark.xfail(strict=True, raises=IndexError,
-                   reason="bug: Robot.check_q reads q.shape[-1] before checking q.dim(): a 0-d tensor gives IndexError")
 def test_scalar_q_refused(robot):
     with pytest.raises(ValueError):
         robot.forward_kinematics(torch.tensor(0.0, dtype=torch.float64))
@@ -438,16 +435,12 @@ def test_robot_model_error_is_value_error():
 
 
 # ---------------------------------------------------------------------------------- known loader bugs
-@pytest.mark.xfail(strict=True, raises=RobotModelError,
-                   reason="bug: robot.py passes str text to pk.build_chain_from_urdf; lxml refuses a str "
-                          "with an encoding declaration")
 def test_encoding_declaration_accepted(urdf_text, tmp_path):
     path = tmp_path / "encoded.urdf"
     path.write_text(urdf_text.replace('<?xml version="1.0"?>', '<?xml version="1.0" encoding="UTF-8"?>', 1))
     assert Robot.load(path).dof == 14
 
 
-@pytest.mark.xfail(strict=True, reason="bug: a zero <axis> is normalised to NaN and loads; FK is then NaN")
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_zero_axis_refused(urdf_text, tmp_path):
     path = tmp_path / "zero_axis.urdf"
@@ -457,8 +450,6 @@ def test_zero_axis_refused(urdf_text, tmp_path):
     _check_error(excinfo, path, ["arm_3_joint", "axis"])
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
-                   reason="bug: Robot.load catches only OSError around read_text, not UnicodeDecodeError")
 def test_non_utf8_file_refused(urdf_text, tmp_path):
     path = tmp_path / "latin1.urdf"
     path.write_bytes(urdf_text.encode().replace(b"Schunk LWA 3 arm", b"Schunk \xe9 arm", 1))

@@ -317,14 +317,15 @@ def train_policy(
     u: torch.Tensor,
     loss: str = "mse",
     seed: int = 0,
-    iterations: int = 2000,
+    iterations: int = 1000,
     weight_decay: float = 1e-4,
     *,
     hidden: int = 60,
     optimizer: str = "lbfgs",
-    rtol: float = 1e-6,
+    rtol: float = 1e-3,
     block: int = 20,
     lr: float | None = None,
+    num_threads: int | None = 1,
 ) -> tuple[Policy, dict]:
     """Fit a :class:`Policy` to demonstrated steps with Eq. (1) or Eq. (2), full batch.
 
@@ -362,6 +363,10 @@ def train_policy(
         Iterations between convergence checks.
     lr : float, optional
         Step size (L-BFGS default 1, Adam default 1e-2).
+    num_threads : int or None
+        Intra-op threads used while fitting (restored afterwards); None leaves torch's
+        setting. The matrices are small (S x D x 60), so one thread is as fast as two on an
+        idle 2-core machine and much faster on a loaded one.
 
     Returns
     -------
@@ -395,8 +400,19 @@ def train_policy(
             f"{iterations}, {block}, {weight_decay}, {rtol}"
         )
 
+    old_threads = torch.get_num_threads()
+    if num_threads is not None:
+        torch.set_num_threads(int(num_threads))
+    try:
+        return _fit(y, u.to(y.dtype), loss, seed, iterations, weight_decay, hidden,
+                    optimizer, rtol, block, lr)
+    finally:
+        torch.set_num_threads(old_threads)
+
+
+def _fit(y, u, loss, seed, iterations, weight_decay, hidden, optimizer, rtol, block, lr):
+    """Body of :func:`train_policy` (arguments already checked)."""
     dtype = y.dtype
-    u = u.to(dtype)
     loss_fn = LOSSES[loss]
     policy = Policy(y.shape[1], u.shape[1], hidden, seed=seed, dtype=dtype)
     policy.set_normalisation(y, u)

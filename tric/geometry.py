@@ -63,90 +63,162 @@ def shape_code(name) -> int:
         raise ValueError(f"unknown shape '{name}' (expected one of {sorted(SHAPE_CODES)})") from None
 
 
-def _safe_norm(v: torch.Tensor) -> torch.Tensor:
-    """Euclidean norm over the last dim with a finite (zero) gradient at the origin."""
-    sq = (v * v).sum(-1)
-    return torch.sqrt(sq.clamp(min=torch.finfo(v.dtype).tiny))
+# Internally vectors are tuples of three same-shape tensors ("structure of arrays"): on CPU,
+# reductions over a trailing dim of size 3 cost several times a whole elementwise op, so every
+# dot product, norm and max over xyz below is written out component by component.
+def _dot(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
 
-def _unit(v: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
-    """``v / |v|``, or ``fallback`` where ``v`` is zero."""
-    sq = (v * v).sum(-1, keepdim=True)
-    ok = sq > torch.finfo(v.dtype).tiny
-    return torch.where(ok, v / torch.sqrt(torch.where(ok, sq, torch.ones_like(sq))), fallback)
+def _cross(u, v):
+    return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
 
 
-def _to_local(x: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
-    """Points ``x`` (..., 3) in the frame of ``pose`` (..., 4, 4): ``R^T (x - t)``."""
-    return ((x - pose[..., :3, 3]).unsqueeze(-2) @ pose[..., :3, :3]).squeeze(-2)
+def _add(u, v):
+    return (u[0] + v[0], u[1] + v[1], u[2] + v[2])
+
+
+def _sub(u, v):
+    return (u[0] - v[0], u[1] - v[1], u[2] - v[2])
+
+
+def _axpy(u, t, v):
+    """``u + t * v``."""
+    return (u[0] + t * v[0], u[1] + t * v[1], u[2] + t * v[2])
+
+
+def _scale(t, v):
+    return (t * v[0], t * v[1], t * v[2])
+
+
+def _sqrt_safe(sq: torch.Tensor) -> torch.Tensor:
+    """``sqrt`` with a finite (zero) gradient at 0."""
+    return torch.sqrt(sq.clamp(min=torch.finfo(sq.dtype).tiny))
+
+
+def _select(mask, u, v):
+    return tuple(torch.where(mask, a, b) for a, b in zip(u, v))
+
+
+def _unit_c(v, fallback):
+    """``v / |v|``, or ``fallback`` (a tuple) where ``v`` vanishes."""
+    sq = _dot(v, v)
+    ok = sq > torch.finfo(sq.dtype).tiny
+    inv = 1.0 / torch.sqrt(torch.where(ok, sq, torch.ones_like(sq)))
+    return tuple(torch.where(ok, x * inv, f) for x, f in zip(v, fallback))
+
+
+def _comps(v: torch.Tensor):
+    return v.unbind(-1)
+
+
+def _vec(c) -> torch.Tensor:
+    return torch.stack(torch.broadcast_tensors(*c), -1)
+
+
+def _pose_comps(pose: torch.Tensor):
+    """Rotation entries ``R[i][k]`` and translation ``t[i]`` of (..., 4, 4) poses as tensors (...)."""
+    R = [[pose[..., i, k] for k in range(3)] for i in range(3)]
+    t = tuple(pose[..., i, 3] for i in range(3))
+    return R, t
+
+
+def _to_local_c(x, R, t):
+    """``R^T (x - t)`` for component tuples."""
+    d = _sub(x, t)
+    return tuple(R[0][k] * d[0] + R[1][k] * d[1] + R[2][k] * d[2] for k in range(3))
+
+
+def _rotate_c(R, v):
+    """``R v`` for component tuples."""
+    return tuple(R[i][0] * v[0] + R[i][1] * v[1] + R[i][2] * v[2] for i in range(3))
 
 
 def _as(t, like: torch.Tensor) -> torch.Tensor:
     return torch.as_tensor(t, dtype=like.dtype, device=like.device)
 
 
-def _half_dims(code: torch.Tensor, size: torch.Tensor) -> torch.Tensor:
-    """Per-shape "q-vector" sizes (..., 3) used by :func:`_local_sdf`.
+def _half_dims(code: torch.Tensor, size: torch.Tensor):
+    """Per-shape sizes ``h`` (tuple) of the "q-vector" form used by :func:`_local_sdf`.
 
-    box: half edges; cylinder: (r, length / 2, BIG); sphere: (r, BIG, BIG).
+    box: half edges; cylinder: ``(r, length / 2, BIG)``; sphere: ``(r, BIG, BIG)``.
     """
-    big = torch.full_like(size[..., 0], _BIG)
-    box = 0.5 * size
-    cyl = torch.stack([size[..., 0], 0.5 * size[..., 1], big], -1)
-    sph = torch.stack([size[..., 0], big, big], -1)
-    c = code.unsqueeze(-1)
-    return torch.where(c == BOX, box, torch.where(c == CYLINDER, cyl, sph))
+    s0, s1, s2 = size.unbind(-1)
+    big = torch.full_like(s0, _BIG)
+    is_box, is_cyl = code == BOX, code == CYLINDER
+    return (torch.where(is_box, 0.5 * s0, s0),
+            torch.where(is_box, 0.5 * s1, torch.where(is_cyl, 0.5 * s1, big)),
+            torch.where(is_box, 0.5 * s2, big))
 
 
-def _local_sdf(p: torch.Tensor, code: torch.Tensor, h: torch.Tensor, with_grad: bool = False):
-    """Signed distance of sphere/box/cylinder in their own frame, one formula for all three.
+def _local_sdf(p, code: torch.Tensor, h, with_grad: bool = False):
+    """Exact signed distance of spheres, boxes and cylinders in their own frame, one formula.
 
-    Each shape is written as ``q = u(p) - h`` with nonnegative "coordinates" ``u`` whose
-    gradients are orthonormal: box ``|p|``; cylinder ``(|p_xy|, |p_z|, 0)``; sphere
-    ``(|p|, 0, 0)``. Then ``sdf = |max(q, 0)| + min(max_i q_i, 0)`` (exact).
+    Each shape is ``q = u(p) - h`` with nonnegative "coordinates" ``u`` whose gradients are
+    orthonormal: box ``(|x|, |y|, |z|)``; cylinder ``(|p_xy|, |z|, |z|)`` with ``h_z = BIG``;
+    sphere ``(|p|, 0, 0)`` with ``h_y = h_z = BIG``. Then
+    ``sdf = |max(q, 0)| + min(max_i q_i, 0)``.
 
     Parameters
     ----------
-    p : (..., 3) tensor
+    p : tuple of three (...) tensors
     code : (...) long tensor
-    h : (..., 3) tensor from :func:`_half_dims`
+    h : tuple of three (...) tensors from :func:`_half_dims`
     with_grad : bool
-        Also return the analytic unit gradient (outward normal) in the local frame.
+        Also return the analytic unit gradient (outward normal, local frame).
 
     Returns
     -------
-    f : (...) tensor, and g : (..., 3) tensor when ``with_grad``
+    f : (...) tensor, and g : tuple of three (...) tensors when ``with_grad``
     """
-    ax = p.abs()
-    rxy = _safe_norm(p[..., :2])
-    rn = _safe_norm(p)
+    px, py, pz = p
+    is_box, is_cyl = code == BOX, code == CYLINDER
+    ax, ay, az = px.abs(), py.abs(), pz.abs()
+    rxy2 = px * px + py * py
+    rxy, rn = _sqrt_safe(rxy2), _sqrt_safe(rxy2 + pz * pz)
     zero = torch.zeros_like(rn)
-    c = code.unsqueeze(-1)
-    is_box, is_cyl = c == BOX, c == CYLINDER
-    u = torch.where(is_box, ax, torch.where(is_cyl, torch.stack([rxy, ax[..., 2], zero], -1),
-                                            torch.stack([rn, zero, zero], -1)))
-    q = u - h
-    qp = q.clamp(min=0)
-    out = _safe_norm(qp)
-    qmax, imax = q.max(-1)
+    ux = torch.where(is_box, ax, torch.where(is_cyl, rxy, rn))
+    uy = torch.where(is_box, ay, torch.where(is_cyl, az, zero))
+    uz = torch.where(is_box | is_cyl, az, zero)
+    qx, qy, qz = ux - h[0], uy - h[1], uz - h[2]
+    ox, oy, oz = qx.clamp(min=0), qy.clamp(min=0), qz.clamp(min=0)
+    out = _sqrt_safe(ox * ox + oy * oy + oz * oz)
+    qmax = torch.maximum(torch.maximum(qx, qy), qz)
     f = out + qmax.clamp(max=0)
     if not with_grad:
         return f
-    outside = (qmax > 0).unsqueeze(-1)
-    onehot = torch.nn.functional.one_hot(imax, 3).to(p.dtype)
-    w = torch.where(outside, qp / out.unsqueeze(-1), onehot)
-    one = torch.ones_like(p)
-    sgn = torch.where(p >= 0, one, -one)
-    ex = torch.zeros_like(p)
-    ex[..., 0] = 1.0
-    ez = torch.zeros_like(p)
-    ez[..., 2] = 1.0
-    radial = _unit(torch.cat([p[..., :2], torch.zeros_like(p[..., 2:])], -1), ex)
-    g_box = w * sgn
-    g_cyl = w[..., :1] * radial + w[..., 1:2] * sgn * ez
-    g_sph = w[..., :1] * _unit(p, ez)
-    g = torch.where(is_box, g_box, torch.where(is_cyl, g_cyl, g_sph))
+    with torch.no_grad():
+        outside = qmax > 0
+        ix = (qx >= qy) & (qx >= qz)
+        iy = ~ix & (qy >= qz)
+        iz = ~ix & ~iy
+        inv = 1.0 / out
+        wx = torch.where(outside, ox * inv, ix.to(f.dtype))
+        wy = torch.where(outside, oy * inv, iy.to(f.dtype))
+        wz = torch.where(outside, oz * inv, iz.to(f.dtype))
+        one = torch.ones_like(f)
+        sx, sy, sz = (torch.where(c >= 0, one, -one) for c in (px, py, pz))
+        okxy = rxy2 > 0
+        rx = torch.where(okxy, px / rxy, one)
+        ry = torch.where(okxy, py / rxy, zero)
+        okn = rn * rn > 2 * torch.finfo(f.dtype).tiny
+        nx, ny, nz = (torch.where(okn, c / rn, d) for c, d in ((px, zero), (py, zero), (pz, one)))
+        g_box = (wx * sx, wy * sy, wz * sz)
+        g_cyl = (wx * rx, wx * ry, (wy + wz) * sz)  # wz is never set for a cylinder (h_z = BIG)
+        g_sph = (wx * nx, wx * ny, wx * nz)
+        g = _select(is_box, g_box, _select(is_cyl, g_cyl, g_sph))
     return f, g
+
+
+def _boxcyl_sdf_fast(px, py, pz, is_box, hx, hy, hz):
+    """:func:`_local_sdf` for boxes and cylinders only, no gradient (the search's inner loop)."""
+    ax, ay, az = px.abs(), py.abs(), pz.abs()
+    qx = torch.where(is_box, ax, torch.sqrt(px * px + py * py)).sub_(hx)
+    qy = torch.where(is_box, ay, az).sub_(hy)
+    qz = az.sub_(hz)
+    m = torch.maximum(torch.maximum(qx, qy), qz).clamp_(max=0)
+    qx, qy, qz = qx.clamp_(min=0), qy.clamp_(min=0), qz.clamp_(min=0)
+    return torch.sqrt(qx * qx + qy * qy + qz * qz).add_(m)
 
 
 # ====================================================================== primitive SDFs
@@ -165,7 +237,8 @@ def sdf_sphere(x: torch.Tensor, pose: torch.Tensor, radius) -> torch.Tensor:
     -------
     (...) tensor
     """
-    return _safe_norm(x - pose[..., :3, 3]) - _as(radius, x)
+    d = _sub(_comps(x), _comps(pose[..., :3, 3]))
+    return _sqrt_safe(_dot(d, d)) - _as(radius, x)
 
 
 def sdf_box(x: torch.Tensor, pose: torch.Tensor, size) -> torch.Tensor:
@@ -183,9 +256,12 @@ def sdf_box(x: torch.Tensor, pose: torch.Tensor, size) -> torch.Tensor:
     -------
     (...) tensor
     """
-    p = _to_local(x, pose)
-    q = p.abs() - 0.5 * _as(size, x)
-    return _safe_norm(q.clamp(min=0)) + q.max(-1).values.clamp(max=0)
+    R, t = _pose_comps(pose)
+    p = _to_local_c(_comps(x), R, t)
+    h = _comps(0.5 * _as(size, x))
+    q = tuple(c.abs() - hc for c, hc in zip(p, h))
+    o = tuple(c.clamp(min=0) for c in q)
+    return _sqrt_safe(_dot(o, o)) + torch.maximum(torch.maximum(q[0], q[1]), q[2]).clamp(max=0)
 
 
 def sdf_cylinder(x: torch.Tensor, pose: torch.Tensor, radius, length) -> torch.Tensor:
@@ -203,9 +279,12 @@ def sdf_cylinder(x: torch.Tensor, pose: torch.Tensor, radius, length) -> torch.T
     -------
     (...) tensor
     """
-    p = _to_local(x, pose)
-    q = torch.stack([_safe_norm(p[..., :2]) - _as(radius, x), p[..., 2].abs() - 0.5 * _as(length, x)], -1)
-    return _safe_norm(q.clamp(min=0)) + q.max(-1).values.clamp(max=0)
+    R, t = _pose_comps(pose)
+    px, py, pz = _to_local_c(_comps(x), R, t)
+    q1 = _sqrt_safe(px * px + py * py) - _as(radius, x)
+    q2 = pz.abs() - 0.5 * _as(length, x)
+    o1, o2 = q1.clamp(min=0), q2.clamp(min=0)
+    return _sqrt_safe(o1 * o1 + o2 * o2) + torch.maximum(q1, q2).clamp(max=0)
 
 
 def sdf_plane(x: torch.Tensor, point, normal) -> torch.Tensor:
@@ -223,9 +302,9 @@ def sdf_plane(x: torch.Tensor, point, normal) -> torch.Tensor:
     -------
     (...) tensor
     """
-    n = _as(normal, x)
-    n = n / _safe_norm(n).unsqueeze(-1)
-    return ((x - _as(point, x)) * n).sum(-1)
+    n = _comps(_as(normal, x))
+    d = _sub(_comps(x), _comps(_as(point, x)))
+    return _dot(d, n) / _sqrt_safe(_dot(n, n))
 
 
 def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_normal: bool = False):
@@ -238,7 +317,8 @@ def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_norma
     pose : (..., 4, 4) tensor
     size : (..., 3) tensor (see the module conventions)
     return_normal : bool
-        Also return the analytic unit gradient of the distance (world frame, outward).
+        Also return the analytic unit gradient of the distance (world frame, outward; for
+        points on a medial set, e.g. a box centre, one of the one-sided gradients).
 
     Returns
     -------
@@ -247,57 +327,89 @@ def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_norma
     if not isinstance(shape, torch.Tensor):
         shape = torch.tensor(shape_code(shape), device=x.device)
     size = _as(size, x)
-    p = _to_local(x, pose)
-    batch = torch.broadcast_shapes(p.shape[:-1], shape.shape, size.shape[:-1])
-    p, shape, size = p.expand(*batch, 3), shape.expand(batch), size.expand(*batch, 3)
-    h = _half_dims(shape, size)
+    R, t = _pose_comps(pose)
+    p = _to_local_c(_comps(x), R, t)
+    batch = torch.broadcast_shapes(p[0].shape, shape.shape, size.shape[:-1])
+    p = tuple(c.expand(batch) for c in p)
+    shape = shape.expand(batch)
+    h = _half_dims(shape, size.expand(*batch, 3))
     if not return_normal:
         return _local_sdf(p, shape, h)
     f, g = _local_sdf(p, shape, h, with_grad=True)
-    return f, (pose[..., :3, :3] @ g.unsqueeze(-1)).squeeze(-1)
+    return f, _vec(_rotate_c(R, g))
 
 
 # ====================================================================== capsule distances
-def _point_segment_t(a: torch.Tensor, d: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-    """Parameter in [0, 1] of the point of segment ``a + t d`` closest to ``c``."""
-    dd = (d * d).sum(-1)
-    num = ((c - a) * d).sum(-1)
-    ok = dd > torch.finfo(d.dtype).tiny
+def _point_segment_t(a, d, c) -> torch.Tensor:
+    """Parameter in [0, 1] of the point of segment ``a + t d`` closest to ``c`` (tuples)."""
+    dd = _dot(d, d)
+    num = _dot(_sub(c, a), d)
+    ok = dd > torch.finfo(dd.dtype).tiny
     return torch.where(ok, num / torch.where(ok, dd, torch.ones_like(dd)), torch.zeros_like(dd)).clamp(0, 1)
 
 
-def _convex_segment_search(a_l, b_l, code, h, points: int, iters: int) -> torch.Tensor:
-    """Minimiser ``t`` in [0, 1] of the convex ``f(t) = sdf(a + t (b - a))`` (no gradient).
+def _convex_segment_search(a, d, is_box, h, points: int, iters: int) -> torch.Tensor:
+    """Two candidate minimisers ``t`` in [0, 1] of the convex ``f(t) = sdf(a + t d)`` (no gradient).
 
-    See the module docstring for the method and its accuracy.
+    ``a``, ``d``, ``h`` are local-frame tuples of (...) tensors; the grid runs along a new
+    leading dim. See the module docstring for the method and its accuracy.
+
+    Returns
+    -------
+    (2, ...) tensor
+        The best grid point of the last round and the parabolic step from it.
     """
     with torch.no_grad():
-        a_l, d_l = a_l.detach(), (b_l - a_l).detach()
-        h, code = h.detach(), code.unsqueeze(-1)
+        a = tuple(c.detach() for c in a)
+        d = tuple(c.detach() for c in d)
+        h = tuple(c.detach() for c in h)
         m1 = points - 1
-        grid = torch.arange(points, dtype=a_l.dtype, device=a_l.device)
-        lo = torch.zeros(a_l.shape[:-1], dtype=a_l.dtype, device=a_l.device)
+        shape = a[0].shape
+        grid = torch.arange(points, dtype=a[0].dtype, device=a[0].device).view(points, *([1] * len(shape)))
+        lo = torch.zeros(shape, dtype=a[0].dtype, device=a[0].device)
         sp = torch.full_like(lo, 1.0 / m1)
-        hh = h.unsqueeze(-2)
         for _ in range(iters):
-            t = lo.unsqueeze(-1) + sp.unsqueeze(-1) * grid                    # (..., M)
-            p = a_l.unsqueeze(-2) + t.unsqueeze(-1) * d_l.unsqueeze(-2)       # (..., M, 3)
-            f = _local_sdf(p, code, hh)                                       # (..., M)
-            i = f.argmin(-1)
+            t = lo + sp * grid                                                   # (M, ...)
+            f = _boxcyl_sdf_fast(a[0] + t * d[0], a[1] + t * d[1], a[2] + t * d[2], is_box, *h)
+            i = f.argmin(0)
             ilo, ihi = (i - 1).clamp(min=0), (i + 1).clamp(max=m1)
-            t_best = lo + i * sp
-            sp_old = sp
+            t_best, sp_last = lo + i * sp, sp
             lo, sp = lo + ilo * sp, (ihi - ilo) * sp / m1
         # parabolic step through the best point of the last grid and its neighbours
-        f0 = f.gather(-1, i.unsqueeze(-1)).squeeze(-1)
-        fm = f.gather(-1, ilo.unsqueeze(-1)).squeeze(-1)
-        fp = f.gather(-1, ihi.unsqueeze(-1)).squeeze(-1)
+        f0 = f.gather(0, i.unsqueeze(0)).squeeze(0)
+        fm = f.gather(0, ilo.unsqueeze(0)).squeeze(0)
+        fp = f.gather(0, ihi.unsqueeze(0)).squeeze(0)
         curv = fm - 2 * f0 + fp
-        interior = (i > 0) & (i < m1) & (curv > 0)
-        delta = torch.where(interior, 0.5 * sp_old * (fm - fp) / torch.where(interior, curv, torch.ones_like(curv)),
+        ok = (i > 0) & (i < m1) & (curv > 0)
+        delta = torch.where(ok, 0.5 * sp_last * (fm - fp) / torch.where(ok, curv, torch.ones_like(curv)),
                             torch.zeros_like(curv))
-        t_par = (t_best + delta.clamp(-sp_old, sp_old)).clamp(0, 1)
-    return torch.stack([t_best, t_par], -1)
+        t_par = (t_best + delta.clamp(-sp_last, sp_last)).clamp(0, 1)
+    return torch.stack([t_best, t_par])
+
+
+def _capsule_primitive_c(a, b, radius, shape, R, tr, size, points, iters):
+    """Core of :func:`capsule_primitive_distance` on component tuples.
+
+    Returns
+    -------
+    d : (...) tensor, s : tuple (world witness on the segment), n : tuple (world normal)
+    """
+    a_l, b_l = _to_local_c(a, R, tr), _to_local_c(b, R, tr)
+    d_l = _sub(b_l, a_l)
+    h = _half_dims(shape, size)
+    tc = _convex_segment_search(a_l, d_l, shape == BOX, h, points, iters)       # (2, ...)
+    with torch.no_grad():
+        t_sph = _point_segment_t(tuple(c.detach() for c in a_l), tuple(c.detach() for c in d_l),
+                                 (0.0, 0.0, 0.0))
+        tc = torch.where(shape == SPHERE, t_sph, tc)
+    p = _axpy(a_l, tc, d_l)                                                     # (2, ...) each
+    f, g = _local_sdf(p, shape, h, with_grad=True)
+    k = f.detach().argmin(0, keepdim=True)
+    d = f.gather(0, k).squeeze(0) - radius
+    t = tc.gather(0, k).squeeze(0)
+    g = tuple(c.gather(0, k).squeeze(0) for c in g)
+    s = _axpy(a, t, _sub(b, a))
+    return d, s, _rotate_c(R, g)
 
 
 def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, pose: torch.Tensor, size,
@@ -305,8 +417,8 @@ def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, 
     """Signed distance between capsules and spheres/boxes/cylinders (selected per element).
 
     Sphere: exact. Box and cylinder: convex search along the segment, see the module docstring
-    (never below the true distance; error <= 8e-5 |b - a| with the defaults, ~1e-9 m when the
-    segment is outside the body).
+    (never below the true distance; with the defaults the excess is <= 1e-9 m for a segment
+    outside the body and <= 2.4e-5 |b - a| when it penetrates).
 
     Parameters
     ----------
@@ -334,28 +446,12 @@ def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, 
     size, radius = _as(size, a), _as(radius, a)
     batch = torch.broadcast_shapes(a.shape[:-1], b.shape[:-1], radius.shape, shape.shape, pose.shape[:-2],
                                    size.shape[:-1])
-    a, b = a.expand(*batch, 3), b.expand(*batch, 3)
-    shape, size, pose = shape.expand(batch), size.expand(*batch, 3), pose.expand(*batch, 4, 4)
-    ab_l = _to_local(torch.stack([a, b], -2), pose.unsqueeze(-3))            # (..., 2, 3)
-    a_l, b_l = ab_l[..., 0, :], ab_l[..., 1, :]
-    h = _half_dims(shape, size)
-    tc = _convex_segment_search(a_l, b_l, shape, h, points, iters)           # (..., 2)
-    t_sph = _point_segment_t(a_l.detach(), (b_l - a_l).detach(), torch.zeros_like(a_l))
-    tc = torch.where((shape == SPHERE).unsqueeze(-1), t_sph.unsqueeze(-1), tc)
-    p = a_l.unsqueeze(-2) + tc.unsqueeze(-1) * (b_l - a_l).unsqueeze(-2)       # (..., 2, 3)
-    if return_witness:
-        f, g = _local_sdf(p, shape.unsqueeze(-1), h.unsqueeze(-2), with_grad=True)
-    else:
-        f = _local_sdf(p, shape.unsqueeze(-1), h.unsqueeze(-2))
-    k = f.detach().argmin(-1, keepdim=True)
-    d = f.gather(-1, k).squeeze(-1) - radius
+    R, tr = _pose_comps(pose.expand(*batch, 4, 4))
+    d, s, n = _capsule_primitive_c(_comps(a.expand(*batch, 3)), _comps(b.expand(*batch, 3)), radius.expand(batch),
+                                   shape.expand(batch), R, tr, size.expand(*batch, 3), points, iters)
     if not return_witness:
         return d
-    t = tc.gather(-1, k)
-    s = a + t * (b - a)
-    g = g.gather(-2, k.unsqueeze(-1).expand(*batch, 1, 3)).squeeze(-2)
-    n = (pose[..., :3, :3] @ g.unsqueeze(-1)).squeeze(-1)
-    return d, (s, n)
+    return d, (_vec(s), _vec(n))
 
 
 def capsule_sphere_distance(a, b, radius, pose, sphere_radius, return_witness: bool = False):
@@ -397,13 +493,34 @@ def capsule_plane_distance(a, b, radius, point, normal, return_witness: bool = F
     d : (...) tensor, and ``(s, n)`` when ``return_witness``
     """
     n = _as(normal, a)
-    n = n / _safe_norm(n).unsqueeze(-1)
+    n = n / _sqrt_safe(_dot(_comps(n), _comps(n))).unsqueeze(-1)
     da, db = sdf_plane(a, point, n), sdf_plane(b, point, n)
     d = torch.minimum(da, db) - _as(radius, a)
     if not return_witness:
         return d
     s = torch.where((da <= db).unsqueeze(-1), a, b)
     return d, (s, n.expand_as(s))
+
+
+def _segment_params_c(a1, d1, a2, d2):
+    """Core of :func:`segment_closest_params` on component tuples (no gradient)."""
+    with torch.no_grad():
+        r = _sub(a1, a2)
+        A, E, Bv, C, F = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2), _dot(d1, r), _dot(d2, r)
+        tiny = torch.finfo(A.dtype).tiny
+        eps = 64 * torch.finfo(A.dtype).eps
+        one, zero = torch.ones_like(A), torch.zeros_like(A)
+        iA, iE = 1.0 / torch.where(A > tiny, A, one), 1.0 / torch.where(E > tiny, E, one)
+        den = A * E - Bv * Bv
+        ok = den > eps * A * E
+        s0 = torch.where(ok, (Bv * F - C * E) / torch.where(ok, den, one), zero).clamp(0, 1)
+        t0 = ((Bv * s0 + F) * iE).clamp(0, 1)
+        s0 = ((Bv * t0 - C) * iA).clamp(0, 1)
+        S = torch.stack([s0, zero, one, (-C * iA).clamp(0, 1), ((Bv - C) * iA).clamp(0, 1)])
+        T = torch.stack([t0, (F * iE).clamp(0, 1), ((Bv + F) * iE).clamp(0, 1), zero, one])
+        diff = tuple(r[i] + S * d1[i] - T * d2[i] for i in range(3))
+        k = _dot(diff, diff).argmin(0, keepdim=True)
+        return S.gather(0, k).squeeze(0), T.gather(0, k).squeeze(0)
 
 
 def segment_closest_params(a1, b1, a2, b2):
@@ -422,25 +539,28 @@ def segment_closest_params(a1, b1, a2, b2):
     -------
     s, t : (...) tensor
     """
+    batch = torch.broadcast_shapes(a1.shape, b1.shape, a2.shape, b2.shape)
+    a1, b1, a2, b2 = (_comps(x.expand(batch)) for x in (a1, b1, a2, b2))
+    return _segment_params_c(a1, _sub(b1, a1), a2, _sub(b2, a2))
+
+
+def _capsule_capsule_c(a1, b1, r1, a2, b2, r2, witness: bool):
+    """Core of :func:`capsule_capsule_distance` on component tuples."""
+    d1, d2 = _sub(b1, a1), _sub(b2, a2)
+    s, t = _segment_params_c(a1, d1, a2, d2)
+    p1, p2 = _axpy(a1, s, d1), _axpy(a2, t, d2)
+    diff = _sub(p1, p2)
+    d = _sqrt_safe(_dot(diff, diff)) - r1 - r2
+    if not witness:
+        return d, None, None, None
     with torch.no_grad():
-        d1, d2, r = b1 - a1, b2 - a2, a1 - a2
-        A, E, Bv = (d1 * d1).sum(-1), (d2 * d2).sum(-1), (d1 * d2).sum(-1)
-        C, F = (d1 * r).sum(-1), (d2 * r).sum(-1)
-        tiny = torch.finfo(d1.dtype).tiny
-        eps = 64 * torch.finfo(d1.dtype).eps
-        one = torch.ones_like(A)
-        As, Es = torch.where(A > tiny, A, one), torch.where(E > tiny, E, one)
-        den = A * E - Bv * Bv
-        ok = den > eps * A * E
-        s0 = torch.where(ok, (Bv * F - C * E) / torch.where(ok, den, one), torch.zeros_like(A)).clamp(0, 1)
-        t0 = ((Bv * s0 + F) / Es).clamp(0, 1)
-        s0 = ((Bv * t0 - C) / As).clamp(0, 1)
-        zero = torch.zeros_like(A)
-        S = torch.stack([s0, zero, one, (-C / As).clamp(0, 1), ((Bv - C) / As).clamp(0, 1)], -1)
-        T = torch.stack([t0, (F / Es).clamp(0, 1), ((Bv + F) / Es).clamp(0, 1), zero, one], -1)
-        diff = r.unsqueeze(-2) + S.unsqueeze(-1) * d1.unsqueeze(-2) - T.unsqueeze(-1) * d2.unsqueeze(-2)
-        k = (diff * diff).sum(-1).argmin(-1, keepdim=True)
-        return S.gather(-1, k).squeeze(-1), T.gather(-1, k).squeeze(-1)
+        one, zero = torch.ones_like(d), torch.zeros_like(d)
+        ex, ey, ez = (one, zero, zero), (zero, one, zero), (zero, zero, one)
+        d1n = tuple(c.detach() for c in d1)
+        perp = _unit_c(_cross(d1n, ex), _unit_c(_cross(d1n, ey), ez))
+        fallback = _unit_c(_cross(d1n, tuple(c.detach() for c in d2)), perp)
+    n = _unit_c(diff, fallback)
+    return d, p1, p2, n
 
 
 def capsule_capsule_distance(a1, b1, r1, a2, b2, r2, return_witness: bool = False):
@@ -465,26 +585,11 @@ def capsule_capsule_distance(a1, b1, r1, a2, b2, r2, return_witness: bool = Fals
     d : (...) tensor, and ``(p1, p2, n)`` when ``return_witness``
     """
     batch = torch.broadcast_shapes(a1.shape, b1.shape, a2.shape, b2.shape)
-    a1, b1, a2, b2 = (x.expand(batch) for x in (a1, b1, a2, b2))
-    s, t = segment_closest_params(a1, b1, a2, b2)
-    p1 = a1 + s.unsqueeze(-1) * (b1 - a1)
-    p2 = a2 + t.unsqueeze(-1) * (b2 - a2)
-    diff = p1 - p2
-    d = _safe_norm(diff) - _as(r1, a1) - _as(r2, a1)
+    a1, b1, a2, b2 = (_comps(x.expand(batch)) for x in (a1, b1, a2, b2))
+    d, p1, p2, n = _capsule_capsule_c(a1, b1, _as(r1, a1[0]), a2, b2, _as(r2, a1[0]), return_witness)
     if not return_witness:
         return d
-    with torch.no_grad():
-        d1 = b1 - a1
-        ex = torch.zeros_like(d1)
-        ex[..., 0] = 1.0
-        ey = torch.zeros_like(d1)
-        ey[..., 1] = 1.0
-        ez = torch.zeros_like(d1)
-        ez[..., 2] = 1.0
-        perp = _unit(torch.linalg.cross(d1, ex), _unit(torch.linalg.cross(d1, ey), ez))
-        fallback = _unit(torch.linalg.cross(d1, b2 - a2), perp)
-    n = _unit(diff, fallback)
-    return d, (p1, p2, n)
+    return d, (_vec(p1), _vec(p2), _vec(n))
 
 
 # ====================================================================== scenes
@@ -962,7 +1067,7 @@ class RobotCollisionModel:
         key = (dtype, torch.device(device))
         if key not in self._cache:
             self._cache[key] = dict(
-                ends=self.ends_local64.to(dtype=dtype, device=device),
+                ends_T=self.ends_local64.transpose(1, 2).unsqueeze(1).to(dtype=dtype, device=device),  # (C,1,3,2)
                 radii=self.radii64.to(dtype=dtype, device=device),
                 frames=self.capsule_frames.to(device),
                 table=self.table_capsules.to(device),
@@ -976,6 +1081,16 @@ class RobotCollisionModel:
         return self._cache[key]
 
     # ------------------------------------------------------------------ capsules
+    def _ends(self, T: torch.Tensor, k) -> torch.Tensor:
+        """(C, B, 3, 2) world endpoints: ``[..., :, 0]`` is ``a``, ``[..., :, 1]`` is ``b``."""
+        Tc = T.index_select(0, k["frames"])                                       # (C, B, 4, 4)
+        return Tc[..., :3, :3] @ k["ends_T"] + Tc[..., :3, 3:]
+
+    @staticmethod
+    def _ab(X: torch.Tensor):
+        """Component tuples of ``a`` and ``b`` from (P, B, 3, 2) endpoints."""
+        return tuple(X[..., i, 0] for i in range(3)), tuple(X[..., i, 1] for i in range(3))
+
     def capsules(self, T: torch.Tensor):
         """World capsules from an FK result.
 
@@ -991,9 +1106,7 @@ class RobotCollisionModel:
             Same order as :attr:`capsule_links`.
         """
         k = self._consts(T.dtype, T.device)
-        Tc = T.index_select(0, k["frames"])                                      # (C, B, 4, 4)
-        ends = torch.einsum("cbij,ckj->bcki", Tc[..., :3, :3], k["ends"]) + Tc[..., :3, 3].transpose(0, 1).unsqueeze(2)
-        return ends, k["radii"]
+        return self._ends(T, k).permute(1, 0, 3, 2), k["radii"]
 
     # ------------------------------------------------------------------ distances (autograd-friendly)
     def primitive_distances(self, T: torch.Tensor, prims: Primitives) -> torch.Tensor:
@@ -1010,7 +1123,7 @@ class RobotCollisionModel:
             Invalid slots hold ``pad_distance``. Differentiable by autograd.
         """
         ends, radii = self.capsules(T)
-        B, C = ends.shape[:2]
+        B = ends.shape[0]
         prims = self._batch(prims, B, T)
         d = capsule_primitive_distance(ends[:, :, None, 0], ends[:, :, None, 1], radii[None, :, None],
                                        prims.shape[:, None], prims.pose[:, None], prims.size[:, None],
@@ -1019,20 +1132,26 @@ class RobotCollisionModel:
 
     def table_distances(self, T: torch.Tensor, table_height: float = 0.0) -> torch.Tensor:
         """(B, C_t) signed heights above the table of the capsules in :attr:`table_capsules`."""
-        ends, radii = self.capsules(T)
         k = self._consts(T.dtype, T.device)
-        return ends[:, k["table"], :, 2].min(-1).values - table_height - radii[k["table"]]
+        X = self._ends(T, k).index_select(0, k["table"])
+        d = torch.minimum(X[..., 2, 0], X[..., 2, 1]) - table_height - k["radii"][k["table"]].unsqueeze(-1)
+        return d.T
 
     def self_distances(self, T: torch.Tensor) -> torch.Tensor:
         """(B, S) signed distances of the pairs in :attr:`self_pairs`."""
-        ends, radii = self.capsules(T)
-        i, j = self._consts(T.dtype, T.device)["pairs"].unbind(-1)
-        return capsule_capsule_distance(ends[:, i, 0], ends[:, i, 1], radii[i], ends[:, j, 0], ends[:, j, 1], radii[j])
+        k = self._consts(T.dtype, T.device)
+        X = self._ends(T, k)
+        pi, pj = k["pairs"].unbind(-1)
+        r = k["radii"].unsqueeze(-1)
+        a1, b1 = self._ab(X.index_select(0, pi))
+        a2, b2 = self._ab(X.index_select(0, pj))
+        return _capsule_capsule_c(a1, b1, r[pi], a2, b2, r[pj], False)[0].T
 
     # ------------------------------------------------------------------ flattened pairs + Jacobian
     @staticmethod
     def _batch(prims: Primitives, B: int, like: torch.Tensor) -> Primitives:
-        prims = prims.to(dtype=like.dtype, device=like.device)
+        if prims.pose.dtype != like.dtype or prims.pose.device != like.device:
+            prims = prims.to(dtype=like.dtype, device=like.device)
         if prims.batch == B:
             return prims
         if prims.batch != 1:
@@ -1089,37 +1208,35 @@ class RobotCollisionModel:
             T = self.robot.forward_kinematics(q)
         B = q.shape[0]
         k = self._consts(T.dtype, T.device)
-        ends, radii = self.capsules(T)
+        X = self._ends(T, k)                                                      # (C, B, 3, 2)
+        r = k["radii"].unsqueeze(-1)                                              # (C, 1)
         obs = scene.obstacles if scene.obstacles is not None else Primitives.empty(B, T.dtype, T.device)
         tgt = scene.target if scene.target is not None else Primitives.empty(B, T.dtype, T.device)
         obs, tgt = self._batch(obs, B, T), self._batch(tgt, B, T)
-        table = scene.table_height is not None
-        lay = self._layout(k, obs.num, tgt.num, table)
+        lay = self._layout(k, obs.num, tgt.num, scene.table_height is not None)
 
         ds, ss, ns, vs = [], [], [], []
         # table: the lower endpoint decides (exact)
         tab = lay["tab"]
         if len(tab):
-            e = ends[:, tab]                                                        # (B, Ct, 2, 3)
-            z = e[..., 2]
-            low = (z[..., 0] <= z[..., 1]).unsqueeze(-1)
-            ds.append(torch.minimum(z[..., 0], z[..., 1]) - scene.table_height - radii[tab])
-            s = torch.where(low, e[..., 0, :], e[..., 1, :])
-            ss.append(s)
-            nz = torch.zeros_like(s)
-            nz[..., 2] = 1.0
-            ns.append(nz)
-            vs.append(torch.ones(ds[-1].shape, dtype=torch.bool, device=T.device))
-        # obstacles and target: one batched capsule-primitive call
+            Xt = X.index_select(0, tab)                                           # (Ct, B, 3, 2)
+            za, zb = Xt[..., 2, 0], Xt[..., 2, 1]
+            low = za <= zb
+            ds.append(torch.minimum(za, zb) - scene.table_height - r[tab])
+            ss.append(tuple(torch.where(low, Xt[..., i, 0], Xt[..., i, 1]) for i in range(3)))
+            zero = torch.zeros_like(za)
+            ns.append((zero, zero, torch.ones_like(za)))
+            vs.append(torch.ones(za.shape, dtype=torch.bool, device=T.device))
+        # obstacles and target: one batched capsule-primitive call, pairs first
         pc, po = lay["prim_c"], lay["prim_o"]
         if len(pc):
-            shape = torch.cat([obs.shape, tgt.shape], 1).index_select(1, po)
-            pose = torch.cat([obs.pose, tgt.pose], 1).index_select(1, po)
-            size = torch.cat([obs.size, tgt.size], 1).index_select(1, po)
-            valid = torch.cat([obs.mask(), tgt.mask()], 1).index_select(1, po)
-            e = ends.index_select(1, pc)
-            d, (s, n) = capsule_primitive_distance(e[:, :, 0], e[:, :, 1], radii[pc], shape, pose, size,
-                                                   self.points, self.iters, return_witness=True)
+            shape = torch.cat([obs.shape, tgt.shape], 1).T.index_select(0, po)    # (P2, B)
+            pose = torch.cat([obs.pose, tgt.pose], 1).transpose(0, 1).index_select(0, po)
+            size = torch.cat([obs.size, tgt.size], 1).transpose(0, 1).index_select(0, po)
+            valid = torch.cat([obs.mask(), tgt.mask()], 1).T.index_select(0, po)
+            a, b = self._ab(X.index_select(0, pc))
+            R, tr = _pose_comps(pose)
+            d, s, n = _capsule_primitive_c(a, b, r[pc], shape, R, tr, size, self.points, self.iters)
             ds.append(torch.where(valid, d, torch.full_like(d, self.pad_distance)))
             ss.append(s)
             ns.append(n)
@@ -1127,32 +1244,42 @@ class RobotCollisionModel:
         # self
         pi, pj = k["pairs"].unbind(-1)
         if len(pi):
-            d, (p1, _, n) = capsule_capsule_distance(ends[:, pi, 0], ends[:, pi, 1], radii[pi],
-                                                     ends[:, pj, 0], ends[:, pj, 1], radii[pj], return_witness=True)
+            a1, b1 = self._ab(X.index_select(0, pi))
+            a2, b2 = self._ab(X.index_select(0, pj))
+            d, p1, _, n = _capsule_capsule_c(a1, b1, r[pi], a2, b2, r[pj], True)
             ds.append(d)
             ss.append(p1)
             ns.append(n)
             vs.append(torch.ones(d.shape, dtype=torch.bool, device=T.device))
         if ds:
-            d, s, n, valid = torch.cat(ds, 1), torch.cat(ss, 1), torch.cat(ns, 1), torch.cat(vs, 1)
+            d, valid = torch.cat(ds, 0), torch.cat(vs, 0)                          # (P, B)
+            s = tuple(torch.cat([x[i] for x in ss], 0) for i in range(3))
+            n = tuple(torch.cat([x[i] for x in ns], 0) for i in range(3))
         else:
-            d = T.new_zeros(B, 0)
-            s = n = T.new_zeros(B, 0, 3)
-            valid = torch.zeros(B, 0, dtype=torch.bool, device=T.device)
+            d, valid = T.new_zeros(0, B), torch.zeros(0, B, dtype=torch.bool, device=T.device)
+            s = n = (d, d, d)
         J = None
         if jacobian:
-            J = self._jacobian(T, s.detach(), n.detach(), lay["jmask"], k)
-            J = torch.where(valid.unsqueeze(-1), J, torch.zeros_like(J))
-        return CollisionDistances(d, J, valid, lay["groups"], lay["capsule"], lay["other"], s, n)
+            J = self._jacobian(T, s, n, lay["jmask"], k)                          # (B, P, 14)
+            J = torch.where(valid.T.unsqueeze(-1), J, torch.zeros_like(J))
+        return CollisionDistances(d.T.contiguous(), J, valid.T.contiguous(), lay["groups"], lay["capsule"],
+                                  lay["other"], _vec(s).transpose(0, 1), _vec(n).transpose(0, 1))
 
     def _jacobian(self, T, s, n, jmask, k):
-        """(B, P, 14) from witness points ``s`` and normals ``n`` (B, P, 3)."""
+        """(B, P, 14) from witness points ``s`` and normals ``n`` (tuples of (P, B) tensors)."""
         z, o = self.robot.joint_axes_world(T)                                     # (n_chain, B, 3)
-        rev = k["revolute"].view(-1, 1, 1)
-        twist = torch.cat([torch.where(rev, z, torch.zeros_like(z)),
-                           torch.where(rev, torch.linalg.cross(o, z), z)], -1).transpose(0, 1)   # (B, n, 6)
-        wrench = torch.cat([torch.linalg.cross(s, n), n], -1)                    # (B, P, 6)
-        Jc = wrench @ twist.transpose(1, 2)                                      # (B, P, n)
+        zc, oc = _comps(z), _comps(o)
+        rev = k["revolute"].unsqueeze(-1)
+        zero = torch.zeros_like(zc[0])
+        m = _cross(oc, zc)
+        twist = torch.stack([torch.where(rev, zc[0], zero), torch.where(rev, zc[1], zero),
+                             torch.where(rev, zc[2], zero), torch.where(rev, m[0], zc[0]),
+                             torch.where(rev, m[1], zc[1]), torch.where(rev, m[2], zc[2])]).permute(2, 0, 1)
+        s = tuple(c.detach() for c in s)
+        n = tuple(c.detach() for c in n)
+        w = _cross(s, n)
+        wrench = torch.stack([w[0], w[1], w[2], n[0], n[1], n[2]], -1).transpose(0, 1)  # (B, P, 6)
+        Jc = torch.bmm(wrench, twist)                                             # (B, P, n_chain)
         return (Jc * jmask) @ k["E"]
 
     def distances_and_jacobian(self, q: torch.Tensor, scene: CollisionScene | None = None,

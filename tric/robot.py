@@ -13,6 +13,7 @@ the library does not do are done here:
 from __future__ import annotations
 
 import hashlib
+import math
 import io
 import logging
 from dataclasses import dataclass
@@ -28,7 +29,8 @@ from tric.errors import RobotModelError
 LANDMARK_FRAMES = ("tip_1", "tip_2", "tip_3", "digit_1", "digit_2", "digit_3", "palm_center")
 """The paper's robot landmarks a2..a8 (Sec. 4.1); a1 is the target object."""
 
-_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
+_JOINT_TYPES = ("revolute", "continuous", "fixed")
+"""Joint types tric handles (its analytic Jacobians assume revolute joints: no prismatic)."""
 
 
 def default_urdf_path() -> Path:
@@ -83,6 +85,7 @@ def _strict_parse(path: Path, text: str):
     if not joints:
         raise RobotModelError(path, "no <joint> elements")
     names = set()
+    children: dict = {}
     for j in joints:
         name, typ = j.get("name"), j.get("type")
         if not name:
@@ -90,6 +93,8 @@ def _strict_parse(path: Path, text: str):
         if name in names:
             raise RobotModelError(path, f"duplicate joint name '{name}'")
         names.add(name)
+        if typ == "prismatic":
+            raise RobotModelError(path, f"joint '{name}' is prismatic: tric supports revolute, continuous and fixed joints")
         if typ not in _JOINT_TYPES:
             raise RobotModelError(path, f"joint '{name}' has unknown type '{typ}' (expected one of {_JOINT_TYPES})")
         for tag in ("parent", "child"):
@@ -99,15 +104,38 @@ def _strict_parse(path: Path, text: str):
             if el.get("link") not in links:
                 raise RobotModelError(path, f"joint '{name}' names missing {tag} link '{el.get('link')}'")
         if typ != "fixed":
-            if j.find("axis") is None:
+            ax = j.find("axis")
+            if ax is None:
                 raise RobotModelError(path, f"joint '{name}' has no <axis> (tools disagree on the default: write it)")
+            try:
+                axis = [float(v) for v in (ax.get("xyz") or "").split()]
+            except ValueError:
+                axis = []
+            if len(axis) != 3 or not all(map(math.isfinite, axis)) or math.sqrt(sum(v * v for v in axis)) < 1e-9:
+                raise RobotModelError(path, f"joint '{name}' has an invalid <axis xyz=\"{ax.get('xyz')}\"> "
+                                            "(need three finite numbers, not all zero)")
             if typ in ("revolute", "prismatic"):
                 lim = j.find("limit")
                 if lim is None or lim.get("lower") is None or lim.get("upper") is None:
                     raise RobotModelError(path, f"joint '{name}' has no <limit lower=... upper=...>")
+        child = j.find("child").get("link")
+        if child in children:
+            raise RobotModelError(path, f"link '{child}' is the child of two joints ('{children[child]}' and '{name}')")
+        children[child] = name
         mim = j.find("mimic")
         if mim is not None and mim.get("joint") not in {jj.get("name") for jj in joints}:
             raise RobotModelError(path, f"joint '{name}' mimics unknown joint '{mim.get('joint')}'")
+    parent_of = {j.find("child").get("link"): j.find("parent").get("link") for j in joints}
+    roots = [ln for ln in links if ln not in parent_of]
+    if len(roots) != 1:
+        raise RobotModelError(path, f"expected one root link (a link that is no joint's child), found {roots}")
+    for ln in links:  # every link reaches the root: no cycles, no detached links
+        seen, cur = set(), ln
+        while cur in parent_of:
+            if cur in seen:
+                raise RobotModelError(path, f"the joints form a cycle through link '{cur}'")
+            seen.add(cur)
+            cur = parent_of[cur]
 
 
 class Robot:
@@ -143,12 +171,9 @@ class Robot:
             raise RobotModelError(path, f"yourdfpy cannot read it: {exc}") from None
         self.name = urdf.robot.name
         try:
-            chain = pk.build_chain_from_urdf(text)
+            chain = pk.build_chain_from_urdf(text.encode())
         except Exception as exc:  # noqa: BLE001
             raise RobotModelError(path, f"pytorch-kinematics cannot build a chain: {type(exc).__name__}: {exc}") from None
-        roots = {j.parent for j in urdf.robot.joints} - {j.child for j in urdf.robot.joints}
-        if len(roots) != 1:
-            raise RobotModelError(path, f"expected one root link, found {sorted(roots)}")
 
         joints = {j.name: j for j in urdf.robot.joints}
         movable = [j for j in urdf.robot.joints if j.type != "fixed"]
@@ -189,8 +214,8 @@ class Robot:
             if j.mimic is None:
                 E[r, self.joint_names.index(name)] = 1.0
             else:
-                E[r, self.joint_names.index(j.mimic.joint)] = j.mimic.multiplier or 1.0
-                c[r] = j.mimic.offset or 0.0
+                E[r, self.joint_names.index(j.mimic.joint)] = 1.0 if j.mimic.multiplier is None else j.mimic.multiplier
+                c[r] = 0.0 if j.mimic.offset is None else j.mimic.offset
         self._E = torch.tensor(E, dtype=torch.float64)
         self._c = torch.tensor(c, dtype=torch.float64)
 
@@ -232,9 +257,11 @@ class Robot:
         """
         path = Path(path) if path is not None else default_urdf_path()
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise RobotModelError(path, f"cannot read: {exc.strerror or exc}") from None
+        except UnicodeDecodeError as exc:
+            raise RobotModelError(path, f"not UTF-8 text: {exc}") from None
         return cls(text, path, landmarks=landmarks, dof=dof)
 
     @staticmethod
@@ -277,7 +304,7 @@ class Robot:
         """Validate ``q`` and return it as ``(B, dof)``."""
         if not isinstance(q, torch.Tensor):
             raise TypeError(f"q must be a torch.Tensor, got {type(q).__name__}")
-        if q.shape[-1] != self.dof or q.dim() not in (1, 2):
+        if q.dim() not in (1, 2) or q.shape[-1] != self.dof:
             raise ValueError(f"q must have shape (B, {self.dof}) or ({self.dof},), got {tuple(q.shape)}")
         self.chain_for(q.dtype, q.device)  # refuses unsupported dtypes
         return q.reshape(-1, self.dof)

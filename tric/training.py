@@ -28,7 +28,8 @@ from typing import Callable, Optional
 import torch
 
 from tric.cost import Cost
-from tric.losses import Steps, l1_norm, loss_g, loss_n, tric_loss
+from tric import losses
+from tric.losses import Steps
 
 
 class TrainingError(RuntimeError):
@@ -161,8 +162,8 @@ def train_cost(steps: Steps, K: int, alpha_n: float = 2.0, alpha_g: float = 0.4,
     cost : Cost
         Trained (not normalised: call :meth:`Cost.normalize_` for control / comparisons).
     history : dict
-        Lists indexed by iteration: ``"iteration"``, ``"L_n"``, ``"L_g"``, ``"L1"``,
-        ``"total"``, ``"objective"``, ``"grad_norm"``, ``"n_active"``, ``"func_evals"``
+        Lists indexed by iteration: ``"iteration"``, ``"L_n"``, ``"L_g"`` (``None`` entries
+        when the term is switched off), ``"L1"``, ``"total"``, ``"objective"``, ``"grad_norm"``, ``"n_active"``, ``"func_evals"``
         (cumulative) and ``"seconds"`` (since start); ``"stop_reason"`` (str) and
         ``"settings"`` (dict). JSON serialisable.
 
@@ -209,10 +210,10 @@ def train_cost(steps: Steps, K: int, alpha_n: float = 2.0, alpha_g: float = 0.4,
                 return name, "value"
         fresh = {}
         if alpha_n:
-            fresh["L_n"] = alpha_n * loss_n(cost, steps.y, steps.y_noise, steps.eps).mean()
+            fresh["L_n"] = alpha_n * losses.loss_n(cost, steps.y, steps.y_noise, steps.eps).mean()
         if alpha_g:
-            fresh["L_g"] = alpha_g * loss_g(cost, steps.y, steps.J, steps.dq).mean()
-        fresh["L1"] = alpha_w * l1_norm(cost, l1_smoothing)
+            fresh["L_g"] = alpha_g * losses.loss_g(cost, steps.y, steps.J, steps.dq).mean()
+        fresh["L1"] = alpha_w * losses.l1_norm(cost, l1_smoothing)
         for name, value in fresh.items():
             grads = torch.autograd.grad(value, params, allow_unused=True)
             if not all(g is None or bool(torch.isfinite(g).all()) for g in grads):
@@ -230,7 +231,7 @@ def train_cost(steps: Steps, K: int, alpha_n: float = 2.0, alpha_g: float = 0.4,
             return hit[1]
         for p in params:
             p.grad = None
-        terms = tric_loss(cost, steps, **kw, l1_smoothing=l1_smoothing)
+        terms = losses.tric_loss(cost, steps, **kw, l1_smoothing=l1_smoothing)
         obj = terms["objective"]
         if not bool(torch.isfinite(obj)):
             name, what = diagnose(terms)
@@ -258,7 +259,7 @@ def train_cost(steps: Steps, K: int, alpha_n: float = 2.0, alpha_g: float = 0.4,
         n_active = int(active_features(cost.scores(), mass=active_mass).sum())
         history["iteration"].append(iteration)
         for k in ("L_n", "L_g", "L1", "total", "objective"):
-            history[k].append(floats.get(k, float("nan")))
+            history[k].append(floats.get(k))  # None for a switched-off term
         history["grad_norm"].append(gnorm)
         history["n_active"].append(n_active)
         history["func_evals"].append(state["evals"])
@@ -277,8 +278,9 @@ def train_cost(steps: Steps, K: int, alpha_n: float = 2.0, alpha_g: float = 0.4,
         it = state["iteration"]
         values = ", ".join(f"{k}={v:.6g}" for k, v in stop.values.items())
         where = "at the initial point" if it == 0 else f"in L-BFGS iteration {it}"
+        kept = "its initial weights" if it <= 1 else f"the weights of iteration {it - 1}"
         msg = (f"training stopped {where}: the {stop.what} of {stop.term} is not finite ({values}); "
-               f"the cost attached to this error holds the weights of iteration {max(it - 1, 0)}")
+               f"the cost attached to this error (.cost) holds {kept}")
         history["stop_reason"] = f"non-finite {stop.what} of {stop.term} in iteration {it}"
         return TrainingError(msg, iteration=it, term=stop.term, cost=cost, history=history)
 

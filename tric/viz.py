@@ -45,7 +45,7 @@ from tric.scenes import BOX, CYLINDER, SPHERE, Scene, SceneBatch
 VIEWS = ("overview", "close-up")
 
 ARM_COLOR = (0.70, 0.72, 0.76)
-HAND_COLOR = (0.27, 0.29, 0.34)
+HAND_COLOR = (0.36, 0.38, 0.44)
 TARGET_COLOR = (0.84, 0.15, 0.16)
 OBSTACLE_COLOR = (0.55, 0.57, 0.60)
 OBSTACLE_ALPHA = 0.35
@@ -56,6 +56,7 @@ LANDMARK_COLORS = {
     "digit_1": "#ff7f0e", "digit_2": "#2ca02c", "digit_3": "#1f77b4",
     "palm_center": "#000000",
 }
+PATH_COLOR = "#7b2cbf"
 CYLINDER_SECTIONS = 16
 SPHERE_SUBDIVISIONS = 2
 TABLE_TILE = 0.1
@@ -100,6 +101,18 @@ class _RobotMesh:
     color: np.ndarray      # (F, 3) RGB
 
 
+def _link_color(link: str) -> tuple:
+    """Arm grey, SDH dark; each finger's links tinted with its landmark colour."""
+    from matplotlib.colors import to_rgb
+
+    if not link.startswith("sdh_"):
+        return ARM_COLOR
+    for key, tip in (("finger_1", "tip_1"), ("finger_2", "tip_2"), ("thumb", "tip_3")):
+        if key in link:
+            return tuple(0.75 * np.asarray(HAND_COLOR) + 0.25 * np.asarray(to_rgb(LANDMARK_COLORS[tip])))
+    return HAND_COLOR
+
+
 _ROBOT_MESHES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 _SHAPE_CODE = {"sphere": SPHERE, "box": BOX, "cylinder": CYLINDER}
 
@@ -118,7 +131,7 @@ def _robot_mesh(robot) -> _RobotMesh:
         tris.append(tri)
         nrms.append(nrm)
         idx.append(np.full(len(tri), links.index(prim.link)))
-        color = HAND_COLOR if prim.link.startswith("sdh_") else ARM_COLOR
+        color = _link_color(prim.link)
         cols.append(np.tile(color, (len(tri), 1)))
     if not tris:
         raise ValueError(f"robot {robot.name} has no collision primitives to draw")
@@ -231,13 +244,44 @@ def _closeup_angles(robot, q: torch.Tensor) -> tuple[float, float]:
     """Camera angles (elev, azim) of the close-up: from the side of the hand (module docstring)."""
     T = robot.link_poses(q[-1:], ["palm_center"])[0, 0].numpy()
     x, y, z = T[:3, 0], T[:3, 1], T[:3, 2]
-    v = y + 0.55 * x - 0.35 * z
+    v = y - 0.5 * x + 0.3 * z
     if v[2] < 0:  # look from above the table: mirror across the palm's x-z plane
-        v = -y + 0.55 * x - 0.35 * z
+        v = -y - 0.5 * x + 0.3 * z
     v = v / np.linalg.norm(v)
     elev = math.degrees(math.asin(float(np.clip(v[2], -1.0, 1.0))))
     azim = math.degrees(math.atan2(v[1], v[0]))
     return float(np.clip(elev, 12.0, 75.0)), azim
+
+
+def occluded(points: np.ndarray, eye: np.ndarray, tri: np.ndarray, eps: float = 1e-3) -> np.ndarray:
+    """Which points a triangle hides from an orthographic camera (Moller-Trumbore ray test).
+
+    Parameters
+    ----------
+    points : (P, 3) ndarray
+    eye : (3,) ndarray
+        Unit direction from the scene towards the camera.
+    tri : (F, 3, 3) ndarray
+        Opaque triangles.
+    eps : float
+        Hits closer than this to the point (m) do not count (the point may lie on a surface).
+
+    Returns
+    -------
+    (P,) bool ndarray
+    """
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]                 # (F, 3)
+    h = np.cross(eye, e2)                                                 # (F, 3)
+    det = (e1 * h).sum(-1)                                                # (F,)
+    ok = np.abs(det) > 1e-12
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = points[:, None] - tri[None, :, 0]                                 # (P, F, 3)
+    u = (s * h).sum(-1) * inv
+    qv = np.cross(s, e1)                                                  # (P, F, 3)
+    v = (qv @ eye) * inv
+    t = (qv * e2).sum(-1) * inv
+    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > eps)
+    return hit.any(-1)
 
 
 def _table_tiles(xlim, ylim) -> np.ndarray:
@@ -358,6 +402,7 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
         # opaque faces get an edge of their own colour (hides anti-aliasing seams)
         edge_rgba.append(np.hstack([shaded, a if alpha >= 1.0 else np.zeros_like(a)]))
 
+    from matplotlib.colors import to_rgba
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     ax.computed_zorder = False
@@ -373,20 +418,24 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
         ax.add_collection3d(coll)
     if path_points is not None:
         p = np.asarray(path_points, dtype=np.float64).reshape(-1, 3)
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], color="#6a3d9a", lw=1.2, zorder=3)
-        ax.scatter(p[-1:, 0], p[-1:, 1], p[-1:, 2], color="#6a3d9a", s=8, zorder=3, depthshade=False)
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], color=PATH_COLOR, lw=1.3, zorder=3)
+        ax.scatter(p[[0, -1], 0], p[[0, -1], 1], p[[0, -1], 2], color=PATH_COLOR, s=[10, 6], marker="o",
+                   edgecolors="white", linewidths=0.4, zorder=3, depthshade=False)
     if landmarks:
         names = list(robot.landmarks)
         P = robot.link_poses(q, names)[0, :, :3, 3].numpy()
-        colors = [LANDMARK_COLORS.get(n, "#000000") for n in names]
-        sizes = [18 if n.startswith("tip") else 9 if n.startswith("digit") else 12 for n in names]
-        ax.scatter(P[:, 0], P[:, 1], P[:, 2], c=colors, s=sizes, edgecolors="white", linewidths=0.4,
-                   depthshade=False, zorder=4)
+        opaque = [v for v, f in zip(verts, face_rgba) if f[0, 3] >= 1.0]
+        hidden = occluded(P, eye, np.concatenate(opaque)) if opaque else np.zeros(len(P), dtype=bool)
+        colors = np.array([to_rgba(LANDMARK_COLORS.get(n, "#000000")) for n in names])
+        colors[hidden, 3] = 0.45
+        sizes = np.array([18 if n.startswith("tip") else 9 if n.startswith("digit") else 12 for n in names])
+        ax.scatter(P[:, 0], P[:, 1], P[:, 2], c=colors, s=sizes, edgecolors=np.where(hidden[:, None], colors, 1.0),
+                   linewidths=0.4, depthshade=False, zorder=4)
 
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
-    ax.set_box_aspect(tuple(np.maximum(hi - lo, 1e-6)), zoom=1.25 if view == "overview" else 1.35)
+    ax.set_box_aspect(tuple(np.maximum(hi - lo, 1e-6)), zoom=1.25 if view == "overview" else 1.15)
     ax.set_proj_type("ortho")
     ax.view_init(elev=elev, azim=azim)
     ax.set_axis_off()
@@ -516,7 +565,7 @@ def trajectory_figure(robot, q_traj, scene, every: int | None = None, views: Seq
     views = tuple(views)
     fig = _new_figure(len(views) * panel_size, panel_size + 0.3)
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.9, wspace=0.0)
-    fig.suptitle(title if title is not None else f"{obj.name}: {Tn - 1} steps, every {every}th shown",
+    fig.suptitle(title if title is not None else f"{obj.name}: {Tn} postures, a ghost every {every}",
                  fontsize=9, y=0.97)
     for v, view in enumerate(views):
         ax = fig.add_subplot(1, len(views), v + 1, projection="3d")

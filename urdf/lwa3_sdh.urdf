@@ -234,6 +234,6 @@
   </link>
   <joint name="palm_center_joint" type="fixed">
     <parent link="sdh_palm_link"/><child link="palm_center"/>
-    <origin xyz="0 0 0.148" rpy="0 0 0"/>
+    <origin xyz="0 0 0.1315" rpy="0 0 0"/>
   </joint>
 </robot>

@@ -1,0 +1,20 @@
+"""Score a method on a scene set with the evaluator every method uses; writes results.json.
+
+    python evaluate.py method=teacher scene=validation
+    python evaluate.py checkpoint=outputs/DATE/TIME scene=validation
+    python evaluate.py checkpoint=RUN_DIR eval.scenes_file=my_scenes.yaml
+"""
+
+import hydra
+from omegaconf import DictConfig
+
+from tric.pipeline import evaluate, main_guard
+
+
+@hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
+def main(cfg: DictConfig) -> float:
+    return main_guard(evaluate, cfg)
+
+
+if __name__ == "__main__":
+    main()

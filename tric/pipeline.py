@@ -1,0 +1,303 @@
+"""The jobs behind ``train.py`` and ``evaluate.py``: compose the pieces from a Hydra config.
+
+:func:`train` builds (or loads from the cache) the data set of the training scenes, fits the
+feature preprocessing on the training data, trains the method (TRIC or a DPL baseline),
+writes the checkpoint, evaluates on the evaluation scenes with the one evaluator, logs to
+TensorBoard and prints the result table. :func:`evaluate` scores the teacher or a checkpoint.
+Both return the mean grasp error, so a Hydra sweeper can optimise it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from pathlib import Path
+
+import torch
+
+import tric
+from tric.control import ControllerConfig
+from tric.data import DataConfig, build_dataset, cached, load_demonstrations
+from tric.evaluation import evaluate as run_evaluation
+from tric.evaluation import format_table, write_json
+from tric.features import FeaturePreprocessor
+from tric.robot import Robot
+from tric.scenes import SceneError, grid_subset, load_scene_file, load_scene_set
+from tric.teacher import TeacherConfig, TeacherMethod
+from tric.world import World
+
+METHODS = ("tric", "dpl_mse", "dpl_howard")
+_SOURCES = ("control.py", "teacher.py", "geometry.py", "world.py", "features.py", "robot.py", "data.py", "scenes.py")
+
+
+class ConfigError(ValueError):
+    """An unknown or invalid config value (names the key)."""
+
+
+# ------------------------------------------------------------------------------- helpers
+def _plain(cfg):
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(cfg, resolve=True) if not isinstance(cfg, dict) else cfg
+
+
+def _output_dir(out_dir=None) -> Path:
+    if out_dir is not None:
+        return Path(out_dir)
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except Exception:  # noqa: BLE001 - outside a Hydra app
+        return Path.cwd()
+
+
+def setup(cfg):
+    """Threads, robot and world from the config."""
+    torch.set_num_threads(int(cfg.get("threads", 2)))
+    rc = cfg.robot
+    robot = Robot.load(rc.urdf or None, landmarks=list(rc.landmarks), dof=int(rc.dof))
+    coll = _plain(rc.get("collision", {})) or {}
+    world = World(robot, **coll)
+    return robot, world
+
+
+def controller_config(cfg) -> ControllerConfig:
+    try:
+        return ControllerConfig.from_dict(_plain(cfg.control))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"control: {exc}") from None
+
+
+def teacher_config(cfg) -> TeacherConfig:
+    try:
+        return TeacherConfig.from_dict(_plain(cfg.teacher))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"teacher: {exc}") from None
+
+
+def eval_scenes(cfg, default=None):
+    """The evaluation scenes: ``eval.scenes_file``, else ``default`` (a scene config), else ``eval.scenes``."""
+    e = cfg.eval
+    if e.get("scenes_file"):
+        return load_scene_file(e.scenes_file)
+    if default is not None:
+        return load_scene_set(default)
+    return load_scene_set(str(e.scenes))
+
+
+def _source_hash() -> str:
+    h = hashlib.sha256()
+    root = Path(tric.__file__).parent
+    for name in _SOURCES:
+        h.update((root / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def training_scenes(cfg, dcfg: DataConfig):
+    """The scenes of ``cfg.scene``, subset to ``data.N`` demonstrations."""
+    scenes = load_scene_set(cfg.scene)
+    N = int(dcfg.N)
+    if cfg.scene.get("kind") == "grid":
+        if N not in (3, 9, 27):
+            raise ConfigError(f"data.N={N}: the grid's documented subsets are 3, 9 and 27")
+        return scenes, grid_subset(scenes, N)
+    if N > len(scenes):
+        raise ConfigError(f"data.N={N} but scene set '{cfg.scene.name}' has {len(scenes)} scenes")
+    return scenes, scenes[:N]
+
+
+def teacher_demonstrations(robot, world, scenes, tcfg: TeacherConfig, ctrl: ControllerConfig):
+    """The teacher's demonstrations, recorded every ``ctrl.record_every`` cycles.
+
+    Returns
+    -------
+    q : (N, T+1, 14) tensor, lengths : (N,) long tensor, results : dict (the teacher's scores)
+    """
+    res, ro, _ = run_evaluation(TeacherMethod(robot, tcfg), scenes, world, ctrl)
+    q = ro.recorded(ctrl.record_every)
+    lengths = torch.full((q.shape[0],), q.shape[1] - 1, dtype=torch.long)
+    return q, lengths, res
+
+
+def valid_sample_fn(robot, world, scenes):
+    """``(q, owner) -> bool``: within limits and collision-free in scene ``owner``."""
+    from tric.scenes import batch
+
+    sb = batch(scenes, dtype=torch.float64)
+
+    def valid(q, owner):
+        out = robot.within_limits(q)
+        for s in range(0, q.shape[0], 8192):
+            d, _, _ = world.clearance(q[s:s + 8192], sb, owner[s:s + 8192], jacobian=False)
+            out[s:s + 8192] &= d.min(-1).values >= 0.0
+        return out
+
+    return valid
+
+
+def dataset(cfg, robot, world, progress=True):
+    """The training data set (cached) for ``cfg.scene`` / ``data.demonstrations``, all scenes of the set.
+
+    Returns
+    -------
+    ds : DemoSet (all demonstrations of the set), subset : list of int (the ``data.N`` used)
+    """
+    try:
+        dcfg = DataConfig.from_dict(_plain(cfg.data))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"data: {exc}") from None
+    ctrl, tcfg = controller_config(cfg), teacher_config(cfg)
+    if dcfg.demonstrations:
+        q, lengths, scenes = load_demonstrations(dcfg.demonstrations, robot)
+        used = scenes[: dcfg.N] if dcfg.N < len(scenes) else scenes
+        key = {"demonstrations": hashlib.sha256(Path(dcfg.demonstrations).read_bytes()).hexdigest()}
+
+        def build():
+            return build_dataset(robot, scenes, q, lengths, valid_sample_fn(robot, world, scenes), dcfg, progress)
+    else:
+        scenes, used = training_scenes(cfg, dcfg)
+        key = {"scenes": [s.to_dict() for s in scenes], "teacher": _plain(cfg.teacher), "control": _plain(cfg.control)}
+
+        def build():
+            q, lengths, _ = teacher_demonstrations(robot, world, scenes, tcfg, ctrl)
+            return build_dataset(robot, scenes, q, lengths, valid_sample_fn(robot, world, scenes), dcfg, progress)
+
+    key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed,
+               collision=_plain(cfg.robot.get("collision", {})), source=_source_hash(), version=tric.__version__)
+    ds = cached(key, dcfg.cache_dir, build, progress)
+    names = [s.name for s in scenes]
+    return ds, [names.index(s.name) for s in used], dcfg
+
+
+# ------------------------------------------------------------------------------- training
+def fit_method(cfg, robot, ds, dcfg, logger=None):
+    """Fit preprocessing and the method on the data set.
+
+    Returns
+    -------
+    method, ckpt_parts : dict (for :func:`tric.checkpoint.save_checkpoint`), history : dict
+    """
+    m = cfg.model
+    name = str(m.name)
+    if name not in METHODS:
+        raise ConfigError(f"model.name={name!r}: unknown method (expected one of {METHODS})")
+    pre = FeaturePreprocessor.fit(ds.raw_training_features(dcfg.M), ds.feature_names, float(m.prune_threshold))
+    ctrl = controller_config(cfg)
+    if name == "tric":
+        from tric.learned import CostController
+        from tric.training import train_cost
+
+        K = int(m.K)
+        if K < 0:
+            raise ConfigError(f"model.K={K} must be >= 0")
+        steps = ds.steps(pre, dcfg.M, dtype=torch.float64)
+        cb = logger.training_callback() if logger is not None else None
+        cost, hist = train_cost(steps, K, float(cfg.loss.alpha_n), float(cfg.loss.alpha_g), float(cfg.loss.alpha_w),
+                                iterations=int(cfg.train.iterations), seed=int(cfg.seed), callback=cb)
+        scale = cost.normalize_()
+        hist["normalisation_divisor"] = scale
+        method = CostController(robot, cost, pre, float(m.delta1), float(m.delta2))
+        hp = {"K": K, "D": pre.dim, "delta1": float(m.delta1), "delta2": float(m.delta2)}
+        return method, {"method": name, "model_hparams": hp, "state_dict": cost.state_dict(), "pre": pre}, hist
+    from tric.dpl import train_policy
+    from tric.dpl_control import PolicyController
+
+    N, T1, n = ds.q.shape
+    t = torch.arange(T1 - 1)
+    valid = t.unsqueeze(0) < ds.lengths.unsqueeze(1)
+    ii, tt = torch.nonzero(valid, as_tuple=True)
+    y = pre.transform(ds.y[ii, tt].to(torch.float64))
+    u = (ds.q[ii, tt + 1] - ds.q[ii, tt]).to(torch.float64)
+    policy, hist = train_policy(y, u, loss=str(m.loss), seed=int(cfg.seed), hidden=int(m.hidden))
+    method = PolicyController(robot, policy, pre, float(m.precision), ctrl.record_every, name=name)
+    hp = {"D": pre.dim, "hidden": int(m.hidden), "precision": float(m.precision), "record_every": ctrl.record_every}
+    return method, {"method": name, "model_hparams": hp, "state_dict": policy.state_dict(), "pre": pre}, hist
+
+
+def train(cfg, out_dir=None, progress=True) -> float:
+    """``python train.py``: data, training, checkpoint, evaluation, table. Returns the mean grasp error."""
+    from omegaconf import OmegaConf
+
+    from tric.checkpoint import save_checkpoint
+    from tric.tblog import RunLogger
+
+    t0 = time.perf_counter()
+    out = _output_dir(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    robot, world = setup(cfg)
+    ctrl = controller_config(cfg)
+    scenes_eval = eval_scenes(cfg)  # fail early on a bad scene file
+    ds_all, used, dcfg = dataset(cfg, robot, world, progress)
+    ds = ds_all.subset(used)
+    logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
+    try:
+        t_train = time.perf_counter()
+        method, parts, hist = fit_method(cfg, robot, ds, dcfg, logger)
+        t_train = time.perf_counter() - t_train
+        config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+        save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
+                        parts["pre"], robot, config_yaml)
+        results, ro, sb = run_evaluation(method, scenes_eval, world, ctrl)
+        results["training"] = {"seconds": t_train, "demonstrations": ds.N, "M": dcfg.M,
+                               "features": parts["pre"].dim, "history": hist}
+        results["seconds"] = time.perf_counter() - t0
+        write_json(results, out / "results.json")
+        logger.log_run(cfg, method, parts, results, ro, sb, robot, scenes_eval, pictures=bool(cfg.eval.pictures))
+    finally:
+        logger.close()
+    print(format_table(results))
+    print(f"run directory: {out}")
+    return float(results["summary"]["grasp_error_mean"])
+
+
+def evaluate(cfg, out_dir=None) -> float:
+    """``python evaluate.py``: score the teacher or a checkpoint on ``scene`` / ``eval.scenes_file``."""
+    from tric.checkpoint import controller_from_checkpoint
+    from tric.tblog import RunLogger
+
+    out = _output_dir(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    robot, world = setup(cfg)
+    ctrl = controller_config(cfg)
+    if cfg.get("checkpoint"):
+        method, _ = controller_from_checkpoint(cfg.checkpoint, robot)
+    elif cfg.get("method") == "teacher":
+        method = TeacherMethod(robot, teacher_config(cfg))
+    else:
+        raise ConfigError(f"evaluate.py needs checkpoint=RUN_DIR or method=teacher (got method={cfg.get('method')!r})")
+    try:
+        scenes = eval_scenes(cfg, default=cfg.scene)
+    except SceneError:
+        raise
+    results, ro, sb = run_evaluation(method, scenes, world, ctrl)
+    write_json(results, out / "results.json")
+    logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
+    try:
+        logger.log_evaluation(method, results, ro, sb, robot, scenes, pictures=bool(cfg.eval.pictures))
+    finally:
+        logger.close()
+    print(format_table(results))
+    print(f"run directory: {out}")
+    return float(results["summary"]["grasp_error_mean"])
+
+
+def main_guard(fn, cfg):
+    """Run ``fn(cfg)`` turning the project's input errors into one clear message and exit code 2."""
+    import sys
+
+    from tric.checkpoint import CheckpointError
+    from tric.data import DemonstrationError
+    from tric.errors import RobotModelError
+    from tric.training import TrainingError
+
+    try:
+        return fn(cfg)
+    except (ConfigError, SceneError, RobotModelError, CheckpointError, DemonstrationError, TrainingError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+
+
+def dump(obj) -> str:
+    return json.dumps(obj, indent=2)
