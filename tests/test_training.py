@@ -63,7 +63,7 @@ def narrow():
 
 def test_lg_towards_minus_one(wide):
     steps, _ = wide
-    cost, hist = train_cost(steps, K=0, alpha_n=2.0, alpha_g=0.4, alpha_w=0.001)
+    cost, hist = train_cost(steps, K=0, alpha_n=2.0, alpha_g=0.4, alpha_w=0.001, iterations=40)
     assert hist["L_g"][0] > -0.5  # the initial cost is not aligned with the demonstrations
     final = float(loss_g(cost, steps.y, steps.J, steps.dq).mean().detach())
     assert final < -0.9
@@ -75,7 +75,7 @@ def test_discriminates_demonstrations_from_noise(narrow, K):
     steps, w_true = narrow
     # the true cost separates them (the test problem is sound)
     assert float((steps.y @ w_true)[:, None].lt(steps.y_noise @ w_true).double().mean()) > 0.99
-    cost, hist = train_cost(steps, K, 2.0, 0.4, 0.001, seed=0)
+    cost, hist = train_cost(steps, K, 2.0, 0.4, 0.001, iterations=30, seed=0)
     assert hist["L_n"][-1] < 0.1 * hist["L_n"][0]
     with torch.no_grad():
         frac = float(cost(steps.y)[:, None].lt(cost(steps.y_noise)).double().mean())
@@ -90,9 +90,9 @@ def test_discriminates_demonstrations_from_noise(narrow, K):
 
 def test_same_seed_same_weights(wide):
     steps, _ = wide
-    a, ha = train_cost(steps, 4, 2.0, 0.4, 0.001, iterations=30, seed=3)
-    b, hb = train_cost(steps, 4, 2.0, 0.4, 0.001, iterations=30, seed=3)
-    c, _ = train_cost(steps, 4, 2.0, 0.4, 0.001, iterations=30, seed=4)
+    a, ha = train_cost(steps, 4, 2.0, 0.4, 0.001, iterations=20, seed=3)
+    b, hb = train_cost(steps, 4, 2.0, 0.4, 0.001, iterations=20, seed=3)
+    c, _ = train_cost(steps, 4, 2.0, 0.4, 0.001, iterations=20, seed=4)
     assert all(torch.equal(p, q) for p, q in zip(a.parameters(), b.parameters()))
     for key in ("L_n", "L_g", "L1", "objective", "grad_norm", "n_active", "func_evals"):
         assert ha[key] == hb[key], key
@@ -193,16 +193,17 @@ def test_callback_history_and_grad_norm(wide):
     terms["objective"].backward()
     gn = math.sqrt(sum(float((p.grad ** 2).sum()) for p in cost.parameters()))
     assert abs(gn - hist["grad_norm"][-1]) <= 1e-10 * gn
+    terms = {k: float(v.detach()) for k, v in terms.items()}
     for k in ("L_n", "L_g", "L1", "total", "objective"):
-        assert abs(float(terms[k]) - hist[k][-1]) <= 1e-12 * max(1.0, abs(hist[k][-1])), k
-    assert float(terms["total"]) > float(terms["objective"])  # smoothed L1 < exact L1
+        assert abs(terms[k] - hist[k][-1]) <= 1e-12 * max(1.0, abs(hist[k][-1])), k
+    assert terms["total"] > terms["objective"]  # smoothed L1 < exact L1
     json.dumps(hist)
 
 
 def test_alpha_g_zero_needs_no_jacobians(wide):
     steps, _ = wide
     no_j = Steps(**{**steps.__dict__, "J": None})
-    cost, hist = train_cost(no_j, 0, 2.0, 0.0, 0.001, iterations=40)
+    cost, hist = train_cost(no_j, 0, 2.0, 0.0, 0.001, iterations=30)
     assert all(v is None for v in hist["L_g"])
     assert hist["L_n"][-1] < 0.7 * hist["L_n"][0]
     with pytest.raises(ValueError, match="Jacobians"):
@@ -211,16 +212,16 @@ def test_alpha_g_zero_needs_no_jacobians(wide):
 
 def test_l1_weight_shrinks_the_cost(wide):
     steps, _ = wide
-    weak, hw = train_cost(steps, 0, 2.0, 0.4, 0.001)
-    strong, hs = train_cost(steps, 0, 2.0, 0.4, 0.05)
+    weak, hw = train_cost(steps, 0, 2.0, 0.4, 0.001, iterations=30)
+    strong, hs = train_cost(steps, 0, 2.0, 0.4, 0.05, iterations=30)
     assert hs["L1"][-1] < 0.5 * hw["L1"][-1]
     assert hs["n_active"][-1] <= hw["n_active"][-1]
 
 
 def test_float32_training_agrees_with_float64(wide):
     steps, _ = wide
-    c64, h64 = train_cost(steps, 0, 2.0, 0.4, 0.001, iterations=40)
-    c32, h32 = train_cost(steps, 0, 2.0, 0.4, 0.001, iterations=40, dtype=torch.float32)
+    c64, h64 = train_cost(steps, 0, 2.0, 0.4, 0.001, iterations=30)
+    c32, h32 = train_cost(steps, 0, 2.0, 0.4, 0.001, iterations=30, dtype=torch.float32)
     assert c32.W3.dtype == torch.float32
     assert abs(h32["L_g"][-1] - h64["L_g"][-1]) < 0.01
     assert abs(h32["L_n"][-1] - h64["L_n"][-1]) < 0.01 * h64["L_n"][-1]

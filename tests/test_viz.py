@@ -8,7 +8,6 @@ triangles against yourdfpy's link poses, the landmark-pair maps against the docu
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -38,11 +37,6 @@ def _check_png(path, min_bytes=5_000, max_bytes=1_000_000, min_std=0.05):
     colours = np.unique((img.reshape(-1, 3) * 255).astype(np.uint8), axis=0)
     assert len(colours) > 50, f"{path.name}: only {len(colours)} colours"
     return img
-
-
-def _red_fraction(img):
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    return float(((r > 0.45) & (g < 0.25) & (b < 0.25)).mean())
 
 
 @pytest.fixture(scope="module")
@@ -94,6 +88,18 @@ def test_occluded_by_a_square():
                                   [False, False, True, False, False])
 
 
+def test_table_tiles_cover_the_rectangle():
+    """Quads on the 0.1 m grid, cut at the rectangle's edges, tile it exactly at z = 0."""
+    for xlim, ylim in (((-0.2, 0.75), (-0.45, 0.4)), ((0.375, 0.625), (-0.125, 0.125))):
+        q = viz._table_tiles(xlim, ylim)
+        lo, hi = q.min(1), q.max(1)
+        area = ((hi[:, 0] - lo[:, 0]) * (hi[:, 1] - lo[:, 1])).sum()
+        assert area == pytest.approx((xlim[1] - xlim[0]) * (ylim[1] - ylim[0]), abs=1e-12)
+        assert (q[..., 2] == 0).all() and (hi[:, :2] - lo[:, :2] <= viz.TABLE_TILE + 1e-12).all()
+        np.testing.assert_allclose(q[..., :2].reshape(-1, 2).min(0), (xlim[0], ylim[0]))
+        np.testing.assert_allclose(q[..., :2].reshape(-1, 2).max(0), (xlim[1], ylim[1]))
+
+
 # ---------------------------------------------------------------------------------- renderings
 def test_render_scene_home_posture(robot, sphere_scene, tmp_path):
     """The home posture and a sphere: both views render, the close-up is centred on the red target."""
@@ -112,16 +118,23 @@ def test_render_scene_home_posture(robot, sphere_scene, tmp_path):
     for lim, c in zip((axes[1].get_xlim(), axes[1].get_ylim(), axes[1].get_zlim()), SPHERE_CENTRE):
         np.testing.assert_allclose(lim, (c - 0.125, c + 0.125), atol=1e-12)
     # overview limits contain the table corner at the base and the flange height
-    assert axes[0].get_xlim()[0] <= 0.0 and axes[0].get_zlim() [0] <= 0.0 <= axes[0].get_zlim()[1]
+    assert axes[0].get_xlim()[0] <= 0.0 and axes[0].get_zlim()[0] <= 0.0 <= axes[0].get_zlim()[1]
     path = tmp_path / "home.png"
     fig.savefig(path, dpi=100)
     img = _check_png(path, min_bytes=3_000)
     H, W, _ = img.shape
     assert (H, W) == (300, 600)
-    closeup = img[:, W // 2:]
-    assert _red_fraction(closeup) > 0.02          # the target fills the middle of the close-up
-    assert _red_fraction(closeup[H // 3: 2 * H // 3, W // 6: W // 3]) > 0.3
-    assert _red_fraction(img[:, :W // 2]) > 0.0005  # and is a small red dot in the overview
+    # the red pixels of each panel are centred where the axes project the target centre
+    from mpl_toolkits.mplot3d import proj3d
+
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    red = (r > 0.2) & (g < 0.3 * r) & (b < 0.3 * r)  # shaded red, dark side included
+    for ax, (c0, c1), min_px in ((axes[0], (0, W // 2), 50), (axes[1], (W // 2, W), 1500)):
+        rows, cols = np.nonzero(red[:, c0:c1])
+        assert len(rows) > min_px
+        px, py, _ = proj3d.proj_transform(*SPHERE_CENTRE, ax.get_proj())
+        dx, dy = ax.transData.transform((px, py))
+        np.testing.assert_allclose([cols.mean() + c0, rows.mean()], [dx, H - dy], atol=3.0)
 
 
 def test_grasp_figure_15_scenes(robot, tmp_path):
@@ -166,9 +179,10 @@ def test_trajectory_figure_draws_palm_path(robot, sphere_scene, tmp_path):
     np.testing.assert_allclose(np.stack(line.get_data_3d(), -1), palm, atol=1e-12)
     # opaque final posture + ghosts at 0, 3, 6, 9
     n_faces = viz.robot_triangles(robot, q0)[0].shape[1]
-    coll = [c for c in fig.axes[0].collections if len(c.get_facecolor()) > n_faces // 4]
-    alphas = np.concatenate([c.get_facecolor()[:, 3] for c in coll])
-    assert np.isclose(alphas, 0.22).sum() > 4 * n_faces // 4  # about half of each ghost's faces face the camera
+    (coll,) = [c for c in fig.axes[0].collections if c.get_zorder() == 1]  # robot and objects
+    n_ghost = int(np.isclose(coll.get_facecolor()[:, 3], 0.22).sum())
+    # about half of each ghost's faces look at the camera
+    assert 4 * n_faces // 4 < n_ghost < 4 * 3 * n_faces // 4
 
 
 def test_figure_to_image_shape(robot, sphere_scene):

@@ -183,7 +183,7 @@ def margins(kind: torch.Tensor, cfg: ControllerConfig, like: torch.Tensor) -> to
 
 
 def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | None = None,
-            cfg: ControllerConfig = ControllerConfig()) -> Rollout:
+            cfg: ControllerConfig = ControllerConfig(), merit: Callable | None = None) -> Rollout:
     """Run the controller for ``cfg.steps`` cycles on a batch of scenes.
 
     Each cycle: task terms at ``q``, the step of :func:`solve_step`, then the safety check.
@@ -202,6 +202,10 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     clearance : Clearance or None
         Bound to the batch of scenes.
     cfg : ControllerConfig
+    merit : callable ``(q_cand (A, B, n), q (B, n)) -> (A, B)`` or None
+        The method's own objective (e.g. Eq. (8) evaluated exactly, not linearised). When
+        given, each cycle first takes the step fraction among ``cfg.backtrack`` and 0 with the
+        lowest merit, then applies the safety check to it.
 
     Returns
     -------
@@ -218,6 +222,11 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     alphas = [a for a in cfg.backtrack if a != 1.0]
     for step in range(cfg.steps):
         dq = solve_step(q, tasks_fn(q, step), lower, upper, cl, cfg)
+        if merit is not None:
+            fr = torch.tensor(tuple(cfg.backtrack) + (0.0,), dtype=q.dtype, device=q.device)
+            trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
+            best = merit(trial, q).argmin(0)
+            dq = dq * fr[best].unsqueeze(-1)
         cand = torch.clamp(q + dq, lower, upper)
         frac = torch.ones(B, dtype=q.dtype, device=q.device)
         if clearance is None:

@@ -45,7 +45,8 @@ def run_method(method, scenes, world, ctrl: ControllerConfig, dtype=torch.float6
     """
     sb = batch(scenes, dtype=dtype)
     q0 = (home_posture(dtype) if home is None else home.to(dtype)).expand(len(sb), -1).clone()
-    ro = rollout(method.tasks_for(sb, world), q0, world.robot, world.clearance_fn(sb), ctrl)
+    merit = method.merit_for(sb, world) if hasattr(method, "merit_for") else None
+    ro = rollout(method.tasks_for(sb, world), q0, world.robot, world.clearance_fn(sb), ctrl, merit)
     return ro, sb
 
 

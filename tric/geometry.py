@@ -26,7 +26,7 @@ inside), then one parabolic step through the best point and its neighbours. The 
 is ``f`` *evaluated* at the chosen ``t``, so it is never below the true distance, and it exceeds
 it by at most ``L * h / 2`` with ``L = |b - a|`` and final grid spacing
 ``h = (1 / (points - 1)) * (2 / (points - 1)) ** (iters - 1)``: for the defaults (16 points,
-4 rounds) ``h = 1.6e-4``, i.e. at most 8e-5 * L (2.4e-5 m for a 0.3 m segment). That bound is
+4 rounds) ``h = 1.58e-4``, i.e. at most 7.9e-5 * L (2.4e-5 m for a 0.3 m segment). That bound is
 reached only where ``f`` has a kink at its minimum (penetration, where the interior signed
 distance is a max of planes); for a segment outside the body ``f`` is continuously
 differentiable and the parabolic step brings the error to ~1e-9 m (measured in
@@ -36,7 +36,7 @@ constant, so the gradient is the exact gradient of the distance at the chosen ``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -63,32 +63,15 @@ def shape_code(name) -> int:
         raise ValueError(f"unknown shape '{name}' (expected one of {sorted(SHAPE_CODES)})") from None
 
 
-# Internally vectors are tuples of three same-shape tensors ("structure of arrays"): on CPU,
-# reductions over a trailing dim of size 3 cost several times a whole elementwise op, so every
-# dot product, norm and max over xyz below is written out component by component.
+# Internally vectors are "component-first" tensors (3, ...): on CPU, reductions over a trailing
+# dim of size 3 cost many times an elementwise op, while sums over the leading dim are cheap, and
+# every component v[i] is a contiguous block. Matrices are (3, 3, ...), R[i, k].
 def _dot(u, v):
-    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+    return (u * v).sum(0)
 
 
 def _cross(u, v):
-    return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
-
-
-def _add(u, v):
-    return (u[0] + v[0], u[1] + v[1], u[2] + v[2])
-
-
-def _sub(u, v):
-    return (u[0] - v[0], u[1] - v[1], u[2] - v[2])
-
-
-def _axpy(u, t, v):
-    """``u + t * v``."""
-    return (u[0] + t * v[0], u[1] + t * v[1], u[2] + t * v[2])
-
-
-def _scale(t, v):
-    return (t * v[0], t * v[1], t * v[2])
+    return torch.stack([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
 
 
 def _sqrt_safe(sq: torch.Tensor) -> torch.Tensor:
@@ -96,62 +79,61 @@ def _sqrt_safe(sq: torch.Tensor) -> torch.Tensor:
     return torch.sqrt(sq.clamp(min=torch.finfo(sq.dtype).tiny))
 
 
-def _select(mask, u, v):
-    return tuple(torch.where(mask, a, b) for a, b in zip(u, v))
-
-
-def _unit_c(v, fallback):
-    """``v / |v|``, or ``fallback`` (a tuple) where ``v`` vanishes."""
+def _unit(v, fallback):
+    """``v / |v|`` for (3, ...) ``v``, or ``fallback`` where ``v`` vanishes."""
     sq = _dot(v, v)
     ok = sq > torch.finfo(sq.dtype).tiny
-    inv = 1.0 / torch.sqrt(torch.where(ok, sq, torch.ones_like(sq)))
-    return tuple(torch.where(ok, x * inv, f) for x, f in zip(v, fallback))
+    return torch.where(ok, v / torch.sqrt(torch.where(ok, sq, torch.ones_like(sq))), fallback)
 
 
-def _comps(v: torch.Tensor):
-    return v.unbind(-1)
+def _first(v: torch.Tensor, batch=None) -> torch.Tensor:
+    """(..., 3) -> (3, ...) view, first broadcast to ``batch + (3,)`` when given."""
+    if batch is not None:
+        v = v.expand(*batch, v.shape[-1])
+    return v.movedim(-1, 0)
 
 
-def _vec(c) -> torch.Tensor:
-    return torch.stack(torch.broadcast_tensors(*c), -1)
+def _pose_b(pose: torch.Tensor, batch):
+    return _pose0(pose.expand(*batch, 4, 4))
 
 
-def _pose_comps(pose: torch.Tensor):
-    """Rotation entries ``R[i][k]`` and translation ``t[i]`` of (..., 4, 4) poses as tensors (...)."""
-    R = [[pose[..., i, k] for k in range(3)] for i in range(3)]
-    t = tuple(pose[..., i, 3] for i in range(3))
-    return R, t
+def _last(v: torch.Tensor) -> torch.Tensor:
+    """(3, ...) -> (..., 3) view."""
+    return v.movedim(0, -1)
 
 
-def _to_local_c(x, R, t):
-    """``R^T (x - t)`` for component tuples."""
-    d = _sub(x, t)
-    return tuple(R[0][k] * d[0] + R[1][k] * d[1] + R[2][k] * d[2] for k in range(3))
+def _pose0(pose: torch.Tensor):
+    """(..., 4, 4) poses -> rotation (3, 3, ...) and translation (3, ...) views."""
+    P = pose.movedim((-2, -1), (0, 1))
+    return P[:3, :3], P[:3, 3]
 
 
-def _rotate_c(R, v):
-    """``R v`` for component tuples."""
-    return tuple(R[i][0] * v[0] + R[i][1] * v[1] + R[i][2] * v[2] for i in range(3))
+def _to_local(x, R, t):
+    """``R^T (x - t)``; ``x`` (3, ...), ``R`` (3, 3, ...), ``t`` (3, ...)."""
+    return ((x - t).unsqueeze(1) * R).sum(0)
+
+
+def _rotate(R, v):
+    """``R v``; ``R`` (3, 3, ...), ``v`` (3, ...)."""
+    return (R * v.unsqueeze(0)).sum(1)
 
 
 def _as(t, like: torch.Tensor) -> torch.Tensor:
     return torch.as_tensor(t, dtype=like.dtype, device=like.device)
 
 
-def _half_dims(code: torch.Tensor, size: torch.Tensor):
-    """Per-shape sizes ``h`` (tuple) of the "q-vector" form used by :func:`_local_sdf`.
+def _half_dims(code: torch.Tensor, size: torch.Tensor) -> torch.Tensor:
+    """(3, ...) sizes ``h`` of the "q-vector" form used by :func:`_local_sdf`, from (3, ...) sizes.
 
     box: half edges; cylinder: ``(r, length / 2, BIG)``; sphere: ``(r, BIG, BIG)``.
     """
-    s0, s1, s2 = size.unbind(-1)
-    big = torch.full_like(s0, _BIG)
-    is_box, is_cyl = code == BOX, code == CYLINDER
-    return (torch.where(is_box, 0.5 * s0, s0),
-            torch.where(is_box, 0.5 * s1, torch.where(is_cyl, 0.5 * s1, big)),
-            torch.where(is_box, 0.5 * s2, big))
+    big = torch.full_like(size[0], _BIG)
+    cyl = torch.stack([size[0], 0.5 * size[1], big])
+    sph = torch.stack([size[0], big, big])
+    return torch.where(code == BOX, 0.5 * size, torch.where(code == CYLINDER, cyl, sph))
 
 
-def _local_sdf(p, code: torch.Tensor, h, with_grad: bool = False):
+def _local_sdf(p: torch.Tensor, code: torch.Tensor, h: torch.Tensor, with_grad: bool = False):
     """Exact signed distance of spheres, boxes and cylinders in their own frame, one formula.
 
     Each shape is ``q = u(p) - h`` with nonnegative "coordinates" ``u`` whose gradients are
@@ -161,64 +143,54 @@ def _local_sdf(p, code: torch.Tensor, h, with_grad: bool = False):
 
     Parameters
     ----------
-    p : tuple of three (...) tensors
+    p : (3, ...) tensor
     code : (...) long tensor
-    h : tuple of three (...) tensors from :func:`_half_dims`
+    h : (3, ...) tensor from :func:`_half_dims`
     with_grad : bool
-        Also return the analytic unit gradient (outward normal, local frame).
+        Also return the analytic unit gradient (outward normal, local frame; not differentiable).
 
     Returns
     -------
-    f : (...) tensor, and g : tuple of three (...) tensors when ``with_grad``
+    f : (...) tensor, and g : (3, ...) tensor when ``with_grad``
     """
-    px, py, pz = p
     is_box, is_cyl = code == BOX, code == CYLINDER
-    ax, ay, az = px.abs(), py.abs(), pz.abs()
-    rxy2 = px * px + py * py
-    rxy, rn = _sqrt_safe(rxy2), _sqrt_safe(rxy2 + pz * pz)
+    a = p.abs()
+    rxy2 = p[0] * p[0] + p[1] * p[1]
+    rxy, rn = _sqrt_safe(rxy2), _sqrt_safe(rxy2 + p[2] * p[2])
     zero = torch.zeros_like(rn)
-    ux = torch.where(is_box, ax, torch.where(is_cyl, rxy, rn))
-    uy = torch.where(is_box, ay, torch.where(is_cyl, az, zero))
-    uz = torch.where(is_box | is_cyl, az, zero)
-    qx, qy, qz = ux - h[0], uy - h[1], uz - h[2]
-    ox, oy, oz = qx.clamp(min=0), qy.clamp(min=0), qz.clamp(min=0)
-    out = _sqrt_safe(ox * ox + oy * oy + oz * oz)
-    qmax = torch.maximum(torch.maximum(qx, qy), qz)
+    u = torch.where(is_box, a, torch.where(is_cyl, torch.stack([rxy, a[2], a[2]]), torch.stack([rn, zero, zero])))
+    q = u - h
+    qp = q.clamp(min=0)
+    out = _sqrt_safe(_dot(qp, qp))
+    qmax = q.amax(0)
     f = out + qmax.clamp(max=0)
     if not with_grad:
         return f
     with torch.no_grad():
         outside = qmax > 0
-        ix = (qx >= qy) & (qx >= qz)
-        iy = ~ix & (qy >= qz)
-        iz = ~ix & ~iy
-        inv = 1.0 / out
-        wx = torch.where(outside, ox * inv, ix.to(f.dtype))
-        wy = torch.where(outside, oy * inv, iy.to(f.dtype))
-        wz = torch.where(outside, oz * inv, iz.to(f.dtype))
+        ix = (q[0] >= q[1]) & (q[0] >= q[2])
+        iy = ~ix & (q[1] >= q[2])
+        onehot = torch.stack([ix, iy, ~ix & ~iy]).to(f.dtype)
+        w = torch.where(outside, qp / out, onehot)
         one = torch.ones_like(f)
-        sx, sy, sz = (torch.where(c >= 0, one, -one) for c in (px, py, pz))
-        okxy = rxy2 > 0
-        rx = torch.where(okxy, px / rxy, one)
-        ry = torch.where(okxy, py / rxy, zero)
-        okn = rn * rn > 2 * torch.finfo(f.dtype).tiny
-        nx, ny, nz = (torch.where(okn, c / rn, d) for c, d in ((px, zero), (py, zero), (pz, one)))
-        g_box = (wx * sx, wy * sy, wz * sz)
-        g_cyl = (wx * rx, wx * ry, (wy + wz) * sz)  # wz is never set for a cylinder (h_z = BIG)
-        g_sph = (wx * nx, wx * ny, wx * nz)
-        g = _select(is_box, g_box, _select(is_cyl, g_cyl, g_sph))
+        sgn = torch.where(p >= 0, 1.0, -1.0).to(f.dtype)
+        g_box = w * sgn
+        ok = rxy2 > 0
+        g_cyl = torch.stack([w[0] * torch.where(ok, p[0] / rxy, one), w[0] * torch.where(ok, p[1] / rxy, zero),
+                             (w[1] + w[2]) * sgn[2]])  # w[2] is 0 for a cylinder (h_z = BIG)
+        g_sph = w[0] * _unit(p, torch.stack([zero, zero, one]))
+        g = torch.where(is_box, g_box, torch.where(is_cyl, g_cyl, g_sph))
     return f, g
 
 
-def _boxcyl_sdf_fast(px, py, pz, is_box, hx, hy, hz):
+def _boxcyl_sdf_fast(p: torch.Tensor, is_box: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
     """:func:`_local_sdf` for boxes and cylinders only, no gradient (the search's inner loop)."""
-    ax, ay, az = px.abs(), py.abs(), pz.abs()
-    qx = torch.where(is_box, ax, torch.sqrt(px * px + py * py)).sub_(hx)
-    qy = torch.where(is_box, ay, az).sub_(hy)
-    qz = az.sub_(hz)
-    m = torch.maximum(torch.maximum(qx, qy), qz).clamp_(max=0)
-    qx, qy, qz = qx.clamp_(min=0), qy.clamp_(min=0), qz.clamp_(min=0)
-    return torch.sqrt(qx * qx + qy * qy + qz * qz).add_(m)
+    a = p.abs()
+    rxy = torch.addcmul(p[0] * p[0], p[1], p[1]).sqrt_()
+    q = torch.where(is_box, a, torch.stack([rxy, a[2], a[2]])).sub_(h)
+    m = q.amax(0).clamp_(max=0)
+    q.clamp_(min=0)
+    return q.mul_(q).sum(0).sqrt_().add_(m)
 
 
 # ====================================================================== primitive SDFs
@@ -237,8 +209,8 @@ def sdf_sphere(x: torch.Tensor, pose: torch.Tensor, radius) -> torch.Tensor:
     -------
     (...) tensor
     """
-    d = _sub(_comps(x), _comps(pose[..., :3, 3]))
-    return _sqrt_safe(_dot(d, d)) - _as(radius, x)
+    d = x - pose[..., :3, 3]
+    return _sqrt_safe(_dot(_first(d), _first(d))) - _as(radius, x)
 
 
 def sdf_box(x: torch.Tensor, pose: torch.Tensor, size) -> torch.Tensor:
@@ -256,12 +228,12 @@ def sdf_box(x: torch.Tensor, pose: torch.Tensor, size) -> torch.Tensor:
     -------
     (...) tensor
     """
-    R, t = _pose_comps(pose)
-    p = _to_local_c(_comps(x), R, t)
-    h = _comps(0.5 * _as(size, x))
-    q = tuple(c.abs() - hc for c, hc in zip(p, h))
-    o = tuple(c.clamp(min=0) for c in q)
-    return _sqrt_safe(_dot(o, o)) + torch.maximum(torch.maximum(q[0], q[1]), q[2]).clamp(max=0)
+    size = _as(size, x)
+    batch = torch.broadcast_shapes(x.shape[:-1], pose.shape[:-2], size.shape[:-1])
+    R, t = _pose_b(pose, batch)
+    q = _to_local(_first(x, batch), R, t).abs() - 0.5 * _first(size, batch)
+    o = q.clamp(min=0)
+    return _sqrt_safe(_dot(o, o)) + q.amax(0).clamp(max=0)
 
 
 def sdf_cylinder(x: torch.Tensor, pose: torch.Tensor, radius, length) -> torch.Tensor:
@@ -279,10 +251,11 @@ def sdf_cylinder(x: torch.Tensor, pose: torch.Tensor, radius, length) -> torch.T
     -------
     (...) tensor
     """
-    R, t = _pose_comps(pose)
-    px, py, pz = _to_local_c(_comps(x), R, t)
-    q1 = _sqrt_safe(px * px + py * py) - _as(radius, x)
-    q2 = pz.abs() - 0.5 * _as(length, x)
+    batch = torch.broadcast_shapes(x.shape[:-1], pose.shape[:-2])
+    R, t = _pose_b(pose, batch)
+    p = _to_local(_first(x, batch), R, t)
+    q1 = _sqrt_safe(p[0] * p[0] + p[1] * p[1]) - _as(radius, x)
+    q2 = p[2].abs() - 0.5 * _as(length, x)
     o1, o2 = q1.clamp(min=0), q2.clamp(min=0)
     return _sqrt_safe(o1 * o1 + o2 * o2) + torch.maximum(q1, q2).clamp(max=0)
 
@@ -302,9 +275,9 @@ def sdf_plane(x: torch.Tensor, point, normal) -> torch.Tensor:
     -------
     (...) tensor
     """
-    n = _comps(_as(normal, x))
-    d = _sub(_comps(x), _comps(_as(point, x)))
-    return _dot(d, n) / _sqrt_safe(_dot(n, n))
+    n = _as(normal, x)
+    n = n / _sqrt_safe((n * n).sum(-1, keepdim=True))
+    return ((x - _as(point, x)) * n).sum(-1)
 
 
 def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_normal: bool = False):
@@ -317,8 +290,8 @@ def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_norma
     pose : (..., 4, 4) tensor
     size : (..., 3) tensor (see the module conventions)
     return_normal : bool
-        Also return the analytic unit gradient of the distance (world frame, outward; for
-        points on a medial set, e.g. a box centre, one of the one-sided gradients).
+        Also return the analytic unit gradient of the distance (world frame, outward; not
+        differentiable; on a medial set, e.g. a box centre, one of the one-sided gradients).
 
     Returns
     -------
@@ -327,32 +300,47 @@ def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_norma
     if not isinstance(shape, torch.Tensor):
         shape = torch.tensor(shape_code(shape), device=x.device)
     size = _as(size, x)
-    R, t = _pose_comps(pose)
-    p = _to_local_c(_comps(x), R, t)
-    batch = torch.broadcast_shapes(p[0].shape, shape.shape, size.shape[:-1])
-    p = tuple(c.expand(batch) for c in p)
+    batch = torch.broadcast_shapes(x.shape[:-1], pose.shape[:-2], shape.shape, size.shape[:-1])
+    R, t = _pose_b(pose, batch)
+    p = _to_local(_first(x, batch), R, t)
     shape = shape.expand(batch)
-    h = _half_dims(shape, size.expand(*batch, 3))
+    h = _half_dims(shape, _first(size, batch))
     if not return_normal:
         return _local_sdf(p, shape, h)
     f, g = _local_sdf(p, shape, h, with_grad=True)
-    return f, _vec(_rotate_c(R, g))
+    return f, _last(_rotate(R, g))
 
 
 # ====================================================================== capsule distances
-def _point_segment_t(a, d, c) -> torch.Tensor:
-    """Parameter in [0, 1] of the point of segment ``a + t d`` closest to ``c`` (tuples)."""
-    dd = _dot(d, d)
-    num = _dot(_sub(c, a), d)
-    ok = dd > torch.finfo(dd.dtype).tiny
-    return torch.where(ok, num / torch.where(ok, dd, torch.ones_like(dd)), torch.zeros_like(dd)).clamp(0, 1)
+def _argmin0(f: torch.Tensor) -> torch.Tensor:
+    """Index of the first minimum along dim 0 (``amin`` is much cheaper than ``min(0)`` on CPU)."""
+    if f.numel() <= 4096:
+        return f.min(0)[1]
+    idx = torch.arange(f.shape[0], device=f.device).view(-1, *([1] * (f.dim() - 1)))
+    return torch.where(f == f.amin(0), idx, f.shape[0]).amin(0)
+
+
+_GRIDS: dict = {}
+
+
+def _search_grids(points: int, iters: int, dtype, device):
+    """Offsets ``j * sp_r`` (points, 1, ...) of every round and the spacings ``sp_r``."""
+    key = (points, iters, dtype, torch.device(device))
+    if key not in _GRIDS:
+        m1 = points - 1
+        sps = [(1.0 / m1) * (2.0 / m1) ** r for r in range(iters)]
+        base = torch.arange(points, dtype=torch.float64)
+        _GRIDS[key] = ([(base * sp).to(dtype=dtype, device=device) for sp in sps], sps)
+    return _GRIDS[key]
 
 
 def _convex_segment_search(a, d, is_box, h, points: int, iters: int) -> torch.Tensor:
     """Two candidate minimisers ``t`` in [0, 1] of the convex ``f(t) = sdf(a + t d)`` (no gradient).
 
-    ``a``, ``d``, ``h`` are local-frame tuples of (...) tensors; the grid runs along a new
-    leading dim. See the module docstring for the method and its accuracy.
+    ``a``, ``d``, ``h`` : (3, ...) local-frame tensors; the grid runs along a new dim 1. The
+    bracket of each round is ``[t_(i-1), t_(i+1)]`` around the best grid point ``i``, slid back
+    inside [0, 1] where it sticks out (it still contains the minimiser), so the spacing is the
+    same for every segment. See the module docstring for the accuracy.
 
     Returns
     -------
@@ -360,56 +348,64 @@ def _convex_segment_search(a, d, is_box, h, points: int, iters: int) -> torch.Te
         The best grid point of the last round and the parabolic step from it.
     """
     with torch.no_grad():
-        a = tuple(c.detach() for c in a)
-        d = tuple(c.detach() for c in d)
-        h = tuple(c.detach() for c in h)
-        m1 = points - 1
-        shape = a[0].shape
-        grid = torch.arange(points, dtype=a[0].dtype, device=a[0].device).view(points, *([1] * len(shape)))
-        lo = torch.zeros(shape, dtype=a[0].dtype, device=a[0].device)
-        sp = torch.full_like(lo, 1.0 / m1)
-        for _ in range(iters):
-            t = lo + sp * grid                                                   # (M, ...)
-            f = _boxcyl_sdf_fast(a[0] + t * d[0], a[1] + t * d[1], a[2] + t * d[2], is_box, *h)
-            i = f.argmin(0)
-            ilo, ihi = (i - 1).clamp(min=0), (i + 1).clamp(max=m1)
-            t_best, sp_last = lo + i * sp, sp
-            lo, sp = lo + ilo * sp, (ihi - ilo) * sp / m1
+        a, d, h = a.detach().unsqueeze(1), d.detach().unsqueeze(1), h.detach().unsqueeze(1)
+        shape = a.shape[2:]
+        grids, sps = _search_grids(points, iters, a.dtype, a.device)
+        view = (points,) + (1,) * len(shape)
+        lo = torch.zeros(shape, dtype=a.dtype, device=a.device)
+        for r in range(iters):
+            sp = sps[r]
+            t = lo + grids[r].view(view)                                          # (M, ...)
+            f = _boxcyl_sdf_fast(torch.addcmul(a, t, d), is_box, h)               # (M, ...)
+            fmin = f.amin(0)
+            t_best = torch.where(f == fmin, t, 2.0).amin(0)                       # first minimiser
+            if r < iters - 1:
+                # new bracket [t_(i-1), t_(i+1)], slid inside [0, 1]; it still holds the minimiser
+                lo = (t_best - sp).clamp_(0.0, 1.0 - 2.0 * sp)
         # parabolic step through the best point of the last grid and its neighbours
-        f0 = f.gather(0, i.unsqueeze(0)).squeeze(0)
-        fm = f.gather(0, ilo.unsqueeze(0)).squeeze(0)
-        fp = f.gather(0, ihi.unsqueeze(0)).squeeze(0)
-        curv = fm - 2 * f0 + fp
-        ok = (i > 0) & (i < m1) & (curv > 0)
-        delta = torch.where(ok, 0.5 * sp_last * (fm - fp) / torch.where(ok, curv, torch.ones_like(curv)),
-                            torch.zeros_like(curv))
-        t_par = (t_best + delta.clamp(-sp_last, sp_last)).clamp(0, 1)
+        i = ((t_best - lo) / sp).round_().long().clamp_(0, points - 1).unsqueeze(0)
+        fm = f.gather(0, (i - 1).clamp_(min=0)).squeeze(0)
+        fp = f.gather(0, (i + 1).clamp_(max=points - 1)).squeeze(0)
+        i = i.squeeze(0)
+        curv = fm - 2 * fmin + fp
+        ok = (i > 0) & (i < points - 1) & (curv > 0)
+        delta = (0.5 * sp) * (fm - fp) / torch.where(ok, curv, torch.ones_like(curv))
+        t_par = (t_best + torch.where(ok, delta, torch.zeros_like(delta)).clamp_(-sp, sp)).clamp_(0, 1)
     return torch.stack([t_best, t_par])
 
 
-def _capsule_primitive_c(a, b, radius, shape, R, tr, size, points, iters):
-    """Core of :func:`capsule_primitive_distance` on component tuples.
+def _capsule_primitive(a, b, radius, shape, R, tr, size, points, iters):
+    """Core of :func:`capsule_primitive_distance`, component-first.
+
+    Parameters
+    ----------
+    a, b : (3, ...) tensor
+    radius : (...) tensor
+    shape : (...) long tensor
+    R : (3, 3, ...) tensor, tr : (3, ...) tensor
+    size : (3, ...) tensor
 
     Returns
     -------
-    d : (...) tensor, s : tuple (world witness on the segment), n : tuple (world normal)
+    d : (...) tensor, s : (3, ...) world witness on the segment, n : (3, ...) world normal
     """
-    a_l, b_l = _to_local_c(a, R, tr), _to_local_c(b, R, tr)
-    d_l = _sub(b_l, a_l)
+    ab_l = _to_local(torch.stack([a, b], 1), R.unsqueeze(2), tr.unsqueeze(1))    # (3, 2, ...)
+    a_l, d_l = ab_l[:, 0], ab_l[:, 1] - ab_l[:, 0]
     h = _half_dims(shape, size)
     tc = _convex_segment_search(a_l, d_l, shape == BOX, h, points, iters)       # (2, ...)
-    with torch.no_grad():
-        t_sph = _point_segment_t(tuple(c.detach() for c in a_l), tuple(c.detach() for c in d_l),
-                                 (0.0, 0.0, 0.0))
-        tc = torch.where(shape == SPHERE, t_sph, tc)
-    p = _axpy(a_l, tc, d_l)                                                     # (2, ...) each
-    f, g = _local_sdf(p, shape, h, with_grad=True)
-    k = f.detach().argmin(0, keepdim=True)
+    with torch.no_grad():  # sphere: the exact closest point to the centre (the local origin)
+        a0, d0 = a_l.detach(), d_l.detach()
+        dd = _dot(d0, d0)
+        ok = dd > torch.finfo(dd.dtype).tiny
+        t_sph = torch.where(ok, -_dot(a0, d0) / torch.where(ok, dd, torch.ones_like(dd)), torch.zeros_like(dd))
+        tc = torch.where(shape == SPHERE, t_sph.clamp_(0, 1), tc)
+    p = torch.addcmul(a_l.unsqueeze(1), tc, d_l.unsqueeze(1))                   # (3, 2, ...)
+    f, g = _local_sdf(p, shape, h.unsqueeze(1), with_grad=True)
+    k = f.detach().min(0, keepdim=True)[1]
     d = f.gather(0, k).squeeze(0) - radius
-    t = tc.gather(0, k).squeeze(0)
-    g = tuple(c.gather(0, k).squeeze(0) for c in g)
-    s = _axpy(a, t, _sub(b, a))
-    return d, s, _rotate_c(R, g)
+    t = tc.gather(0, k)
+    g = g.gather(1, k.unsqueeze(0).expand(3, *k.shape)).squeeze(1)
+    return d, a + t * (b - a), _rotate(R, g)
 
 
 def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, pose: torch.Tensor, size,
@@ -417,8 +413,8 @@ def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, 
     """Signed distance between capsules and spheres/boxes/cylinders (selected per element).
 
     Sphere: exact. Box and cylinder: convex search along the segment, see the module docstring
-    (never below the true distance; with the defaults the excess is <= 1e-9 m for a segment
-    outside the body and <= 2.4e-5 |b - a| when it penetrates).
+    (never below the true distance; with the defaults the excess is ~1e-9 m for a segment outside
+    the body and at most 7.9e-5 |b - a| when it penetrates).
 
     Parameters
     ----------
@@ -446,12 +442,12 @@ def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, 
     size, radius = _as(size, a), _as(radius, a)
     batch = torch.broadcast_shapes(a.shape[:-1], b.shape[:-1], radius.shape, shape.shape, pose.shape[:-2],
                                    size.shape[:-1])
-    R, tr = _pose_comps(pose.expand(*batch, 4, 4))
-    d, s, n = _capsule_primitive_c(_comps(a.expand(*batch, 3)), _comps(b.expand(*batch, 3)), radius.expand(batch),
-                                   shape.expand(batch), R, tr, size.expand(*batch, 3), points, iters)
+    R, tr = _pose_b(pose, batch)
+    d, s, n = _capsule_primitive(_first(a, batch), _first(b, batch), radius.expand(batch), shape.expand(batch),
+                                 R, tr, _first(size, batch), points, iters)
     if not return_witness:
         return d
-    return d, (_vec(s), _vec(n))
+    return d, (_last(s), _last(n))
 
 
 def capsule_sphere_distance(a, b, radius, pose, sphere_radius, return_witness: bool = False):
@@ -492,20 +488,20 @@ def capsule_plane_distance(a, b, radius, point, normal, return_witness: bool = F
     -------
     d : (...) tensor, and ``(s, n)`` when ``return_witness``
     """
-    n = _as(normal, a)
-    n = n / _sqrt_safe(_dot(_comps(n), _comps(n))).unsqueeze(-1)
-    da, db = sdf_plane(a, point, n), sdf_plane(b, point, n)
+    da, db = sdf_plane(a, point, normal), sdf_plane(b, point, normal)
     d = torch.minimum(da, db) - _as(radius, a)
     if not return_witness:
         return d
+    n = _as(normal, a)
+    n = n / _sqrt_safe((n * n).sum(-1, keepdim=True))
     s = torch.where((da <= db).unsqueeze(-1), a, b)
     return d, (s, n.expand_as(s))
 
 
-def _segment_params_c(a1, d1, a2, d2):
-    """Core of :func:`segment_closest_params` on component tuples (no gradient)."""
+def _segment_params(a1, d1, a2, d2):
+    """Core of :func:`segment_closest_params`, component-first (3, ...) inputs, no gradient."""
     with torch.no_grad():
-        r = _sub(a1, a2)
+        r = a1 - a2
         A, E, Bv, C, F = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2), _dot(d1, r), _dot(d2, r)
         tiny = torch.finfo(A.dtype).tiny
         eps = 64 * torch.finfo(A.dtype).eps
@@ -513,13 +509,13 @@ def _segment_params_c(a1, d1, a2, d2):
         iA, iE = 1.0 / torch.where(A > tiny, A, one), 1.0 / torch.where(E > tiny, E, one)
         den = A * E - Bv * Bv
         ok = den > eps * A * E
-        s0 = torch.where(ok, (Bv * F - C * E) / torch.where(ok, den, one), zero).clamp(0, 1)
-        t0 = ((Bv * s0 + F) * iE).clamp(0, 1)
-        s0 = ((Bv * t0 - C) * iA).clamp(0, 1)
-        S = torch.stack([s0, zero, one, (-C * iA).clamp(0, 1), ((Bv - C) * iA).clamp(0, 1)])
-        T = torch.stack([t0, (F * iE).clamp(0, 1), ((Bv + F) * iE).clamp(0, 1), zero, one])
-        diff = tuple(r[i] + S * d1[i] - T * d2[i] for i in range(3))
-        k = _dot(diff, diff).argmin(0, keepdim=True)
+        s0 = torch.where(ok, (Bv * F - C * E) / torch.where(ok, den, one), zero).clamp_(0, 1)
+        t0 = ((Bv * s0 + F) * iE).clamp_(0, 1)
+        s0 = ((Bv * t0 - C) * iA).clamp_(0, 1)
+        S = torch.stack([s0, zero, one, (-C * iA).clamp_(0, 1), ((Bv - C) * iA).clamp_(0, 1)])
+        T = torch.stack([t0, (F * iE).clamp_(0, 1), ((Bv + F) * iE).clamp_(0, 1), zero, one])
+        diff = r.unsqueeze(1) + S * d1.unsqueeze(1) - T * d2.unsqueeze(1)      # (3, 5, ...)
+        k = _argmin0(_dot(diff, diff)).unsqueeze(0)
         return S.gather(0, k).squeeze(0), T.gather(0, k).squeeze(0)
 
 
@@ -539,27 +535,32 @@ def segment_closest_params(a1, b1, a2, b2):
     -------
     s, t : (...) tensor
     """
-    batch = torch.broadcast_shapes(a1.shape, b1.shape, a2.shape, b2.shape)
-    a1, b1, a2, b2 = (_comps(x.expand(batch)) for x in (a1, b1, a2, b2))
-    return _segment_params_c(a1, _sub(b1, a1), a2, _sub(b2, a2))
+    batch = torch.broadcast_shapes(a1.shape, b1.shape, a2.shape, b2.shape)[:-1]
+    a1, b1, a2, b2 = (_first(x, batch) for x in (a1, b1, a2, b2))
+    return _segment_params(a1, b1 - a1, a2, b2 - a2)
 
 
-def _capsule_capsule_c(a1, b1, r1, a2, b2, r2, witness: bool):
-    """Core of :func:`capsule_capsule_distance` on component tuples."""
-    d1, d2 = _sub(b1, a1), _sub(b2, a2)
-    s, t = _segment_params_c(a1, d1, a2, d2)
-    p1, p2 = _axpy(a1, s, d1), _axpy(a2, t, d2)
-    diff = _sub(p1, p2)
-    d = _sqrt_safe(_dot(diff, diff)) - r1 - r2
+def _capsule_capsule(a1, b1, r1, a2, b2, r2, witness: bool):
+    """Core of :func:`capsule_capsule_distance`, component-first."""
+    d1, d2 = b1 - a1, b2 - a2
+    s, t = _segment_params(a1, d1, a2, d2)
+    p1, p2 = a1 + s * d1, a2 + t * d2
+    diff = p1 - p2
+    sq = _dot(diff, diff)
+    d = _sqrt_safe(sq) - r1 - r2
     if not witness:
         return d, None, None, None
     with torch.no_grad():
-        one, zero = torch.ones_like(d), torch.zeros_like(d)
-        ex, ey, ez = (one, zero, zero), (zero, one, zero), (zero, zero, one)
-        d1n = tuple(c.detach() for c in d1)
-        perp = _unit_c(_cross(d1n, ex), _unit_c(_cross(d1n, ey), ez))
-        fallback = _unit_c(_cross(d1n, tuple(c.detach() for c in d2)), perp)
-    n = _unit_c(diff, fallback)
+        small = sq <= torch.finfo(sq.dtype).tiny
+        if bool(small.any()):  # intersecting axes: the common normal, else any normal of segment 1
+            one, zero = torch.ones_like(sq), torch.zeros_like(sq)
+            e = [torch.stack(v) for v in ((one, zero, zero), (zero, one, zero), (zero, zero, one))]
+            d1n = d1.detach()
+            perp = _unit(_cross(d1n, e[0]), _unit(_cross(d1n, e[1]), e[2]))
+            fallback = _unit(_cross(d1n, d2.detach()), perp)
+        else:
+            fallback = diff.detach()
+        n = _unit(diff.detach(), fallback)
     return d, p1, p2, n
 
 
@@ -584,12 +585,13 @@ def capsule_capsule_distance(a1, b1, r1, a2, b2, r2, return_witness: bool = Fals
     -------
     d : (...) tensor, and ``(p1, p2, n)`` when ``return_witness``
     """
-    batch = torch.broadcast_shapes(a1.shape, b1.shape, a2.shape, b2.shape)
-    a1, b1, a2, b2 = (_comps(x.expand(batch)) for x in (a1, b1, a2, b2))
-    d, p1, p2, n = _capsule_capsule_c(a1, b1, _as(r1, a1[0]), a2, b2, _as(r2, a1[0]), return_witness)
+    batch = torch.broadcast_shapes(a1.shape[:-1], b1.shape[:-1], a2.shape[:-1], b2.shape[:-1],
+                                   torch.as_tensor(r1).shape, torch.as_tensor(r2).shape)
+    a1, b1, a2, b2 = (_first(x, batch) for x in (a1, b1, a2, b2))
+    d, p1, p2, n = _capsule_capsule(a1, b1, _as(r1, a1), a2, b2, _as(r2, a1), return_witness)
     if not return_witness:
         return d
-    return d, (_vec(p1), _vec(p2), _vec(n))
+    return d, (_last(p1), _last(p2), _last(n))
 
 
 # ====================================================================== scenes
@@ -1081,15 +1083,11 @@ class RobotCollisionModel:
         return self._cache[key]
 
     # ------------------------------------------------------------------ capsules
-    def _ends(self, T: torch.Tensor, k) -> torch.Tensor:
-        """(C, B, 3, 2) world endpoints: ``[..., :, 0]`` is ``a``, ``[..., :, 1]`` is ``b``."""
-        Tc = T.index_select(0, k["frames"])                                       # (C, B, 4, 4)
-        return Tc[..., :3, :3] @ k["ends_T"] + Tc[..., :3, 3:]
-
     @staticmethod
-    def _ab(X: torch.Tensor):
-        """Component tuples of ``a`` and ``b`` from (P, B, 3, 2) endpoints."""
-        return tuple(X[..., i, 0] for i in range(3)), tuple(X[..., i, 1] for i in range(3))
+    def _ends(T: torch.Tensor, k) -> torch.Tensor:
+        """(3, 2, C, B) world endpoints (a view): ``[:, 0]`` is ``a``, ``[:, 1]`` is ``b``."""
+        Tc = T.index_select(0, k["frames"])                                       # (C, B, 4, 4)
+        return (Tc[..., :3, :3] @ k["ends_T"] + Tc[..., :3, 3:]).permute(2, 3, 0, 1)
 
     def capsules(self, T: torch.Tensor):
         """World capsules from an FK result.
@@ -1106,7 +1104,7 @@ class RobotCollisionModel:
             Same order as :attr:`capsule_links`.
         """
         k = self._consts(T.dtype, T.device)
-        return self._ends(T, k).permute(1, 0, 3, 2), k["radii"]
+        return self._ends(T, k).permute(3, 2, 1, 0), k["radii"]
 
     # ------------------------------------------------------------------ distances (autograd-friendly)
     def primitive_distances(self, T: torch.Tensor, prims: Primitives) -> torch.Tensor:
@@ -1133,9 +1131,8 @@ class RobotCollisionModel:
     def table_distances(self, T: torch.Tensor, table_height: float = 0.0) -> torch.Tensor:
         """(B, C_t) signed heights above the table of the capsules in :attr:`table_capsules`."""
         k = self._consts(T.dtype, T.device)
-        X = self._ends(T, k).index_select(0, k["table"])
-        d = torch.minimum(X[..., 2, 0], X[..., 2, 1]) - table_height - k["radii"][k["table"]].unsqueeze(-1)
-        return d.T
+        z = self._ends(T, k)[2].index_select(1, k["table"])                      # (2, Ct, B)
+        return (z.amin(0) - table_height - k["radii"][k["table"]].unsqueeze(-1)).T
 
     def self_distances(self, T: torch.Tensor) -> torch.Tensor:
         """(B, S) signed distances of the pairs in :attr:`self_pairs`."""
@@ -1143,9 +1140,8 @@ class RobotCollisionModel:
         X = self._ends(T, k)
         pi, pj = k["pairs"].unbind(-1)
         r = k["radii"].unsqueeze(-1)
-        a1, b1 = self._ab(X.index_select(0, pi))
-        a2, b2 = self._ab(X.index_select(0, pj))
-        return _capsule_capsule_c(a1, b1, r[pi], a2, b2, r[pj], False)[0].T
+        Xi, Xj = X.index_select(2, pi), X.index_select(2, pj)
+        return _capsule_capsule(Xi[:, 0], Xi[:, 1], r[pi], Xj[:, 0], Xj[:, 1], r[pj], False)[0].T
 
     # ------------------------------------------------------------------ flattened pairs + Jacobian
     @staticmethod
@@ -1208,7 +1204,7 @@ class RobotCollisionModel:
             T = self.robot.forward_kinematics(q)
         B = q.shape[0]
         k = self._consts(T.dtype, T.device)
-        X = self._ends(T, k)                                                      # (C, B, 3, 2)
+        X = self._ends(T, k)                                                      # (3, 2, C, B)
         r = k["radii"].unsqueeze(-1)                                              # (C, 1)
         obs = scene.obstacles if scene.obstacles is not None else Primitives.empty(B, T.dtype, T.device)
         tgt = scene.target if scene.target is not None else Primitives.empty(B, T.dtype, T.device)
@@ -1219,24 +1215,24 @@ class RobotCollisionModel:
         # table: the lower endpoint decides (exact)
         tab = lay["tab"]
         if len(tab):
-            Xt = X.index_select(0, tab)                                           # (Ct, B, 3, 2)
-            za, zb = Xt[..., 2, 0], Xt[..., 2, 1]
-            low = za <= zb
-            ds.append(torch.minimum(za, zb) - scene.table_height - r[tab])
-            ss.append(tuple(torch.where(low, Xt[..., i, 0], Xt[..., i, 1]) for i in range(3)))
-            zero = torch.zeros_like(za)
-            ns.append((zero, zero, torch.ones_like(za)))
-            vs.append(torch.ones(za.shape, dtype=torch.bool, device=T.device))
+            Xt = X.index_select(2, tab)                                           # (3, 2, Ct, B)
+            low = Xt[2, 0] <= Xt[2, 1]
+            ds.append(torch.minimum(Xt[2, 0], Xt[2, 1]) - scene.table_height - r[tab])
+            ss.append(torch.where(low, Xt[:, 0], Xt[:, 1]))
+            nz = torch.zeros_like(Xt[:, 0])
+            nz[2] = 1.0
+            ns.append(nz)
+            vs.append(torch.ones(low.shape, dtype=torch.bool, device=T.device))
         # obstacles and target: one batched capsule-primitive call, pairs first
         pc, po = lay["prim_c"], lay["prim_o"]
         if len(pc):
             shape = torch.cat([obs.shape, tgt.shape], 1).T.index_select(0, po)    # (P2, B)
-            pose = torch.cat([obs.pose, tgt.pose], 1).transpose(0, 1).index_select(0, po)
-            size = torch.cat([obs.size, tgt.size], 1).transpose(0, 1).index_select(0, po)
+            pose = torch.cat([obs.pose, tgt.pose], 1).permute(2, 3, 1, 0).index_select(2, po)  # (4, 4, P2, B)
+            size = torch.cat([obs.size, tgt.size], 1).permute(2, 1, 0).index_select(1, po)     # (3, P2, B)
             valid = torch.cat([obs.mask(), tgt.mask()], 1).T.index_select(0, po)
-            a, b = self._ab(X.index_select(0, pc))
-            R, tr = _pose_comps(pose)
-            d, s, n = _capsule_primitive_c(a, b, r[pc], shape, R, tr, size, self.points, self.iters)
+            Xp = X.index_select(2, pc)
+            d, s, n = _capsule_primitive(Xp[:, 0], Xp[:, 1], r[pc], shape, pose[:3, :3], pose[:3, 3], size,
+                                         self.points, self.iters)
             ds.append(torch.where(valid, d, torch.full_like(d, self.pad_distance)))
             ss.append(s)
             ns.append(n)
@@ -1244,41 +1240,34 @@ class RobotCollisionModel:
         # self
         pi, pj = k["pairs"].unbind(-1)
         if len(pi):
-            a1, b1 = self._ab(X.index_select(0, pi))
-            a2, b2 = self._ab(X.index_select(0, pj))
-            d, p1, _, n = _capsule_capsule_c(a1, b1, r[pi], a2, b2, r[pj], True)
+            Xi, Xj = X.index_select(2, pi), X.index_select(2, pj)
+            d, p1, _, n = _capsule_capsule(Xi[:, 0], Xi[:, 1], r[pi], Xj[:, 0], Xj[:, 1], r[pj], True)
             ds.append(d)
             ss.append(p1)
             ns.append(n)
             vs.append(torch.ones(d.shape, dtype=torch.bool, device=T.device))
         if ds:
             d, valid = torch.cat(ds, 0), torch.cat(vs, 0)                          # (P, B)
-            s = tuple(torch.cat([x[i] for x in ss], 0) for i in range(3))
-            n = tuple(torch.cat([x[i] for x in ns], 0) for i in range(3))
+            s, n = torch.cat(ss, 1), torch.cat(ns, 1)                              # (3, P, B)
         else:
             d, valid = T.new_zeros(0, B), torch.zeros(0, B, dtype=torch.bool, device=T.device)
-            s = n = (d, d, d)
+            s = n = T.new_zeros(3, 0, B)
         J = None
         if jacobian:
             J = self._jacobian(T, s, n, lay["jmask"], k)                          # (B, P, 14)
-            J = torch.where(valid.T.unsqueeze(-1), J, torch.zeros_like(J))
-        return CollisionDistances(d.T.contiguous(), J, valid.T.contiguous(), lay["groups"], lay["capsule"],
-                                  lay["other"], _vec(s).transpose(0, 1), _vec(n).transpose(0, 1))
+            if not bool(valid.all()):
+                J = J * valid.T.unsqueeze(-1)
+        return CollisionDistances(d.T, J, valid.T, lay["groups"], lay["capsule"], lay["other"],
+                                  s.permute(2, 1, 0), n.permute(2, 1, 0))
 
     def _jacobian(self, T, s, n, jmask, k):
-        """(B, P, 14) from witness points ``s`` and normals ``n`` (tuples of (P, B) tensors)."""
+        """(B, P, 14) from witness points ``s`` and normals ``n`` ((3, P, B) tensors)."""
         z, o = self.robot.joint_axes_world(T)                                     # (n_chain, B, 3)
-        zc, oc = _comps(z), _comps(o)
-        rev = k["revolute"].unsqueeze(-1)
-        zero = torch.zeros_like(zc[0])
-        m = _cross(oc, zc)
-        twist = torch.stack([torch.where(rev, zc[0], zero), torch.where(rev, zc[1], zero),
-                             torch.where(rev, zc[2], zero), torch.where(rev, m[0], zc[0]),
-                             torch.where(rev, m[1], zc[1]), torch.where(rev, m[2], zc[2])]).permute(2, 0, 1)
-        s = tuple(c.detach() for c in s)
-        n = tuple(c.detach() for c in n)
-        w = _cross(s, n)
-        wrench = torch.stack([w[0], w[1], w[2], n[0], n[1], n[2]], -1).transpose(0, 1)  # (B, P, 6)
+        rev = k["revolute"].view(-1, 1, 1)
+        twist = torch.cat([torch.where(rev, z, torch.zeros_like(z)),
+                           torch.where(rev, torch.linalg.cross(o, z), z)], -1).permute(1, 2, 0)  # (B, 6, n)
+        s, n = s.detach(), n.detach()
+        wrench = torch.cat([_cross(s, n), n], 0).permute(2, 1, 0)                 # (B, P, 6)
         Jc = torch.bmm(wrench, twist)                                             # (B, P, n_chain)
         return (Jc * jmask) @ k["E"]
 

@@ -69,3 +69,28 @@ class CostController:
             return [Task(J.unsqueeze(1), r, w)]
 
         return tasks
+
+    def merit_for(self, sb, world):
+        """Eq. (8) without C_prior, evaluated exactly at candidate configurations.
+
+        ``C(q) = ||q - q_t||^2 + delta_1 (f(phi(q)) - f(phi(q_t)) + delta_2)^2``; the controller
+        core takes the candidate step fraction with the lowest C (0 included), which stops the
+        linearised step from chattering across a sharp minimum of f.
+        """
+        obj = sb.target_pose
+
+        def merit(q_cand, q):
+            A, B, n = q_cand.shape
+            o = obj.to(q).repeat(A + 1, 1, 1)
+            f = self.value(torch.cat([q.unsqueeze(0), q_cand]).reshape(-1, n), o).reshape(A + 1, B)
+            step = ((q_cand - q.unsqueeze(0)) ** 2).sum(-1)
+            return step + self.delta1 * (f[1:] - f[0].unsqueeze(0) + self.delta2) ** 2
+
+        return merit
+
+    def value(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
+        """(B,) f o phi at ``q`` (B, 14)."""
+        yp = self.pre.transform(self.features(q, object_pose.to(q)))
+        dt = next(self.cost.parameters()).dtype
+        with torch.no_grad():
+            return self.cost(yp.to(dt)).to(q.dtype)

@@ -11,7 +11,6 @@ a, b landmark names (``object``, ``tip_1..3``, ``digit_1..3``, ``palm_center``).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 

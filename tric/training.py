@@ -11,11 +11,22 @@ quasi-Newton method with a Wolfe line search loses its guarantees (the curvature
 meaningless near the kink and the line search can stall). The objective handed to L-BFGS
 therefore uses the pseudo-Huber surrogate ``sqrt(w^2 + mu^2) - mu`` (``l1_smoothing = mu``,
 default ``1e-3``): smooth, convex, within ``mu`` of ``|w|`` for every weight and with gradient
-``alpha_w * sign(w)`` once ``|w| >> mu``. Weights the data do not need settle at ``|w| ~ mu``
-rather than exactly 0, far below the weights that matter (``O(0.1 .. 10)`` on features scaled
-to ``[0, 1]``); :func:`active_features` counts features by their share of the score mass and is
-insensitive to that floor. Logged ``L1`` and ``total`` are exact (non-smoothed) values;
+``alpha_w * sign(w)`` once ``|w| >> mu``. A weight whose data gradient at 0 is smaller than
+``alpha_w`` (which exact L1 would set to 0) settles at ``|w| = O(mu)`` instead, far below the
+weights that matter (after 100 iterations on the synthetic benchmark below: largest ``|W3|``
+10-35, 17 % (K = 0) of ``W3`` and 78 % (K = 30) of ``W1`` below ``3 mu``);
+:func:`active_features` counts features by their share of the score mass and is insensitive
+to that floor. Logged ``L1`` and ``total`` are exact (non-smoothed) values;
 ``objective`` is the smoothed value that was minimised.
+
+Precision and speed. Training runs in float64 by default: the line search compares objective
+values whose late-iteration changes (~1e-7 relative) are at float32 resolution, and with
+``reduction="sum"`` float32 stalls ("no progress") before 100 iterations where float64 does not.
+Measured on the 2-core development machine (shared with other jobs, so wall times are noisy;
+one torch thread, S = 1080, M = 60, D = 100, 100 iterations, ~105-120 evaluations): ``K = 30``
+5.0-5.4 s CPU in float64 (2.5-2.9 s in float32), ``K = 0`` 2.4-2.8 s (0.8-1.1 s). float32 (``dtype=``)
+reached the same losses to 4 digits there. The cost's forward/backward on the ``S * M`` noisy
+samples (one matrix product each way, :class:`tric.cost.Cost`) dominates.
 """
 
 from __future__ import annotations
@@ -205,8 +216,9 @@ def train_cost(steps: Steps, K: int, alpha_n: float = 2.0, alpha_g: float = 0.4,
 
     def diagnose(terms):
         """Name the first term whose value or weight gradient is not finite."""
-        for name in ("L_n", "L_g", "L1", "objective"):
-            if name in terms and not math.isfinite(float(terms[name])):
+        weights = {"L_n": alpha_n, "L_g": alpha_g, "L1": alpha_w, "objective": 1.0}
+        for name, alpha in weights.items():
+            if name in terms and not math.isfinite(alpha * float(terms[name].detach())):
                 return name, "value"
         fresh = {}
         if alpha_n:

@@ -18,16 +18,18 @@ What is drawn
 The projection is orthographic with equal scale on the three axes. Faces that look away from
 the camera are dropped (the meshes are closed and convex), and all faces of one picture go
 into one :class:`~mpl_toolkits.mplot3d.art3d.Poly3DCollection`, so matplotlib's painter's
-sort sees them together; the table is drawn beneath everything and the landmark dots and
-paths on top.
+sort sees them together. The table is drawn beneath everything, paths on top; landmark dots
+are drawn on top too, faded where an opaque face hides them (:func:`occluded`).
 
 Views
 -----
-``"overview"``: the whole arm, the objects and the table, seen from the front left.
-``"close-up"``: a cube of ``closeup_size`` (0.25 m) around the target, seen from the side of
-the hand: along the palm frame's y axis (the axis across the thumb / finger line), tilted
-towards the palm's x and against its approach axis z, from above the table; the thumb and the
-two fingers then lie on either side of the object.
+``"overview"``: the whole arm, the objects and the table, seen from the front left
+(elevation 22, azimuth -58 degrees).
+``"close-up"``: a cube of ``closeup_size`` (0.25 m, more for a large target) around the
+target, seen from the side of the hand: along ``y - 0.5 x + 0.3 z`` of the palm frame (y runs
+across the thumb / finger line, x towards the two fingers, z is the approach axis), so the
+thumb and the two fingers lie on either side of the object; mirrored in y when that would look
+from below, elevation kept within 12..75 degrees.
 """
 
 from __future__ import annotations
@@ -217,6 +219,17 @@ def _one_scene(scene) -> _Objects:
     return objs[0]
 
 
+def _bounding_radius(obj) -> float:
+    """Radius of the smallest sphere about the object's centre that holds it."""
+    code, _, size = obj
+    s = [float(v) for v in size]
+    if code == SPHERE:
+        return s[0]
+    if code == BOX:
+        return 0.5 * math.sqrt(s[0] ** 2 + s[1] ** 2 + s[2] ** 2)
+    return math.hypot(s[0], 0.5 * s[1])
+
+
 def _object_triangles(obj) -> tuple[np.ndarray, np.ndarray]:
     code, pose, size = obj
     return _triangles(_primitive_mesh(code, size), pose)
@@ -284,22 +297,21 @@ def occluded(points: np.ndarray, eye: np.ndarray, tri: np.ndarray, eps: float = 
     return hit.any(-1)
 
 
+def _tile_edges(a: float, b: float) -> np.ndarray:
+    """a, the multiples of TABLE_TILE strictly between a and b, and b."""
+    inner = np.arange(math.floor(a / TABLE_TILE), math.ceil(b / TABLE_TILE) + 1) * TABLE_TILE
+    return np.concatenate([[a], inner[(inner > a + 1e-9) & (inner < b - 1e-9)], [b]])
+
+
 def _table_tiles(xlim, ylim) -> np.ndarray:
-    """(N, 4, 3) quads of TABLE_TILE covering [xlim] x [ylim] at z = 0."""
-    x0, x1 = (math.floor(v / TABLE_TILE + 1e-9) * TABLE_TILE for v in (xlim[0], xlim[1]))
-    y0, y1 = (math.floor(v / TABLE_TILE + 1e-9) * TABLE_TILE for v in (ylim[0], ylim[1]))
-    xs = np.arange(x0, x1 + TABLE_TILE * 0.5, TABLE_TILE)
-    ys = np.arange(y0, y1 + TABLE_TILE * 0.5, TABLE_TILE)
-    xs = np.clip(np.append(xs, x1 + TABLE_TILE), xlim[0], xlim[1])
-    ys = np.clip(np.append(ys, y1 + TABLE_TILE), ylim[0], ylim[1])
-    quads = []
-    for i in range(len(xs) - 1):
-        for j in range(len(ys) - 1):
-            if xs[i + 1] - xs[i] < 1e-9 or ys[j + 1] - ys[j] < 1e-9:
-                continue
-            quads.append([(xs[i], ys[j], 0.0), (xs[i + 1], ys[j], 0.0), (xs[i + 1], ys[j + 1], 0.0),
-                          (xs[i], ys[j + 1], 0.0)])
-    return np.asarray(quads, dtype=np.float64).reshape(-1, 4, 3)
+    """(N, 4, 3) quads at z = 0 covering [xlim] x [ylim], cut on the TABLE_TILE grid."""
+    xs, ys = _tile_edges(*xlim), _tile_edges(*ylim)
+    x0, y0 = np.meshgrid(xs[:-1], ys[:-1], indexing="ij")
+    x1, y1 = np.meshgrid(xs[1:], ys[1:], indexing="ij")
+    z = np.zeros_like(x0)
+    quads = np.stack([np.stack([x0, y0, z], -1), np.stack([x1, y0, z], -1),
+                      np.stack([x1, y1, z], -1), np.stack([x0, y1, z], -1)], -2)
+    return quads.reshape(-1, 4, 3)
 
 
 def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = False, title: str | None = None,
@@ -324,7 +336,8 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
     elev, azim : float, optional
         Camera angles in degrees (default: the view's own; the close-up's follow the palm).
     closeup_size : float
-        Edge of the close-up cube (m).
+        Edge of the close-up cube (m); widened to the target's bounding sphere plus 5 cm
+        all round where that is larger (a 30 cm cylinder gets a 42 cm cube).
     ghosts : (K, 14) tensor or array, optional
         Further postures drawn translucent (``ghost_alpha``), e.g. along a motion.
     path_points : (P, 3) array, optional
@@ -370,7 +383,7 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
     # limits
     centre = np.asarray(obj.target[1])[:3, 3]
     if view == "close-up":
-        half = 0.5 * closeup_size
+        half = max(0.5 * closeup_size, _bounding_radius(obj.target) + 0.05)
         lo, hi = centre - half, centre + half
         table_xy = (lo[0], hi[0]), (lo[1], hi[1])
         show_table = table and lo[2] <= 0.0 <= hi[2]
@@ -411,11 +424,11 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
         if len(quads):
             tab = Poly3DCollection(quads, facecolors=(*TABLE_COLOR, TABLE_ALPHA),
                                    edgecolors=(*(0.6 * np.asarray(TABLE_COLOR)), 0.5), linewidths=0.4, zorder=0)
-            ax.add_collection3d(tab)
+            ax.add_collection3d(tab, autolim=False)
     if verts:
         coll = Poly3DCollection(np.concatenate(verts), facecolors=np.concatenate(face_rgba),
                                 edgecolors=np.concatenate(edge_rgba), linewidths=0.35, zorder=1)
-        ax.add_collection3d(coll)
+        ax.add_collection3d(coll, autolim=False)
     if path_points is not None:
         p = np.asarray(path_points, dtype=np.float64).reshape(-1, 3)
         ax.plot(p[:, 0], p[:, 1], p[:, 2], color=PATH_COLOR, lw=1.3, zorder=3)
