@@ -89,6 +89,7 @@ class ControllerConfig:
     collision_precision: float = 1e4
     prior_gain: float = 0.5          # fraction of a prior violation removed per step
     backtrack: Sequence[float] = field(default_factory=lambda: (1.0, 0.5, 0.25, 0.1))
+    merit_fractions: Sequence[float] = field(default_factory=lambda: (1.0, 0.5, 0.25, 0.1, 0.03, 0.01, 0.003))
 
     @classmethod
     def from_dict(cls, d) -> "ControllerConfig":
@@ -96,8 +97,9 @@ class ControllerConfig:
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
             raise ValueError(f"unknown controller setting(s) {sorted(unknown)}; known: {sorted(cls.__dataclass_fields__)}")
-        if "backtrack" in d:
-            d["backtrack"] = tuple(float(a) for a in d["backtrack"])
+        for k in ("backtrack", "merit_fractions"):
+            if k in d:
+                d[k] = tuple(float(a) for a in d[k])
         return cls(**d)
 
 
@@ -204,8 +206,8 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     cfg : ControllerConfig
     merit : callable ``(q_cand (A, B, n), q (B, n)) -> (A, B)`` or None
         The method's own objective (e.g. Eq. (8) evaluated exactly, not linearised). When
-        given, each cycle first takes the step fraction among ``cfg.backtrack`` and 0 with the
-        lowest merit, then applies the safety check to it.
+        given, each cycle first takes the step fraction among ``cfg.merit_fractions`` and 0 with
+        the lowest merit, then applies the safety check to it.
 
     Returns
     -------
@@ -223,7 +225,7 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     for step in range(cfg.steps):
         dq = solve_step(q, tasks_fn(q, step), lower, upper, cl, cfg)
         if merit is not None:
-            fr = torch.tensor(tuple(cfg.backtrack) + (0.0,), dtype=q.dtype, device=q.device)
+            fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
             trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
             best = merit(trial, q).argmin(0)
             dq = dq * fr[best].unsqueeze(-1)

@@ -9,3 +9,4 @@ collision_margin: 0.03
 collision_precision: 10000.0
 prior_gain: 0.5
 backtrack: [1.0, 0.5, 0.25, 0.1]
+merit_fractions: [1.0, 0.5, 0.25, 0.1, 0.03, 0.01, 0.003]
