@@ -58,6 +58,7 @@ class DataConfig:
     M_build: int = 60           # samples drawn and cached (data.M <= M_build)
     N: int = 27                 # demonstrations (3, 9 or 27: nested subsets of the grid)
     sigma: float = 0.05         # rad, Eq. (12)
+    single_joint: float = 0.0   # fraction of samples perturbing one joint only (the lab's script); 0: Eq. (12)
     seed: int = 0
     max_rounds: int = 200       # redraw rounds for the noisy samples
     cache_dir: str = ".cache/tric"
@@ -167,8 +168,19 @@ class DemoSet:
         return torch.cat([self.y[mask], yn.reshape(-1, yn.shape[-1])]).to(torch.float64)
 
 
+def _noise(k: int, n: int, sigma: float, single_joint: float, generator, dtype) -> torch.Tensor:
+    """(k, n) Gaussian noise; a fraction ``single_joint`` of the rows perturb one random joint only."""
+    e = sigma * torch.randn(k, n, generator=generator, dtype=dtype)
+    if single_joint > 0:
+        one = torch.rand(k, generator=generator, dtype=dtype) < single_joint
+        j = torch.randint(n, (k,), generator=generator)
+        mask = torch.nn.functional.one_hot(j, n).to(dtype)
+        e = torch.where(one.unsqueeze(-1), e * mask, e)
+    return e
+
+
 def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: torch.Generator, valid_fn,
-                       max_rounds: int = 200) -> torch.Tensor:
+                       max_rounds: int = 200, single_joint: float = 0.0) -> torch.Tensor:
     """Eq. (12): M samples around each configuration, redrawn until ``valid_fn`` accepts them.
 
     Parameters
@@ -177,13 +189,15 @@ def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: to
         The configurations q_{t-1}.
     valid_fn : callable ``(q (K, n), owner (K,) long) -> (K,) bool``
         Within limits and collision-free for the scene of configuration ``owner``.
+    single_joint : float
+        Fraction of samples that perturb one joint only (the lab's variant; 0 is Eq. (12)).
 
     Returns
     -------
     (P, M, n) tensor
     """
     P, n = q_prev.shape
-    out = q_prev.unsqueeze(1) + sigma * torch.randn(P, M, n, generator=generator, dtype=q_prev.dtype)
+    out = q_prev.unsqueeze(1) + _noise(P * M, n, sigma, single_joint, generator, q_prev.dtype).reshape(P, M, n)
     owner = torch.arange(P).unsqueeze(1).expand(P, M).reshape(-1)
     flat = out.reshape(P * M, n)
     bad = ~valid_fn(flat, owner)
@@ -191,7 +205,7 @@ def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: to
         if not bool(bad.any()):
             return flat.reshape(P, M, n)
         idx = torch.nonzero(bad).squeeze(1)
-        flat[idx] = q_prev[owner[idx]] + sigma * torch.randn(idx.numel(), n, generator=generator, dtype=q_prev.dtype)
+        flat[idx] = q_prev[owner[idx]] + _noise(idx.numel(), n, sigma, single_joint, generator, q_prev.dtype)
         bad[idx] = ~valid_fn(flat[idx], owner[idx])
     raise RuntimeError(f"{int(bad.sum())} noisy samples still invalid after {max_rounds} redraw rounds "
                        f"(sigma={sigma}); a demonstration state may be in collision")
@@ -234,7 +248,7 @@ def build_dataset(robot, scenes, demos_q: torch.Tensor, lengths: torch.Tensor, v
     def valid_owner(q, owner):
         return valid_fn(q, owner_scene[owner])
 
-    q_noise = draw_noisy_samples(q_prev, cfg.M_build, cfg.sigma, gen, valid_owner, cfg.max_rounds)
+    q_noise = draw_noisy_samples(q_prev, cfg.M_build, cfg.sigma, gen, valid_owner, cfg.max_rounds, cfg.single_joint)
     q_noise = q_noise.reshape(N, T, cfg.M_build, n)
     bar.update(1)
     flat = q_noise.reshape(-1, n).to(torch.float32)

@@ -7,11 +7,15 @@ inward pad normal (its landmark z axis):
 
     e_surface    = mean_i (s_i / sigma)^2                 sigma = 0.015 m
     e_alignment  = mean_i (1 + <n_i, z_i>)                0 when the pad faces the surface
-    e_opposition = || z_1 + z_2 + z_3 ||^2 / 9            0 when the pads oppose each other
+    e_opposition = dist(0, conv{z_1, z_2, z_3})^2         0 when the pads oppose each other
 
     grasp_error  = 1 - exp(-(e_surface + e_alignment + e_opposition))
 
-It is 0 for a perfect grasp, grows monotonically with each term and tends to 1. Calibration
+``conv{z_1, z_2, z_3}`` is the triangle spanned by the pad normals: the origin lies in it
+exactly when some non-negative pad forces along the normals balance (frictionless
+equilibrium), which holds for the centric grasp (three pads 120 degrees apart, the closest
+point is the mean normal) as well as for the parallel grasp (two fingers side by side
+against the thumb). It is 0 for a perfect grasp, grows monotonically with each term and tends to 1. Calibration
 (tested in ``tests/test_metrics.py``): fingertips within 5 mm of the surface with pad normals
 within 20 degrees of the inward normal score below 0.25; an open hand 5 cm away scores above
 0.75. A grasp succeeds when its error is below 0.25 and the whole motion was collision-free
@@ -25,6 +29,37 @@ import torch
 TIPS = ("tip_1", "tip_2", "tip_3")
 SUCCESS_THRESHOLD = 0.25
 SIGMA = 0.015
+
+
+def _origin_segment_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    d = b - a
+    t = (-(a * d).sum(-1) / (d * d).sum(-1).clamp_min(1e-30)).clamp(0.0, 1.0)
+    return torch.linalg.vector_norm(a + t.unsqueeze(-1) * d, dim=-1)
+
+
+def origin_triangle_distance(a: torch.Tensor, b: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+    """Distance of the origin to the triangle (a, b, c), batched.
+
+    Parameters
+    ----------
+    a, b, c : (..., 3) tensors
+
+    Returns
+    -------
+    (...) tensor
+        The projection onto the plane when it falls inside the triangle, else the nearest edge
+        (degenerate triangles use the edges).
+    """
+    n = torch.linalg.cross(b - a, c - a)
+    nn = (n * n).sum(-1)
+    p = ((a * n).sum(-1) / nn.clamp_min(1e-30)).unsqueeze(-1) * n  # projection of 0 onto the plane
+    # barycentric signs: p inside iff it lies on the inner side of every edge
+    inside = ((torch.linalg.cross(b - a, p - a) * n).sum(-1) >= 0) & \
+             ((torch.linalg.cross(c - b, p - b) * n).sum(-1) >= 0) & \
+             ((torch.linalg.cross(a - c, p - c) * n).sum(-1) >= 0) & (nn > 1e-20)
+    edges = torch.stack([_origin_segment_distance(a, b), _origin_segment_distance(b, c),
+                         _origin_segment_distance(c, a)], -1).min(-1).values
+    return torch.where(inside, torch.linalg.vector_norm(p, dim=-1), edges)
 
 
 def grasp_error_terms(tip_sdf: torch.Tensor, tip_normal: torch.Tensor, tip_z: torch.Tensor, sigma: float = SIGMA):
@@ -45,7 +80,7 @@ def grasp_error_terms(tip_sdf: torch.Tensor, tip_normal: torch.Tensor, tip_z: to
     """
     surface = ((tip_sdf / sigma) ** 2).mean(-1)
     alignment = (1.0 + (tip_normal * tip_z).sum(-1)).mean(-1)
-    opposition = (tip_z.sum(1) ** 2).sum(-1) / 9.0
+    opposition = origin_triangle_distance(tip_z[:, 0], tip_z[:, 1], tip_z[:, 2]) ** 2
     err = 1.0 - torch.exp(-(surface + alignment + opposition))
     return {"surface": surface, "alignment": alignment, "opposition": opposition, "grasp_error": err}
 

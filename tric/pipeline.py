@@ -164,7 +164,7 @@ def dataset(cfg, robot, world, progress=True):
             q, lengths, _ = teacher_demonstrations(robot, world, scenes, tcfg, ctrl)
             return build_dataset(robot, scenes, q, lengths, valid_sample_fn(robot, world, scenes), dcfg, progress)
 
-    key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed,
+    key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed, single_joint=dcfg.single_joint,
                collision=_plain(cfg.robot.get("collision", {})), source=_source_hash(), version=tric.__version__)
     ds = cached(key, dcfg.cache_dir, build, progress)
     names = [s.name for s in scenes]

@@ -20,6 +20,13 @@ digit alignment    <n, z_digit> per lower digit               -1      max(1e3 * 
 posture            q                                          home    0.1
 =================  =========================================  ======  ===========================================
 
+Deviations from the lab's numbers, tuned on this hand model (``conf/teacher/default.yaml``): the
+zero-level precision is 2e3 (lab: 4e2) and the digit alignment 3e2 (lab: 1e3); with the lab's
+numbers the lower digits' alignment held the fingertips 2 cm off the surface. The posture
+target of the knuckle depends on the object: 60 degrees (centric grasp) for spheres, 0
+(parallel grasp, two fingers against the thumb) for cylinders and boxes; the start posture is
+the same for every scene.
+
 Each task moves ``gain`` = 0.1 of the way to its target per cycle; collisions and joint limits
 are the controller core's C_prior (:mod:`tric.control`). The alignment tasks hold the surface
 normal fixed over one step (its change with position is neglected in the linearisation).
@@ -60,6 +67,8 @@ class TeacherConfig:
     digit_alignment: float = 3e2  # lab: 1e3
     posture: float = 0.1
     home: tuple = field(default_factory=lambda: HOME_ARM + HOME_HAND)
+    knuckle_sphere: float = math.pi / 3   # posture target of the knuckle: centric grasp for spheres
+    knuckle_elongated: float = 0.0        # parallel grasp (two fingers against the thumb) for cylinders, boxes
 
     @classmethod
     def from_dict(cls, d) -> "TeacherConfig":
@@ -142,10 +151,11 @@ class Teacher:
     cfg : TeacherConfig
     """
 
-    def __init__(self, robot, target_sdf, cfg: TeacherConfig = TeacherConfig()):
+    def __init__(self, robot, target_sdf, cfg: TeacherConfig = TeacherConfig(), posture_target=None):
         self.robot = robot
         self.target_sdf = target_sdf
         self.cfg = cfg
+        self.posture_target = posture_target  # (B, 14) or None: cfg.home
         self._names = ("palm_center",) + TIPS + DIGITS
 
     def tasks(self, q: torch.Tensor, step: int = 0) -> list[Task]:
@@ -185,7 +195,8 @@ class Teacher:
         w_dg = (c.digit_alignment * torch.sin(math.pi * phi_fing)).clamp_min(0).unsqueeze(-1)
         tasks.append(Task(A_dg, c.gain * (-1.0 - y_dg), w_dg))
         # posture: q -> home
-        home = torch.tensor(c.home, dtype=q.dtype, device=q.device)
+        home = torch.tensor(c.home, dtype=q.dtype, device=q.device) if self.posture_target is None \
+            else self.posture_target.to(q)
         eye = torch.eye(q.shape[1], dtype=q.dtype, device=q.device).expand(q.shape[0], -1, -1)
         tasks.append(Task(eye, c.gain * (home - q), torch.full((q.shape[0], 1), c.posture, dtype=q.dtype)))
         return tasks
@@ -200,4 +211,13 @@ class TeacherMethod:
         self.robot, self.cfg = robot, cfg
 
     def tasks_for(self, sb, world):
-        return Teacher(self.robot, world.target_sdf(sb), self.cfg).tasks
+        from tric.scenes import SPHERE
+
+        c = self.cfg
+        target = torch.tensor(c.home, dtype=torch.float64).repeat(len(sb), 1)
+        k = self.robot.joint_names.index("sdh_knuckle_joint") if "sdh_knuckle_joint" in self.robot.joint_names else None
+        if k is not None:
+            sphere = sb.target_code == SPHERE
+            target[:, k] = torch.where(sphere, torch.tensor(c.knuckle_sphere, dtype=torch.float64),
+                                       torch.tensor(c.knuckle_elongated, dtype=torch.float64))
+        return Teacher(self.robot, world.target_sdf(sb), c, posture_target=target).tasks

@@ -8,3 +8,5 @@ zero_level: 2000.0
 tip_alignment: 1000.0
 digit_alignment: 300.0
 posture: 0.1
+knuckle_sphere: 1.0471975511965976   # posture target of the knuckle for spheres (centric grasp)
+knuckle_elongated: 0.0               # and for cylinders and boxes (parallel grasp)
