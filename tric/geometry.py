@@ -32,6 +32,15 @@ distance is a max of planes); for a segment outside the body ``f`` is continuous
 differentiable and the parabolic step brings the error to ~1e-9 m (measured in
 ``tests/test_geometry.py``). Gradients use the envelope theorem: ``t`` is treated as a
 constant, so the gradient is the exact gradient of the distance at the chosen ``t``.
+
+Performance
+-----------
+The hot path (:meth:`RobotCollisionModel.evaluate`) has no Python loop over capsules, pairs or
+obstacles: index tensors are built once per pair layout, vectors are handled component-first
+(``(3, ...)``, see the helpers) and the search uses one shared grid spacing per round. On the
+2-core development machine under load, with ``torch.set_num_threads(1)``: one scene (3
+obstacles + target, 247 pairs, FK given) 1.3-2 ms with the Jacobian; 30 scenes 5-11 ms.
+With two intra-op threads small batches were 5-30x slower there.
 """
 
 from __future__ import annotations
@@ -784,11 +793,11 @@ def _fit_capsules(prim, n: int = 1):
 
     ``n > 1`` ("slab cover"): the primitive is cut into ``n`` equal slabs and each slab's
     bounding box gets its own full-length capsule whose radius is the box's cross-section
-    half-diagonal, so the radius shrinks toward the primitive's half-thickness. Box: capsules along the longest edge, slabs stacked across the middle
-    edge. Flat cylinder (``2 r > length``): capsules along local x lying in the disc's plane,
-    slabs stacked along local y (slab ``i`` spans ``y in [y_i - w, y_i + w]``, ``w = r / n``, and
-    its part of the disc fits in ``|x| <= sqrt(r^2 - m_i^2)`` with ``m_i`` the slab's smallest
-    ``|y|``).
+    half-diagonal, so the radius shrinks toward the primitive's half-thickness. Box: capsules
+    along the longest edge, slabs stacked across the middle edge. Flat cylinder
+    (``2 r > length``): capsules along local x lying in the disc's plane, slabs stacked along
+    local y (slab ``i`` spans ``y in [y_i - w, y_i + w]``, ``w = r / n``, and its part of the
+    disc fits in ``|x| <= sqrt(r^2 - m_i^2)`` with ``m_i`` the slab's smallest ``|y|``).
 
     Returns
     -------
@@ -858,40 +867,64 @@ def _extent_overshoot(prim, a, b, R) -> np.ndarray:
     return out
 
 
-def _capsule_surface_samples(a, b, r, n: int = 4000, seed: int = 0) -> np.ndarray:
-    """Points on a capsule's surface (Fibonacci directions offset onto the two caps and the side)."""
-    i = np.arange(n) + 0.5
-    phi = np.arccos(1 - 2 * i / n)
-    th = np.pi * (1 + 5 ** 0.5) * i
-    u = np.stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)], -1)
-    ax = b - a
-    L = np.linalg.norm(ax)
-    if L == 0:
-        return a + r * u
-    z = ax / L
-    x = np.cross(z, [1.0, 0, 0]) if abs(z[0]) < 0.9 else np.cross(z, [0, 1.0, 0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    R = np.stack([x, y, z], -1)
-    uw = u @ R.T
-    cap = np.where((uw @ z)[:, None] >= 0, b, a) + r * uw
-    rng = np.random.default_rng(seed)
-    ang, s = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, 1, n)
-    side = a + s[:, None] * ax + r * (np.cos(ang)[:, None] * x + np.sin(ang)[:, None] * y)
-    return np.concatenate([cap, side])
+def _overshoots(prims, ends: np.ndarray, radii: np.ndarray, directions: int = 256, steps: int = 20) -> np.ndarray:
+    """One-sided Hausdorff distance from each capsule to its primitive (how far it reaches out).
+
+    The distance to a convex body is convex and every capsule point is a convex combination of
+    points on the two end spheres, so the maximum lies on one of them: ``max_u sdf(c + R u)``.
+    It is found by sampling ``directions`` unit vectors per end sphere, then from the four best
+    samples the monotone fixed-point iteration ``u <- n(c + R u)`` (``n`` the outward normal).
+
+    Parameters
+    ----------
+    prims : list of CollisionPrimitive, one per capsule
+    ends : (C, 2, 3) ndarray
+    radii : (C,) ndarray
+
+    Returns
+    -------
+    (C,) ndarray
+    """
+    C = len(prims)
+    i = np.arange(directions) + 0.5
+    phi, th = np.arccos(1 - 2 * i / directions), np.pi * (1 + 5 ** 0.5) * i
+    u = torch.tensor(np.stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)], -1))
+    code = torch.tensor([shape_code(p.shape) for p in prims]).view(C, 1)
+    pose = torch.tensor(np.stack([p.origin for p in prims]), dtype=torch.float64).view(C, 1, 4, 4)
+    size = torch.tensor([list(p.size) + [0.0] * (3 - len(p.size)) for p in prims], dtype=torch.float64).view(C, 1, 3)
+    c = torch.tensor(ends, dtype=torch.float64)                                   # (C, 2, 3)
+    R = torch.tensor(radii, dtype=torch.float64).view(C, 1, 1)
+    pts = (c.unsqueeze(2) + R.unsqueeze(-1) * u).reshape(C, -1, 3)               # (C, 2K, 3)
+    f = sdf_primitive(pts, code, pose, size)
+    best = f.topk(4, dim=1).indices                                               # (C, 4)
+    uu = u.repeat(2, 1)[best]                                                     # (C, 4, 3)
+    cc = c[torch.arange(C).view(C, 1), best // directions]                        # (C, 4, 3)
+    # minorise-maximise: the distance is convex, so dist(c + R n) >= dist(x) + R (1 - n . u) >= dist(x)
+    # for the outward normal n at x = c + R u; iterating u <- n climbs to a stationary point
+    fv = sdf_primitive(cc + R * uu, code, pose, size)
+    for _ in range(steps):
+        _, n = sdf_primitive(cc + R * uu, code, pose, size, return_normal=True)
+        fc = sdf_primitive(cc + R * n, code, pose, size)
+        up = fc > fv
+        uu, fv = torch.where(up.unsqueeze(-1), n, uu), torch.where(up, fc, fv)
+    return torch.maximum(fv.amax(1), f.amax(1)).numpy()
 
 
 class RobotCollisionModel:
     """Capsule model of the robot and its signed distances to scenes and to itself.
 
-    Every URDF collision primitive (:attr:`tric.robot.Robot.collision_primitives`) becomes one
-    capsule that contains it (:func:`_fit_capsule`): cylinders along their axis, boxes along
-    their longest edge with a radius covering the cross-section's diagonal, spheres as
-    zero-length capsules; the segment length is chosen to minimise the capsule's volume.
-    :attr:`fits` lists, per capsule, how far it reaches beyond the primitive (``overshoot``)
-    and its volume ratio. For the bundled LWA 3 + SDH the arm modules overshoot by 9-49 mm
-    (the squat shoulder cylinder most), the finger boxes by 20-23 mm at their ends and 6.5 mm
-    beside the pads (see :meth:`describe`).
+    Every URDF collision primitive (:attr:`tric.robot.Robot.collision_primitives`) is covered
+    by capsules that contain it (:func:`_fit_capsules`): one capsule per primitive along its
+    long axis (cylinders along their axis, boxes along their longest edge with a radius covering
+    the cross-section's diagonal, spheres as zero-length capsules; segment length chosen for the
+    smallest volume), or, for the links in ``splits``, several side-by-side capsules.
+    :attr:`fits` records per capsule how far it reaches beyond the primitive (``overshoot``,
+    the one-sided Hausdorff distance, and ``extent_overshoot`` along the primitive's axes) and
+    the volume ratio; :meth:`describe` prints them. For the bundled LWA 3 + SDH: arm modules
+    1-4 mm radially and 37-59 mm at their ends (volume x1.3-2.5); the palm, split in three,
+    3.9 mm above its face and 26-38 mm at its rim; knuckle boxes 3-12 mm; finger boxes
+    6-7 mm beside the pads (a 28 x 30 mm section under a circle of 20.8 mm radius) and
+    17 mm past their ends (volume x2.0-2.9).
 
     Pairs
     -----
@@ -903,7 +936,12 @@ class RobotCollisionModel:
       a capsule pair closer than ``self_margin`` at ``q = 0`` (all capsule pairs of those two
       links; this covers overlapping siblings and links one joint apart that overlap near the
       joint), (4) ``extra_self_exclusions``. :attr:`self_excluded` records each excluded
-      capsule pair with its reason; :attr:`self_pair_links` names the pairs kept.
+      capsule pair with its reason; :attr:`self_pair_links` names the pairs kept. For the
+      bundled robot (default arguments): the 17 parent/child link pairs, and two pairs that
+      overlap at ``q = 0``: ``arm_0_link``/``arm_2_link`` (base column and upper arm at the
+      shoulder, -20 mm) and ``arm_6_link``/``sdh_palm_link`` (-2.7 mm); 158 capsule pairs are
+      kept. The three finger bases on the palm are 15 mm apart at ``q = 0`` and stay apart
+      over the knuckle's range, so their pairs are kept.
 
     Jacobians (:meth:`evaluate`) are analytic. For a witness point ``p`` moving with its link and
     the unit normal ``n`` of the distance at ``p``, ``d(dist)/d(theta_j) = n . (z_j x (p - o_j))``
@@ -944,7 +982,6 @@ class RobotCollisionModel:
                  self_margin: float = 0.0, extra_self_exclusions: Sequence[tuple] = (),
                  splits: dict | None = None, points: int = 16, iters: int = 4, pad_distance: float = 10.0):
         self.robot = robot
-        splits_default = splits is None
         prims = list(robot.collision_primitives)
         if not prims:
             raise ValueError(f"{robot.path}: no collision primitives to build a collision model from")
@@ -958,20 +995,22 @@ class RobotCollisionModel:
         if self.points < 3 or self.iters < 1:
             raise ValueError("the capsule search needs points >= 3 and iters >= 1")
 
-        splits = {"sdh_palm_link": 3} if splits is None else dict(splits)
-        splits = {k: v for k, v in splits.items() if k in {p.link for p in prims}} if splits_default else splits
+        if splits is None:
+            splits = {k: v for k, v in {"sdh_palm_link": 3}.items() if k in {p.link for p in prims}}
+        splits = dict(splits)
         bad = sorted(set(splits) - {p.link for p in prims})
         if bad:
             raise ValueError(f"splits: link(s) {bad} have no collision primitive")
-        self.fits, ends_local, radii = [], [], []
+        rows = []  # (primitive, part, n, a, b, R, volume ratio)
         for p in prims:
             n = int(splits.get(p.link, 1))
             parts, vr = _fit_capsules(p, n)
-            for i, (a, b, R) in enumerate(parts):
-                self.fits.append(CapsuleFit(p.link, p.shape, (i, n), a, b, R, self._overshoot(p, a, b, R),
-                                            _extent_overshoot(p, a, b, R), vr))
-                ends_local.append(np.stack([a, b]))
-                radii.append(R)
+            rows += [(p, i, n, a, b, R, vr) for i, (a, b, R) in enumerate(parts)]
+        ends_local = np.stack([np.stack([r[3], r[4]]) for r in rows])
+        radii = np.array([r[5] for r in rows])
+        over = _overshoots([r[0] for r in rows], ends_local, radii)
+        self.fits = [CapsuleFit(p.link, p.shape, (i, n), a, b, R, float(o), _extent_overshoot(p, a, b, R), vr)
+                     for (p, i, n, a, b, R, vr), o in zip(rows, over)]
         self.capsule_links = [f.link for f in self.fits]
         self.radii64 = torch.tensor(radii, dtype=torch.float64)
         self.ends_local64 = torch.tensor(np.stack(ends_local), dtype=torch.float64)
@@ -1043,13 +1082,6 @@ class RobotCollisionModel:
         self._cache = {}  # pairs changed: rebuild the cached index tensors
 
     # ------------------------------------------------------------------ construction helpers
-    @staticmethod
-    def _overshoot(prim, a, b, R) -> float:
-        pts = torch.from_numpy(_capsule_surface_samples(a, b, R))
-        o = torch.from_numpy(np.asarray(prim.origin, dtype=np.float64))
-        size = list(prim.size) + [0.0] * (3 - len(prim.size))
-        return float(sdf_primitive(pts, prim.shape, o, torch.tensor(size, dtype=torch.float64)).max())
-
     def describe(self) -> str:
         """A table of the capsules: radius, segment length, overshoot, per-axis extent overshoot, volume ratio."""
         rows = [f"{'link':22s} {'shape':8s} {'part':4s} {'radius':>7s} {'seg':>7s} {'oversh':>7s} "
@@ -1257,8 +1289,8 @@ class RobotCollisionModel:
             J = self._jacobian(T, s, n, lay["jmask"], k)                          # (B, P, 14)
             if not bool(valid.all()):
                 J = J * valid.T.unsqueeze(-1)
-        return CollisionDistances(d.T, J, valid.T, lay["groups"], lay["capsule"], lay["other"],
-                                  s.permute(2, 1, 0), n.permute(2, 1, 0))
+        return CollisionDistances(d.T.contiguous(), J, valid.T.contiguous(), lay["groups"], lay["capsule"],
+                                  lay["other"], s.permute(2, 1, 0), n.permute(2, 1, 0))
 
     def _jacobian(self, T, s, n, jmask, k):
         """(B, P, 14) from witness points ``s`` and normals ``n`` ((3, P, B) tensors)."""
@@ -1268,7 +1300,7 @@ class RobotCollisionModel:
                            torch.where(rev, torch.linalg.cross(o, z), z)], -1).permute(1, 2, 0)  # (B, 6, n)
         s, n = s.detach(), n.detach()
         wrench = torch.cat([_cross(s, n), n], 0).permute(2, 1, 0)                 # (B, P, 6)
-        Jc = torch.bmm(wrench, twist)                                             # (B, P, n_chain)
+        Jc = torch.bmm(wrench.contiguous(), twist.contiguous())                   # (B, P, n_chain)
         return (Jc * jmask) @ k["E"]
 
     def distances_and_jacobian(self, q: torch.Tensor, scene: CollisionScene | None = None,
