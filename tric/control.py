@@ -69,8 +69,9 @@ class Clearance(Protocol):
         """
 
 
-SCENE, TARGET, SELF = 0, 1, 2
-"""Kinds of distance pairs: robot vs. table and obstacles, robot vs. target, robot vs. itself."""
+SCENE, TARGET, SELF, CONTACT = 0, 1, 2, 3
+"""Kinds of distance pairs: robot vs. table and obstacles, palm/arm vs. target, robot vs. itself,
+fingers vs. target (contact allowed up to the world's pad allowance)."""
 
 
 @dataclass
@@ -86,6 +87,7 @@ class ControllerConfig:
     collision_margin: float = 0.03   # m, robot vs. table and obstacles
     target_margin: float = 0.01      # m, palm and arm vs. the target (the fingers may touch it)
     self_margin: float = 0.01        # m, robot vs. itself
+    contact_margin: float = 0.0      # m, fingers vs. the target (beyond the pad allowance)
     collision_precision: float = 1e4
     prior_gain: float = 0.5          # fraction of a prior violation removed per step
     backtrack: Sequence[float] = field(default_factory=lambda: (1.0, 0.5, 0.25, 0.1))
@@ -180,7 +182,8 @@ def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=N
 
 def margins(kind: torch.Tensor, cfg: ControllerConfig, like: torch.Tensor) -> torch.Tensor:
     """(P,) the margin of each distance pair from its kind."""
-    m = torch.tensor([cfg.collision_margin, cfg.target_margin, cfg.self_margin], dtype=like.dtype, device=like.device)
+    m = torch.tensor([cfg.collision_margin, cfg.target_margin, cfg.self_margin, cfg.contact_margin],
+                     dtype=like.dtype, device=like.device)
     return m[kind]
 
 

@@ -3,8 +3,12 @@
 :class:`World` holds the robot, its capsule collision model and the feature map, and turns a
 :class:`tric.scenes.SceneBatch` into
 
-* a clearance function ``(q, scenes, jacobian) -> (d, J)`` for the controller core's C_prior and
-  safety check (robot vs. table, obstacles, target and itself; the fingers may touch the target);
+* a clearance function ``(q, index, jacobian) -> (d, J, kind)`` for the controller core's C_prior
+  and safety check: robot vs. table, obstacles and itself; palm and arm vs. the target; and the
+  finger capsules vs. the target (*contact* pairs), shifted by ``pad_allowance``: the capsules
+  reach 6-7 mm beyond the finger pads and 17 mm beyond the finger ends, so a pad on the surface
+  indents them; up to ``pad_allowance`` (default 3 cm) of indentation counts as contact, more
+  (a finger pushed into the object) as collision;
 * the target's signed distance and normal at query points (the teacher's potential and the
   grasp metric).
 """
@@ -13,7 +17,7 @@ from __future__ import annotations
 
 import torch
 
-from tric.control import SCENE, SELF, TARGET
+from tric.control import CONTACT, SCENE, SELF, TARGET
 from tric.geometry import CollisionScene, Primitives, RobotCollisionModel, sdf_primitive
 from tric.scenes import SceneBatch
 
@@ -49,13 +53,16 @@ class World:
         Passed to :class:`tric.geometry.RobotCollisionModel`.
     """
 
-    def __init__(self, robot, extra_self_exclusions=None, **collision_kw):
+    def __init__(self, robot, extra_self_exclusions=None, pad_allowance: float = 0.03, **collision_kw):
         self.robot = robot
+        self.pad_allowance = float(pad_allowance)
         if extra_self_exclusions is None:
             extra_self_exclusions = [p for p in LWA3_SDH_SELF_EXCLUSIONS
                                      if p[0] in robot.frame_to_idx and p[1] in robot.frame_to_idx]
         self.collision = RobotCollisionModel(robot, extra_self_exclusions=[tuple(p) for p in extra_self_exclusions],
                                              **collision_kw)
+        exempt = set(self.collision.target_exempt_links)
+        self._finger_capsule = torch.tensor([ln in exempt for ln in self.collision.capsule_links])
 
     def clearance(self, q: torch.Tensor, sb: SceneBatch, index: torch.Tensor | None = None, jacobian: bool = True):
         """Signed distances for configurations of scenes.
@@ -81,12 +88,32 @@ class World:
         if len(sb) != q.shape[0]:
             raise ValueError(f"{q.shape[0]} configurations for {len(sb)} scenes")
         sb = sb.to(dtype=q.dtype, device=q.device)
-        r = self.collision.evaluate(q, collision_scene(sb), jacobian=jacobian)
+        cs = collision_scene(sb)
+        # the target once more as the last obstacle slot: its pairs with the finger capsules are the
+        # contact pairs (the palm/arm pairs there repeat the target group and are masked out)
+        o = cs.obstacles
+        tgt = cs.target
+        obstacles = Primitives(torch.cat([o.shape, tgt.shape], 1), torch.cat([o.pose, tgt.pose], 1),
+                               torch.cat([o.size, tgt.size], 1), torch.cat([o.mask(), tgt.mask()], 1))
+        r = self.collision.evaluate(q, CollisionScene(obstacles, tgt, cs.table_height), jacobian=jacobian)
         d = torch.where(r.valid, r.d, torch.full_like(r.d, float("inf")))
         kind = torch.full((d.shape[1],), SCENE, dtype=torch.long, device=d.device)
         kind[r.groups["target"]] = TARGET
         kind[r.groups["self"]] = SELF
-        return d, r.J, kind
+        g = r.groups["obstacles"]
+        pair = torch.arange(d.shape[1], device=d.device)
+        in_obs = (pair >= g.start) & (pair < g.stop)
+        contact = in_obs & (r.other == obstacles.num - 1)
+        finger = self._finger_capsule.to(d.device)[r.capsule]
+        drop = contact & ~finger
+        contact = contact & finger
+        d = torch.where(drop, torch.full_like(d, float("inf")), d)
+        d = torch.where(contact, d + self.pad_allowance, d)
+        kind[contact] = CONTACT
+        J = r.J
+        if J is not None:
+            J = torch.where(drop.view(1, -1, 1), torch.zeros_like(J), J)
+        return d, J, kind
 
     def clearance_fn(self, sb: SceneBatch):
         """:meth:`clearance` bound to a scene batch: the controller core's :class:`tric.control.Clearance`."""

@@ -5,7 +5,10 @@ damping: 0.2
 max_step: 0.05
 limit_margin: 0.1
 limit_precision: 1000.0
-collision_margin: 0.03
+collision_margin: 0.03     # m, robot vs. table and obstacles
+target_margin: 0.01        # m, palm and arm vs. the target
+self_margin: 0.01          # m, robot vs. itself
+contact_margin: 0.0        # m, fingers vs. the target beyond the pad allowance
 collision_precision: 10000.0
 prior_gain: 0.5
 backtrack: [1.0, 0.5, 0.25, 0.1]
