@@ -401,13 +401,18 @@ def _capsule_primitive(a, b, radius, shape, R, tr, size, points, iters):
     ab_l = _to_local(torch.stack([a, b], 1), R.unsqueeze(2), tr.unsqueeze(1))    # (3, 2, ...)
     a_l, d_l = ab_l[:, 0], ab_l[:, 1] - ab_l[:, 0]
     h = _half_dims(shape, size)
-    tc = _convex_segment_search(a_l, d_l, shape == BOX, h, points, iters)       # (2, ...)
     with torch.no_grad():  # sphere: the exact closest point to the centre (the local origin)
         a0, d0 = a_l.detach(), d_l.detach()
         dd = _dot(d0, d0)
         ok = dd > torch.finfo(dd.dtype).tiny
         t_sph = torch.where(ok, -_dot(a0, d0) / torch.where(ok, dd, torch.ones_like(dd)), torch.zeros_like(dd))
-        tc = torch.where(shape == SPHERE, t_sph.clamp_(0, 1), tc)
+        t_sph = t_sph.clamp_(0, 1)
+    sphere = shape == SPHERE
+    if bool(sphere.all()):  # only spheres (the training grid): no search needed
+        tc = torch.stack([t_sph, t_sph])
+    else:
+        tc = _convex_segment_search(a_l, d_l, shape == BOX, h, points, iters)   # (2, ...)
+        tc = torch.where(sphere, t_sph, tc)
     p = torch.addcmul(a_l.unsqueeze(1), tc, d_l.unsqueeze(1))                   # (3, 2, ...)
     f, g = _local_sdf(p, shape, h.unsqueeze(1), with_grad=True)
     k = f.detach().min(0, keepdim=True)[1]

@@ -125,13 +125,14 @@ def valid_sample_fn(robot, world, scenes):
     """``(q, owner) -> bool``: within limits and collision-free in scene ``owner``."""
     from tric.scenes import batch
 
-    sb = batch(scenes, dtype=torch.float64)
+    sb = batch(scenes, dtype=torch.float32)
 
-    def valid(q, owner):
+    def valid(q, owner):  # float32 distances: ~1e-7 m rounding, far below any margin
         out = robot.within_limits(q)
-        for s in range(0, q.shape[0], 8192):
-            d, _, _ = world.clearance(q[s:s + 8192], sb, owner[s:s + 8192], jacobian=False)
-            out[s:s + 8192] &= d.min(-1).values >= 0.0
+        q32 = q.to(torch.float32)
+        for s in range(0, q.shape[0], 16384):
+            d, _, _ = world.clearance(q32[s:s + 16384], sb, owner[s:s + 16384], jacobian=False)
+            out[s:s + 16384] &= d.min(-1).values >= 0.0
         return out
 
     return valid
