@@ -14,4 +14,4 @@ defaults:
   - _self_
 
 seed: 0          # training seed (cost / policy initialisation)
-threads: 2       # torch intra-op threads
+threads: 1       # torch intra-op threads (1: small batched steps run faster without thread hand-offs)

@@ -11,4 +11,4 @@ defaults:
 
 method: null       # teacher (a built-in method) when no checkpoint is given
 checkpoint: null   # a training run directory (or its checkpoint.pt)
-threads: 2
+threads: 1
