@@ -110,7 +110,10 @@ def controller_from_checkpoint(path, robot):
         from tric.cost import Cost
         from tric.learned import CostController
 
-        cost = Cost.from_state_dict(ckpt["state_dict"], K=int(m["K"]), D=int(m["D"]))
+        try:
+            cost = Cost.from_state_dict(ckpt["state_dict"], K=int(m["K"]), D=int(m["D"]))
+        except (KeyError, ValueError) as exc:
+            raise CheckpointError(resolve_path(path), f"cost parameters do not match the model settings: {exc}") from None
         if cost.D != pre.dim:
             raise CheckpointError(resolve_path(path), f"cost has {cost.D} inputs, preprocessing gives {pre.dim}")
         return CostController(robot, cost, pre, m["delta1"], m["delta2"]), ckpt
@@ -118,6 +121,9 @@ def controller_from_checkpoint(path, robot):
         from tric.dpl import Policy
         from tric.dpl_control import PolicyController
 
-        policy = Policy.from_state_dict(ckpt["state_dict"])
+        try:
+            policy = Policy.from_state_dict(ckpt["state_dict"])
+        except (KeyError, ValueError) as exc:
+            raise CheckpointError(resolve_path(path), f"policy parameters do not match: {exc}") from None
         return PolicyController(robot, policy, pre, m["precision"], m["record_every"], name=ckpt["method"]), ckpt
     raise CheckpointError(resolve_path(path), f"unknown method {ckpt['method']!r}")

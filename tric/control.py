@@ -224,7 +224,7 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     cl = clearance(q, None, True) if clearance is not None else None
     d_now = cl[0].min(-1).values if cl is not None else inf
     qs, dmins, lms, fracs = [q], [d_now], [limit_margin(q, lower, upper)], []
-    alphas = [a for a in cfg.backtrack if a != 1.0]
+    alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
     for step in range(cfg.steps):
         dq = solve_step(q, tasks_fn(q, step), lower, upper, cl, cfg)
         if merit is not None:
@@ -262,6 +262,7 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
 def _backtrack(q, dq, idx, floor, alphas, clearance, lower, upper):
     """Largest admissible fraction among ``alphas`` (else 0) for the rows ``idx``."""
     n_b = q.shape[0]
+    alphas = sorted(alphas, reverse=True)  # the first admissible is the largest
     if not alphas:
         return q, torch.zeros(n_b, dtype=q.dtype, device=q.device)
     a = torch.tensor(alphas, dtype=q.dtype, device=q.device)

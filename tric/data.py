@@ -122,6 +122,18 @@ class DemoSet:
         return DemoSet(*(getattr(self, t)[idx] for t in self._TENSORS),
                        [self.scenes[i] for i in idx.tolist()], self.feature_names)
 
+    def check(self) -> None:
+        """Raise ``ValueError`` unless the tensors agree on (N, T, M, features, joints)."""
+        N, T1, n = self.q.shape
+        T, M, F = T1 - 1, self.q_noise.shape[2], len(self.feature_names)
+        want = {"lengths": (N,), "y": (N, T1, F), "J": (N, T1, F, n), "q_noise": (N, T, M, n),
+                "y_noise": (N, T, M, F), "eps": (N, T, M)}
+        for name, shape in want.items():
+            if tuple(getattr(self, name).shape) != shape:
+                raise ValueError(f"DemoSet.{name} has shape {tuple(getattr(self, name).shape)}, expected {shape}")
+        if len(self.scenes) != N:
+            raise ValueError(f"DemoSet has {len(self.scenes)} scenes for {N} demonstrations")
+
     def state_dict(self) -> dict:
         d = {t: getattr(self, t) for t in self._TENSORS}
         d["scenes_json"] = json.dumps(self.scenes)
@@ -271,8 +283,10 @@ def cached(key_parts: dict, cache_dir, build, progress: bool = True) -> DemoSet:
     path = Path(cache_dir) / f"dataset-{key}.pt"
     if path.is_file():
         try:
-            return DemoSet.from_state_dict(torch.load(path, weights_only=True))
-        except Exception:  # noqa: BLE001 - a corrupt cache entry is rebuilt, never trusted
+            ds = DemoSet.from_state_dict(torch.load(path, weights_only=True))
+            ds.check()
+            return ds
+        except Exception:  # noqa: BLE001 - a corrupt or inconsistent cache entry is rebuilt, never trusted
             pass
     ds = build()
     atomic_torch_save(ds.state_dict(), path)

@@ -28,6 +28,9 @@ from tric.teacher import TeacherConfig, TeacherMethod
 from tric.world import World
 
 METHODS = ("tric", "dpl_mse", "dpl_howard")
+MODEL_KEYS = {"tric": {"name", "K", "delta1", "delta2", "prune_threshold"},
+              "dpl_mse": {"name", "loss", "hidden", "precision", "prune_threshold"},
+              "dpl_howard": {"name", "loss", "hidden", "precision", "prune_threshold"}}
 _SOURCES = ("control.py", "teacher.py", "geometry.py", "world.py", "features.py", "robot.py", "data.py", "scenes.py")
 
 
@@ -55,7 +58,7 @@ def _output_dir(out_dir=None) -> Path:
 
 def setup(cfg):
     """Threads, robot and world from the config."""
-    torch.set_num_threads(int(cfg.get("threads", 2)))
+    torch.set_num_threads(int(cfg.get("threads", 1)))
     rc = cfg.robot
     robot = Robot.load(rc.urdf or None, landmarks=list(rc.landmarks), dof=int(rc.dof))
     coll = _plain(rc.get("collision", {})) or {}
@@ -184,6 +187,9 @@ def fit_method(cfg, robot, ds, dcfg, logger=None):
     name = str(m.name)
     if name not in METHODS:
         raise ConfigError(f"model.name={name!r}: unknown method (expected one of {METHODS})")
+    unknown = set(m.keys()) - MODEL_KEYS[name]
+    if unknown:
+        raise ConfigError(f"model: unknown setting(s) {sorted(unknown)} for {name}; known: {sorted(MODEL_KEYS[name])}")
     pre = FeaturePreprocessor.fit(ds.raw_training_features(dcfg.M), ds.feature_names, float(m.prune_threshold))
     ctrl = controller_config(cfg)
     if name == "tric":
