@@ -28,9 +28,9 @@ from tric.teacher import TeacherConfig, TeacherMethod
 from tric.world import World
 
 METHODS = ("tric", "dpl_mse", "dpl_howard")
-MODEL_KEYS = {"tric": {"name", "K", "delta1", "delta2", "prune_threshold"},
-              "dpl_mse": {"name", "loss", "hidden", "precision", "prune_threshold"},
-              "dpl_howard": {"name", "loss", "hidden", "precision", "prune_threshold"}}
+MODEL_KEYS = {"tric": {"name", "K", "delta1", "delta2", "prune_threshold", "range_floor"},
+              "dpl_mse": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"},
+              "dpl_howard": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"}}
 _SOURCES = ("control.py", "teacher.py", "geometry.py", "world.py", "features.py", "robot.py", "data.py", "scenes.py")
 
 
@@ -190,7 +190,8 @@ def fit_method(cfg, robot, ds, dcfg, logger=None):
     unknown = set(m.keys()) - MODEL_KEYS[name]
     if unknown:
         raise ConfigError(f"model: unknown setting(s) {sorted(unknown)} for {name}; known: {sorted(MODEL_KEYS[name])}")
-    pre = FeaturePreprocessor.fit(ds.raw_training_features(dcfg.M), ds.feature_names, float(m.prune_threshold))
+    pre = FeaturePreprocessor.fit(ds.raw_training_features(dcfg.M), ds.feature_names, float(m.prune_threshold),
+                                  range_floor=float(m.get("range_floor", 0.0)))
     ctrl = controller_config(cfg)
     if name == "tric":
         from tric.learned import CostController
