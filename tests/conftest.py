@@ -82,3 +82,12 @@ def ref_fk(robot, yourdfpy_model, yourdfpy_poses):
     frames = sorted(yourdfpy_model.link_map)
     T = yourdfpy_poses(yourdfpy_model, robot.joint_names, q.numpy(), frames)
     return {"q": q, "frames": frames, "T": T}
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _one_thread():
+    """Small batched steps: one intra-op thread is faster (and steadier on a shared 2-core machine)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

@@ -15,15 +15,6 @@ from tric.checkpoint import (FORMAT, VERSION, CheckpointError, controller_from_c
 f64 = torch.float64
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small batched steps: one intra-op thread is faster (and steadier on a shared 2-core machine)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def fitted(robot):
     """A FeaturePreprocessor fitted on raw features of 60 random configurations, and test inputs."""

@@ -23,15 +23,6 @@ from tric.control import (SCENE, SELF, TARGET, ControllerConfig, Task, _backtrac
 f64 = torch.float64
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small batched steps: one intra-op thread is faster (and steadier on a shared 2-core machine)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def _wide_limits(n):
     return -10.0 * torch.ones(n, dtype=f64), 10.0 * torch.ones(n, dtype=f64)
 

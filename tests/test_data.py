@@ -15,15 +15,6 @@ from tric.data import (DataConfig, DemonstrationError, DemoSet, build_dataset, c
 f64 = torch.float64
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small batched steps: one intra-op thread is faster (and steadier on a shared 2-core machine)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 # ------------------------------------------------------------------------------------ noisy samples
 def test_noisy_samples_without_rejection_are_eq12():
     """Everything accepted: exactly q_prev + sigma * N(0, I) from the same generator stream."""

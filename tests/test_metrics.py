@@ -14,15 +14,6 @@ from tric.metrics import SIGMA, SUCCESS_THRESHOLD, TIPS, grasp_error, grasp_erro
 f64 = torch.float64
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small batched steps: one intra-op thread is faster (and steadier on a shared 2-core machine)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def _rot_z(a):
     c, s = math.cos(a), math.sin(a)
     return torch.tensor([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=f64)

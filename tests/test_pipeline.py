@@ -40,15 +40,6 @@ SUMMARY_KEYS = {"method", "scenes", "grasp_error_mean", "grasp_error_std", "succ
 SCENE_KEYS = {"name", "grasp_error", "success", "min_clearance", "within_limits"}
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small batched steps: one intra-op thread is faster (and steadier on a shared 2-core machine)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
     d = tmp_path_factory.mktemp("pipeline")

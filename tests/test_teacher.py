@@ -16,15 +16,6 @@ from tric.teacher import (DIGITS, TIPS, Teacher, TeacherConfig, TeacherMethod, a
 f64 = torch.float64
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small batched steps: one intra-op thread is faster (and steadier on a shared 2-core machine)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 # ------------------------------------------------------------------------------------ potential
 def test_potential_values():
     s = 10.0

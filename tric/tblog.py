@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import torch
+
 from tric.evaluation import write_json
 
 GRASP_PANELS = 15  # scenes per grasp picture
@@ -103,7 +105,7 @@ class RunLogger:
             self.figure("features/scores", feature_scores_figure(scores, names), "feature_scores.png")
             self.figure("features/pair_maps", landmark_pair_maps_figure(scores, names), "feature_pair_maps.png")
             act = active_features(scores)
-            results.setdefault("features", {})["active_95"] = int(act.sum() if act.dtype == bool else len(act))
+            results.setdefault("features", {})["active_95"] = int(act.to(torch.int64).sum())
             order = scores.argsort(descending=True)[:20].tolist()
             results["features"]["top"] = [[names[i], float(scores[i])] for i in order]
         self._grasps(robot, ro, sb, scenes, results, pictures, parts["method"])
