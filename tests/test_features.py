@@ -322,3 +322,31 @@ def test_preprocessor_refuses_bad_input(fit_data, feats):
         FeaturePreprocessor.fit(y[0], feats.names)
     with pytest.raises(ValueError, match="lacks"):
         FeaturePreprocessor.from_state_dict({"raw_names": feats.names, "lo": torch.zeros(224)})
+
+
+# ---------------------------------------------------------------------------------- large batches
+def test_features_batched_equals_call(robot, random_q):
+    """The chunked path gives the same bits as ``__call__`` (eager), with a per-config or shared pose."""
+    f = TaskFeatures(robot)
+    q = random_q(robot, 300, seed=11)
+    obj = torch.eye(4, dtype=torch.float64).repeat(300, 1, 1)
+    obj[:, :3, 3] = torch.rand(300, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(3))
+    ref = f(q, obj)
+    got = f.features_batched(q, obj, chunk=128, compile=False)
+    assert torch.equal(got, ref)
+    shared = f.features_batched(q[:70].float(), obj[0].float(), chunk=64, compile=False)
+    assert torch.equal(shared, f(q[:70].float(), obj[0].float()))
+
+
+@pytest.mark.slow
+def test_features_batched_compiled_matches_eager(robot, random_q):
+    """``compile=True`` compiles (or, without a working compiler, warns and falls back): same numbers."""
+    import warnings
+
+    f = TaskFeatures(robot)
+    q = random_q(robot, 200, seed=12)
+    obj = torch.eye(4, dtype=torch.float64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        got = f.features_batched(q, obj, chunk=128, compile=True)
+    torch.testing.assert_close(got, f(q, obj), rtol=0, atol=1e-12)

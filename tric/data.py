@@ -265,11 +265,7 @@ def build_dataset(robot, scenes, demos_q: torch.Tensor, lengths: torch.Tensor, v
     bar.update(1)
     flat = q_noise.reshape(-1, n).to(torch.float32)
     owners = torch.arange(N).repeat_interleave(T * cfg.M_build)
-    chunks = []
-    with torch.inference_mode():
-        for s in range(0, flat.shape[0], 8192):
-            chunks.append(tf(flat[s:s + 8192], obj.to(torch.float32)[owners[s:s + 8192]]))
-    y_noise = torch.cat(chunks).reshape(N, T, cfg.M_build, -1)
+    y_noise = tf.features_batched(flat, obj.to(torch.float32)[owners]).reshape(N, T, cfg.M_build, -1)
     eps = sample_weights(demos_q, q_noise, lengths)
     bar.update(1)
     bar.close()

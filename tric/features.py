@@ -14,7 +14,14 @@ Fig. 10 (rows b, columns a, diagonal empty).
 The Jacobian d(phi)/dq is analytic: with v_a the velocity of landmark a's origin and w_b the
 angular velocity of frame b for a unit rate of one joint,
 ``d x_a^b = R_b^T (v_a - v_b - w_b x (p_a - p_b))`` and ``d n = x . dx / n``, mapped from the
-chain's joints to the 14 actuated ones through the knuckle coupling.
+chain's joints to the 14 actuated ones through the knuckle coupling. For a revolute joint j
+with world axis z_j through o_j, ``v_a = m_aj z_j x (p_a - o_j)`` and ``w_b = m_bj z_j`` (m_aj = 1
+where j moves landmark a, 0 for the object), so the bracket is
+``(m_aj - m_bj) z_j x (p_a - o_j)``: one cross product per landmark, not per pair.
+
+Large batches (e.g. the 27 x 40 x 60 noisy samples) go through
+:meth:`TaskFeatures.features_batched`: the same arithmetic in fixed-size chunks without
+autograd, optionally ``torch.compile``-d into one fused CPU kernel (see ``BENCHMARKS.md``).
 """
 
 from __future__ import annotations
@@ -26,9 +33,70 @@ from typing import Sequence
 
 import torch
 
-from tric.robot import LANDMARK_FRAMES, Robot
+from tric.robot import LANDMARK_FRAMES, CompiledKernel, Robot, chain_fk, compile_requested
 
 COORDS = ("x", "y", "z", "n")
+
+EAGER_CHUNK = 4096
+"""Default chunk of :meth:`TaskFeatures.features_batched` when eager (fastest of 2k..16k here)."""
+COMPILED_CHUNK = 2048
+"""Default chunk when compiled (buffers stay in cache, few parallel regions; best of 512..16k)."""
+SMALL_EAGER = 64
+"""Batches and last partial chunks of at most this many configurations run eagerly even when
+compiling is asked for: a small call never waits for a compilation or pays for padding."""
+
+
+def _pair_vectors(p: torch.Tensor, R: torch.Tensor, pair_index: torch.Tensor) -> torch.Tensor:
+    """x_a^b = R_b^T (p_a - p_b) of Eq. (18) for the ordered pairs ``pair_index = b * L + a``.
+
+    All L x L differences are rotated with one (L x 3) @ (3 x 3) product per reference frame b
+    (not one 3 x 3 product per pair: on a CPU the count of small products sets the time).
+
+    Parameters
+    ----------
+    p : (B, L, 3) tensor, R : (B, L, 3, 3) tensor
+        Landmark positions and orientations.
+    pair_index : (P,) long tensor
+
+    Returns
+    -------
+    (B, P, 3) tensor
+    """
+    B, L = p.shape[:2]
+    d = p.unsqueeze(1) - p.unsqueeze(2)  # (B, L_b, L_a, 3): p_a - p_b
+    return (d @ R).reshape(B, L * L, 3)[:, pair_index]  # rows (R_b^T (p_a - p_b))^T
+
+
+def _stack_norms(x: torch.Tensor) -> torch.Tensor:
+    """(B, P, 3) pair vectors -> (B, 4 P) features, coordinate-major (x, y, z, norm)."""
+    n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)
+    return torch.cat([x, n], dim=-1).transpose(1, 2).reshape(x.shape[0], -1)
+
+
+def _features_kernel(q, object_pose, frames, pair_index, *fk_inputs):
+    """FK and Eq. (18) features as one pure tensor function (what gets compiled).
+
+    Parameters
+    ----------
+    q : (B, dof) tensor
+    object_pose : (B, 4, 4) or (1, 4, 4) tensor
+    frames : (L-1,) long tensor, FK indices of the robot landmarks
+    pair_index : (P,) long tensor, the pair enumeration of :class:`TaskFeatures`
+    *fk_inputs
+        :meth:`tric.robot.Robot.fk_inputs`.
+
+    Returns
+    -------
+    (B, 4 P) tensor
+    """
+    T = chain_fk(q, *fk_inputs)
+    B = q.shape[0]
+    Tl = torch.cat([object_pose.expand(B, 4, 4).unsqueeze(1), T[frames].transpose(0, 1)], dim=1)  # (B, L, 4, 4)
+    return _stack_norms(_pair_vectors(Tl[..., :3, 3], Tl[..., :3, :3], pair_index))
+
+
+_COMPILED_FEATURES = CompiledKernel(_features_kernel)
+"""Shared by every :class:`TaskFeatures` (shapes, not values, select the specialisation)."""
 
 
 class TaskFeatures:
@@ -45,10 +113,13 @@ class TaskFeatures:
         self.robot = robot
         self.landmarks = ("object",) + tuple(landmarks)
         self._frames = robot.frame_indices(landmarks)
+        self._frames_t = torch.tensor(self._frames, dtype=torch.long)
+        self._signs: dict = {}
         L = len(self.landmarks)
         pairs = [(b, a) for b in range(L) for a in range(L) if a != b]
         self._pb = torch.tensor([b for b, _ in pairs])
         self._pa = torch.tensor([a for _, a in pairs])
+        self._pidx = self._pb * L + self._pa  # index into the L x L pair grid
         self.n_pairs = len(pairs)
         self.names = [f"{c}:{self.landmarks[a]}@{self.landmarks[b]}" for c in COORDS for b, a in pairs]
         self.dim = len(self.names)
@@ -74,17 +145,9 @@ class TaskFeatures:
                             f"q is {like.dtype} on {like.device}: pass both alike")
         return object_pose
 
-    def _pairs(self, p, R):
-        """x_a^b for all pairs: (B, P, 3), with diff p_a - p_b (B, P, 3) and R_b (B, P, 3, 3)."""
-        diff = p[:, self._pa] - p[:, self._pb]
-        Rb = R[:, self._pb]
-        x = (Rb.transpose(-1, -2) @ diff.unsqueeze(-1)).squeeze(-1)
-        return x, diff, Rb
-
     @staticmethod
     def _stack(x: torch.Tensor) -> torch.Tensor:
-        n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)
-        return torch.cat([x, n], dim=-1).transpose(1, 2).reshape(x.shape[0], -1)
+        return _stack_norms(x)
 
     # ------------------------------------------------------------------ public API
     def __call__(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
@@ -102,8 +165,67 @@ class TaskFeatures:
         """
         T = self.robot.forward_kinematics(q)
         p, R = self._landmark_poses(T, object_pose)
-        x, _, _ = self._pairs(p, R)
-        return self._stack(x)
+        return _stack_norms(_pair_vectors(p, R, self._pidx))
+
+    def features_batched(self, q: torch.Tensor, object_pose: torch.Tensor, chunk: int | None = None,
+                         compile: bool | None = None) -> torch.Tensor:
+        """Raw features, Eq. (18), for large batches: chunked, no autograd, optionally compiled.
+
+        The same numbers as :meth:`__call__` (eager: identical; compiled: equal up to rounding,
+        about 1e-15 in float64 and 1e-6 in float32), computed ``chunk`` configurations at a time
+        under ``torch.no_grad`` so intermediates stay small, in ``q``'s dtype. Use
+        :meth:`__call__` or :meth:`features_and_jacobian` where derivatives are needed.
+
+        With ``compile``, FK and features run as one ``torch.compile``-d kernel
+        (:class:`tric.robot.CompiledKernel`; 4-6x faster than eager on the benchmark CPU). The
+        first call per (dtype, chunk, object-pose form) compiles, which takes seconds to tens of
+        seconds; it pays for repeated large batches, not for a single one (``BENCHMARKS.md``).
+        The last partial chunk is padded to ``chunk`` rows (copies of its last row) so one
+        specialisation serves every batch size; batches and last chunks of at most
+        :data:`SMALL_EAGER` (64) configurations run eagerly. Without a C++ compiler (or if
+        compilation fails otherwise) it warns once and runs eagerly.
+
+        Parameters
+        ----------
+        q : (B, 14) tensor
+        object_pose : (B, 4, 4) or (4, 4) tensor
+            Same dtype/device as ``q``; a (4, 4) pose is shared by every configuration.
+        chunk : int, optional
+            Configurations per kernel call; default :data:`COMPILED_CHUNK` (2048) compiled,
+            :data:`EAGER_CHUNK` (4096) eager.
+        compile : bool, optional
+            Default: the ``TRIC_COMPILE`` environment variable (``"1"``: compile), else eager.
+
+        Returns
+        -------
+        (B, 224) tensor
+        """
+        q = self.robot.check_q(q)
+        B = q.shape[0]
+        shared = isinstance(object_pose, torch.Tensor) and object_pose.shape == (4, 4)
+        obj = self._object_pose(object_pose, B, q)  # validates shape, dtype, device
+        obj = object_pose.reshape(1, 4, 4) if shared else obj
+        use_compile = compile_requested(compile) and _COMPILED_FEATURES.error is None
+        C = int(chunk) if chunk is not None else (COMPILED_CHUNK if use_compile else EAGER_CHUNK)
+        if C < 1:
+            raise ValueError(f"chunk must be a positive integer, got {chunk}")
+        q, obj = q.contiguous(), obj.contiguous()
+        dev = q.device
+        args = (self._frames_t.to(dev), self._pidx.to(dev)) + tuple(self.robot.fk_inputs(q.dtype, dev))
+        out = torch.empty(B, self.dim, dtype=q.dtype, device=dev)
+        with torch.no_grad():
+            for s in range(0, B, C):
+                qc = q[s:s + C]
+                oc = obj if shared else obj[s:s + C]
+                n = qc.shape[0]
+                if not use_compile or n <= SMALL_EAGER:
+                    out[s:s + n] = _features_kernel(qc, oc, *args)
+                    continue
+                if n < C:  # pad: one compiled specialisation per chunk size
+                    qc = torch.cat([qc, qc[-1:].expand(C - n, -1)])
+                    oc = oc if shared else torch.cat([oc, oc[-1:].expand(C - n, 4, 4)])
+                out[s:s + n] = _COMPILED_FEATURES(qc, oc, *args)[:n]
+        return out
 
     def jacobian(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
         """Feature Jacobian d(phi)/dq.
@@ -131,27 +253,33 @@ class TaskFeatures:
         T = robot.forward_kinematics(q)
         B = T.shape[1]
         p, R = self._landmark_poses(T, object_pose)
-        x, diff, Rb = self._pairs(p, R)
+        L = p.shape[1]
+        x = _pair_vectors(p, R, self._pidx)
         z, o = robot.joint_axes_world(T)  # (n_chain, B, 3)
-        mask = robot.ancestor_mask(T.dtype, T.device)[:, self._frames]  # (n_chain, L-1)
-        # velocities of the robot landmarks for a unit rate of each chain joint: (B, L-1, nj, 3)
-        lever = p[:, 1:].unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)
-        zb = z.transpose(0, 1).unsqueeze(1)  # (B, 1, nj, 3)
-        m = mask.T.unsqueeze(0).unsqueeze(-1)  # (1, L-1, nj, 1)
-        v = torch.cross(zb.expand_as(lever), lever, dim=-1) * m
-        w = zb * m
-        zeros = torch.zeros_like(v[:, :1])
-        v = torch.cat([zeros, v], dim=1)  # object does not move with q
-        w = torch.cat([zeros, w.expand_as(v[:, 1:])], dim=1)
-        wb = w[:, self._pb]  # (B, P, nj, 3)
-        rel = v[:, self._pa] - v[:, self._pb] - torch.cross(wb, diff.unsqueeze(2).expand_as(wb), dim=-1)
-        dx = rel @ Rb  # (B, P, nj, 3): row-vector form of R_b^T rel
-        dx = torch.einsum("bpjc,jk->bpck", dx, robot.coupling(T.dtype, T.device))  # (B, P, 3, 14)
+        nj = z.shape[0]
+        # d(p_a - p_b)/dth_j + (p_a - p_b) x w_b = (m_aj - m_bj) z_j x (p_a - o_j): one lever per landmark
+        lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3), the object included
+        u = torch.linalg.cross(z.transpose(0, 1).unsqueeze(1), lever)  # (B, L, nj, 3)
+        u = (u.reshape(B, 1, L * nj, 3) @ R).reshape(B, L * L, nj, 3)  # rows (R_b^T u_aj)^T, pair grid b * L + a
+        dx = u[:, self._pidx] * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
+        dx = torch.einsum("bpjc,jk->bcpk", dx, robot.coupling(T.dtype, T.device))  # (B, 3, P, 14)
         n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
-        dn = torch.einsum("bpc,bpck->bpk", x / n.clamp_min(1e-12), dx).unsqueeze(2)
-        J = torch.cat([dx, dn], dim=2).transpose(1, 2).reshape(B, self.dim, -1)
+        dn = torch.einsum("bpc,bcpk->bpk", x / n.clamp_min(1e-12), dx).unsqueeze(1)  # (B, 1, P, 14)
+        J = torch.cat([dx, dn], dim=1).reshape(B, self.dim, -1)
         y = torch.cat([x, n], dim=-1).transpose(1, 2).reshape(B, -1)
         return y, J
+
+    def _pair_signs(self, dtype, device) -> torch.Tensor:
+        """(P, n_chain, 1) tensor m_aj - m_bj, with m the ancestor mask (joint j moves landmark
+        a; 0 for the object), for the pair enumeration; cached per dtype/device."""
+        key = (dtype, torch.device(device))
+        if key not in self._signs:
+            with torch.inference_mode(False):  # a normal tensor even when first built in inference mode
+                mask = self.robot.ancestor_mask(torch.float64, "cpu")[:, self._frames].T  # (L-1, n_chain)
+                m = torch.cat([torch.zeros_like(mask[:1]), mask])  # (L, n_chain)
+                s = (m[self._pa] - m[self._pb]).unsqueeze(-1)
+                self._signs[key] = s.to(dtype=dtype, device=key[1])
+        return self._signs[key]
 
 
 class FeaturePreprocessor:
@@ -184,7 +312,8 @@ class FeaturePreprocessor:
         return int(self.keep.numel())
 
     @classmethod
-    def fit(cls, y: torch.Tensor, names: Sequence[str], threshold: float = 0.98, min_range: float = 1e-6):
+    def fit(cls, y: torch.Tensor, names: Sequence[str], threshold: float = 0.98, min_range: float = 1e-6,
+            range_floor: float = 0.0):
         """Fit on raw features.
 
         Parameters
@@ -197,6 +326,9 @@ class FeaturePreprocessor:
             feature exceeds this (greedy, in feature order).
         min_range : float
             Features whose range over the data is below this (metres) are constant and dropped.
+        range_floor : float
+            Divide by ``max(range, range_floor)`` (metres): a feature with a smaller range maps
+            into a sub-interval of [0, 1] instead of being stretched to it (0: plain [0, 1]).
         """
         if y.dim() != 2 or y.shape[1] != len(names):
             raise ValueError(f"y must have shape (S, {len(names)}), got {tuple(y.shape)}")
@@ -206,7 +338,7 @@ class FeaturePreprocessor:
         lo, hi = y.min(0).values, y.max(0).values
         rng = hi - lo
         varying = rng > min_range
-        scale = torch.where(varying, 1.0 / rng.clamp_min(min_range), torch.zeros_like(rng))
+        scale = torch.where(varying, 1.0 / rng.clamp_min(max(min_range, range_floor)), torch.zeros_like(rng))
         y01 = (y - lo) * scale
         idx = torch.nonzero(varying).squeeze(1)
         yc = y01[:, idx] - y01[:, idx].mean(0)

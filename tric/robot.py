@@ -8,6 +8,11 @@ the library does not do are done here:
   vector with a fixed linear map ``th = q @ E.T + c``.
 * Chains are built in float32; ``.to(float64)`` keeps float32-rounded offsets. The float64
   chain here gets its static offsets and axes rebuilt from the URDF numbers in float64.
+
+For large batches, :func:`chain_fk` is the same FK as a pure tensor function (explicit tensor
+arguments from :meth:`Robot.fk_inputs`), and :class:`CompiledKernel` wraps such a function in
+``torch.compile`` with the 4 x 4 matrix products fused into the generated loops, falling back
+to eager execution when compilation is unavailable (see ``BENCHMARKS.md``).
 """
 
 from __future__ import annotations
@@ -16,6 +21,9 @@ import hashlib
 import math
 import io
 import logging
+import operator
+import os
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -237,6 +245,7 @@ class Robot:
         chain.axes = axes
         self._chain64 = chain
         self._chains = {(torch.float64, torch.device("cpu")): chain}
+        self._fk_inputs: dict = {}
         self.frame_to_idx = dict(chain.frame_to_idx)
 
         # parent link of every frame, for adjacency in the collision model
@@ -296,8 +305,9 @@ class Robot:
         if key not in self._chains:
             import copy
 
-            ch = copy.deepcopy(self._chain64)
-            self._chains[key] = ch.to(dtype=dtype, device=key[1])
+            with torch.inference_mode(False):  # normal tensors even when first asked for in inference mode
+                ch = copy.deepcopy(self._chain64)
+                self._chains[key] = ch.to(dtype=dtype, device=key[1])
         return self._chains[key]
 
     def check_q(self, q: torch.Tensor) -> torch.Tensor:
@@ -367,6 +377,31 @@ class Robot:
         z = (Tj[..., :3, :3] @ ch.axes.unsqueeze(1).unsqueeze(-1)).squeeze(-1)
         return z, Tj[..., :3, 3]
 
+    def fk_inputs(self, dtype: torch.dtype, device="cpu") -> tuple:
+        """Tensors and flags for :func:`chain_fk` in ``dtype`` on ``device`` (built once, cached).
+
+        ``chain_fk(q, *robot.fk_inputs(q.dtype, q.device))`` equals
+        ``robot.forward_kinematics(q)`` for a ``(B, dof)`` tensor ``q`` without autograd.
+
+        Returns
+        -------
+        tuple
+            ``(E, c, static_offsets, joint_indices, joint_types, parents, bfs_levels, axes,
+            has_revolute, has_prismatic, num_frames)``: the coupling of :meth:`expand`, then the
+            arguments of pytorch-kinematics' ``_fk_impl`` for the chain of :meth:`chain_for`.
+        """
+        key = (dtype, torch.device(device))
+        cache = self._fk_inputs
+        if key not in cache:
+            ch = self.chain_for(dtype, device)
+            with torch.inference_mode(False):  # normal tensors even when first built in inference mode
+                E, c = self._E.to(dtype=dtype, device=key[1]), self._c.to(dtype=dtype, device=key[1])
+            cache[key] = (E, c,
+                          ch._static_offsets, ch._joint_indices_clamped, ch.joint_type_indices,
+                          ch._direct_parent_idx, list(ch._bfs_levels), ch.axes, ch._has_revolute,
+                          ch._has_prismatic, ch._num_frames)
+        return cache[key]
+
     def ancestor_mask(self, dtype=torch.float64, device="cpu") -> torch.Tensor:
         """(n_chain, F) mask: 1 where chain joint j moves frame f."""
         return self.chain_for(dtype, device)._dof_ancestor_mask
@@ -382,3 +417,102 @@ class Robot:
     def within_limits(self, q: torch.Tensor, tol: float = 1e-9) -> torch.Tensor:
         """(B,) bool: every joint within its limits (up to ``tol``)."""
         return ((q >= self.lower.to(q) - tol) & (q <= self.upper.to(q) + tol)).all(-1)
+
+
+# ---------------------------------------------------------------------- kernels for large batches
+def chain_fk(q: torch.Tensor, E, c, static_offsets, joint_indices, joint_types, parents, bfs_levels, axes,
+             has_revolute, has_prismatic, num_frames) -> torch.Tensor:
+    """:meth:`Robot.forward_kinematics` as a pure tensor function (no checks, no autograd hook).
+
+    The coupling ``th = q @ E.T + c`` of :meth:`Robot.expand`, then pytorch-kinematics'
+    ``_fk_impl`` (the function behind ``Chain.forward_kinematics_tensor``). Every argument after
+    ``q`` comes from :meth:`Robot.fk_inputs`; taking them as arguments (not from a closure) lets
+    one ``torch.compile`` of a caller serve every robot and dtype with the same shapes.
+
+    Parameters
+    ----------
+    q : (B, dof) tensor
+
+    Returns
+    -------
+    (F, B, 4, 4) tensor
+        World pose of every frame, indexed by :attr:`Robot.frame_to_idx`.
+    """
+    from pytorch_kinematics.chain import _fk_impl
+
+    th = q @ E.T + c
+    return _fk_impl(th, static_offsets, joint_indices, joint_types, parents, bfs_levels, axes,
+                    has_revolute, has_prismatic, num_frames)
+
+
+def _matmul_small(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``a @ b`` (both at least 2-D, broadcasting) as a product and a sum over the inner index."""
+    return (a.unsqueeze(-1) * b.unsqueeze(-3)).sum(-2)
+
+
+_SMALL = 16
+"""Matrix products with every dimension at most this are fused (4 x 4 poses, 3 x 3 rotations)."""
+
+
+def _fuse_small_matmuls(gm, example_inputs):
+    """``torch.compile`` backend: inductor, with tiny matrix products rewritten as pointwise code.
+
+    Inductor hands every ``@`` to an external batched GEMM. For 4 x 4 blocks the per-matrix call
+    cost (about 0.1 us on the benchmark CPU) is most of the FK time, so ``@`` nodes whose
+    operands are at most 16 x 16 are replaced by :func:`_matmul_small` before inductor sees the
+    graph; they then fuse into the generated C++ loops. The rewritten graph is what inductor's
+    caches key on.
+    """
+    from torch._inductor.compile_fx import compile_fx
+
+    for node in gm.graph.nodes:
+        if node.op != "call_function" or node.target not in (operator.matmul, torch.matmul, torch.bmm):
+            continue
+        va, vb = (getattr(n, "meta", {}).get("example_value") for n in node.args[:2])
+        if (isinstance(va, torch.Tensor) and isinstance(vb, torch.Tensor) and va.dim() >= 2 and vb.dim() >= 2
+                and max(va.shape[-2], va.shape[-1], vb.shape[-1]) <= _SMALL):
+            node.target = _matmul_small
+    gm.recompile()
+    return compile_fx(gm, example_inputs)
+
+
+def compile_requested(compile: bool | None) -> bool:
+    """Resolve a ``compile`` argument: ``None`` means the ``TRIC_COMPILE`` environment variable
+    (``"1"``: compile; unset or anything else: eager)."""
+    if compile is None:
+        return os.environ.get("TRIC_COMPILE", "0").strip() == "1"
+    return bool(compile)
+
+
+class CompiledKernel:
+    """A pure tensor function, run through ``torch.compile`` with an eager fallback.
+
+    Compiled with ``dynamic=False`` (one specialisation per input shape and dtype: call it with
+    fixed-size chunks) and the :func:`_fuse_small_matmuls` backend. The first call per shape
+    compiles (seconds to tens of seconds on 2 cores; inductor's on-disk cache makes later
+    processes faster). If compilation or the compiled call raises, a ``RuntimeWarning`` is
+    issued once, :attr:`error` keeps the reason, and this and every later call run ``fn``
+    eagerly (same numbers up to rounding).
+
+    Parameters
+    ----------
+    fn : callable
+        Tensors in, tensor out; no Python side effects.
+    """
+
+    def __init__(self, fn):
+        self.fn = fn
+        self.error: str | None = None
+        self._compiled = None
+
+    def __call__(self, *args):
+        if self.error is None:
+            try:
+                if self._compiled is None:
+                    self._compiled = torch.compile(self.fn, dynamic=False, backend=_fuse_small_matmuls)
+                return self._compiled(*args)
+            except Exception as exc:  # noqa: BLE001 - no compiler, unsupported platform, inductor bug
+                self.error = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
+                warnings.warn(f"torch.compile of {getattr(self.fn, '__name__', self.fn)} failed ({self.error}); "
+                              "running it eagerly from now on", RuntimeWarning, stacklevel=2)
+        return self.fn(*args)
