@@ -196,33 +196,25 @@ def test_targets_are_roughly_reachable(sets):
 
 
 # ------------------------------------------------------------------------------ obstacle set
-def test_obstacle_blocks_the_top_approach_and_leaves_a_gap(sets):
-    from tric.robot import Robot
+def test_obstacle_lies_in_the_direct_approach(sets):
+    """B's centre is ``fraction`` of the way from the target to the hand's start, ``side`` across;
+    the straight path of the palm centre passes within a hand's radius (5 cm) of B."""
+    import yaml
 
-    start = Robot.load().link_poses(torch.zeros(1, 14, dtype=torch.float64), ["palm_center"])[0, 0, :3, 3].numpy()
-    assert start[2] > 1.0  # hand above the base at q = 0
+    cfg = yaml.safe_load((S.SCENE_CONF_DIR / "obstacle.yaml").read_text())["obstacle"]
+    start = np.asarray(cfg["approach_from"])
     for s in sets["obstacle"]:
-        (plate,) = s.obstacles
-        t = s.target
-        assert plate.shape == "box" and plate.size == (0.14, 0.30, 0.02)
-        top = np.asarray(t.position) + [0, 0, t.size[0]]
-        # segment start -> top of sphere in the plate frame, slab test against the plate
-        a, b = (plate.rotation.T @ (p - np.asarray(plate.position)) for p in (start, top))
-        h = 0.5 * np.asarray(plate.size)
-        lo, hi = 0.0, 1.0
-        for d in range(3):
-            if abs(b[d] - a[d]) < 1e-15:
-                assert abs(a[d]) <= h[d]
-                continue
-            t0, t1 = sorted(((-h[d] - a[d]) / (b[d] - a[d]), (h[d] - a[d]) / (b[d] - a[d])))
-            lo, hi = max(lo, t0), min(hi, t1)
-        assert lo < hi, f"{s.name}: the straight way down to the top misses the plate"
-        # the gap between sphere and plate is the clearance (closest point on the plate mesh)
-        _, dist, _ = trimesh.proximity.closest_point(trimesh_of(plate), [t.position])
-        assert dist[0] - t.size[0] == pytest.approx(0.10, abs=1e-9)
-        assert plate.lowest_z() > t.position[2] + t.size[0]
-        # away from the upright arm at the start (the arm stands on the z axis)
-        assert np.hypot(*trimesh_of(plate).vertices[:, :2].T).min() > 0.15
+        (box,) = s.obstacles
+        t = np.asarray(s.target.position)
+        assert box.shape == "box" and box.size == tuple(cfg["size"])
+        d = start - t
+        lateral = np.cross(d, [0, 0, 1]) / np.linalg.norm(np.cross(d, [0, 0, 1]))
+        np.testing.assert_allclose(box.position, t + cfg["fraction"] * d + cfg["side"] * lateral, atol=1e-12)
+        mesh = trimesh_of(box)
+        line = t + np.linspace(0, 1, 400)[:, None] * d
+        _, dist, _ = trimesh.proximity.closest_point(mesh, line)
+        assert dist.min() < 0.05, s.name
+        assert not shapes_overlap(box, s.target) and box.lowest_z() > 0
     for name in ("grid", "validation", "perturbed_0", "perturbed_2", "perturbed_4", "cylinder_train", "cylinder_test"):
         assert all(not s.obstacles for s in sets[name])
 
@@ -421,9 +413,9 @@ def test_unreadable_file_and_bad_set_configs(tmp_path):
         with pytest.raises(SceneError) as info:
             load_scene_set({**cfg, **change})
         assert expected in str(info.value), (change, str(info.value))
-    with pytest.raises(SceneError, match="scene set 'obstacle': obstacle.clearance: must be > 0"):
-        load_scene_set({**set_cfg("obstacle"), "obstacle": {"size": [0.14, 0.3, 0.02], "clearance": 0.0,
-                                                             "back_offset": 0.04}})
+    with pytest.raises(SceneError, match="scene set 'obstacle': obstacle.fraction: must be between 0 and 1"):
+        load_scene_set({**set_cfg("obstacle"), "obstacle": {"size": [0.06, 0.06, 0.06], "approach_from": [0.2, 0, 0.7],
+                                                             "fraction": 1.5, "side": 0.06}})
     with pytest.raises(SceneError, match="obstacles\\[0\\]: overlaps the target"):
         save_scene_file([Scene("x", Shape.sphere(0.05, (0.5, 0, 0.3)), (Shape.sphere(0.05, (0.5, 0, 0.35)),))],
                         tmp_path / "out.yaml")

@@ -228,3 +228,43 @@ def test_grasp_error_final_versus_home(robot, teacher_run):
     home = grasp_error(robot, ro.q[:, 0], sdf)["grasp_error"]
     np.testing.assert_allclose(final.numpy(), [r["grasp_error"] for r in results["scenes"]], rtol=0, atol=1e-12)
     assert bool((final < 0.25).all()) and bool((home > 0.75).all())
+
+
+@pytest.mark.slow
+def test_teacher_goes_around_the_obstacle(robot):
+    """Without B the teacher's motion runs through it (B is in the direct path); with B it grasps
+    collision-free."""
+    from tric.control import SCENE, ControllerConfig
+    from tric.evaluation import evaluate, run_method
+    from tric.scenes import Scene, batch, load_scene_set
+    from tric.teacher import TeacherMethod
+    from tric.world import World
+
+    world = World(robot)
+    scenes = load_scene_set("obstacle")[:3]
+    free = [Scene(s.name, s.target) for s in scenes]
+    ro, _ = run_method(TeacherMethod(robot), free, world, ControllerConfig())
+    sb = batch(scenes)
+    q = ro.q[:, ::4]
+    B, T, n = q.shape
+    d, _, kind = world.clearance(q.reshape(-1, n), sb, torch.arange(B).repeat_interleave(T), jacobian=False)
+    through = d[:, kind == SCENE].min(-1).values.reshape(B, T).min(-1).values
+    assert bool((through < -0.02).all()), through  # the unobstructed motion would pass through B
+    res, ro_b, _ = evaluate(TeacherMethod(robot), scenes, world, ControllerConfig())
+    for row in res["scenes"]:
+        assert row["success"] and row["min_clearance"] >= 0.0, row
+
+
+@pytest.mark.slow
+def test_teacher_grasps_rotated_cylinders(robot):
+    """The parallel grasp on cylinders across the rotation range (error < 0.25 on most)."""
+    from tric.control import ControllerConfig
+    from tric.evaluation import evaluate
+    from tric.scenes import load_scene_set
+    from tric.teacher import TeacherMethod
+    from tric.world import World
+
+    res, _, _ = evaluate(TeacherMethod(robot), load_scene_set("cylinder_train"), World(robot), ControllerConfig())
+    errs = [r["grasp_error"] for r in res["scenes"]]
+    assert res["summary"]["collision_free_rate"] == 1.0
+    assert sum(e < 0.25 for e in errs) >= 8, errs

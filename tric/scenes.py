@@ -65,12 +65,11 @@ parameters of that kind)
   ``0.30 - 0.15 cos a - 0.05 sin a >= 0.30 - sqrt(0.15^2 + 0.05^2) = 0.142`` m for every
   angle. The two sets differ only in their seed (and the scene names).
 * ``obstacle`` (kind ``obstacle``, Fig. 8b): ``count`` validation-like spheres (uniform in
-  ``box``, own seed), each with one thin box B (``obstacle.size``, default
-  0.14 x 0.30 x 0.02) above the target, its bottom face ``obstacle.clearance`` = 0.10 m above the
-  sphere's top, turned about z to face the robot's base (the 0.14 edge radial) and moved
-  ``obstacle.back_offset`` = 0.04 m toward the base. The hand starts above the base (the arm
-  stands upright at q = 0), so the straight way down onto the top of the sphere (the top grasp)
-  is blocked, while a grasp from the side under the plate remains. B appears in no training set.
+  ``box``, own seed), each with one box B (``obstacle.size``, default a 6 cm cube) in the hand's
+  direct approach path: its centre lies ``obstacle.fraction`` = 0.45 of the way from the target
+  to ``obstacle.approach_from`` (the palm centre of the home posture, where every method starts)
+  and ``obstacle.side`` = 6 cm to the side (horizontal, across that line), so the straight
+  approach of the hand runs into it while a way around remains. B appears in no training set.
 * ``file`` (kind ``file``): the scenes of the file at ``path`` (``scene=file scene.path=PATH``).
 
 Random draws use only ``numpy.random.default_rng(seed).random`` (53-bit doubles from PCG64's bit
@@ -594,18 +593,26 @@ def _build_cylinder(cfg, r: _Reader):
             for k, a in enumerate(angles)]
 
 
+_OBSTACLE_KEYS = ("size", "approach_from", "fraction", "side")
+
+
 def _build_obstacle(cfg, r: _Reader):
     r.mapping(cfg, "", ("name", "kind", "obstacle") + _UNIFORM_KEYS, ("obstacle",) + _UNIFORM_KEYS)
-    plate = r.mapping(cfg["obstacle"], "obstacle", ("size", "clearance", "back_offset"),
-                      ("size", "clearance", "back_offset"))
-    size = np.array(r.vector(plate["size"], "obstacle.size", positive=True))
-    clearance = r.number(plate["clearance"], "obstacle.clearance", positive=True)
-    back = r.number(plate["back_offset"], "obstacle.back_offset")
+    ob = r.mapping(cfg["obstacle"], "obstacle", _OBSTACLE_KEYS, _OBSTACLE_KEYS)
+    size = r.vector(ob["size"], "obstacle.size", positive=True)
+    start = np.asarray(r.vector(ob["approach_from"], "obstacle.approach_from"))
+    frac = r.number(ob["fraction"], "obstacle.fraction")
+    if not 0.0 < frac < 1.0:
+        r.fail("obstacle.fraction", f"must be between 0 and 1, got {frac}")
+    side = r.number(ob["side"], "obstacle.side")
     scenes = []
     for s in _uniform_spheres(cfg, r):
         c = np.asarray(s.target.position)
-        yaw = math.atan2(c[1], c[0])  # the plate's x edge points along the radial from the base
-        centre = c + np.array([-back * math.cos(yaw), -back * math.sin(yaw), s.target.size[0] + clearance + size[2] / 2])
+        d = start - c
+        lateral = np.cross(d, [0.0, 0.0, 1.0])
+        lateral = lateral / max(np.linalg.norm(lateral), 1e-12)
+        yaw = math.atan2(d[1], d[0])  # box edges along and across the approach
+        centre = c + frac * d + side * lateral
         scenes.append(Scene(s.name, s.target, (Shape.box(size, centre, (0.0, 0.0, yaw)),)))
     return scenes
 

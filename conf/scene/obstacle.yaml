@@ -1,7 +1,6 @@
-# Obstacle test (Sec. 4.2, Fig. 8b): validation-like spheres (own seed), each with a thin box B above it,
-# its bottom `clearance` above the sphere's top, facing the base and moved `back_offset` toward it:
-# the straight way down onto the top of the sphere is blocked, a grasp from the side remains.
-# B appears in no training set.
+# Obstacle test (Sec. 4.2, Fig. 8b): validation-like spheres (own seed), each with a box B in the
+# hand's direct approach path (from the home posture's palm centre to the target), a little to the
+# side so that a way around remains. B appears in no training set.
 name: obstacle
 kind: obstacle
 box:
@@ -11,6 +10,7 @@ radius: 0.05
 count: 10
 seed: 2001
 obstacle:
-  size: [0.14, 0.30, 0.02]   # radial x lateral x thickness (m)
-  clearance: 0.10
-  back_offset: 0.04
+  size: [0.06, 0.06, 0.06]          # box B edges (m)
+  approach_from: [0.238, 0.0, 0.709]  # palm centre at the home posture (tric.teacher.home_posture)
+  fraction: 0.45                    # B's centre: this fraction of the way from the target to approach_from
+  side: 0.06                        # and this far to the side (m)
