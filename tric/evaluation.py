@@ -5,8 +5,10 @@ teacher, TRIC's learned cost, a DPL policy). :func:`run_method` drives it from t
 through :func:`tric.control.rollout`; :func:`score` turns the motion into the per-scene results:
 
 * ``grasp_error`` of the final posture (:mod:`tric.metrics`);
-* ``min_clearance``: the smallest signed distance robot vs. table, obstacles, target (fingers
-  excepted: fingertip contact is the goal) and itself over the whole motion;
+* ``min_clearance``: the smallest signed distance over the whole motion, robot vs. table,
+  obstacles and itself, palm and arm vs. the target, and finger capsules vs. the target less
+  the pad allowance (:class:`tric.world.World`: pads touching the target are contact, a
+  finger pushed into it is a collision);
 * ``within_limits``: every joint inside its limits at every cycle;
 * ``success``: grasp error below 0.25, collision-free (``min_clearance >= 0``) and within limits.
 """
