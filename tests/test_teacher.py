@@ -173,6 +173,34 @@ def test_teacher_task_linearisations(robot, one_scene):
     assert bool((tasks[5].w == cfg.posture).all())
 
 
+def test_teacher_axis_alignment_task(robot, one_scene):
+    """Cylinders: <axis, palm z> and <axis, palm x> -> 0; A by finite differences; off for spheres."""
+    from tric.world import World
+
+    cfg = TeacherConfig()
+    axis = one_scene.target_pose[:, :3, 2] * torch.tensor([[0.0], [1.0]], dtype=f64)  # sphere: none
+    teacher = Teacher(robot, World.target_sdf(one_scene), cfg, target_axis=axis)
+    g = torch.Generator().manual_seed(8)
+    q = robot.clamp(home_posture().expand(2, -1) + 0.2 * torch.randn(2, robot.dof, generator=g, dtype=f64))
+    tasks = teacher.tasks(q)
+    assert len(tasks) == 7
+    task = tasks[5]
+
+    def value(qq):
+        R = robot.link_poses(qq, ["palm_center"])[:, 0, :3, :3]
+        return torch.stack([(axis * R[..., 2]).sum(-1), (axis * R[..., 0]).sum(-1)], 1)
+
+    h = 1e-6
+    fd = torch.zeros_like(task.A)
+    for j in range(robot.dof):
+        e = torch.zeros(robot.dof, dtype=f64)
+        e[j] = h
+        fd[..., j] = (value(q + e) - value(q - e)) / (2 * h)
+    torch.testing.assert_close(task.A, fd, rtol=0, atol=1e-7)
+    torch.testing.assert_close(task.r, cfg.gain * (0.0 - value(q)), rtol=0, atol=1e-14)
+    assert task.w[0].abs().max() == 0 and bool((task.w[1] == cfg.axis_alignment).all())
+
+
 def test_teacher_config_refuses_unknown_keys():
     with pytest.raises(ValueError, match="palmm"):
         TeacherConfig.from_dict({"palmm": 1.0})

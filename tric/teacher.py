@@ -24,8 +24,10 @@ Deviations from the lab's numbers, tuned on this hand model (``conf/teacher/defa
 zero-level precision is 2e3 (lab: 4e2) and the digit alignment 3e2 (lab: 1e3); with the lab's
 numbers the lower digits' alignment held the fingertips 2 cm off the surface. The posture
 target of the knuckle depends on the object: 60 degrees (centric grasp) for spheres, 0
-(parallel grasp, two fingers against the thumb) for cylinders and boxes; the start posture is
-the same for every scene.
+(parallel grasp, two fingers against the thumb) for cylinders and boxes; for cylinders an
+extra task (precision ``axis_alignment``) turns the palm's approach (z) and closing (x)
+directions across the cylinder's axis, so that the hand grasps the cylinder's side rather
+than its end. The start posture is the same for every scene.
 
 Each task moves ``gain`` = 0.1 of the way to its target per cycle; collisions and joint limits
 are the controller core's C_prior (:mod:`tric.control`). The alignment tasks hold the surface
@@ -69,6 +71,7 @@ class TeacherConfig:
     home: tuple = field(default_factory=lambda: HOME_ARM + HOME_HAND)
     knuckle_sphere: float = math.pi / 3   # posture target of the knuckle: centric grasp for spheres
     knuckle_elongated: float = 0.0        # parallel grasp (two fingers against the thumb) for cylinders, boxes
+    axis_alignment: float = 100.0         # cylinders: palm z and palm x across the cylinder's axis
 
     @classmethod
     def from_dict(cls, d) -> "TeacherConfig":
@@ -151,11 +154,13 @@ class Teacher:
     cfg : TeacherConfig
     """
 
-    def __init__(self, robot, target_sdf, cfg: TeacherConfig = TeacherConfig(), posture_target=None):
+    def __init__(self, robot, target_sdf, cfg: TeacherConfig = TeacherConfig(), posture_target=None,
+                 target_axis=None):
         self.robot = robot
         self.target_sdf = target_sdf
         self.cfg = cfg
         self.posture_target = posture_target  # (B, 14) or None: cfg.home
+        self.target_axis = target_axis        # (B, 3) unit axes of elongated targets (zeros: none) or None
         self._names = ("palm_center",) + TIPS + DIGITS
 
     def tasks(self, q: torch.Tensor, step: int = 0) -> list[Task]:
@@ -194,6 +199,18 @@ class Teacher:
         A_dg = torch.einsum("bkc,bkcn->bkn", normal[:, 4:7], dzd)
         w_dg = (c.digit_alignment * torch.sin(math.pi * phi_fing)).clamp_min(0).unsqueeze(-1)
         tasks.append(Task(A_dg, c.gain * (-1.0 - y_dg), w_dg))
+        # axis alignment (cylinders): the palm's z (approach) and x (closing) directions across the axis
+        if self.target_axis is not None:
+            ax = self.target_axis.to(q)
+            on = (ax.abs().sum(-1, keepdim=True) > 0).to(q.dtype)
+            Rp, Jp = R[:, 0], Jw[:, 0]
+            ys, As = [], []
+            for k in (2, 0):
+                e = Rp[..., k]
+                ys.append((ax * e).sum(-1))
+                As.append(torch.einsum("bc,bcn->bn", ax, axis_jacobian(Jp, e)))
+            y_ax = torch.stack(ys, 1)
+            tasks.append(Task(torch.stack(As, 1), c.gain * (0.0 - y_ax), c.axis_alignment * on.expand_as(y_ax)))
         # posture: q -> home
         home = torch.tensor(c.home, dtype=q.dtype, device=q.device) if self.posture_target is None \
             else self.posture_target.to(q)
@@ -220,4 +237,7 @@ class TeacherMethod:
             sphere = sb.target_code == SPHERE
             target[:, k] = torch.where(sphere, torch.tensor(c.knuckle_sphere, dtype=torch.float64),
                                        torch.tensor(c.knuckle_elongated, dtype=torch.float64))
-        return Teacher(self.robot, world.target_sdf(sb), c, posture_target=target).tasks
+        from tric.scenes import CYLINDER
+
+        axis = sb.target_pose[:, :3, 2] * (sb.target_code == CYLINDER).to(torch.float64).unsqueeze(-1)
+        return Teacher(self.robot, world.target_sdf(sb), c, posture_target=target, target_axis=axis).tasks

@@ -10,3 +10,4 @@ digit_alignment: 300.0
 posture: 0.1
 knuckle_sphere: 1.0471975511965976   # posture target of the knuckle for spheres (centric grasp)
 knuckle_elongated: 0.0               # and for cylinders and boxes (parallel grasp)
+axis_alignment: 100.0              # cylinders: palm approach and closing directions across the axis
