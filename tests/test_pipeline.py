@@ -230,7 +230,7 @@ def test_unknown_model_key_is_refused(work, tric_run, robot_world):
     robot, world = robot_world
     ds, used, dcfg = dataset(cfg, robot, world, progress=False)  # cached by tric_run
     with pytest.raises(ConfigError, match="KK"):
-        fit_method(cfg, robot, ds.subset(used), dcfg)
+        fit_method(cfg, robot, world, ds.subset(used), dcfg)
 
 
 # the unknown-key check of the other groups (for contrast: these are refused)

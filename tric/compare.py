@@ -53,7 +53,7 @@ def run(seeds, out: Path, iterations: int = 100, pictures: bool = True) -> dict:
     for name, ov in METHODS:
         for seed in seeds:
             cfg = _compose([f"{k}={v}" for k, v in ov.items()] + [f"seed={seed}", f"train.iterations={iterations}"])
-            method, _, hist = fit_method(cfg, robot, ds, dcfg)
+            method, _, hist = fit_method(cfg, robot, world, ds, dcfg)
             for label, scenes in sets.items():
                 res, ro, _ = evaluate(method, scenes, world, ctrl)
                 rows.append({**res["summary"], "method": name, "seed": seed, "set": label})

@@ -21,7 +21,7 @@ from tric.control import ControllerConfig
 from tric.data import DataConfig, build_dataset, cached, load_demonstrations
 from tric.evaluation import evaluate as run_evaluation
 from tric.evaluation import format_table, write_json
-from tric.features import FeaturePreprocessor
+from tric.features import FeaturePreprocessor, TaskFeatures
 from tric.robot import Robot
 from tric.scenes import SceneError, grid_subset, load_scene_file, load_scene_set
 from tric.teacher import TeacherConfig, TeacherMethod
@@ -176,7 +176,7 @@ def dataset(cfg, robot, world, progress=True):
 
 
 # ------------------------------------------------------------------------------- training
-def fit_method(cfg, robot, ds, dcfg, logger=None):
+def fit_method(cfg, robot, world, ds, dcfg, logger=None):
     """Fit preprocessing and the method on the data set.
 
     Returns
@@ -202,8 +202,26 @@ def fit_method(cfg, robot, ds, dcfg, logger=None):
             raise ConfigError(f"model.K={K} must be >= 0")
         steps = ds.steps(pre, dcfg.M, dtype=torch.float64)
         cb = logger.training_callback() if logger is not None else None
-        cost, hist = train_cost(steps, K, float(cfg.loss.alpha_n), float(cfg.loss.alpha_g), float(cfg.loss.alpha_w),
-                                iterations=int(cfg.train.iterations), seed=int(cfg.seed), callback=cb)
+        kw = dict(alpha_n=float(cfg.loss.alpha_n), alpha_g=float(cfg.loss.alpha_g), alpha_w=float(cfg.loss.alpha_w),
+                  iterations=int(cfg.train.iterations), seed=int(cfg.seed))
+        rounds = int(cfg.train.get("offending_rounds", 0))
+        cost, hist = train_cost(steps, K, callback=cb if rounds == 0 else None, **kw)
+        if rounds:
+            import copy
+
+            from tric.offending import augment, rollout_states
+            from tric.scenes import parse_scenes
+
+            scenes = parse_scenes({"scenes": ds.scenes})
+            for r in range(rounds):  # Eq. (6)'s offending answers from the learned controller (tric.offending)
+                probe = copy.deepcopy(cost)
+                probe.normalize_()
+                states = rollout_states(CostController(robot, probe, pre, float(m.delta1), float(m.delta2)),
+                                        scenes, world, ctrl, int(cfg.train.get("offending_states", 10)))
+                steps = augment(steps, ds, pre, states, TaskFeatures(robot))
+                cost, hist = train_cost(steps, K, callback=cb if r == rounds - 1 else None, **kw)
+            hist["offending_rounds"] = rounds
+            hist["samples_per_step"] = steps.M
         scale = cost.normalize_()
         hist["normalisation_divisor"] = scale
         method = CostController(robot, cost, pre, float(m.delta1), float(m.delta2))
@@ -242,7 +260,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:
         t_train = time.perf_counter()
-        method, parts, hist = fit_method(cfg, robot, ds, dcfg, logger)
+        method, parts, hist = fit_method(cfg, robot, world, ds, dcfg, logger)
         t_train = time.perf_counter() - t_train
         config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
