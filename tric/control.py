@@ -95,13 +95,9 @@ class ControllerConfig:
 
     @classmethod
     def from_dict(cls, d) -> "ControllerConfig":
-        d = dict(d or {})
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown controller setting(s) {sorted(unknown)}; known: {sorted(cls.__dataclass_fields__)}")
-        for k in ("backtrack", "merit_fractions"):
-            if k in d:
-                d[k] = tuple(float(a) for a in d[k])
+        from tric.settings import checked_fields
+
+        d = checked_fields(cls, d, "controller", tuples=("backtrack", "merit_fractions"))
         return cls(**d)
 
 

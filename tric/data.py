@@ -30,7 +30,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -66,11 +66,9 @@ class DataConfig:
 
     @classmethod
     def from_dict(cls, d) -> "DataConfig":
-        d = dict(d or {})
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown data setting(s) {sorted(unknown)}; known: {sorted(cls.__dataclass_fields__)}")
-        out = cls(**d)
+        from tric.settings import checked_fields
+
+        out = cls(**checked_fields(cls, d, "data"))
         if out.M < 1 or out.M > out.M_build:
             raise ValueError(f"data.M={out.M} must be between 1 and data.M_build={out.M_build}")
         return out
@@ -319,7 +317,7 @@ def load_demonstrations(path, robot):
         Naming the file and the problem: missing keys, wrong shapes, non-finite values, joints
         outside the limits, bad lengths, scenes that do not match.
     """
-    from tric.scenes import SceneError, parse_scenes
+    from tric.scenes import parse_scenes
 
     path = Path(path)
     try:
@@ -356,8 +354,6 @@ def load_demonstrations(path, robot):
 
     try:
         scenes = parse_scenes(yaml.safe_load(str(data["scenes"])), source=f"{path}[scenes]")
-    except SceneError:
-        raise
     except yaml.YAMLError as exc:
         raise DemonstrationError(path, f"scenes is not valid YAML: {exc}") from None
     if len(scenes) != N:

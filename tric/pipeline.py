@@ -10,7 +10,6 @@ Both return the mean grasp error, so a Hydra sweeper can optimise it.
 from __future__ import annotations
 
 import hashlib
-import json
 import time
 from pathlib import Path
 
@@ -293,10 +292,7 @@ def evaluate(cfg, out_dir=None) -> float:
         method = TeacherMethod(robot, teacher_config(cfg))
     else:
         raise ConfigError(f"evaluate.py needs checkpoint=RUN_DIR or method=teacher (got method={cfg.get('method')!r})")
-    try:
-        scenes = eval_scenes(cfg, default=cfg.scene)
-    except SceneError:
-        raise
+    scenes = eval_scenes(cfg, default=cfg.scene)
     results, ro, sb = run_evaluation(method, scenes, world, ctrl)
     write_json(results, out / "results.json")
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
@@ -324,6 +320,3 @@ def main_guard(fn, cfg):
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
 
-
-def dump(obj) -> str:
-    return json.dumps(obj, indent=2)

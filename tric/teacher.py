@@ -75,13 +75,9 @@ class TeacherConfig:
 
     @classmethod
     def from_dict(cls, d) -> "TeacherConfig":
-        d = dict(d or {})
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown teacher setting(s) {sorted(unknown)}; known: {sorted(cls.__dataclass_fields__)}")
-        if "home" in d:
-            d["home"] = tuple(float(v) for v in d["home"])
-        return cls(**d)
+        from tric.settings import checked_fields
+
+        return cls(**checked_fields(cls, d, "teacher", tuples=("home",)))
 
 
 def potential(sdf: torch.Tensor, scale: float = 10.0):

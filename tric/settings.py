@@ -1,0 +1,33 @@
+"""Config dataclasses from Hydra/YAML mappings, refusing unknown keys with one clear message."""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+
+def checked_fields(cls, d: Mapping | None, what: str, tuples: tuple = ()) -> dict:
+    """``d`` as keyword arguments for dataclass ``cls``.
+
+    Parameters
+    ----------
+    cls : dataclass type
+    d : mapping or None
+    what : str
+        The config group named in the error (``"controller"``, ``"teacher"``, ...).
+    tuples : tuple of str
+        Fields whose lists become tuples of floats.
+
+    Raises
+    ------
+    ValueError
+        For keys ``cls`` does not have, listing the known ones.
+    """
+    d = dict(d or {})
+    known = set(cls.__dataclass_fields__)
+    unknown = set(d) - known
+    if unknown:
+        raise ValueError(f"unknown {what} setting(s) {sorted(unknown)}; known: {sorted(known)}")
+    for k in tuples:
+        if k in d:
+            d[k] = tuple(float(v) for v in d[k])
+    return d
