@@ -164,6 +164,9 @@ def dataset(cfg, robot, world, progress=True):
         key = {"scenes": [s.to_dict() for s in scenes], "teacher": _plain(cfg.teacher), "control": _plain(cfg.control)}
 
         def build():
+            if progress:
+                print(f"building the data set: teacher demonstrations on {len(scenes)} scenes "
+                      f"({ctrl.steps} control cycles), then noisy samples", flush=True)
             q, lengths, _ = teacher_demonstrations(robot, world, scenes, tcfg, ctrl)
             return build_dataset(robot, scenes, q, lengths, valid_sample_fn(robot, world, scenes), dcfg, progress)
 
