@@ -72,6 +72,7 @@ class TeacherConfig:
     knuckle_sphere: float = math.pi / 3   # posture target of the knuckle: centric grasp for spheres
     knuckle_elongated: float = 0.0        # parallel grasp (two fingers against the thumb) for cylinders, boxes
     axis_alignment: float = 100.0         # cylinders: palm z and palm x across the cylinder's axis
+    knuckle_precision: float = 0.1        # posture precision of the knuckle (the grasp's pre-shape)
 
     @classmethod
     def from_dict(cls, d) -> "TeacherConfig":
@@ -158,6 +159,8 @@ class Teacher:
         self.posture_target = posture_target  # (B, 14) or None: cfg.home
         self.target_axis = target_axis        # (B, 3) unit axes of elongated targets (zeros: none) or None
         self._names = ("palm_center",) + TIPS + DIGITS
+        names = robot.joint_names
+        self._knuckle = names.index("sdh_knuckle_joint") if "sdh_knuckle_joint" in names else None
 
     def tasks(self, q: torch.Tensor, step: int = 0) -> list[Task]:
         """The teacher's task terms at ``q`` (B, 14)."""
@@ -211,7 +214,10 @@ class Teacher:
         home = torch.tensor(c.home, dtype=q.dtype, device=q.device) if self.posture_target is None \
             else self.posture_target.to(q)
         eye = torch.eye(q.shape[1], dtype=q.dtype, device=q.device).expand(q.shape[0], -1, -1)
-        tasks.append(Task(eye, c.gain * (home - q), torch.full((q.shape[0], 1), c.posture, dtype=q.dtype)))
+        w_post = torch.full(q.shape, c.posture, dtype=q.dtype, device=q.device)
+        if self._knuckle is not None:  # the grasp's pre-shape: the knuckle is held firmly
+            w_post[:, self._knuckle] = c.knuckle_precision
+        tasks.append(Task(eye, c.gain * (home - q), w_post))
         return tasks
 
 

@@ -11,3 +11,4 @@ posture: 0.1
 knuckle_sphere: 1.0471975511965976   # posture target of the knuckle for spheres (centric grasp)
 knuckle_elongated: 0.0               # and for cylinders and boxes (parallel grasp)
 axis_alignment: 100.0              # cylinders: palm approach and closing directions across the axis
+knuckle_precision: 0.1              # posture precision of the knuckle (10 holds the pre-shape firmly)
