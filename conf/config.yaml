@@ -11,7 +11,13 @@ defaults:
   - eval: default
   - logger: tensorboard
   - experiment: null
+  - override hydra/launcher: joblib   # -m sweeps run locally in parallel; hydra/launcher=submitit_slurm on a cluster
   - _self_
 
 seed: 0          # training seed (cost / policy initialisation)
+hydra:            # sweeps: joblib runs one job per core (hydra.launcher.n_jobs=N to change)
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}
+
 threads: 1       # torch intra-op threads (1: small batched steps run faster without thread hand-offs)
