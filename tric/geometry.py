@@ -713,7 +713,8 @@ class CollisionDistances:
         ``d(d)/d(q)`` (analytic).
     valid : (B, P) bool tensor
     groups : dict of str to slice
-        ``"table"``, ``"obstacles"``, ``"target"``, ``"self"``: where each kind of pair sits in P.
+        ``"table"``, ``"obstacles"``, ``"target"``, ``"contact"`` (empty unless the model was built
+        with ``contact=True``), ``"self"``: where each kind of pair sits in P.
         Obstacle pairs are capsule-major (``p = start + c * O + o`` over the capsules checked),
         likewise target pairs.
     capsule : (P,) long tensor
@@ -965,6 +966,9 @@ class RobotCollisionModel:
         Links not checked against the target. ``None``: every ``sdh_*`` link whose name
         contains ``finger`` or ``thumb`` (fingers and knuckles): fingertip contact with the
         target is the goal, while palm and arm must stay out of it.
+    contact : bool
+        Also give the *contact* pairs: the ``target_exempt`` capsules (the fingers) vs. the target,
+        group ``"contact"`` (the caller decides how much indentation counts as contact).
     self_collision : bool
         Include self-collision pairs.
     self_margin : float
@@ -985,8 +989,10 @@ class RobotCollisionModel:
     def __init__(self, robot, table_exempt: Sequence[str] = ("arm_0_link", "arm_1_link"),
                  target_exempt: Sequence[str] | None = None, self_collision: bool = True,
                  self_margin: float = 0.0, extra_self_exclusions: Sequence[tuple] = (),
-                 splits: dict | None = None, points: int = 16, iters: int = 4, pad_distance: float = 10.0):
+                 splits: dict | None = None, points: int = 16, iters: int = 4, pad_distance: float = 10.0,
+                 contact: bool = False):
         self.robot = robot
+        self.contact = bool(contact)
         prims = list(robot.collision_primitives)
         if not prims:
             raise ValueError(f"{robot.path}: no collision primitives to build a collision model from")
@@ -1032,6 +1038,8 @@ class RobotCollisionModel:
                                            dtype=torch.long)
         self.target_capsules = torch.tensor([c for c in range(C) if self.capsule_links[c] not in target_exempt],
                                             dtype=torch.long)
+        self.contact_capsules = torch.tensor([c for c in range(C) if self.contact and
+                                              self.capsule_links[c] in target_exempt], dtype=torch.long)
 
         # joint masks: which chain joints move each capsule's link
         A = robot.ancestor_mask(torch.float64).to(torch.float64)
@@ -1111,6 +1119,7 @@ class RobotCollisionModel:
                 frames=self.capsule_frames.to(device),
                 table=self.table_capsules.to(device),
                 target=self.target_capsules.to(device),
+                contact=self.contact_capsules.to(device),
                 pairs=self.self_pairs.to(device),
                 capmask=self._cap_joint_mask64.to(dtype=dtype, device=device),
                 revolute=self._revolute.to(device),
@@ -1202,18 +1211,20 @@ class RobotCollisionModel:
             obs_o = torch.arange(n_obs, device=dev).repeat(C)
             tgt_c = k["target"].repeat_interleave(n_tgt)
             tgt_o = torch.arange(n_tgt, device=dev).repeat(len(k["target"]))
+            con_c = k["contact"].repeat_interleave(n_tgt)
+            con_o = torch.arange(n_tgt, device=dev).repeat(len(k["contact"]))
             pi, pj = k["pairs"].unbind(-1)
-            sizes = [len(tab), len(obs_c), len(tgt_c), len(pi)]
+            sizes = [len(tab), len(obs_c), len(tgt_c), len(con_c), len(pi)]
             starts = np.cumsum([0] + sizes)
             groups = {g: slice(int(starts[n]), int(starts[n + 1]))
-                      for n, g in enumerate(("table", "obstacles", "target", "self"))}
-            capsule = torch.cat([tab, obs_c, tgt_c, pi])
-            other = torch.cat([torch.full_like(tab, -1), obs_o, tgt_o, pj])
+                      for n, g in enumerate(("table", "obstacles", "target", "contact", "self"))}
+            capsule = torch.cat([tab, obs_c, tgt_c, con_c, pi])
+            other = torch.cat([torch.full_like(tab, -1), obs_o, tgt_o, con_o, pj])
             cm = k["capmask"]
-            jmask = torch.cat([cm[tab], cm[obs_c], cm[tgt_c], cm[pi] - cm[pj]])        # (P, n_chain)
+            jmask = torch.cat([cm[tab], cm[obs_c], cm[tgt_c], cm[con_c], cm[pi] - cm[pj]])  # (P, n_chain)
             k["layouts"][key] = dict(groups=groups, capsule=capsule, other=other, jmask=jmask,
-                                     prim_c=torch.cat([obs_c, tgt_c]), prim_o=torch.cat([obs_o, tgt_o + n_obs]),
-                                     tab=tab)
+                                     prim_c=torch.cat([obs_c, tgt_c, con_c]),
+                                     prim_o=torch.cat([obs_o, tgt_o + n_obs, con_o + n_obs]), tab=tab)
         return k["layouts"][key]
 
     def evaluate(self, q: torch.Tensor, scene: CollisionScene | None = None, T: torch.Tensor | None = None,

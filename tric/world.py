@@ -60,9 +60,7 @@ class World:
             extra_self_exclusions = [p for p in LWA3_SDH_SELF_EXCLUSIONS
                                      if p[0] in robot.frame_to_idx and p[1] in robot.frame_to_idx]
         self.collision = RobotCollisionModel(robot, extra_self_exclusions=[tuple(p) for p in extra_self_exclusions],
-                                             **collision_kw)
-        exempt = set(self.collision.target_exempt_links)
-        self._finger_capsule = torch.tensor([ln in exempt for ln in self.collision.capsule_links])
+                                             contact=True, **collision_kw)
 
     def clearance(self, q: torch.Tensor, sb: SceneBatch, index: torch.Tensor | None = None, jacobian: bool = True):
         """Signed distances for configurations of scenes.
@@ -88,32 +86,14 @@ class World:
         if len(sb) != q.shape[0]:
             raise ValueError(f"{q.shape[0]} configurations for {len(sb)} scenes")
         sb = sb.to(dtype=q.dtype, device=q.device)
-        cs = collision_scene(sb)
-        # the target once more as the last obstacle slot: its pairs with the finger capsules are the
-        # contact pairs (the palm/arm pairs there repeat the target group and are masked out)
-        o = cs.obstacles
-        tgt = cs.target
-        obstacles = Primitives(torch.cat([o.shape, tgt.shape], 1), torch.cat([o.pose, tgt.pose], 1),
-                               torch.cat([o.size, tgt.size], 1), torch.cat([o.mask(), tgt.mask()], 1))
-        r = self.collision.evaluate(q, CollisionScene(obstacles, tgt, cs.table_height), jacobian=jacobian)
+        r = self.collision.evaluate(q, collision_scene(sb), jacobian=jacobian)
         d = torch.where(r.valid, r.d, torch.full_like(r.d, float("inf")))
         kind = torch.full((d.shape[1],), SCENE, dtype=torch.long, device=d.device)
         kind[r.groups["target"]] = TARGET
+        kind[r.groups["contact"]] = CONTACT
         kind[r.groups["self"]] = SELF
-        g = r.groups["obstacles"]
-        pair = torch.arange(d.shape[1], device=d.device)
-        in_obs = (pair >= g.start) & (pair < g.stop)
-        contact = in_obs & (r.other == obstacles.num - 1)
-        finger = self._finger_capsule.to(d.device)[r.capsule]
-        drop = contact & ~finger
-        contact = contact & finger
-        d = torch.where(drop, torch.full_like(d, float("inf")), d)
-        d = torch.where(contact, d + self.pad_allowance, d)
-        kind[contact] = CONTACT
-        J = r.J
-        if J is not None:
-            J = torch.where(drop.view(1, -1, 1), torch.zeros_like(J), J)
-        return d, J, kind
+        d[:, r.groups["contact"]] += self.pad_allowance
+        return d, r.J, kind
 
     def clearance_fn(self, sb: SceneBatch):
         """:meth:`clearance` bound to a scene batch: the controller core's :class:`tric.control.Clearance`."""
