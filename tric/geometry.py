@@ -713,8 +713,8 @@ class CollisionDistances:
         ``d(d)/d(q)`` (analytic).
     valid : (B, P) bool tensor
     groups : dict of str to slice
-        ``"table"``, ``"obstacles"``, ``"target"``, ``"contact"`` (empty unless the model was built
-        with ``contact=True``), ``"self"``: where each kind of pair sits in P.
+        ``"table"``, ``"obstacles"``, ``"target"``, ``"contact"`` (only for a model built with
+        ``contact=True``), ``"self"``: where each kind of pair sits in P.
         Obstacle pairs are capsule-major (``p = start + c * O + o`` over the capsules checked),
         likewise target pairs.
     capsule : (P,) long tensor
@@ -1217,7 +1217,8 @@ class RobotCollisionModel:
             sizes = [len(tab), len(obs_c), len(tgt_c), len(con_c), len(pi)]
             starts = np.cumsum([0] + sizes)
             groups = {g: slice(int(starts[n]), int(starts[n + 1]))
-                      for n, g in enumerate(("table", "obstacles", "target", "contact", "self"))}
+                      for n, g in enumerate(("table", "obstacles", "target", "contact", "self"))
+                      if g != "contact" or self.contact}
             capsule = torch.cat([tab, obs_c, tgt_c, con_c, pi])
             other = torch.cat([torch.full_like(tab, -1), obs_o, tgt_o, con_o, pj])
             cm = k["capmask"]
