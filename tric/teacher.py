@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import torch
 
 from tric.control import Task
+from tric.robot import axis_jacobian, frame_jacobians
 
 HOME_ARM = (0.0, 0.52, 0.0, -1.06, 0.0, -1.57, 0.0)
 """Arm part of the home posture: the hand 0.7 m up, in front of the shoulder, palm forward-down."""
@@ -95,45 +96,6 @@ def potential(sdf: torch.Tensor, scale: float = 10.0):
     d = scale * sdf
     e = math.exp(0.5) * torch.exp(-0.5 * (d + 1.0) ** 2)
     return 1.0 - e, e * (d + 1.0) * scale
-
-
-def frame_jacobians(robot, T: torch.Tensor, names):
-    """Positions, rotations and their Jacobians for named frames.
-
-    Parameters
-    ----------
-    robot : Robot
-    T : (F, B, 4, 4) tensor, from ``robot.forward_kinematics(q)``
-    names : sequence of str
-
-    Returns
-    -------
-    p : (B, L, 3) tensor
-    R : (B, L, 3, 3) tensor
-    Jv : (B, L, 3, n) tensor
-        d p / dq (n actuated joints).
-    Jw : (B, L, 3, n) tensor
-        Angular velocity per unit joint rate; d(R e_k)/dq_j = Jw[..., j] x (R e_k).
-    """
-    idx = robot.frame_indices(names)
-    Tl = T[idx].transpose(0, 1)
-    p, R = Tl[..., :3, 3], Tl[..., :3, :3]
-    z, o = robot.joint_axes_world(T)  # (nj, B, 3)
-    mask = robot.ancestor_mask(T.dtype, T.device)[:, idx].T  # (L, nj)
-    zb = z.transpose(0, 1).unsqueeze(1)  # (B, 1, nj, 3)
-    lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3)
-    m = mask.unsqueeze(0).unsqueeze(-1)
-    E = robot.coupling(T.dtype, T.device)  # (nj, n)
-    v = torch.cross(zb.expand_as(lever), lever, dim=-1) * m
-    w = zb * m
-    Jv = torch.einsum("bljc,jk->blck", v, E)
-    Jw = torch.einsum("bljc,jk->blck", w.expand_as(v), E)
-    return p, R, Jv, Jw
-
-
-def axis_jacobian(Jw: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:
-    """d(axis)/dq from the angular Jacobian: (..., 3, n) given axis (..., 3)."""
-    return torch.cross(Jw, axis.unsqueeze(-1).expand_as(Jw), dim=-2)
 
 
 TIPS = ("tip_1", "tip_2", "tip_3")
