@@ -83,10 +83,12 @@ class World:
         """
         if index is not None:
             sb = sb[index]
-        if len(sb) != q.shape[0]:
-            raise ValueError(f"{q.shape[0]} configurations for {len(sb)} scenes")
-        sb = sb.to(dtype=q.dtype, device=q.device)
-        r = self.collision.evaluate(q, collision_scene(sb), jacobian=jacobian)
+        return self._distances(q, collision_scene(sb.to(dtype=q.dtype, device=q.device)), jacobian)
+
+    def _distances(self, q: torch.Tensor, cs: CollisionScene, jacobian: bool):
+        if cs.target.batch != q.shape[0]:
+            raise ValueError(f"{q.shape[0]} configurations for {cs.target.batch} scenes")
+        r = self.collision.evaluate(q, cs, jacobian=jacobian)
         d = torch.where(r.valid, r.d, torch.full_like(r.d, float("inf")))
         kind = torch.full((d.shape[1],), SCENE, dtype=torch.long, device=d.device)
         kind[r.groups["target"]] = TARGET
@@ -97,14 +99,29 @@ class World:
 
     def clearance_fn(self, sb: SceneBatch):
         """:meth:`clearance` bound to a scene batch: the controller core's :class:`tric.control.Clearance`."""
-        return lambda q, index=None, jacobian=True: self.clearance(q, sb, index, jacobian)
+        whole: dict = {}  # (dtype, device) -> the batch's CollisionScene, built once
+
+        def clearance(q, index=None, jacobian=True):
+            if index is not None:
+                return self.clearance(q, sb, index, jacobian)
+            key = (q.dtype, q.device)
+            if key not in whole:
+                whole[key] = collision_scene(sb.to(dtype=q.dtype, device=q.device))
+            return self._distances(q, whole[key], jacobian)
+
+        return clearance
 
     @staticmethod
     def target_sdf(sb: SceneBatch):
         """``points (B, k, 3) -> (sdf (B, k), outward unit normal (B, k, 3))`` for the batch's targets."""
 
+        cast: dict = {}  # (dtype, device) -> the batch in that dtype, built once
+
         def f(points: torch.Tensor):
-            s = sb.to(dtype=points.dtype, device=points.device)
+            key = (points.dtype, points.device)
+            if key not in cast:
+                cast[key] = sb.to(dtype=points.dtype, device=points.device)
+            s = cast[key]
             k = points.shape[1]
             return sdf_primitive(points, s.target_code.view(-1, 1).expand(-1, k), s.target_pose.unsqueeze(1),
                                  s.target_size.unsqueeze(1), return_normal=True)
