@@ -271,8 +271,10 @@ def train(cfg, out_dir=None, progress=True) -> float:
         results["training"] = {"seconds": t_train, "demonstrations": ds.N, "M": dcfg.M,
                                "features": parts["pre"].dim, "history": hist}
         results["seconds"] = time.perf_counter() - t0
-        write_json(results, out / "results.json")
-        logger.log_run(cfg, method, parts, results, ro, sb, robot, scenes_eval, pictures=bool(cfg.eval.pictures))
+        try:  # logging adds the feature analysis to the results; they are written even if it fails
+            logger.log_run(cfg, method, parts, results, ro, sb, robot, scenes_eval, pictures=bool(cfg.eval.pictures))
+        finally:
+            write_json(results, out / "results.json")
     finally:
         logger.close()
     print(format_table(results))

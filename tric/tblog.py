@@ -115,7 +115,6 @@ class RunLogger:
                   "alpha_w": float(cfg.loss.alpha_w), "seed": int(cfg.seed)}
             self.writer.add_hparams(hp, {f"hparam/{k.split('/')[1]}": v for k, v in metrics.items()},
                                     run_name="hparams")
-        write_json(results, self.out / "results.json")
 
     def log_evaluation(self, method, results, ro, sb, robot, scenes, pictures: bool = True) -> None:
         self._eval_scalars(results)
