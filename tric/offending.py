@@ -49,7 +49,9 @@ def augment(steps: Steps, ds, pre, states: torch.Tensor, features) -> Steps:
     features : TaskFeatures
     """
     N, K, n = states.shape
-    obj = torch.tensor([_pose(s) for s in ds.scenes], dtype=states.dtype)  # (N, 4, 4)
+    from tric.scenes import batch, parse_scenes
+
+    obj = batch(parse_scenes({"scenes": ds.scenes}), dtype=states.dtype).target_pose  # (N, 4, 4)
     y = features.features_batched(states.reshape(-1, n), obj.repeat_interleave(K, 0)).reshape(N, K, -1)
     y = pre.transform(y).to(steps.y_noise.dtype)
     T = ds.q.shape[1] - 1
@@ -58,8 +60,3 @@ def augment(steps: Steps, ds, pre, states: torch.Tensor, features) -> Steps:
     return Steps(steps.y, steps.J, steps.dq, torch.cat([steps.y_noise, y[steps.demo]], 1),
                  torch.cat([steps.eps, eps[steps.demo, steps.t - 1]], 1), steps.demo, steps.t)
 
-
-def _pose(scene_dict) -> list:
-    from tric.scenes import parse_scenes
-
-    return parse_scenes({"scenes": [scene_dict]})[0].target.pose.tolist()
