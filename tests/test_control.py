@@ -160,6 +160,35 @@ def test_collision_prior_closed_form():
     np.testing.assert_allclose(dq.numpy(), ref, rtol=1e-9, atol=1e-13)
 
 
+def test_prior_model_is_the_steps_quadratic_model():
+    """The priors' part of the merit is the quadratic model the step minimised: with no method
+    tasks, ``damping a^2 |dq|^2 + prior_model(a)`` is smallest at a = 1 (zero slope there) and
+    decreases from a = 0; at a = 0 it is the priors' cost of standing still."""
+    from tric.control import margins, prior_model
+
+    B, n, P = 2, 6, 4
+    g = torch.Generator().manual_seed(22)
+    lower, upper = _wide_limits(n)
+    q = torch.zeros(B, n, dtype=f64)
+    q[0, 1] = lower[1] + 0.04
+    q[1, 3] = upper[3] - 0.02
+    J = torch.randn(B, P, n, generator=g, dtype=f64)
+    kind = torch.tensor([SCENE, TARGET, SELF, SCENE])
+    d = torch.tensor([[0.01, 0.02, 0.005, float("inf")], [0.04, 0.0, -0.01, 0.029]], dtype=f64)
+    cfg = ControllerConfig(max_step=1e9)
+    dq = solve_step(q, [], lower, upper, (d, J, kind), cfg)
+    a = torch.tensor([0.0, 1.0 - 1e-4, 1.0, 1.0 + 1e-4, 0.5], dtype=f64)
+    total = cfg.damping * a.view(-1, 1) ** 2 * (dq ** 2).sum(-1) + prior_model(a, dq, q, lower, upper, (d, J, kind), cfg)
+    slope = (total[3] - total[1]) / 2e-4
+    assert float(slope.abs().max()) < 1e-8 * float(total[0].max())
+    assert bool((total[2] < total[4]).all()) and bool((total[4] < total[0]).all())
+    gap = torch.relu(margins(kind, cfg, d) - d)
+    still = cfg.collision_precision * ((cfg.prior_gain * gap) ** 2).sum(-1)
+    still[0] += cfg.limit_precision * (cfg.prior_gain * 0.06) ** 2
+    still[1] += cfg.limit_precision * (cfg.prior_gain * 0.08) ** 2
+    torch.testing.assert_close(total[0], still, rtol=1e-12, atol=0)
+
+
 def test_solve_step_refuses_non_finite_tasks():
     n = 4
     lower, upper = _wide_limits(n)

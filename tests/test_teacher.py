@@ -113,8 +113,9 @@ def one_scene():
 
 
 def test_teacher_task_linearisations(robot, one_scene):
-    """Zero-level and opposition tasks: A = d(value)/dq by finite differences, r = gain (target - value);
-    tip alignment with the surface normal held fixed; the precisions of the task table."""
+    """Zero-level, opposition and tip-alignment tasks: A = d(value)/dq by finite differences (the
+    alignment's surface normal moves with the fingertip), r = gain (target - value); the precisions
+    of the task table."""
     from tric.world import World
 
     cfg = TeacherConfig()
@@ -134,27 +135,28 @@ def test_teacher_task_linearisations(robot, one_scene):
         p, _ = tips(qq)
         return potential(sdf_fn(p)[0], cfg.scale)[0]
 
-    def opposition(qq):
+    def opposition(qq):  # the sum of the fingertip z axes (its squared norm is the task's cost)
         _, z = tips(qq)
-        return (z.sum(1) ** 2).sum(-1, keepdim=True)
+        return z.sum(1)
 
     p0, z0 = tips(q)
     sdf0, grad0 = sdf_fn(p0)
-    n0 = grad0 / grad0.norm(dim=-1, keepdim=True)
 
     def alignment(qq):
-        _, z = tips(qq)
-        return (n0 * z).sum(-1)
+        p, z = tips(qq)
+        g = sdf_fn(p)[1]
+        return (g / g.norm(dim=-1, keepdim=True) * z).sum(-1)
 
     h = 1e-6
-    for k, f in ((1, opposition), (2, zero_level), (3, alignment)):
+    for k, f, tol in ((1, opposition, 1e-7), (2, zero_level, 1e-7), (3, alignment, 1e-6)):
         A = tasks[k].A
         fd = torch.zeros_like(A)
         for j in range(robot.dof):
             e = torch.zeros(robot.dof, dtype=f64)
             e[j] = h
             fd[..., j] = (f(q + e) - f(q - e)) / (2 * h)
-        torch.testing.assert_close(A, fd, rtol=0, atol=1e-7, msg=f"task {k}")
+        torch.testing.assert_close(A, fd, rtol=0, atol=tol, msg=f"task {k}")
+    assert float((tasks[3].A - fd).abs().max()) < 1e-6 < float(fd.abs().max())
     phi_tip = potential(sdf0, cfg.scale)[0]
     torch.testing.assert_close(tasks[2].r, cfg.gain * (0.0 - phi_tip), rtol=0, atol=1e-14)
     torch.testing.assert_close(tasks[1].r, cfg.gain * (0.0 - opposition(q)), rtol=0, atol=1e-14)
@@ -292,7 +294,66 @@ def test_teacher_grasps_rotated_cylinders(robot):
     from tric.teacher import TeacherMethod
     from tric.world import World
 
-    res, _, _ = evaluate(TeacherMethod(robot), load_scene_set("cylinder_train"), World(robot), ControllerConfig())
+    res, _, _ = evaluate(TeacherMethod(robot), load_scene_set("cylinder_test"), World(robot), ControllerConfig())
     errs = [r["grasp_error"] for r in res["scenes"]]
     assert res["summary"]["collision_free_rate"] == 1.0
-    assert sum(e < 0.25 for e in errs) >= 8, errs
+    assert all(e < 0.25 for e in errs), errs
+
+
+@pytest.mark.slow
+def test_teacher_settles_without_chattering(robot, teacher_run):
+    """Once the hand has closed the teacher holds still: the last 50 cycles move every joint by
+    less than 2 mrad per cycle on average (a linearised step that overshoots flips a joint by the
+    full velocity limit, 50 mrad, every cycle)."""
+    _, _, _, ro, _ = teacher_run
+    dq = (ro.q[:, 151:] - ro.q[:, 150:-1]).abs().mean(1)  # (B, 14)
+    assert float(dq.max()) < 2e-3, dq
+
+
+def test_teacher_axis_centring_task(robot, one_scene):
+    """Cylinders: the palm's coordinate along the axis -> 0 (the middle); A by finite differences."""
+    from tric.world import World
+
+    cfg = TeacherConfig()
+    axis = one_scene.target_pose[:, :3, 2] * torch.tensor([[0.0], [1.0]], dtype=f64)
+    centre = one_scene.target_pose[:, :3, 3]
+    teacher = Teacher(robot, World.target_sdf(one_scene), cfg, target_axis=axis, target_center=centre)
+    g = torch.Generator().manual_seed(9)
+    q = robot.clamp(home_posture().expand(2, -1) + 0.2 * torch.randn(2, robot.dof, generator=g, dtype=f64))
+    tasks = teacher.tasks(q)
+    assert len(tasks) == 8
+    task = tasks[6]
+
+    def value(qq):
+        p = robot.link_poses(qq, ["palm_center"])[:, 0, :3, 3]
+        return (axis * (p - centre)).sum(-1, keepdim=True)
+
+    h = 1e-6
+    fd = torch.zeros_like(task.A)
+    for j in range(robot.dof):
+        e = torch.zeros(robot.dof, dtype=f64)
+        e[j] = h
+        fd[..., j] = (value(q + e) - value(q - e)) / (2 * h)
+    torch.testing.assert_close(task.A, fd, rtol=0, atol=1e-7)
+    torch.testing.assert_close(task.r, cfg.gain * (0.0 - value(q)), rtol=0, atol=1e-14)
+    assert float(task.w[0].abs().max()) == 0.0 and float(task.w[1, 0]) == cfg.axis_centering
+
+
+def test_teacher_merit_matches_its_tasks(robot, one_scene):
+    """The line search's objective: at q it is sum_k w_k ||r_k||^2, and its slope along a step dq
+    is the linear model's, -2 sum_k w_k r_k . (A_k dq), by finite differences."""
+    from tric.world import World
+
+    axis = one_scene.target_pose[:, :3, 2] * torch.tensor([[0.0], [1.0]], dtype=f64)
+    teacher = Teacher(robot, World.target_sdf(one_scene), TeacherConfig(), posture_target=home_posture().expand(2, -1),
+                      target_axis=axis, target_center=one_scene.target_pose[:, :3, 3])
+    g = torch.Generator().manual_seed(10)
+    q = robot.clamp(home_posture().expand(2, -1) + 0.2 * torch.randn(2, robot.dof, generator=g, dtype=f64))
+    dq = 0.01 * torch.randn(2, robot.dof, generator=g, dtype=f64)
+    tasks = teacher.tasks(q)
+    at_q = sum((t.w.expand_as(t.r) * t.r * t.r).sum(-1) for t in tasks)
+    slope = -2.0 * sum((t.w.expand_as(t.r) * t.r * (t.A @ dq.unsqueeze(-1)).squeeze(-1)).sum(-1) for t in tasks)
+    h = 1e-5
+    m = teacher.merit(torch.stack([q, q + h * dq, q - h * dq]), q)  # (3, 2)
+    torch.testing.assert_close(m[0], at_q, rtol=1e-12, atol=0)
+    torch.testing.assert_close((m[1] - m[2]) / (2 * h), slope, rtol=1e-5, atol=1e-9)

@@ -87,7 +87,7 @@ class ControllerConfig:
     collision_margin: float = 0.03   # m, robot vs. table and obstacles
     target_margin: float = 0.01      # m, palm and arm vs. the target (the fingers may touch it)
     self_margin: float = 0.01        # m, robot vs. itself
-    contact_margin: float = 0.0      # m, fingers vs. the target (beyond the pad allowance)
+    contact_margin: float = 0.005    # m, fingers vs. the target (beyond the pad allowance)
     collision_precision: float = 1e4
     prior_gain: float = 0.5          # fraction of a prior violation removed per step
     backtrack: Sequence[float] = field(default_factory=lambda: (1.0, 0.5, 0.25, 0.1))
@@ -176,6 +176,29 @@ def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=N
     return dq / scale
 
 
+def prior_model(fr: torch.Tensor, dq: torch.Tensor, q: torch.Tensor, lower, upper, clearance, cfg: ControllerConfig):
+    """(A, B) the C_prior terms of :func:`solve_step`'s quadratic model at step fractions ``fr`` (A,).
+
+    Added to a method's merit, so the fraction search weighs the priors' requests as the step
+    did: without them a step that leaves a margin (raising the method's own cost) would be cut
+    to 0 and the robot would stay stuck inside the margin.
+    """
+    a = fr.view(-1, 1, 1)
+    lo_gap = torch.relu(cfg.limit_margin - (q - lower))
+    hi_gap = torch.relu(cfg.limit_margin - (upper - q))
+    active = ((lo_gap > 0) | (hi_gap > 0)).to(q.dtype)
+    r = a * dq.unsqueeze(0) - cfg.prior_gain * (lo_gap - hi_gap).unsqueeze(0)
+    cost = cfg.limit_precision * (active.unsqueeze(0) * r * r).sum(-1)
+    if clearance is not None:
+        d, Jd, kind = clearance
+        gap = torch.relu(margins(kind, cfg, d) - d)
+        w = cfg.collision_precision * (gap > 0).to(q.dtype)
+        Jdq = (Jd @ dq.unsqueeze(-1)).squeeze(-1)  # (B, P)
+        rc = fr.view(-1, 1, 1) * Jdq.unsqueeze(0) - cfg.prior_gain * gap.unsqueeze(0)
+        cost = cost + (w.unsqueeze(0) * rc * rc).sum(-1)
+    return cost
+
+
 def margins(kind: torch.Tensor, cfg: ControllerConfig, like: torch.Tensor) -> torch.Tensor:
     """(P,) the margin of each distance pair from its kind."""
     m = torch.tensor([cfg.collision_margin, cfg.target_margin, cfg.self_margin, cfg.contact_margin],
@@ -226,7 +249,7 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
         if merit is not None:
             fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
             trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
-            best = merit(trial, q).argmin(0)
+            best = (merit(trial, q) + prior_model(fr, dq, q, lower, upper, cl, cfg)).argmin(0)
             dq = dq * fr[best].unsqueeze(-1)
         cand = torch.clamp(q + dq, lower, upper)
         frac = torch.ones(B, dtype=q.dtype, device=q.device)

@@ -8,7 +8,7 @@ limit_precision: 1000.0
 collision_margin: 0.03     # m, robot vs. table and obstacles
 target_margin: 0.01        # m, palm and arm vs. the target
 self_margin: 0.01          # m, robot vs. itself
-contact_margin: 0.0        # m, fingers vs. the target beyond the pad allowance
+contact_margin: 0.005       # m, fingers vs. the target beyond the pad allowance (a finger touching early slides, not sticks)
 collision_precision: 10000.0
 prior_gain: 0.5
 backtrack: [1.0, 0.5, 0.25, 0.1]

@@ -11,4 +11,7 @@ posture: 0.1
 knuckle_sphere: 1.0471975511965976   # posture target of the knuckle for spheres (centric grasp)
 knuckle_elongated: 0.0               # and for cylinders and boxes (parallel grasp)
 axis_alignment: 100.0              # cylinders: palm approach and closing directions across the axis
+axis_centering: 1000.0             # cylinders: the palm at the middle of the cylinder's length
 knuckle_precision: 0.1              # posture precision of the knuckle (10 holds the pre-shape firmly)
+line_search: true                   # step fraction by the cycle's exact task objective (tric.teacher.Teacher.merit)
+step_cost: 0.2                      # weight of ||dq||^2 in that objective (the controller core's damping)
