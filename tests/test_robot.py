@@ -456,3 +456,18 @@ def test_non_utf8_file_refused(urdf_text, tmp_path):
     with pytest.raises(RobotModelError) as excinfo:
         Robot.load(path)
     _check_error(excinfo, path, ["UTF-8"])
+
+
+def test_forward_kinematics_memo_follows_the_tensor(robot):
+    """A repeated call with the same unmodified tensor returns the same result; a modified or new
+    tensor is recomputed (checked against a fresh FK of a copy)."""
+    q = torch.zeros(2, robot.dof, dtype=torch.float64)
+    T1 = robot.forward_kinematics(q)
+    assert robot.forward_kinematics(q) is T1
+    q[0, 0] = 0.7  # in place: the version counter changes
+    T2 = robot.forward_kinematics(q)
+    assert T2 is not T1
+    torch.testing.assert_close(T2, robot.forward_kinematics(q.clone()), rtol=0, atol=0)
+    assert not torch.equal(T2[:, 0], T1[:, 0])
+    qg = q.clone().requires_grad_(True)  # autograd: never memoised
+    assert robot.forward_kinematics(qg) is not robot.forward_kinematics(qg)

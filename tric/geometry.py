@@ -1248,9 +1248,9 @@ class RobotCollisionModel:
             ``d`` is differentiable by autograd as well (through FK).
         """
         scene = CollisionScene() if scene is None else scene
-        q = self.robot.check_q(q)
         if T is None:
-            T = self.robot.forward_kinematics(q)
+            T = self.robot.forward_kinematics(q)  # before any reshape: FK memoises on the tensor itself
+        q = self.robot.check_q(q)
         B = q.shape[0]
         k = self._consts(T.dtype, T.device)
         X = self._ends(T, k)                                                      # (3, 2, C, B)

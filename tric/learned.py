@@ -35,6 +35,7 @@ class CostController:
         self.robot, self.cost, self.pre = robot, cost, pre
         self.delta1, self.delta2, self.name = float(delta1), float(delta2), name
         self.features = TaskFeatures(robot)
+        self._last = None  # (q, version, f(q)) of the last task evaluation
 
     def gradient(self, q: torch.Tensor, object_pose: torch.Tensor):
         """f o phi and its gradient J of Eq. (10).
@@ -62,7 +63,8 @@ class CostController:
         obj = sb.target_pose
 
         def tasks(q, step):
-            _, J = self.gradient(q, obj)
+            f, J = self.gradient(q, obj)
+            self._last = (q, q._version, f)  # the merit of this cycle reuses f(q_t)
             B = q.shape[0]
             r = torch.full((B, 1), -self.delta2, dtype=q.dtype, device=q.device)
             w = torch.full((B, 1), self.delta1, dtype=q.dtype, device=q.device)
@@ -81,10 +83,15 @@ class CostController:
 
         def merit(q_cand, q):
             A, B, n = q_cand.shape
-            o = obj.to(q).repeat(A + 1, 1, 1)
-            f = self.value(torch.cat([q.unsqueeze(0), q_cand]).reshape(-1, n), o).reshape(A + 1, B)
+            last = self._last
+            if last is not None and last[0] is q and last[1] == q._version:
+                f0 = last[2]
+                f = self.value(q_cand.reshape(-1, n), obj.to(q).repeat(A, 1, 1)).reshape(A, B)
+            else:
+                f = self.value(torch.cat([q.unsqueeze(0), q_cand]).reshape(-1, n), obj.to(q).repeat(A + 1, 1, 1))
+                f0, f = f.reshape(A + 1, B)[0], f.reshape(A + 1, B)[1:]
             step = ((q_cand - q.unsqueeze(0)) ** 2).sum(-1)
-            return step + self.delta1 * (f[1:] - f[0].unsqueeze(0) + self.delta2) ** 2
+            return step + self.delta1 * (f - f0.unsqueeze(0) + self.delta2) ** 2
 
         return merit
 

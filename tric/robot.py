@@ -245,6 +245,7 @@ class Robot:
         chain.axes = axes
         self._chain64 = chain
         self._chains = {(torch.float64, torch.device("cpu")): chain}
+        self._fk_last = None  # (q, q._version, T) of the last call (see forward_kinematics)
         self._fk_inputs: dict = {}
         self.frame_to_idx = dict(chain.frame_to_idx)
 
@@ -334,10 +335,16 @@ class Robot:
         Returns
         -------
         (F, B, 4, 4) tensor
-            Indexed by :attr:`frame_to_idx`.
+            Indexed by :attr:`frame_to_idx`. Do not modify it in place: a second call with the
+            same, unmodified ``q`` tensor (no autograd) returns the same result tensor.
         """
-        q = self.check_q(q)
-        return self.chain_for(q.dtype, q.device).forward_kinematics_tensor(self.expand(q))
+        last = self._fk_last
+        if last is not None and last[0] is q and last[1] == q._version and not q.requires_grad:
+            return last[2]  # the controller asks for the same q twice per cycle (clearance, then the method)
+        q2 = self.check_q(q)
+        T = self.chain_for(q2.dtype, q2.device).forward_kinematics_tensor(self.expand(q2))
+        self._fk_last = None if (q.requires_grad or T.requires_grad) else (q, q._version, T)
+        return T
 
     def frame_indices(self, names: Sequence[str]) -> list[int]:
         missing = [n for n in names if n not in self.frame_to_idx]
