@@ -11,14 +11,17 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-EXPERIMENTS = ("fig5_samples", "fig6_demos", "fig7_dpl", "cylinder", "obstacle", "features")
+EXPERIMENTS = ("validation", "fig5_samples", "fig6_demos", "fig7_dpl", "cylinder", "obstacle", "features",
+               "tric_wide_noise")
 # one job each: every swept key pinned to one value
 PIN = {"fig5_samples": ["data.M=4", "model.K=0", "loss.alpha_g=0.4", "seed=0"],
        "fig6_demos": ["data.N=3", "model.K=0", "loss.alpha_g=0.0", "seed=0"],
        "fig7_dpl": ["model=dpl_mse", "eval.scenes=perturbed_2", "seed=0"],
        "cylinder": ["model.K=0", "seed=0", "data.N=3"],
        "obstacle": ["seed=0"],
-       "features": ["seed=0"]}
+       "features": ["seed=0"],
+       "validation": ["seed=0"],
+       "tric_wide_noise": ["seed=0"]}
 SCENES = """scenes:
   - name: a
     target: {shape: sphere, radius: 0.05, position: [0.5, 0.0, 0.3]}

@@ -13,26 +13,39 @@ digits, the task variables (target; precision) recomputed every control cycle ar
 task               value y                                    target  precision
 =================  =========================================  ======  ===========================================
 palm position      palm-centre position                       y - 0.05 n      1e3 * max(phi_palm, 0)
-opposition         || z_tip1 + z_tip2 + z_tip3 ||^2           0       10
-zero level         phi at each fingertip (3)                  0       4e2 * (1 - max(phi_tip, 0))
+opposition         z_tip1 + z_tip2 + z_tip3 (3)               0       10
+zero level         phi at each fingertip (3)                  0       2e3 * (1 - max(phi_tip, 0))
 tip alignment      <n, z_tip> per fingertip                   -1      1e3 * (1 - max(phi_tip, 0))
-digit alignment    <n, z_digit> per lower digit               -1      max(1e3 * sin(pi * phi_fing), 0)
+digit alignment    <n, z_digit> per lower digit               -1      max(3e2 * sin(pi * phi_fing), 0)
 posture            q                                          home    0.1
 =================  =========================================  ======  ===========================================
 
-Deviations from the lab's numbers, tuned on this hand model (``conf/teacher/default.yaml``): the
-zero-level precision is 2e3 (lab: 4e2) and the digit alignment 3e2 (lab: 1e3); with the lab's
-numbers the lower digits' alignment held the fingertips 2 cm off the surface. The posture
-target of the knuckle depends on the object: 60 degrees (centric grasp) for spheres, 0
-(parallel grasp, two fingers against the thumb) for cylinders and boxes; for cylinders an
-extra task (precision ``axis_alignment``) turns the palm's approach (z) and closing (x)
-directions across the cylinder's axis, so that the hand grasps the cylinder's side rather
-than its end. The start posture is the same for every scene.
+Deviations from the lab's numbers and formulation, each found on this hand model and each a
+setting of ``conf/teacher/default.yaml``:
+
+* Zero-level precision 2e3 (lab: 4e2), digit alignment 3e2 (lab: 1e3): with the lab's numbers
+  the lower digits' alignment held the fingertips 2 cm off the surface.
+* Opposition is the 3-vector ``sum z_tip -> 0`` (cost ``10 ||sum z||^2``), not the scalar
+  ``||sum z||^2 -> 0``: the scalar's gradient vanishes where the fingers oppose as well as they
+  can, and its linearisation then asks for a step that overshoots; the knuckle flipped by the
+  full velocity limit every cycle.
+* The alignment Jacobians include the change of the surface normal along the surface (its
+  curvature), so the linearised step follows the object's shape.
+* Line search: each cycle takes the step fraction (of ``control.merit_fractions``) that
+  minimises the cycle's objective evaluated exactly, ``step_cost ||dq||^2 + sum_k w_k
+  ||y_k(q + dq) - target_k||^2`` (:meth:`Teacher.merit`; ``line_search: false`` switches it off).
+  Without it the linearised step overshoots nonlinear tasks and the grasp chatters.
+* The knuckle's posture target depends on the object: 60 degrees (centric grasp) for spheres,
+  0 (parallel grasp, two fingers against the thumb) for cylinders and boxes.
+* Cylinders get two tasks: ``axis_alignment`` turns the palm's approach (z) and closing (x)
+  directions across the cylinder's axis, so that the hand grasps its side rather than its end,
+  and ``axis_centering`` moves the palm to the middle of its length (without it the lower digits
+  caught the rim of an end cap on half of the rotations).
 
 Each task moves ``gain`` = 0.1 of the way to its target per cycle; collisions and joint limits
-are the controller core's C_prior (:mod:`tric.control`). The alignment tasks hold the surface
-normal fixed over one step (its change with position is neglected in the linearisation).
-All of it runs on :func:`tric.control.rollout`, one batch for many scenes, from the home posture.
+are the controller core's C_prior (:mod:`tric.control`). All of it runs on
+:func:`tric.control.rollout`, one batch for many scenes, from the home posture, which is the same
+for every scene.
 """
 
 from __future__ import annotations
@@ -184,16 +197,13 @@ class Teacher:
         def add(y, A, goal, w):
             out.append((y, A if jacobian else None, y + c.gain * (goal - y), w))
 
-        def J(fn, *args):
-            return fn(*args) if jacobian else None
-
         # palm position: target y - 0.05 n, precision 1e3 max(phi_palm, 0)
         y_palm = p[:, 0]
         add(y_palm, Jv[:, 0] if jacobian else None, y_palm - c.palm_offset * normal[:, 0],
             (c.palm * phi_palm.clamp_min(0)).unsqueeze(-1))
         # opposition: || sum of fingertip z axes ||^2 -> 0
         zt = R[:, 1:4, :, 2]  # (B, 3, 3)
-        dz = J(axis_jacobian, Jw[:, 1:4], zt) if jacobian else None  # (B, 3, 3, n)
+        dz = axis_jacobian(Jw[:, 1:4], zt) if jacobian else None  # (B, 3, 3, n)
         s = zt.sum(1)
         add(s, dz.sum(1) if jacobian else None, torch.zeros_like(s), torch.full_like(s, c.opposition))
         # zero level: phi at the fingertips -> 0

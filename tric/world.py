@@ -56,6 +56,7 @@ class World:
     def __init__(self, robot, extra_self_exclusions=None, pad_allowance: float = 0.03, **collision_kw):
         self.robot = robot
         self.pad_allowance = float(pad_allowance)
+        self._kinds: dict = {}  # pair layout -> (P,) kind of each pair
         if extra_self_exclusions is None:
             extra_self_exclusions = [p for p in LWA3_SDH_SELF_EXCLUSIONS
                                      if p[0] in robot.frame_to_idx and p[1] in robot.frame_to_idx]
@@ -89,13 +90,16 @@ class World:
         if cs.target.batch != q.shape[0]:
             raise ValueError(f"{q.shape[0]} configurations for {cs.target.batch} scenes")
         r = self.collision.evaluate(q, cs, jacobian=jacobian)
-        d = torch.where(r.valid, r.d, torch.full_like(r.d, float("inf")))
-        kind = torch.full((d.shape[1],), SCENE, dtype=torch.long, device=d.device)
-        kind[r.groups["target"]] = TARGET
-        kind[r.groups["contact"]] = CONTACT
-        kind[r.groups["self"]] = SELF
+        d = r.d.masked_fill(~r.valid, float("inf"))
+        key = (d.shape[1], d.device, tuple((g.start, g.stop) for g in r.groups.values()))
+        if key not in self._kinds:
+            kind = torch.full((d.shape[1],), SCENE, dtype=torch.long, device=d.device)
+            kind[r.groups["target"]] = TARGET
+            kind[r.groups["contact"]] = CONTACT
+            kind[r.groups["self"]] = SELF
+            self._kinds[key] = kind
         d[:, r.groups["contact"]] += self.pad_allowance
-        return d, r.J, kind
+        return d, r.J, self._kinds[key]
 
     def clearance_fn(self, sb: SceneBatch):
         """:meth:`clearance` bound to a scene batch: the controller core's :class:`tric.control.Clearance`."""

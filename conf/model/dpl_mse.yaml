@@ -4,4 +4,4 @@ loss: mse
 hidden: 60
 precision: 1000.0       # precision of the policy's step in the controller core
 prune_threshold: 0.98
-range_floor: 0.0       # m: features with a smaller range map into part of [0, 1] (0: plain rescaling, Sec. 4.1)
+range_floor: 0.3       # m: as TRIC (conf/model/tric.yaml): every method sees the same preprocessing
