@@ -104,6 +104,16 @@ def test_frame_jacobians_coupled_knuckle(robot, jac_setup):
 
 
 # ------------------------------------------------------------------------------------ task terms
+def _central_differences(value, q, h=1e-6):
+    """(B, m, n) d value / dq by central differences of ``value(q)`` (B, m)."""
+    cols = []
+    for j in range(q.shape[1]):
+        e = torch.zeros(q.shape[1], dtype=q.dtype)
+        e[j] = h
+        cols.append((value(q + e) - value(q - e)) / (2 * h))
+    return torch.stack(cols, -1)
+
+
 @pytest.fixture(scope="module")
 def one_scene():
     from tric.scenes import Scene, Shape, batch
@@ -147,15 +157,9 @@ def test_teacher_task_linearisations(robot, one_scene):
         g = sdf_fn(p)[1]
         return (g / g.norm(dim=-1, keepdim=True) * z).sum(-1)
 
-    h = 1e-6
     for k, f, tol in ((1, opposition, 1e-7), (2, zero_level, 1e-7), (3, alignment, 1e-6)):
-        A = tasks[k].A
-        fd = torch.zeros_like(A)
-        for j in range(robot.dof):
-            e = torch.zeros(robot.dof, dtype=f64)
-            e[j] = h
-            fd[..., j] = (f(q + e) - f(q - e)) / (2 * h)
-        torch.testing.assert_close(A, fd, rtol=0, atol=tol, msg=f"task {k}")
+        fd = _central_differences(f, q)
+        torch.testing.assert_close(tasks[k].A, fd, rtol=0, atol=tol, msg=f"task {k}")
     assert float((tasks[3].A - fd).abs().max()) < 1e-6 < float(fd.abs().max())
     phi_tip = potential(sdf0, cfg.scale)[0]
     torch.testing.assert_close(tasks[2].r, cfg.gain * (0.0 - phi_tip), rtol=0, atol=1e-14)
@@ -175,32 +179,35 @@ def test_teacher_task_linearisations(robot, one_scene):
     assert bool((tasks[5].w == cfg.posture).all())
 
 
-def test_teacher_axis_alignment_task(robot, one_scene):
-    """Cylinders: <axis, palm z> and <axis, palm x> -> 0; A by finite differences; off for spheres."""
+def test_teacher_cylinder_tasks(robot, one_scene):
+    """Cylinders: <axis, palm z> and <axis, palm x> -> 0, and the palm's coordinate along the axis
+    -> 0 (the middle of its length); A by finite differences; both off for spheres, and no
+    centring task without the centres."""
     from tric.world import World
 
     cfg = TeacherConfig()
     axis = one_scene.target_pose[:, :3, 2] * torch.tensor([[0.0], [1.0]], dtype=f64)  # sphere: none
-    teacher = Teacher(robot, World.target_sdf(one_scene), cfg, target_axis=axis)
+    centre = one_scene.target_pose[:, :3, 3]
+    no_centre = Teacher(robot, World.target_sdf(one_scene), cfg, target_axis=axis)
+    assert len(no_centre.tasks(home_posture().expand(2, -1))) == 7
+    teacher = Teacher(robot, World.target_sdf(one_scene), cfg, target_axis=axis, target_center=centre)
     g = torch.Generator().manual_seed(8)
     q = robot.clamp(home_posture().expand(2, -1) + 0.2 * torch.randn(2, robot.dof, generator=g, dtype=f64))
     tasks = teacher.tasks(q)
-    assert len(tasks) == 7
-    task = tasks[5]
+    assert len(tasks) == 8
 
-    def value(qq):
+    def alignment(qq):
         R = robot.link_poses(qq, ["palm_center"])[:, 0, :3, :3]
         return torch.stack([(axis * R[..., 2]).sum(-1), (axis * R[..., 0]).sum(-1)], 1)
 
-    h = 1e-6
-    fd = torch.zeros_like(task.A)
-    for j in range(robot.dof):
-        e = torch.zeros(robot.dof, dtype=f64)
-        e[j] = h
-        fd[..., j] = (value(q + e) - value(q - e)) / (2 * h)
-    torch.testing.assert_close(task.A, fd, rtol=0, atol=1e-7)
-    torch.testing.assert_close(task.r, cfg.gain * (0.0 - value(q)), rtol=0, atol=1e-14)
-    assert task.w[0].abs().max() == 0 and bool((task.w[1] == cfg.axis_alignment).all())
+    def centring(qq):
+        p = robot.link_poses(qq, ["palm_center"])[:, 0, :3, 3]
+        return (axis * (p - centre)).sum(-1, keepdim=True)
+
+    for task, value, weight in ((tasks[5], alignment, cfg.axis_alignment), (tasks[6], centring, cfg.axis_centering)):
+        torch.testing.assert_close(task.A, _central_differences(value, q), rtol=0, atol=1e-7)
+        torch.testing.assert_close(task.r, cfg.gain * (0.0 - value(q)), rtol=0, atol=1e-14)
+        assert float(task.w[0].abs().max()) == 0.0 and bool((task.w[1] == weight).all())
 
 
 def test_teacher_config_refuses_unknown_keys():
@@ -308,35 +315,6 @@ def test_teacher_settles_without_chattering(robot, teacher_run):
     _, _, _, ro, _ = teacher_run
     dq = (ro.q[:, 151:] - ro.q[:, 150:-1]).abs().mean(1)  # (B, 14)
     assert float(dq.max()) < 2e-3, dq
-
-
-def test_teacher_axis_centring_task(robot, one_scene):
-    """Cylinders: the palm's coordinate along the axis -> 0 (the middle); A by finite differences."""
-    from tric.world import World
-
-    cfg = TeacherConfig()
-    axis = one_scene.target_pose[:, :3, 2] * torch.tensor([[0.0], [1.0]], dtype=f64)
-    centre = one_scene.target_pose[:, :3, 3]
-    teacher = Teacher(robot, World.target_sdf(one_scene), cfg, target_axis=axis, target_center=centre)
-    g = torch.Generator().manual_seed(9)
-    q = robot.clamp(home_posture().expand(2, -1) + 0.2 * torch.randn(2, robot.dof, generator=g, dtype=f64))
-    tasks = teacher.tasks(q)
-    assert len(tasks) == 8
-    task = tasks[6]
-
-    def value(qq):
-        p = robot.link_poses(qq, ["palm_center"])[:, 0, :3, 3]
-        return (axis * (p - centre)).sum(-1, keepdim=True)
-
-    h = 1e-6
-    fd = torch.zeros_like(task.A)
-    for j in range(robot.dof):
-        e = torch.zeros(robot.dof, dtype=f64)
-        e[j] = h
-        fd[..., j] = (value(q + e) - value(q - e)) / (2 * h)
-    torch.testing.assert_close(task.A, fd, rtol=0, atol=1e-7)
-    torch.testing.assert_close(task.r, cfg.gain * (0.0 - value(q)), rtol=0, atol=1e-14)
-    assert float(task.w[0].abs().max()) == 0.0 and float(task.w[1, 0]) == cfg.axis_centering
 
 
 def test_teacher_merit_matches_its_tasks(robot, one_scene):

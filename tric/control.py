@@ -229,7 +229,8 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     merit : callable ``(q_cand (A, B, n), q (B, n)) -> (A, B)`` or None
         The method's own objective (e.g. Eq. (8) evaluated exactly, not linearised). When
         given, each cycle first takes the step fraction among ``cfg.merit_fractions`` and 0 with
-        the lowest merit, then applies the safety check to it.
+        the lowest merit plus :func:`prior_model` (the priors' part of the step's quadratic
+        model), then applies the safety check to it.
 
     Returns
     -------

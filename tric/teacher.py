@@ -201,7 +201,7 @@ class Teacher:
         y_palm = p[:, 0]
         add(y_palm, Jv[:, 0] if jacobian else None, y_palm - c.palm_offset * normal[:, 0],
             (c.palm * phi_palm.clamp_min(0)).unsqueeze(-1))
-        # opposition: || sum of fingertip z axes ||^2 -> 0
+        # opposition: the sum of the fingertip z axes -> 0 (cost: its squared norm)
         zt = R[:, 1:4, :, 2]  # (B, 3, 3)
         dz = axis_jacobian(Jw[:, 1:4], zt) if jacobian else None  # (B, 3, 3, n)
         s = zt.sum(1)
@@ -254,20 +254,20 @@ class Teacher:
         if self._batch is None:
             self._batch = q.shape[0]
         terms = self.terms(q)
-        self._last = (q, [(tgt, w) for _, _, tgt, w in terms])
+        self._last = (q, q._version, [(tgt, w) for _, _, tgt, w in terms])
         return [Task(A, tgt - y, w) for y, A, tgt, w in terms]
 
     def merit(self, q_cand: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
         """The cycle's objective evaluated exactly at candidates ``q_cand`` (A, B, 14).
 
-        ``damping ||dq||^2 + sum_k w_k ||y_k(q_cand) - target_k||^2`` with the targets and
+        ``step_cost ||dq||^2 + sum_k w_k ||y_k(q_cand) - target_k||^2`` with the targets and
         precisions of the cycle at ``q`` (:meth:`terms`); the controller core keeps the step
         fraction with the lowest value, so a linearised step cannot overshoot a task whose
         value is nonlinear in q (the cause of chattering). Returns (A, B).
         """
-        if self._last is None or self._last[0] is not q:
+        if self._last is None or self._last[0] is not q or self._last[1] != q._version:
             self.tasks(q)
-        fixed = self._last[1]
+        fixed = self._last[2]
         A, B, n = q_cand.shape
         vals = self.terms(q_cand.reshape(A * B, n), jacobian=False)
         m = self.step_cost * ((q_cand - q.unsqueeze(0)) ** 2).sum(-1)
