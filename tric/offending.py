@@ -11,10 +11,10 @@ the demonstration ahead in time: a rollout state on the demonstrated path costs 
 spurious resting place far from it a lot), and trains again; R times. With R = 0 (the
 default) training is the paper's.
 
-Measured (validation, 3 seeds, paper settings otherwise): one round with 10 states made TRIC
-worse (grasp error 0.94-0.99 against 0.35-0.85 without): the rollout states, about 1 rad from
-the demonstrations, get Eq. (14) weights five to ten times those of the noisy samples and
-dominate L_n. An experiment, not a recommended setting.
+Measured (validation, seeds 0-2, defaults otherwise): one round with 10 states makes TRIC fail
+(grasp error 0.98, 1.00, 0.97 against 0.144, 0.072, 0.049 without): rollout states far from the
+demonstrations get Eq. (14) weights several times those of the noisy samples and dominate L_n.
+An experiment, not a recommended setting.
 """
 
 from __future__ import annotations
