@@ -132,7 +132,7 @@ def test_train_writes_run_directory(work, tric_run):
     for name in ("checkpoint.pt", "results.json", "log.json", "feature_scores.png"):
         assert (out / name).is_file(), name
     assert list(out.glob("events.out.tfevents.*")), "no TensorBoard event file"
-    assert not list(out.glob("grasps_*.png"))  # eval.pictures=false
+    assert not list(out.glob("grasps_*.png")) and not list(out.glob("grasps_*.glb"))  # eval.pictures=false
     res = _results(out)
     _check_results(res, "tric", ["e0", "e1"])
     assert ret == res["summary"]["grasp_error_mean"]
@@ -175,6 +175,10 @@ def test_evaluate_checkpoint_reproduces_training_evaluation(work, tric_run):
         assert a["grasp_error"] == pytest.approx(b["grasp_error"], abs=1e-9)
         assert a["min_clearance"] == pytest.approx(b["min_clearance"], abs=1e-9)
     _png_ok(ev / "grasps_tric.png")
+    import trimesh
+
+    glb = trimesh.load(ev / "grasps_tric.glb")  # the 3D scene of the final grasps
+    assert {"e0/target", "e1/target", "e0/table"} <= set(glb.graph.nodes_geometry)
     assert not list(ev.glob("events.out.tfevents.*"))  # logger.tensorboard=false
     assert (ev / "log.json").is_file()
 

@@ -157,6 +157,42 @@ def test_grasp_figure_15_scenes(robot, tmp_path):
     assert titles[0] == "s0  e = 0.000" and titles[-1] == "s14  e = 1.000"
 
 
+def test_grasp_scene_glb_round_trip(robot, yourdfpy_model, yourdfpy_poses, random_q, tmp_path):
+    """The .glb of final grasps, read back with trimesh: one node per primitive, target, obstacle
+    and table of every scene; each scene shifted by its grid cell; every robot primitive where
+    yourdfpy puts its link (vertex centroid = the primitive's origin, all shapes are symmetric)."""
+    import trimesh
+
+    scenes = [Scene("a", Shape.sphere(0.05, SPHERE_CENTRE)),
+              Scene("b", Shape.cylinder(0.05, 0.3, (0.55, -0.1, 0.25), (0.0, 0.6, 0.0)),
+                    (Shape.box((0.06, 0.06, 0.06), (0.4, 0.0, 0.5)),))]
+    q = random_q(robot, 2, 11)
+    viz.save_glb(viz.grasp_scene(robot, q, scenes, spacing=1.5, ncols=2), tmp_path / "g.glb")
+    back = trimesh.load(tmp_path / "g.glb")
+    names = set(back.graph.nodes_geometry)
+    prims = robot.collision_primitives
+    assert len(names) == 2 * len(prims) + 2 + 1 + 2
+    assert {"a/target", "a/table", "b/target", "b/obstacle_0", "b/table"} <= names
+
+    def centroid(name):
+        T, geom = back.graph[name]
+        return trimesh.transformations.transform_points(back.geometry[geom].vertices, T).mean(0)
+
+    np.testing.assert_allclose(centroid("a/target"), SPHERE_CENTRE, atol=1e-6)
+    np.testing.assert_allclose(centroid("b/target"), (0.55 + 1.5, -0.1, 0.25), atol=1e-6)
+    np.testing.assert_allclose(centroid("b/obstacle_0"), (0.4 + 1.5, 0.0, 0.5), atol=1e-6)
+    links = sorted({p.link for p in prims})
+    T = yourdfpy_poses(yourdfpy_model, robot.joint_names, q.numpy(), links)
+    count: dict = {}
+    for p in prims:
+        i = count[p.link] = count.get(p.link, -1) + 1
+        for k, (name, dx) in enumerate((("a", 0.0), ("b", 1.5))):
+            want = (T[k, links.index(p.link)] @ p.origin)[:3, 3] + (dx, 0.0, 0.0)
+            np.testing.assert_allclose(centroid(f"{name}/{p.link}_{i}"), want, atol=1e-5)
+    with pytest.raises(ValueError, match="postures"):
+        viz.grasp_scene(robot, q[:1], scenes)
+
+
 def test_grasp_figure_rejects_mismatched_input(robot, sphere_scene):
     with pytest.raises(ValueError, match="2 postures for 1 scenes"):
         viz.grasp_figure(robot, home_posture().expand(2, -1), [sphere_scene])

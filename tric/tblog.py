@@ -88,6 +88,9 @@ class RunLogger:
         titles = [f"{r['name']}: {r['grasp_error']:.2f}" for r in rows[:n]]
         fig = grasp_figure(robot, ro.q[:n, -1], list(scenes)[:n], titles=titles)
         self.figure(f"eval/{name}_grasps", fig, f"grasps_{name}.png")
+        from tric.viz import grasp_scene, save_glb
+
+        save_glb(grasp_scene(robot, ro.q[:, -1], list(scenes)), self.out / f"grasps_{name}.glb")
 
     def log_run(self, cfg, method, parts, results, ro, sb, robot, scenes, pictures: bool = True) -> None:
         """Everything after training: weights, feature figures, grasps, eval metrics, hparams."""

@@ -1,4 +1,5 @@
-"""Pictures of robot postures in their scenes: grasps, motions, TensorBoard images.
+"""Pictures of robot postures in their scenes: grasps, motions, TensorBoard images, and the
+final grasps as a glTF scene (:func:`grasp_scene`, :func:`save_glb`).
 
 Everything draws on plain :class:`matplotlib.figure.Figure` objects (no pyplot state, Agg
 canvas), so it runs headless and leaves no open figures behind.
@@ -605,3 +606,83 @@ def figure_to_image(fig) -> np.ndarray:
     canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+# ---------------------------------------------------------------------------------- glTF export
+def grasp_scene(robot, qs, scenes, spacing: float = 1.5, ncols: int | None = None):
+    """The final postures in their scenes as one :class:`trimesh.Scene` (for a ``.glb`` file).
+
+    Scene ``k`` is laid out on a grid in the xy plane, shifted by ``spacing`` (m) per cell, each
+    with the robot's collision primitives at ``qs[k]`` (the colours of the pictures), the
+    target, the obstacles and a 1.2 x 1.2 m slab under the table top. Node names are
+    ``"<scene>/<link>_<i>"``, ``"<scene>/target"``, ``"<scene>/obstacle_<i>"``, ``"<scene>/table"``.
+
+    Parameters
+    ----------
+    robot : Robot
+    qs : (K, 14) tensor or array
+    scenes : sequence of Scene or SceneBatch (K scenes)
+    spacing : float
+    ncols : int or None
+        Grid columns (default: ceil(sqrt(K))).
+
+    Returns
+    -------
+    trimesh.Scene
+    """
+    import trimesh
+
+    objs = _scene_list(scenes)
+    q = _as_q(qs, robot.dof)
+    if q.shape[0] != len(objs):
+        raise ValueError(f"{q.shape[0]} postures for {len(objs)} scenes")
+    links = sorted({p.link for p in robot.collision_primitives})
+    poses = robot.link_poses(q, links).numpy()  # (K, L, 4, 4)
+    ncols = ncols or max(1, math.ceil(math.sqrt(len(objs))))
+    out = trimesh.Scene()
+
+    def add(mesh, color, alpha, name, pose):
+        mesh.visual.face_colors = np.r_[np.asarray(color) * 255, alpha * 255].astype(np.uint8)
+        out.add_geometry(mesh, node_name=name, geom_name=name, transform=pose)
+
+    for k, obj in enumerate(objs):
+        shift = np.eye(4)
+        shift[:2, 3] = spacing * (k % ncols), -spacing * (k // ncols)
+        count: dict = {}
+        for prim in robot.collision_primitives:
+            i = count[prim.link] = count.get(prim.link, -1) + 1
+            size = tuple(prim.size) + (0.0,) * (3 - len(prim.size))
+            pose = shift @ poses[k, links.index(prim.link)] @ np.asarray(prim.origin, dtype=np.float64)
+            add(_primitive_mesh(_SHAPE_CODE[prim.shape], size), _link_color(prim.link), 1.0,
+                f"{obj.name}/{prim.link}_{i}", pose)
+        code, pose, size = obj.target
+        add(_primitive_mesh(code, size), TARGET_COLOR, 1.0, f"{obj.name}/target", shift @ pose)
+        for i, (code, pose, size) in enumerate(obj.obstacles):
+            add(_primitive_mesh(code, size), OBSTACLE_COLOR, 0.6, f"{obj.name}/obstacle_{i}", shift @ pose)
+        table = shift.copy()
+        table[:3, 3] += (0.4, 0.0, -0.01)
+        add(trimesh.creation.box(extents=(1.2, 1.2, 0.02)), TABLE_COLOR, 1.0, f"{obj.name}/table", table)
+    return out
+
+
+def save_glb(scene, path) -> None:
+    """Write a :class:`trimesh.Scene` as binary glTF, atomically (a temporary file, then rename)."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = scene.export(file_type="glb")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
