@@ -53,8 +53,26 @@ def test_worst_good_grasp_scores_below_threshold(signs):
         assert float(out["grasp_error"][0]) == pytest.approx(ref, abs=1e-12)
         assert float(out["grasp_error"][0]) < SUCCESS_THRESHOLD
         assert float(out["opposition"][0]) == pytest.approx(0.0, abs=1e-15)
-    # the bound is not loose by accident: the documented worst case is ~0.158
-    assert ref == pytest.approx(0.1575, abs=1e-3)
+    # the bound is not loose by accident: this in-plane case is ~0.146
+    assert ref == pytest.approx(0.1461, abs=1e-3)
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+def test_worst_case_good_grasp_tilted_out_of_plane(sign):
+    """The worst case of the calibration: all tips 5 mm off and all pads tilted 20 degrees the same
+    way out of their plane, so the pads no longer oppose (the hull sits sin 20 from the origin):
+    still below 0.25, and only just (with sigma = 0.015 m it would be 0.2507)."""
+    ang = torch.tensor([0.0, 2 * math.pi / 3, 4 * math.pi / 3], dtype=f64)
+    n = torch.stack([torch.cos(ang), torch.sin(ang), torch.zeros(3, dtype=f64)], -1)
+    t = math.radians(20)
+    z = -math.cos(t) * n + sign * math.sin(t) * torch.tensor([0.0, 0.0, 1.0], dtype=f64)
+    sdf = torch.full((1, 3), 0.005, dtype=f64)
+    out = grasp_error_terms(sdf, n.unsqueeze(0), z.unsqueeze(0))
+    total = (0.005 / SIGMA) ** 2 + (1.0 - math.cos(t)) + math.sin(t) ** 2
+    assert float(out["grasp_error"][0]) == pytest.approx(1.0 - math.exp(-total), abs=1e-12)
+    assert 0.235 < float(out["grasp_error"][0]) < SUCCESS_THRESHOLD
+    old = grasp_error_terms(sdf, n.unsqueeze(0), z.unsqueeze(0), sigma=0.015)["grasp_error"]
+    assert float(old[0]) > SUCCESS_THRESHOLD
 
 
 def test_perfect_grasp_scores_zero():

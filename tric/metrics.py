@@ -5,7 +5,7 @@ object surface, opposing each other. With ``s_i`` the signed distance of fingert
 target surface, ``n_i`` the outward surface normal at the fingertip and ``z_i`` the fingertip's
 inward pad normal (its landmark z axis):
 
-    e_surface    = mean_i (s_i / sigma)^2                 sigma = 0.015 m
+    e_surface    = mean_i (s_i / sigma)^2                 sigma = 0.016 m
     e_alignment  = mean_i (1 + <n_i, z_i>)                0 when the pad faces the surface
     e_opposition = dist(0, conv{z_1, z_2, z_3})^2         0 when the pads oppose each other
 
@@ -17,8 +17,9 @@ equilibrium), which holds for the centric grasp (three pads 120 degrees apart, t
 point is the mean normal) as well as for the parallel grasp (two fingers side by side
 against the thumb). It is 0 for a perfect grasp, grows monotonically with each term and tends to 1. Calibration
 (tested in ``tests/test_metrics.py``): fingertips within 5 mm of the surface with pad normals
-within 20 degrees of the inward normal score below 0.25; an open hand 5 cm away scores above
-0.75. A grasp succeeds when its error is below 0.25 and the whole motion was collision-free
+within 20 degrees of the inward normal score below 0.25, the worst case included (all three
+pads tilted 20 degrees the same way out of their plane: 0.240; sigma = 0.015 m would give
+0.2507, which is why sigma is 0.016 m); an open hand 5 cm away scores above 0.75. A grasp succeeds when its error is below 0.25 and the whole motion was collision-free
 and within the joint limits.
 """
 
@@ -28,7 +29,7 @@ import torch
 
 TIPS = ("tip_1", "tip_2", "tip_3")
 SUCCESS_THRESHOLD = 0.25
-SIGMA = 0.015
+SIGMA = 0.016
 
 
 def _origin_segment_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
