@@ -215,6 +215,33 @@ def _line_clearance(c):
     return clearance
 
 
+@pytest.mark.parametrize("recover", [True, False])
+def test_stuck_step_recovers_with_the_priors_step(recover):
+    """A method pushing into a wall 1 mm away (inside the 3 cm margin) so hard that every fraction
+    of the combined step crosses it: with ``recover`` the cycle takes the priors' own step, which
+    moves away from the wall by ``prior_gain * gap`` (damped); without it the robot stays put."""
+    n = 2
+    lower, upper = _wide_limits(n)
+    robot = SimpleNamespace(lower=lower, upper=upper)
+    c = torch.tensor([0.001], dtype=f64)
+    cfg = ControllerConfig(steps=1, max_step=10.0, recover=recover)
+
+    def tasks(q, step):  # wants q_0 += 1 with a precision far above the collision prior's
+        return [Task(torch.eye(n, dtype=f64)[:1].expand(1, 1, n), torch.ones(1, 1, dtype=f64),
+                     torch.full((1, 1), 1e9, dtype=f64))]
+
+    ro = rollout(tasks, torch.zeros(1, n, dtype=f64), robot, _line_clearance(c), cfg)
+    assert float(ro.step_fraction[0, 0]) == 0.0
+    if recover:
+        gap = cfg.collision_margin - 0.001
+        w = cfg.collision_precision
+        expected = -w * cfg.prior_gain * gap / (cfg.damping + w)
+        assert float(ro.q[0, 1, 0]) == pytest.approx(expected, rel=1e-12)
+        assert float(ro.min_clearance[0, 1]) > 0.001
+    else:
+        assert float(ro.q[0, 1].abs().max()) == 0.0
+
+
 def test_backtrack_picks_largest_admissible_fraction():
     n = 3
     lower, upper = _wide_limits(n)

@@ -22,7 +22,10 @@ per joint (velocity limit), the result is clamped into the joint limits, and a b
 backtracking over ``backtrack`` step fractions keeps the largest fraction whose minimum
 clearance is not below zero (or, if a start is already in contact, not below its current
 value). Fraction 0 is always admissible, so joint limits are never exceeded and a
-collision-free start stays collision-free.
+collision-free start stays collision-free. When no fraction of the step is admissible (a
+method pushing through a margin harder than the prior pushes back), the cycle takes the
+priors' own step instead, if that is admissible (``recover``), so the robot backs off rather
+than freezing in place.
 """
 
 from __future__ import annotations
@@ -92,6 +95,7 @@ class ControllerConfig:
     prior_gain: float = 0.5          # fraction of a prior violation removed per step
     backtrack: Sequence[float] = field(default_factory=lambda: (1.0, 0.5, 0.25, 0.1))
     merit_fractions: Sequence[float] = field(default_factory=lambda: (1.0, 0.5, 0.25, 0.1, 0.03, 0.01, 0.003))
+    recover: bool = True             # a step cut to 0 by the safety check is replaced by the priors' own step
 
     @classmethod
     def from_dict(cls, d) -> "ControllerConfig":
@@ -264,6 +268,15 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
             if bool(bad.any()):
                 idx = rows[bad]
                 q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper)
+                stuck = f_fix == 0
+                if cfg.recover and cl is not None and bool(stuck.any()):
+                    # no fraction of the method's step is admissible: take the priors' own step
+                    # (out of the margins that the method's step pushed through), if that is
+                    j = idx[stuck]
+                    dq_p = solve_step(q[j], [], lower, upper, (cl[0][j], cl[1][j], cl[2]), cfg)
+                    q_rec, _ = _backtrack(q[j], dq_p, j, floor[j], [1.0] + alphas, clearance, lower, upper)
+                    q_fix = q_fix.clone()
+                    q_fix[stuck] = q_rec
                 cand = cand.clone()
                 cand[idx], frac[idx] = q_fix, f_fix
                 sub = clearance(q_fix, idx, True)

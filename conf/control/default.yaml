@@ -13,3 +13,4 @@ collision_precision: 10000.0
 prior_gain: 0.5
 backtrack: [1.0, 0.5, 0.25, 0.1]
 merit_fractions: [1.0, 0.5, 0.25, 0.1, 0.03, 0.01, 0.003]
+recover: true              # a cycle whose step the safety check cuts to 0 takes the priors' own step (out of the margins) instead
