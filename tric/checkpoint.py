@@ -22,7 +22,8 @@ from pathlib import Path
 
 import torch
 
-from tric.features import FeaturePreprocessor, TaskFeatures, atomic_torch_save
+from tric.features import FeaturePreprocessor, TaskFeatures
+from tric.fileio import atomic_torch_save
 
 FORMAT = "tric-checkpoint"
 VERSION = 1

@@ -31,7 +31,7 @@ than freezing in place.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, Sequence
+from typing import Callable, NamedTuple, Protocol, Sequence
 
 import torch
 
@@ -159,25 +159,41 @@ def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=N
         Aw = t.A * w.unsqueeze(-1)
         H = H + Aw.transpose(1, 2) @ t.A
         g = g + (Aw.transpose(1, 2) @ t.r.unsqueeze(-1)).squeeze(-1)
+    pr = _prior_terms(q, lower, upper, clearance, cfg)
     # joint limits: diagonal tasks pushing joints back inside the margin
-    lo_gap = torch.relu(cfg.limit_margin - (q - lower))
-    hi_gap = torch.relu(cfg.limit_margin - (upper - q))
-    active = ((lo_gap > 0) | (hi_gap > 0)).to(q.dtype)
-    H = H + torch.diag_embed(cfg.limit_precision * active)
-    g = g + cfg.limit_precision * cfg.prior_gain * (lo_gap - hi_gap)
-    if clearance is not None:
-        d, Jd, kind = clearance
-        gap = torch.relu(margins(kind, cfg, d) - d)
-        w = cfg.collision_precision * (gap > 0).to(q.dtype)
-        Jw = Jd * w.unsqueeze(-1)
-        H = H + Jw.transpose(1, 2) @ Jd
-        g = g + (Jw.transpose(1, 2) @ (cfg.prior_gain * gap).unsqueeze(-1)).squeeze(-1)
+    H = H + torch.diag_embed(cfg.limit_precision * pr.active)
+    g = g + cfg.limit_precision * cfg.prior_gain * pr.limit_gap
+    if pr.Jd is not None:
+        Jw = pr.Jd * pr.w.unsqueeze(-1)
+        H = H + Jw.transpose(1, 2) @ pr.Jd
+        g = g + (Jw.transpose(1, 2) @ (cfg.prior_gain * pr.gap).unsqueeze(-1)).squeeze(-1)
     L, info = torch.linalg.cholesky_ex(H)
     dq = torch.cholesky_solve(g.unsqueeze(-1), L).squeeze(-1)
     if bool((info != 0).any()):  # H is damping * I + PSD terms: only non-finite input gets here
         raise FloatingPointError("controller step: the normal equations are not positive definite (non-finite task?)")
     scale = (dq.abs().max(-1, keepdim=True).values / cfg.max_step).clamp_min(1.0)
     return dq / scale
+
+
+class _PriorTerms(NamedTuple):
+    """C_prior's linearised terms at ``q``: the joint-limit rows (diagonal) and the collision rows."""
+
+    active: torch.Tensor       # (B, n) 1 where a joint is inside its limit margin
+    limit_gap: torch.Tensor    # (B, n) distance into the margin (+ lower side, - upper side)
+    Jd: torch.Tensor | None    # (B, P, n) distance Jacobians (None without clearance)
+    w: torch.Tensor | None     # (B, P) collision precision where a pair is inside its margin, else 0
+    gap: torch.Tensor | None   # (B, P) distance into the margin
+
+
+def _prior_terms(q, lower, upper, clearance, cfg: ControllerConfig) -> _PriorTerms:
+    lo_gap = torch.relu(cfg.limit_margin - (q - lower))
+    hi_gap = torch.relu(cfg.limit_margin - (upper - q))
+    active = ((lo_gap > 0) | (hi_gap > 0)).to(q.dtype)
+    if clearance is None:
+        return _PriorTerms(active, lo_gap - hi_gap, None, None, None)
+    d, Jd, kind = clearance
+    gap = torch.relu(margins(kind, cfg, d) - d)
+    return _PriorTerms(active, lo_gap - hi_gap, Jd, cfg.collision_precision * (gap > 0).to(q.dtype), gap)
 
 
 def prior_model(fr: torch.Tensor, dq: torch.Tensor, q: torch.Tensor, lower, upper, clearance, cfg: ControllerConfig):
@@ -187,19 +203,13 @@ def prior_model(fr: torch.Tensor, dq: torch.Tensor, q: torch.Tensor, lower, uppe
     did: without them a step that leaves a margin (raising the method's own cost) would be cut
     to 0 and the robot would stay stuck inside the margin.
     """
-    a = fr.view(-1, 1, 1)
-    lo_gap = torch.relu(cfg.limit_margin - (q - lower))
-    hi_gap = torch.relu(cfg.limit_margin - (upper - q))
-    active = ((lo_gap > 0) | (hi_gap > 0)).to(q.dtype)
-    r = a * dq.unsqueeze(0) - cfg.prior_gain * (lo_gap - hi_gap).unsqueeze(0)
-    cost = cfg.limit_precision * (active.unsqueeze(0) * r * r).sum(-1)
-    if clearance is not None:
-        d, Jd, kind = clearance
-        gap = torch.relu(margins(kind, cfg, d) - d)
-        w = cfg.collision_precision * (gap > 0).to(q.dtype)
-        Jdq = (Jd @ dq.unsqueeze(-1)).squeeze(-1)  # (B, P)
-        rc = fr.view(-1, 1, 1) * Jdq.unsqueeze(0) - cfg.prior_gain * gap.unsqueeze(0)
-        cost = cost + (w.unsqueeze(0) * rc * rc).sum(-1)
+    pr = _prior_terms(q, lower, upper, clearance, cfg)
+    r = fr.view(-1, 1, 1) * dq.unsqueeze(0) - cfg.prior_gain * pr.limit_gap.unsqueeze(0)
+    cost = cfg.limit_precision * (pr.active.unsqueeze(0) * r * r).sum(-1)
+    if pr.Jd is not None:
+        Jdq = (pr.Jd @ dq.unsqueeze(-1)).squeeze(-1)  # (B, P)
+        rc = fr.view(-1, 1, 1) * Jdq.unsqueeze(0) - cfg.prior_gain * pr.gap.unsqueeze(0)
+        cost = cost + (pr.w.unsqueeze(0) * rc * rc).sum(-1)
     return cost
 
 
@@ -249,10 +259,10 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     d_now = cl[0].min(-1).values if cl is not None else inf
     qs, dmins, lms, fracs = [q], [d_now], [limit_margin(q, lower, upper)], []
     alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
+    fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
     for step in range(cfg.steps):
         dq = solve_step(q, tasks_fn(q, step), lower, upper, cl, cfg)
         if merit is not None:
-            fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
             trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
             best = (merit(trial, q) + prior_model(fr, dq, q, lower, upper, cl, cfg)).argmin(0)
             dq = dq * fr[best].unsqueeze(-1)

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -37,7 +36,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from tric.features import TaskFeatures, atomic_torch_save
+from tric.features import TaskFeatures
+from tric.fileio import atomic_torch_save, atomic_write
 from tric.losses import Steps, sample_weights
 
 FORMAT_VERSION = 1
@@ -369,6 +369,5 @@ def save_demonstrations(path, q: torch.Tensor, lengths: torch.Tensor, scenes) ->
     import yaml
 
     text = yaml.safe_dump({"scenes": [s.to_dict() for s in scenes]}, sort_keys=False)
-    tmp = Path(str(path) + ".tmp.npz")
-    np.savez(tmp, q=q.detach().cpu().numpy(), lengths=lengths.cpu().numpy().astype(np.int64), scenes=np.array(text))
-    os.replace(tmp, path)
+    q_np, len_np = q.detach().cpu().numpy(), lengths.cpu().numpy().astype(np.int64)
+    atomic_write(path, lambda tmp: np.savez(tmp, q=q_np, lengths=len_np, scenes=np.array(text)), suffix=".tmp.npz")

@@ -17,13 +17,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import torch
 
 from tric.control import ControllerConfig, rollout
+from tric.fileio import atomic_write
 from tric.metrics import SUCCESS_THRESHOLD, grasp_error
 from tric.scenes import batch
 from tric.teacher import home_posture
@@ -121,10 +120,6 @@ def format_table(results: dict) -> str:
 
 
 def write_json(obj, path) -> None:
-    """Write JSON atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        json.dump(obj, f, indent=2)
-    os.replace(tmp, path)
+    """Write JSON atomically (:func:`tric.fileio.atomic_write`)."""
+    text = json.dumps(obj, indent=2)
+    atomic_write(path, lambda tmp: Path(tmp).write_text(text))

@@ -26,13 +26,11 @@ autograd, optionally ``torch.compile``-d into one fused CPU kernel (see ``BENCHM
 
 from __future__ import annotations
 
-import os
-import tempfile
-from pathlib import Path
 from typing import Sequence
 
 import torch
 
+from tric.fileio import atomic_torch_save
 from tric.robot import LANDMARK_FRAMES, CompiledKernel, Robot, chain_fk, compile_requested
 
 COORDS = ("x", "y", "z", "n")
@@ -384,18 +382,3 @@ class FeaturePreprocessor:
     @classmethod
     def load(cls, path) -> "FeaturePreprocessor":
         return cls.from_state_dict(torch.load(path, weights_only=True))
-
-
-def atomic_torch_save(obj, path) -> None:
-    """``torch.save`` to a temporary file in the same folder, then rename: no partial files."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

@@ -84,12 +84,9 @@ class CostController:
         def merit(q_cand, q):
             A, B, n = q_cand.shape
             last = self._last
-            if last is not None and last[0] is q and last[1] == q._version:
-                f0 = last[2]
-                f = self.value(q_cand.reshape(-1, n), obj.to(q).repeat(A, 1, 1)).reshape(A, B)
-            else:
-                f = self.value(torch.cat([q.unsqueeze(0), q_cand]).reshape(-1, n), obj.to(q).repeat(A + 1, 1, 1))
-                f0, f = f.reshape(A + 1, B)[0], f.reshape(A + 1, B)[1:]
+            cached = last is not None and last[0] is q and last[1] == q._version
+            f0 = last[2] if cached else self.value(q, obj)
+            f = self.value(q_cand.reshape(-1, n), obj.to(q).repeat(A, 1, 1)).reshape(A, B)
             step = ((q_cand - q.unsqueeze(0)) ** 2).sum(-1)
             return step + self.delta1 * (f - f0.unsqueeze(0) + self.delta2) ** 2
 

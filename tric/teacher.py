@@ -114,6 +114,12 @@ def potential(sdf: torch.Tensor, scale: float = 10.0):
     return 1.0 - e, e * (d + 1.0) * scale
 
 
+def knuckle_index(robot) -> int | None:
+    """Index in q of the SDH knuckle (the fingers' spread), None for a hand without one."""
+    names = robot.joint_names
+    return names.index("sdh_knuckle_joint") if "sdh_knuckle_joint" in names else None
+
+
 TIPS = ("tip_1", "tip_2", "tip_3")
 DIGITS = ("digit_1", "digit_2", "digit_3")
 
@@ -141,8 +147,7 @@ class Teacher:
         self._batch = None if posture_target is None else posture_target.shape[0]
         self._last = None
         self.step_cost = float(step_cost)
-        names = robot.joint_names
-        self._knuckle = names.index("sdh_knuckle_joint") if "sdh_knuckle_joint" in names else None
+        self._knuckle = knuckle_index(robot)
 
     def _target_sdf(self, p: torch.Tensor):
         """The batch's target SDF at points ``p`` (A * B, k, 3) of A stacked copies of the batch."""
@@ -294,7 +299,7 @@ class TeacherMethod:
 
         c = self.cfg
         target = torch.tensor(c.home, dtype=torch.float64).repeat(len(sb), 1)
-        k = self.robot.joint_names.index("sdh_knuckle_joint") if "sdh_knuckle_joint" in self.robot.joint_names else None
+        k = knuckle_index(self.robot)
         if k is not None:
             sphere = sb.target_code == SPHERE
             target[:, k] = torch.where(sphere, torch.tensor(c.knuckle_sphere, dtype=torch.float64),

@@ -645,16 +645,17 @@ def grasp_scene(robot, qs, scenes, spacing: float = 1.5, ncols: int | None = Non
         mesh.visual.face_colors = np.r_[np.asarray(color) * 255, alpha * 255].astype(np.uint8)
         out.add_geometry(mesh, node_name=name, geom_name=name, transform=pose)
 
+    parts, count = [], {}  # (link index, origin, mesh, colour, name suffix) per primitive, meshed once
+    for prim in robot.collision_primitives:
+        i = count[prim.link] = count.get(prim.link, -1) + 1
+        size = tuple(prim.size) + (0.0,) * (3 - len(prim.size))
+        parts.append((links.index(prim.link), np.asarray(prim.origin, dtype=np.float64),
+                      _primitive_mesh(_SHAPE_CODE[prim.shape], size), _link_color(prim.link), f"{prim.link}_{i}"))
     for k, obj in enumerate(objs):
         shift = np.eye(4)
         shift[:2, 3] = spacing * (k % ncols), -spacing * (k // ncols)
-        count: dict = {}
-        for prim in robot.collision_primitives:
-            i = count[prim.link] = count.get(prim.link, -1) + 1
-            size = tuple(prim.size) + (0.0,) * (3 - len(prim.size))
-            pose = shift @ poses[k, links.index(prim.link)] @ np.asarray(prim.origin, dtype=np.float64)
-            add(_primitive_mesh(_SHAPE_CODE[prim.shape], size), _link_color(prim.link), 1.0,
-                f"{obj.name}/{prim.link}_{i}", pose)
+        for link, origin, mesh, color, suffix in parts:
+            add(mesh.copy(), color, 1.0, f"{obj.name}/{suffix}", shift @ poses[k, link] @ origin)
         code, pose, size = obj.target
         add(_primitive_mesh(code, size), TARGET_COLOR, 1.0, f"{obj.name}/target", shift @ pose)
         for i, (code, pose, size) in enumerate(obj.obstacles):
@@ -666,23 +667,10 @@ def grasp_scene(robot, qs, scenes, spacing: float = 1.5, ncols: int | None = Non
 
 
 def save_glb(scene, path) -> None:
-    """Write a :class:`trimesh.Scene` as binary glTF, atomically (a temporary file, then rename)."""
-    import os
-    import tempfile
+    """Write a :class:`trimesh.Scene` as binary glTF, atomically (:func:`tric.fileio.atomic_write`)."""
     from pathlib import Path
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from tric.fileio import atomic_write
+
     data = scene.export(file_type="glb")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
