@@ -1,9 +1,10 @@
 """Atomic file writes: a temporary file in the target's folder, renamed into place.
 
 A reader never sees a partial file, and a write that fails (an exception, a full disk) leaves
-whatever was at the path untouched. Every file the project writes goes through
-:func:`atomic_write` (checkpoints, data sets, preprocessing, ``results.json``, demonstration
-files, ``.glb`` scenes).
+whatever was at the path untouched. The files that later runs read or that a failed run must
+not leave half-written go through :func:`atomic_write`: checkpoints, cached data sets,
+preprocessing, ``results.json`` and ``log.json``, demonstration files and ``.glb`` scenes
+(figures and reports are written directly).
 """
 
 from __future__ import annotations
