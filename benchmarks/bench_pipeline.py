@@ -1,6 +1,6 @@
 """Speed of the pipeline: teacher rollouts, the data set, training, one controller step.
 
-    python benchmarks/bench_pipeline.py [--runs 5] [--threads 2] [--json out.json]
+    python benchmarks/bench_pipeline.py [--runs 5] [--threads 2] [--end-to-end] [--cycle-breakdown] [--json out.json]
 
 Prints, as the median of ``--runs`` runs (a fresh cache directory for the data set each run):
 
@@ -10,6 +10,7 @@ Prints, as the median of ``--runs`` runs (a fresh cache directory for the data s
 * TRIC training, K = 0                                                       (target <= 3 s)
 * one learned-controller cycle for one scene                                 (target <= 3 ms, goal 1 ms)
 * ``python train.py`` from an empty cache to the printed table (``--end-to-end``) (target <= 90 s)
+* with ``--cycle-breakdown``: the controller cycle's pieces, each timed alone, with their ATen call counts
 
 The reference measured in the same run is the paper's own number where it gives one (30 min
 for K = 30 training, "less than a minute" for K = 0) and, for the controller cycle, the 1 ms of
@@ -41,6 +42,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--json", default=None)
     ap.add_argument("--end-to-end", action="store_true", help="also time `python train.py` (empty cache)")
+    ap.add_argument("--cycle-breakdown", action="store_true", help="also time the controller cycle's pieces")
     args = ap.parse_args()
 
     import torch
@@ -104,6 +106,8 @@ def main():
 
     per = [cycles() for _ in range(args.runs)]
     rows.append(("one learned-controller cycle, 1 scene", statistics.median(per), per, 3e-3, 1e-3))
+    breakdown = cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, args.runs) if args.cycle_breakdown \
+        else None
 
     if args.end_to_end:
         import subprocess
@@ -127,9 +131,61 @@ def main():
         print(f"{name:<42}{med:>12.4g}{target:>10.3g}{'yes' if med <= target else 'NO':>5}"
               f"{(ref if ref else float('nan')):>13.4g}{ratio:>9}")
         out.append({"task": name, "median_s": med, "runs_s": all_ts, "target_s": target, "reference_s": ref})
+    if breakdown:
+        print(f"\n{'one cycle, piece by piece (1 scene)':<42}{'median ms':>12}{'ATen calls':>12}")
+        for name, ms, ops in breakdown:
+            print(f"{name:<42}{ms:>12.3f}{ops:>12d}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"threads": args.threads, "torch": torch.__version__, "rows": out}, f, indent=2)
+            json.dump({"threads": args.threads, "torch": torch.__version__, "rows": out,
+                       "cycle_breakdown": [{"piece": n, "median_ms": ms, "aten_calls": o} for n, ms, o in breakdown or []]},
+                      f, indent=2)
+
+
+def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int):
+    """The learned-controller cycle's pieces, each timed alone (median of ``runs`` x 200 calls)
+    and with its count of ATen calls (views included) from ``torch.profiler``."""
+    import torch
+    import torch.profiler as tp
+
+    from tric.control import ControllerConfig, prior_model, rollout, solve_step
+    from tric.teacher import home_posture
+
+    cfg = ControllerConfig()
+    q0 = home_posture().unsqueeze(0)
+    q = q0.clone()
+    robot.forward_kinematics(q)  # the FK memo then serves the features, as in the cycle
+    task_list = tasks(q, 0)
+    cl = clearance(q, None, True)
+    dq = solve_step(q, task_list, robot.lower, robot.upper, cl, cfg)
+    fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype)
+    trial = q.unsqueeze(0) + fr.view(-1, 1, 1) * dq
+    pieces = [
+        ("FK (pytorch-kinematics)", lambda: robot.forward_kinematics(q0.clone())),
+        ("distances + Jacobian (FK included)", lambda: clearance(q0.clone(), None, True)),
+        ("f o phi and its gradient (FK memoised)", lambda: method.gradient(q, sb.target_pose)),
+        ("exact Eq. (8) merit, 8 fractions (FK incl.)", lambda: merit(trial, q)),
+        ("step: solve_step", lambda: solve_step(q, task_list, robot.lower, robot.upper, cl, cfg)),
+        ("priors' part of the merit", lambda: prior_model(fr, dq, q, robot.lower, robot.upper, cl, cfg)),
+    ]
+    out = []
+    for name, fn in pieces:
+        fn()
+        times = []
+        for _ in range(runs):
+            t = time.perf_counter()
+            for _ in range(200):
+                fn()
+            times.append((time.perf_counter() - t) / 200 * 1e3)
+        with tp.profile() as prof:
+            fn()
+        ops = sum(e.count for e in prof.key_averages() if e.key.startswith("aten::"))
+        out.append((name, statistics.median(times), ops))
+    with tp.profile() as prof:
+        rollout(tasks, q0, robot, clearance, ControllerConfig(steps=10), merit)
+    ops = sum(e.count for e in prof.key_averages() if e.key.startswith("aten::"))
+    out.append(("whole cycle (10-cycle rollout / 10)", float("nan"), ops // 10))
+    return out
 
 
 if __name__ == "__main__":
