@@ -144,7 +144,12 @@ def main():
 
 def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int):
     """The learned-controller cycle's pieces, each timed alone (median of ``runs`` x 200 calls)
-    and with its count of ATen calls (views included) from ``torch.profiler``."""
+    and with its count of ATen calls (views included) from ``torch.profiler``.
+
+    A cycle computes FK once, in the merit (8 candidates); the safety check's distances at the
+    chosen candidate take its rows (:meth:`tric.robot.Robot.take_rows`), and the next cycle's
+    features and gradient reuse them in turn: the "FK memoised" rows are what the cycle runs.
+    """
     import torch
     import torch.profiler as tp
 
@@ -163,8 +168,10 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
     pieces = [
         ("FK (pytorch-kinematics)", lambda: robot.forward_kinematics(q0.clone())),
         ("distances + Jacobian (FK included)", lambda: clearance(q0.clone(), None, True)),
+        ("distances + Jacobian (FK memoised)", lambda: clearance(q, None, True)),  # as in the cycle
         ("f o phi and its gradient (FK memoised)", lambda: method.gradient(q, sb.target_pose)),
-        ("exact Eq. (8) merit, 8 fractions (FK incl.)", lambda: merit(trial, q)),
+        # a fresh copy of the candidates each call: the FK memo would serve a second call on them
+        ("exact Eq. (8) merit, 8 fractions (FK incl.)", lambda: merit(trial.clone(), q)),
         ("step: solve_step", lambda: solve_step(q, task_list, robot.lower, robot.upper, cl, cfg)),
         ("priors' part of the merit", lambda: prior_model(fr, dq, q, robot.lower, robot.upper, cl, cfg)),
     ]

@@ -91,3 +91,17 @@ def _one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+@pytest.fixture
+def fk_counter(robot, monkeypatch):
+    """Records the batch size of every FK computation of ``robot`` (memo hits do not compute)."""
+    calls = []
+    inner = robot.expand  # the coupling, applied once per computation
+
+    def counted(q):
+        calls.append(q.shape[0])
+        return inner(q)
+
+    monkeypatch.setattr(robot, "expand", counted)
+    return calls

@@ -531,3 +531,34 @@ def test_rollout_urdf_primitives_stay_out_of_table_and_wall(push_rollouts, robot
                 pts = _surface_points(shape, size, P)
                 inside = (np.abs(pts - c) < h - 1e-9).all(-1)
                 assert not inside.any(), (link, mode)
+
+
+def test_rollout_safety_check_reuses_the_merits_fk(robot, fk_counter):
+    """With a merit, the configuration a cycle takes is one of the candidates the merit evaluated:
+    :meth:`tric.robot.Robot.take_rows` hands their FK rows to the safety check's distances (and so
+    to the next cycle's tasks). The rollout is bit for bit the one with a robot that does not carry
+    its FK memo over, with one FK computation per cycle instead of two."""
+    from tric.scenes import batch, load_scene_set
+    from tric.teacher import TeacherMethod, home_posture
+    from tric.world import World
+
+    world = World(robot)
+    sb = batch(load_scene_set("validation")[:3])
+    cfg = ControllerConfig(steps=6)
+
+    def run(rob):
+        method = TeacherMethod(robot)
+        q0 = home_posture().expand(len(sb), -1).clone()
+        fk_counter.clear()
+        ro = rollout(method.tasks_for(sb, world), q0, rob, world.clearance_fn(sb), cfg, method.merit_for(sb, world))
+        return ro, list(fk_counter)
+
+    shared, fk_shared = run(robot)
+    plain, fk_plain = run(SimpleNamespace(lower=robot.lower, upper=robot.upper))  # no take_rows
+    for a, b in ((shared.q, plain.q), (shared.min_clearance, plain.min_clearance),
+                 (shared.step_fraction, plain.step_fraction)):
+        assert torch.equal(a, b)
+    assert bool((shared.step_fraction == 1).all())  # no backtracking: the counts below are exact
+    A = len(cfg.merit_fractions) + 1
+    assert fk_shared == [3] + [A * 3] * cfg.steps  # the start's distances, then the merit's candidates
+    assert fk_plain == [3] + [A * 3, 3] * cfg.steps  # ... and the safety check's own FK

@@ -603,3 +603,47 @@ def test_padding_layout_and_batching(robot, model):
     r1 = model.evaluate(q, shared)
     assert r1.d.shape == (3, lay["target"].start + S)
     np.testing.assert_allclose(r1.d[0].numpy(), model.evaluate(q[:1], shared).d[0].numpy(), atol=1e-12)
+
+
+def test_prepared_scene_gives_the_same_distances(robot, model):
+    """A scene laid out once (:meth:`RobotCollisionModel.prepare`) gives the distances, Jacobians and
+    witnesses of evaluating the scene itself, bit for bit, for every configuration batch it serves;
+    a mismatched batch is refused."""
+    g = torch.Generator().manual_seed(15)
+    q = robot.clamp(0.3 * torch.randn(3, robot.dof, generator=g, dtype=F64))
+    scene = _near_scene(robot, q)
+    valid = torch.tensor([[True, False, True], [True, True, True], [False, False, True]])
+    padded = CollisionScene(Primitives(scene.obstacles.shape, scene.obstacles.pose, scene.obstacles.size, valid),
+                            scene.target)
+    shared = CollisionScene(Primitives(*(x[:1] for x in (scene.obstacles.shape, scene.obstacles.pose,
+                                                         scene.obstacles.size))), None)
+    for sc in (scene, padded, shared, None):
+        prep = model.prepare(sc, 3, F64)
+        for qq in (q, robot.clamp(q + 0.05)):
+            a, b = model.evaluate(qq, sc), model.evaluate(qq, prep)
+            for name in ("d", "J", "valid", "points", "normals"):
+                assert torch.equal(getattr(a, name), getattr(b, name)), name
+            assert a.groups == b.groups
+    assert not model.prepare(padded, 3, F64).all_valid and model.prepare(scene, 3, F64).all_valid
+    with pytest.raises(ValueError, match="prepared for 3"):
+        model.evaluate(q[:2], model.prepare(scene, 3, F64))
+
+
+def test_shape_specific_parts_match_the_mixed_formula():
+    """The SDF and capsule distances compute the parts of their formula for the shapes present only:
+    each shape alone gives, bit for bit, what it gives in a batch mixing all three."""
+    g = torch.Generator().manual_seed(16)
+    n = 60
+    code = torch.tensor([SPHERE, BOX, CYLINDER]).repeat(n // 3)
+    pose = torch.tensor(np.stack([_pose(400 + i, spread=0.02) for i in range(n)]))
+    size = 0.05 + 0.1 * torch.rand(n, 3, generator=g, dtype=F64)
+    x = 0.15 * torch.randn(n, 3, generator=g, dtype=F64)  # inside and outside
+    a, b = 0.2 * torch.randn(n, 3, generator=g, dtype=F64), 0.2 * torch.randn(n, 3, generator=g, dtype=F64)
+    d, nrm = sdf_primitive(x, code, pose, size, return_normal=True)
+    dc, (s, nc) = capsule_primitive_distance(a, b, 0.01, code, pose, size, return_witness=True)
+    for c in (SPHERE, BOX, CYLINDER):
+        m = code == c
+        d1, n1 = sdf_primitive(x[m], code[m], pose[m], size[m], return_normal=True)
+        assert torch.equal(d1, d[m]) and torch.equal(n1, nrm[m])
+        dc1, (s1, nc1) = capsule_primitive_distance(a[m], b[m], 0.01, code[m], pose[m], size[m], return_witness=True)
+        assert torch.equal(dc1, dc[m]) and torch.equal(s1, s[m]) and torch.equal(nc1, nc[m])

@@ -133,7 +133,7 @@ class Rollout:
 
 def limit_margin(q: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
     """(B,) smallest distance of any joint to its limits (negative if outside)."""
-    return torch.minimum(q - lower, upper - q).min(-1).values
+    return torch.minimum(q - lower, upper - q).amin(-1)
 
 
 def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=None, cfg=ControllerConfig()):
@@ -151,28 +151,48 @@ def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=N
     -------
     (B, n) tensor
     """
+    return _step(q, tasks, _prior_terms(q, lower, upper, clearance, cfg), cfg)
+
+
+def _step(q: torch.Tensor, tasks: Sequence[Task], pr: "_PriorTerms", cfg: ControllerConfig) -> torch.Tensor:
+    """:func:`solve_step` from the prior terms :func:`_prior_terms` at ``q``."""
     B, n = q.shape
-    H = cfg.damping * torch.eye(n, dtype=q.dtype, device=q.device).expand(B, n, n).clone()
-    g = torch.zeros(B, n, dtype=q.dtype, device=q.device)
+    H = _damping(n, cfg.damping, q).expand(B, n, n)
+    g = None
     for t in tasks:
-        w = t.w.expand_as(t.r)
-        Aw = t.A * w.unsqueeze(-1)
-        H = H + Aw.transpose(1, 2) @ t.A
-        g = g + (Aw.transpose(1, 2) @ t.r.unsqueeze(-1)).squeeze(-1)
-    pr = _prior_terms(q, lower, upper, clearance, cfg)
-    # joint limits: diagonal tasks pushing joints back inside the margin
-    H = H + torch.diag_embed(cfg.limit_precision * pr.active)
-    g = g + cfg.limit_precision * cfg.prior_gain * pr.limit_gap
+        Aw = t.A * t.w.expand_as(t.r).unsqueeze(-1)
+        AwT = Aw.transpose(1, 2)
+        H = H + torch.bmm(AwT, t.A)
+        gt = torch.bmm(AwT, t.r.unsqueeze(-1)).squeeze(-1)
+        g = gt if g is None else g + gt
+    # joint limits: diagonal tasks pushing joints back inside the margin (in place: H is new after a task)
+    H = H if g is not None else H.clone()
+    H.diagonal(dim1=1, dim2=2).add_(cfg.limit_precision * pr.active)
+    gl = cfg.limit_precision * cfg.prior_gain * pr.limit_gap
+    g = gl if g is None else g + gl
     if pr.Jd is not None:
-        Jw = pr.Jd * pr.w.unsqueeze(-1)
-        H = H + Jw.transpose(1, 2) @ pr.Jd
-        g = g + (Jw.transpose(1, 2) @ (cfg.prior_gain * pr.gap).unsqueeze(-1)).squeeze(-1)
+        JwT = (pr.Jd * pr.w.unsqueeze(-1)).transpose(1, 2)
+        H = H + torch.bmm(JwT, pr.Jd)
+        g = g + torch.bmm(JwT, (cfg.prior_gain * pr.gap).unsqueeze(-1)).squeeze(-1)
     L, info = torch.linalg.cholesky_ex(H)
     dq = torch.cholesky_solve(g.unsqueeze(-1), L).squeeze(-1)
-    if bool((info != 0).any()):  # H is damping * I + PSD terms: only non-finite input gets here
+    if bool(info.any()):  # H is damping * I + PSD terms: only non-finite input gets here
         raise FloatingPointError("controller step: the normal equations are not positive definite (non-finite task?)")
-    scale = (dq.abs().max(-1, keepdim=True).values / cfg.max_step).clamp_min(1.0)
+    scale = (dq.abs().amax(-1, keepdim=True) / cfg.max_step).clamp_min(1.0)
     return dq / scale
+
+
+_CONSTANTS: dict = {}
+"""Small constant tensors of the controller core, built once per value, dtype and device."""
+
+
+def _damping(n: int, damping: float, like: torch.Tensor) -> torch.Tensor:
+    """(n, n) ``damping * I`` (H0, the step-length term), cached."""
+    key = ("H0", n, float(damping), like.dtype, like.device)
+    if key not in _CONSTANTS:
+        with torch.inference_mode(False):
+            _CONSTANTS[key] = damping * torch.eye(n, dtype=like.dtype, device=like.device)
+    return _CONSTANTS[key]
 
 
 class _PriorTerms(NamedTuple):
@@ -203,21 +223,31 @@ def prior_model(fr: torch.Tensor, dq: torch.Tensor, q: torch.Tensor, lower, uppe
     did: without them a step that leaves a margin (raising the method's own cost) would be cut
     to 0 and the robot would stay stuck inside the margin.
     """
-    pr = _prior_terms(q, lower, upper, clearance, cfg)
+    return _prior_cost(fr, dq, _prior_terms(q, lower, upper, clearance, cfg), cfg)
+
+
+def _prior_cost(fr: torch.Tensor, dq: torch.Tensor, pr: _PriorTerms, cfg: ControllerConfig) -> torch.Tensor:
+    """:func:`prior_model` from the prior terms :func:`_prior_terms` at ``q``."""
     r = fr.view(-1, 1, 1) * dq.unsqueeze(0) - cfg.prior_gain * pr.limit_gap.unsqueeze(0)
     cost = cfg.limit_precision * (pr.active.unsqueeze(0) * r * r).sum(-1)
     if pr.Jd is not None:
-        Jdq = (pr.Jd @ dq.unsqueeze(-1)).squeeze(-1)  # (B, P)
+        Jdq = torch.bmm(pr.Jd, dq.unsqueeze(-1)).squeeze(-1)  # (B, P)
         rc = fr.view(-1, 1, 1) * Jdq.unsqueeze(0) - cfg.prior_gain * pr.gap.unsqueeze(0)
         cost = cost + (pr.w.unsqueeze(0) * rc * rc).sum(-1)
     return cost
 
 
 def margins(kind: torch.Tensor, cfg: ControllerConfig, like: torch.Tensor) -> torch.Tensor:
-    """(P,) the margin of each distance pair from its kind."""
-    m = torch.tensor([cfg.collision_margin, cfg.target_margin, cfg.self_margin, cfg.contact_margin],
-                     dtype=like.dtype, device=like.device)
-    return m[kind]
+    """(P,) the margin of each distance pair from its kind (cached for the last ``kind`` tensor)."""
+    values = (cfg.collision_margin, cfg.target_margin, cfg.self_margin, cfg.contact_margin)
+    if kind.is_inference():
+        return torch.tensor(values, dtype=like.dtype, device=like.device)[kind]
+    key = ("margins", values, like.dtype, like.device)
+    last = _CONSTANTS.get(key)
+    if last is None or last[0] is not kind or last[1] != kind._version:
+        m = torch.tensor(values, dtype=like.dtype, device=like.device)[kind]
+        last = _CONSTANTS[key] = (kind, kind._version, m)
+    return last[2]
 
 
 def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | None = None,
@@ -236,7 +266,9 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     q0 : (B, n) tensor
         Start configurations (the home posture, repeated).
     robot : Robot
-        For the joint limits.
+        For the joint limits. A :class:`tric.robot.Robot` also hands the merit's FK of the
+        candidate each cycle takes to the safety check (:meth:`tric.robot.Robot.take_rows`), so
+        that a cycle computes FK once; any object with ``lower`` and ``upper`` will do.
     clearance : Clearance or None
         Bound to the batch of scenes.
     cfg : ControllerConfig
@@ -256,24 +288,34 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     rows = torch.arange(B, device=q.device)
     inf = torch.full((B,), float("inf"), dtype=q.dtype, device=q.device)
     cl = clearance(q, None, True) if clearance is not None else None
-    d_now = cl[0].min(-1).values if cl is not None else inf
+    d_now = cl[0].amin(-1) if cl is not None else inf
+    ones = torch.ones(B, dtype=q.dtype, device=q.device)  # the step fraction where the full step is admissible
     qs, dmins, lms, fracs = [q], [d_now], [limit_margin(q, lower, upper)], []
     alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
+    take_rows = getattr(robot, "take_rows", None)  # a Robot carries its FK memo over to the chosen rows
     for step in range(cfg.steps):
-        dq = solve_step(q, tasks_fn(q, step), lower, upper, cl, cfg)
+        tasks = tasks_fn(q, step)
+        pr = _prior_terms(q, lower, upper, cl, cfg)  # shared by the step and the priors' part of the merit
+        dq = _step(q, tasks, pr, cfg)
         if merit is not None:
             trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
-            best = (merit(trial, q) + prior_model(fr, dq, q, lower, upper, cl, cfg)).argmin(0)
-            dq = dq * fr[best].unsqueeze(-1)
-        cand = torch.clamp(q + dq, lower, upper)
-        frac = torch.ones(B, dtype=q.dtype, device=q.device)
+            best = (merit(trial, q) + _prior_cost(fr, dq, pr, cfg)).argmin(0)
+            dq = dq * fr.index_select(0, best).unsqueeze(-1)
+            # clamp(q + dq): the chosen candidates themselves, so that the FK the merit computed
+            # for them serves the safety check's distances
+            pick = best * B + rows
+            flat = trial.reshape(-1, q.shape[1])
+            cand = take_rows(flat, pick) if take_rows is not None else flat.index_select(0, pick)
+        else:
+            cand = torch.clamp(q + dq, lower, upper)
+        frac = ones
         if clearance is None:
             q = cand
         else:
-            floor = torch.minimum(d_now, torch.zeros_like(d_now))
+            floor = d_now.clamp(max=0.0)
             cl_new = clearance(cand, None, True)
-            d_new = cl_new[0].min(-1).values
+            d_new = cl_new[0].amin(-1)
             bad = d_new < floor
             if bool(bad.any()):
                 idx = rows[bad]
@@ -288,12 +330,13 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
                     q_fix = q_fix.clone()
                     q_fix[stuck] = q_rec
                 cand = cand.clone()
+                frac = frac.clone()
                 cand[idx], frac[idx] = q_fix, f_fix
                 sub = clearance(q_fix, idx, True)
                 d_all, J_all = cl_new[0].clone(), cl_new[1].clone()
                 d_all[idx], J_all[idx] = sub[0], sub[1]
                 cl_new = (d_all, J_all, cl_new[2])
-                d_new = d_all.min(-1).values
+                d_new = d_all.amin(-1)
             q, cl, d_now = cand, cl_new, d_new
         qs.append(q)
         dmins.append(d_now)

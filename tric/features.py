@@ -62,7 +62,7 @@ def _pair_vectors(p: torch.Tensor, R: torch.Tensor, pair_index: torch.Tensor) ->
     """
     B, L = p.shape[:2]
     d = p.unsqueeze(1) - p.unsqueeze(2)  # (B, L_b, L_a, 3): p_a - p_b
-    return (d @ R).reshape(B, L * L, 3)[:, pair_index]  # rows (R_b^T (p_a - p_b))^T
+    return (d @ R).reshape(B, L * L, 3).index_select(1, pair_index)  # rows (R_b^T (p_a - p_b))^T
 
 
 def _stack_norms(x: torch.Tensor) -> torch.Tensor:
@@ -113,6 +113,7 @@ class TaskFeatures:
         self._frames = robot.frame_indices(landmarks)
         self._frames_t = torch.tensor(self._frames, dtype=torch.long)
         self._signs: dict = {}
+        self._on_device: dict = {}  # device -> (frames, pair index) there
         L = len(self.landmarks)
         pairs = [(b, a) for b in range(L) for a in range(L) if a != b]
         self._pb = torch.tensor([b for b, _ in pairs])
@@ -123,11 +124,20 @@ class TaskFeatures:
         self.dim = len(self.names)
 
     # ------------------------------------------------------------------ helpers
+    def _indices(self, device):
+        """The landmarks' FK indices and the pair index (:attr:`_pidx`) on ``device`` (cached)."""
+        device = torch.device(device)
+        if device not in self._on_device:
+            with torch.inference_mode(False):  # normal tensors even when first built in inference mode
+                self._on_device[device] = (self._frames_t.to(device), self._pidx.to(device))
+        return self._on_device[device]
+
     def _landmark_poses(self, T: torch.Tensor, object_pose: torch.Tensor):
         """Stack object + robot landmark poses: returns p (B, L, 3), R (B, L, 3, 3)."""
         B = T.shape[1]
         obj = self._object_pose(object_pose, B, T)
-        Tl = torch.cat([obj.unsqueeze(1), T[self._frames].transpose(0, 1)], dim=1)  # (B, L, 4, 4)
+        frames = self._indices(T.device)[0]
+        Tl = torch.cat([obj.unsqueeze(1), T.index_select(0, frames).transpose(0, 1)], dim=1)  # (B, L, 4, 4)
         return Tl[..., :3, 3], Tl[..., :3, :3]
 
     @staticmethod
@@ -163,7 +173,7 @@ class TaskFeatures:
         """
         T = self.robot.forward_kinematics(q)
         p, R = self._landmark_poses(T, object_pose)
-        return _stack_norms(_pair_vectors(p, R, self._pidx))
+        return _stack_norms(_pair_vectors(p, R, self._indices(T.device)[1]))
 
     def features_batched(self, q: torch.Tensor, object_pose: torch.Tensor, chunk: int | None = None,
                          compile: bool | None = None) -> torch.Tensor:
@@ -209,7 +219,7 @@ class TaskFeatures:
             raise ValueError(f"chunk must be a positive integer, got {chunk}")
         q, obj = q.contiguous(), obj.contiguous()
         dev = q.device
-        args = (self._frames_t.to(dev), self._pidx.to(dev)) + tuple(self.robot.fk_inputs(q.dtype, dev))
+        args = self._indices(dev) + tuple(self.robot.fk_inputs(q.dtype, dev))
         out = torch.empty(B, self.dim, dtype=q.dtype, device=dev)
         with torch.no_grad():
             for s in range(0, B, C):
@@ -252,18 +262,22 @@ class TaskFeatures:
         B = T.shape[1]
         p, R = self._landmark_poses(T, object_pose)
         L = p.shape[1]
-        x = _pair_vectors(p, R, self._pidx)
+        pidx = self._indices(T.device)[1]
+        x = _pair_vectors(p, R, pidx)
         z, o = robot.joint_axes_world(T)  # (n_chain, B, 3)
         nj = z.shape[0]
         # d(p_a - p_b)/dth_j + (p_a - p_b) x w_b = (m_aj - m_bj) z_j x (p_a - o_j): one lever per landmark
         lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3), the object included
         u = torch.linalg.cross(z.transpose(0, 1).unsqueeze(1), lever)  # (B, L, nj, 3)
         u = (u.reshape(B, 1, L * nj, 3) @ R).reshape(B, L * L, nj, 3)  # rows (R_b^T u_aj)^T, pair grid b * L + a
-        dx = u[:, self._pidx] * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
-        dx = torch.einsum("bpjc,jk->bcpk", dx, robot.coupling(T.dtype, T.device))  # (B, 3, P, 14)
+        dx = u.index_select(1, pidx) * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
+        P = dx.shape[1]
+        # to the actuated joints: one (B P 3, nj) @ (nj, 14) product
+        dx = torch.mm(dx.transpose(2, 3).reshape(-1, nj), robot.coupling(T.dtype, T.device)).view(B * P, 3, -1)
         n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
-        dn = torch.einsum("bpc,bcpk->bpk", x / n.clamp_min(1e-12), dx).unsqueeze(1)  # (B, 1, P, 14)
-        J = torch.cat([dx, dn], dim=1).reshape(B, self.dim, -1)
+        # d n = (x / n) . d x, per pair: one batch of (1 x 3) @ (3 x 14) products
+        dn = torch.bmm((x / n.clamp_min(1e-12)).reshape(B * P, 1, 3), dx)  # (B P, 1, 14)
+        J = torch.cat([dx.view(B, P, 3, -1).transpose(1, 2), dn.view(B, 1, P, -1)], dim=1).reshape(B, self.dim, -1)
         y = torch.cat([x, n], dim=-1).transpose(1, 2).reshape(B, -1)
         return y, J
 
@@ -304,6 +318,7 @@ class FeaturePreprocessor:
         self.keep = keep.to(torch.long)
         self.threshold = threshold
         self.names = [self.raw_names[i] for i in self.keep.tolist()]
+        self._kept_cache: dict = {}  # (dtype, device) -> ((lo, scale, keep), their kept entries there)
 
     @property
     def dim(self) -> int:
@@ -351,13 +366,24 @@ class FeaturePreprocessor:
 
     def transform(self, y: torch.Tensor) -> torch.Tensor:
         """(..., 224) raw features -> (..., D) pruned features in [0, 1] on the fitted data."""
-        k = self.keep.to(y.device)
-        return (y[..., k] - self.lo.to(y)[k]) * self.scale.to(y)[k]
+        k, lo, scale = self._kept(y)
+        return (y.index_select(-1, k) - lo) * scale
 
     def transform_jacobian(self, J: torch.Tensor) -> torch.Tensor:
         """(..., 224, 14) raw Jacobian -> (..., D, 14), the chain rule through ``transform``."""
-        k = self.keep.to(J.device)
-        return J[..., k, :] * self.scale.to(J)[k].unsqueeze(-1)
+        k, _, scale = self._kept(J)
+        return J.index_select(-2, k) * scale.unsqueeze(-1)
+
+    def _kept(self, like: torch.Tensor):
+        """``keep``, ``lo[keep]`` and ``scale[keep]`` in ``like``'s dtype and device (cached)."""
+        key = (like.dtype, like.device)
+        src = (self.lo, self.scale, self.keep)
+        hit = self._kept_cache.get(key)
+        if hit is None or any(a is not b for a, b in zip(hit[0], src)):
+            with torch.inference_mode(False):  # normal tensors even when first built in inference mode
+                k = self.keep.to(like.device)
+                hit = self._kept_cache[key] = (src, (k, self.lo.to(like)[k], self.scale.to(like)[k]))
+        return hit[1]
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict:

@@ -36,7 +36,9 @@ constant, so the gradient is the exact gradient of the distance at the chosen ``
 Performance
 -----------
 The hot path (:meth:`RobotCollisionModel.evaluate`) has no Python loop over capsules, pairs or
-obstacles: index tensors are built once per pair layout, vectors are handled component-first
+obstacles: index tensors are built once per pair layout, a scene's per-pair data once per scene
+batch (:meth:`RobotCollisionModel.prepare`), the parts of the primitive formulas are computed
+only for the shapes a scene has (:func:`_pick`), vectors are handled component-first
 (``(3, ...)``, see the helpers) and the search uses one shared grid spacing per round. On the
 2-core development machine under load, with ``torch.set_num_threads(1)``: one scene (3
 obstacles + target, 247 pairs, FK given) 1.3-2 ms with the Jacobian; 30 scenes 5-11 ms.
@@ -46,7 +48,7 @@ With two intra-op threads small batches were 5-30x slower there.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 import torch
@@ -80,7 +82,13 @@ def _dot(u, v):
 
 
 def _cross(u, v):
-    return torch.stack([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]])
+    (u0, u1, u2), (v0, v1, v2) = _xyz(u), _xyz(v)
+    return torch.stack([u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0])
+
+
+def _xyz(v):
+    """The three components of a (3, ...) tensor (views)."""
+    return v[0], v[1], v[2]
 
 
 def _sqrt_safe(sq: torch.Tensor) -> torch.Tensor:
@@ -131,29 +139,69 @@ def _as(t, like: torch.Tensor) -> torch.Tensor:
     return torch.as_tensor(t, dtype=like.dtype, device=like.device)
 
 
-def _half_dims(code: torch.Tensor, size: torch.Tensor) -> torch.Tensor:
+class _Shapes(NamedTuple):
+    """Shape codes with their masks and which shapes occur, for :func:`_pick`.
+
+    Built by :func:`_shapes`; for a scene once, by :meth:`RobotCollisionModel.prepare`. Any code
+    other than :data:`BOX` and :data:`CYLINDER` is a sphere (and no codes at all count as spheres).
+    """
+
+    code: torch.Tensor  # (...) long
+    box: torch.Tensor   # (...) bool: code == BOX
+    cyl: torch.Tensor   # (...) bool: code == CYLINDER
+    sph: torch.Tensor   # (...) bool: neither (a sphere)
+    has_box: bool
+    has_cyl: bool
+    has_sph: bool
+
+
+def _shapes(code: torch.Tensor) -> _Shapes:
+    """:class:`_Shapes` of a (...) long tensor of shape codes."""
+    box, cyl = code == BOX, code == CYLINDER
+    sph = ~(box | cyl)
+    has_box, has_cyl = bool(box.any()), bool(cyl.any())
+    return _Shapes(code, box, cyl, sph, has_box, has_cyl, not (has_box or has_cyl) or bool(sph.any()))
+
+
+def _pick(sh: _Shapes, box, cyl, sph):
+    """``box`` where the shape is a box, ``cyl`` where a cylinder, ``sph`` elsewhere.
+
+    Only the variants of the shapes that occur are read (the others may be None), so a
+    formula needs computing only for those; the masks broadcast against the variants.
+    """
+    out = sph if sh.has_sph else cyl if sh.has_cyl else box
+    if sh.has_cyl and out is not cyl:
+        out = torch.where(sh.cyl, cyl, out)
+    if sh.has_box and out is not box:
+        out = torch.where(sh.box, box, out)
+    return out
+
+
+def _half_dims(sh: _Shapes, size: torch.Tensor) -> torch.Tensor:
     """(3, ...) sizes ``h`` of the "q-vector" form used by :func:`_local_sdf`, from (3, ...) sizes.
 
     box: half edges; cylinder: ``(r, length / 2, BIG)``; sphere: ``(r, BIG, BIG)``.
     """
-    big = torch.full_like(size[0], _BIG)
-    cyl = torch.stack([size[0], 0.5 * size[1], big])
-    sph = torch.stack([size[0], big, big])
-    return torch.where(code == BOX, 0.5 * size, torch.where(code == CYLINDER, cyl, sph))
+    big = torch.full_like(size[0], _BIG) if sh.has_cyl or sh.has_sph else None
+    cyl = torch.stack([size[0], 0.5 * size[1], big]) if sh.has_cyl else None
+    sph = torch.stack([size[0], big, big]) if sh.has_sph else None
+    return _pick(sh, 0.5 * size if sh.has_box else None, cyl, sph)
 
 
-def _local_sdf(p: torch.Tensor, code: torch.Tensor, h: torch.Tensor, with_grad: bool = False):
+def _local_sdf(p: torch.Tensor, sh: _Shapes, h: torch.Tensor, with_grad: bool = False):
     """Exact signed distance of spheres, boxes and cylinders in their own frame, one formula.
 
     Each shape is ``q = u(p) - h`` with nonnegative "coordinates" ``u`` whose gradients are
     orthonormal: box ``(|x|, |y|, |z|)``; cylinder ``(|p_xy|, |z|, |z|)`` with ``h_z = BIG``;
     sphere ``(|p|, 0, 0)`` with ``h_y = h_z = BIG``. Then
-    ``sdf = |max(q, 0)| + min(max_i q_i, 0)``.
+    ``sdf = |max(q, 0)| + min(max_i q_i, 0)``. The shape-specific parts are computed only for
+    the shapes that occur.
 
     Parameters
     ----------
     p : (3, ...) tensor
-    code : (...) long tensor
+    sh : _Shapes
+        Of the (...) shape codes (:func:`_shapes`).
     h : (3, ...) tensor from :func:`_half_dims`
     with_grad : bool
         Also return the analytic unit gradient (outward normal, local frame; not differentiable).
@@ -162,12 +210,15 @@ def _local_sdf(p: torch.Tensor, code: torch.Tensor, h: torch.Tensor, with_grad: 
     -------
     f : (...) tensor, and g : (3, ...) tensor when ``with_grad``
     """
-    is_box, is_cyl = code == BOX, code == CYLINDER
-    a = p.abs()
-    rxy2 = p[0] * p[0] + p[1] * p[1]
-    rxy, rn = _sqrt_safe(rxy2), _sqrt_safe(rxy2 + p[2] * p[2])
-    zero = torch.zeros_like(rn)
-    u = torch.where(is_box, a, torch.where(is_cyl, torch.stack([rxy, a[2], a[2]]), torch.stack([rn, zero, zero])))
+    flat = sh.has_box or sh.has_cyl  # shapes with faces: |x|, |y|, |z| and their signs
+    a = p.abs() if flat else None
+    px, py, pz = _xyz(p)
+    rxy2 = px * px + py * py
+    rxy = _sqrt_safe(rxy2) if sh.has_cyl else None
+    rn = _sqrt_safe(rxy2 + pz * pz) if sh.has_sph else None
+    zero = torch.zeros_like(rxy2)
+    u = _pick(sh, a, torch.stack([rxy, a[2], a[2]]) if sh.has_cyl else None,
+              torch.stack([rn, zero, zero]) if sh.has_sph else None)
     q = u - h
     qp = q.clamp(min=0)
     out = _sqrt_safe(_dot(qp, qp))
@@ -177,26 +228,36 @@ def _local_sdf(p: torch.Tensor, code: torch.Tensor, h: torch.Tensor, with_grad: 
         return f
     with torch.no_grad():
         outside = qmax > 0
-        ix = (q[0] >= q[1]) & (q[0] >= q[2])
-        iy = ~ix & (q[1] >= q[2])
+        qx, qy, qz = _xyz(q)
+        ix = (qx >= qy) & (qx >= qz)
+        iy = ~ix & (qy >= qz)
         onehot = torch.stack([ix, iy, ~ix & ~iy]).to(f.dtype)
         w = torch.where(outside, qp / out, onehot)
         one = torch.ones_like(f)
-        sgn = torch.where(p >= 0, 1.0, -1.0).to(f.dtype)
-        g_box = w * sgn
-        ok = rxy2 > 0
-        g_cyl = torch.stack([w[0] * torch.where(ok, p[0] / rxy, one), w[0] * torch.where(ok, p[1] / rxy, zero),
-                             (w[1] + w[2]) * sgn[2]])  # w[2] is 0 for a cylinder (h_z = BIG)
-        g_sph = w[0] * _unit(p, torch.stack([zero, zero, one]))
-        g = torch.where(is_box, g_box, torch.where(is_cyl, g_cyl, g_sph))
+        sgn = torch.where(p >= 0, 1.0, -1.0).to(f.dtype) if flat else None
+        g_cyl = g_sph = None
+        if sh.has_cyl:
+            ok = rxy2 > 0
+            wx, wy, wz = _xyz(w)
+            g_cyl = torch.stack([wx * torch.where(ok, px / rxy, one), wx * torch.where(ok, py / rxy, zero),
+                                 (wy + wz) * sgn[2]])  # w[2] is 0 for a cylinder (h_z = BIG)
+        if sh.has_sph:
+            g_sph = w[0] * _unit(p, torch.stack([zero, zero, one]))
+        g = _pick(sh, w * sgn if sh.has_box else None, g_cyl, g_sph)
     return f, g
 
 
-def _boxcyl_sdf_fast(p: torch.Tensor, is_box: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-    """:func:`_local_sdf` for boxes and cylinders only, no gradient (the search's inner loop)."""
+def _boxcyl_sdf_fast(p: torch.Tensor, sh: _Shapes, h: torch.Tensor) -> torch.Tensor:
+    """:func:`_local_sdf` for boxes and cylinders only, no gradient (the search's inner loop;
+    spheres, whose search result is not used, count as cylinders)."""
     a = p.abs()
-    rxy = torch.addcmul(p[0] * p[0], p[1], p[1]).sqrt_()
-    q = torch.where(is_box, a, torch.stack([rxy, a[2], a[2]])).sub_(h)
+    if sh.has_cyl or sh.has_sph:
+        rxy = torch.addcmul(p[0] * p[0], p[1], p[1]).sqrt_()
+        cyl = torch.stack([rxy, a[2], a[2]])
+        q = torch.where(sh.box, a, cyl) if sh.has_box else cyl
+    else:
+        q = a
+    q = q.sub_(h)
     m = q.amax(0).clamp_(max=0)
     q.clamp_(min=0)
     return q.mul_(q).sum(0).sqrt_().add_(m)
@@ -312,11 +373,11 @@ def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_norma
     batch = torch.broadcast_shapes(x.shape[:-1], pose.shape[:-2], shape.shape, size.shape[:-1])
     R, t = _pose_b(pose, batch)
     p = _to_local(_first(x, batch), R, t)
-    shape = shape.expand(batch)
-    h = _half_dims(shape, _first(size, batch))
+    sh = _shapes(shape.expand(batch))
+    h = _half_dims(sh, _first(size, batch))
     if not return_normal:
-        return _local_sdf(p, shape, h)
-    f, g = _local_sdf(p, shape, h, with_grad=True)
+        return _local_sdf(p, sh, h)
+    f, g = _local_sdf(p, sh, h, with_grad=True)
     return f, _last(_rotate(R, g))
 
 
@@ -324,7 +385,7 @@ def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_norma
 def _argmin0(f: torch.Tensor) -> torch.Tensor:
     """Index of the first minimum along dim 0 (``amin`` is much cheaper than ``min(0)`` on CPU)."""
     if f.numel() <= 4096:
-        return f.min(0)[1]
+        return f.argmin(0)
     idx = torch.arange(f.shape[0], device=f.device).view(-1, *([1] * (f.dim() - 1)))
     return torch.where(f == f.amin(0), idx, f.shape[0]).amin(0)
 
@@ -343,10 +404,11 @@ def _search_grids(points: int, iters: int, dtype, device):
     return _GRIDS[key]
 
 
-def _convex_segment_search(a, d, is_box, h, points: int, iters: int) -> torch.Tensor:
+def _convex_segment_search(a, d, sh: _Shapes, h, points: int, iters: int) -> torch.Tensor:
     """Two candidate minimisers ``t`` in [0, 1] of the convex ``f(t) = sdf(a + t d)`` (no gradient).
 
-    ``a``, ``d``, ``h`` : (3, ...) local-frame tensors; the grid runs along a new dim 1. The
+    ``a``, ``d``, ``h`` : (3, ...) local-frame tensors, ``sh`` the (...) shapes (boxes and
+    cylinders; spheres are searched as cylinders); the grid runs along a new dim 1. The
     bracket of each round is ``[t_(i-1), t_(i+1)]`` around the best grid point ``i``, slid back
     inside [0, 1] where it sticks out (it still contains the minimiser), so the spacing is the
     same for every segment. See the module docstring for the accuracy.
@@ -365,7 +427,7 @@ def _convex_segment_search(a, d, is_box, h, points: int, iters: int) -> torch.Te
         for r in range(iters):
             sp = sps[r]
             t = lo + grids[r].view(view)                                          # (M, ...)
-            f = _boxcyl_sdf_fast(torch.addcmul(a, t, d), is_box, h)               # (M, ...)
+            f = _boxcyl_sdf_fast(torch.addcmul(a, t, d), sh, h)                   # (M, ...)
             fmin = f.amin(0)
             t_best = torch.where(f == fmin, t, 2.0).amin(0)                       # first minimiser
             if r < iters - 1:
@@ -383,42 +445,46 @@ def _convex_segment_search(a, d, is_box, h, points: int, iters: int) -> torch.Te
     return torch.stack([t_best, t_par])
 
 
-def _capsule_primitive(a, b, radius, shape, R, tr, size, points, iters):
+def _capsule_primitive(a, b, radius, sh: _Shapes, R, tr, h, points, iters):
     """Core of :func:`capsule_primitive_distance`, component-first.
 
     Parameters
     ----------
     a, b : (3, ...) tensor
     radius : (...) tensor
-    shape : (...) long tensor
+    sh : _Shapes
+        Of the (...) shape codes.
     R : (3, 3, ...) tensor, tr : (3, ...) tensor
-    size : (3, ...) tensor
+    h : (3, ...) tensor
+        Sizes from :func:`_half_dims`.
 
     Returns
     -------
     d : (...) tensor, s : (3, ...) world witness on the segment, n : (3, ...) world normal
     """
     ab_l = _to_local(torch.stack([a, b], 1), R.unsqueeze(2), tr.unsqueeze(1))    # (3, 2, ...)
-    a_l, d_l = ab_l[:, 0], ab_l[:, 1] - ab_l[:, 0]
-    h = _half_dims(shape, size)
-    with torch.no_grad():  # sphere: the exact closest point to the centre (the local origin)
-        a0, d0 = a_l.detach(), d_l.detach()
-        dd = _dot(d0, d0)
-        ok = dd > torch.finfo(dd.dtype).tiny
-        t_sph = torch.where(ok, -_dot(a0, d0) / torch.where(ok, dd, torch.ones_like(dd)), torch.zeros_like(dd))
-        t_sph = t_sph.clamp_(0, 1)
-    sphere = shape == SPHERE
-    if bool(sphere.all()):  # only spheres (the training grid): no search needed
-        tc = torch.stack([t_sph, t_sph])
+    a_l = ab_l[:, 0]
+    d_l = ab_l[:, 1] - a_l
+    if sh.has_sph:
+        with torch.no_grad():  # sphere: the exact closest point to the centre (the local origin)
+            a0, d0 = a_l.detach(), d_l.detach()
+            dd = _dot(d0, d0)
+            ok = dd > torch.finfo(dd.dtype).tiny
+            t_sph = torch.where(ok, -_dot(a0, d0) / torch.where(ok, dd, torch.ones_like(dd)), torch.zeros_like(dd))
+            t_sph = t_sph.clamp_(0, 1)
+    if not (sh.has_box or sh.has_cyl):  # only spheres (the training grid): one exact candidate, no search
+        f, g = _local_sdf(torch.addcmul(a_l, t_sph, d_l), sh, h, with_grad=True)
+        d, t = f - radius, t_sph
     else:
-        tc = _convex_segment_search(a_l, d_l, shape == BOX, h, points, iters)   # (2, ...)
-        tc = torch.where(sphere, t_sph, tc)
-    p = torch.addcmul(a_l.unsqueeze(1), tc, d_l.unsqueeze(1))                   # (3, 2, ...)
-    f, g = _local_sdf(p, shape, h.unsqueeze(1), with_grad=True)
-    k = f.detach().min(0, keepdim=True)[1]
-    d = f.gather(0, k).squeeze(0) - radius
-    t = tc.gather(0, k)
-    g = g.gather(1, k.unsqueeze(0).expand(3, *k.shape)).squeeze(1)
+        tc = _convex_segment_search(a_l, d_l, sh, h, points, iters)               # (2, ...)
+        if sh.has_sph:
+            tc = torch.where(sh.sph, t_sph, tc)
+        p = torch.addcmul(a_l.unsqueeze(1), tc, d_l.unsqueeze(1))                   # (3, 2, ...)
+        f, g = _local_sdf(p, sh, h.unsqueeze(1), with_grad=True)
+        k = f.detach().argmin(0, keepdim=True)
+        d = f.gather(0, k).squeeze(0) - radius
+        t = tc.gather(0, k)
+        g = g.gather(1, k.unsqueeze(0).expand(3, *k.shape)).squeeze(1)
     return d, a + t * (b - a), _rotate(R, g)
 
 
@@ -457,8 +523,9 @@ def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, 
     batch = torch.broadcast_shapes(a.shape[:-1], b.shape[:-1], radius.shape, shape.shape, pose.shape[:-2],
                                    size.shape[:-1])
     R, tr = _pose_b(pose, batch)
-    d, s, n = _capsule_primitive(_first(a, batch), _first(b, batch), radius.expand(batch), shape.expand(batch),
-                                 R, tr, _first(size, batch), points, iters)
+    sh = _shapes(shape.expand(batch))
+    d, s, n = _capsule_primitive(_first(a, batch), _first(b, batch), radius.expand(batch), sh,
+                                 R, tr, _half_dims(sh, _first(size, batch)), points, iters)
     if not return_witness:
         return d
     return d, (_last(s), _last(n))
@@ -701,6 +768,52 @@ class CollisionScene:
     table_height: float | None = 0.0
 
 
+@dataclass(frozen=True)
+class PreparedScene:
+    """A :class:`CollisionScene` laid out per distance pair by :meth:`RobotCollisionModel.prepare`.
+
+    Everything :meth:`RobotCollisionModel.evaluate` needs of the scene that does not depend on
+    ``q``, so a caller evaluating one scene batch many times (the controller's clearance, every
+    cycle) builds it once. Read-only: it shares tensors with its results.
+
+    Attributes
+    ----------
+    scene : CollisionScene
+    batch : int
+        Number of scenes ``B`` (a scene of batch 1 is broadcast to it).
+    dtype : torch.dtype
+    device : torch.device
+    layout : dict
+        The model's pair layout (groups, pair indices) for this scene's slot counts.
+    shapes : _Shapes or None
+        Shape codes, masks and the shapes occurring, of the primitive pairs (P2, B): obstacles,
+        target and contact (None: no such pairs).
+    R : (3, 3, P2, B) tensor or None
+    tr : (3, P2, B) tensor or None
+        Rotation and translation of each pair's primitive.
+    h : (3, P2, B) tensor or None
+        Sizes in the form of :func:`_half_dims`.
+    prim_valid : (P2, B) bool tensor or None
+        Which primitive pairs are real slots; None when all are.
+    valid : (B, P) bool tensor
+        Which pairs are real (the ``valid`` of every :class:`CollisionDistances`).
+    all_valid : bool
+    """
+
+    scene: CollisionScene
+    batch: int
+    dtype: torch.dtype
+    device: torch.device
+    layout: dict
+    shapes: "_Shapes | None"
+    R: torch.Tensor | None
+    tr: torch.Tensor | None
+    h: torch.Tensor | None
+    prim_valid: torch.Tensor | None
+    valid: torch.Tensor
+    all_valid: bool
+
+
 @dataclass
 class CollisionDistances:
     """Result of :meth:`RobotCollisionModel.evaluate`: ``P`` signed distances per scene.
@@ -712,6 +825,7 @@ class CollisionDistances:
     J : (B, P, 14) tensor or None
         ``d(d)/d(q)`` (analytic).
     valid : (B, P) bool tensor
+        Which pairs are real slots (the scene's :attr:`PreparedScene.valid`: do not modify it).
     groups : dict of str to slice
         ``"table"``, ``"obstacles"``, ``"target"``, ``"contact"`` (only for a model built with
         ``contact=True``), ``"self"``: where each kind of pair sits in P.
@@ -1123,9 +1237,14 @@ class RobotCollisionModel:
                 pairs=self.self_pairs.to(device),
                 capmask=self._cap_joint_mask64.to(dtype=dtype, device=device),
                 revolute=self._revolute.to(device),
+                all_revolute=bool(self._revolute.all()),
                 E=self.robot.coupling(dtype, device),
                 layouts={},
             )
+            k = self._cache[key]
+            k["pi"], k["pj"] = (x.contiguous() for x in k["pairs"].unbind(-1))
+            r = k["radii"].unsqueeze(-1)                                          # (C, 1)
+            k["r_i"], k["r_j"] = r[k["pi"]], r[k["pj"]]
         return self._cache[key]
 
     # ------------------------------------------------------------------ capsules
@@ -1168,7 +1287,7 @@ class RobotCollisionModel:
         """
         ends, radii = self.capsules(T)
         B = ends.shape[0]
-        prims = self._batch(prims, B, T)
+        prims = self._batch(prims, B, T.dtype, T.device)
         d = capsule_primitive_distance(ends[:, :, None, 0], ends[:, :, None, 1], radii[None, :, None],
                                        prims.shape[:, None], prims.pose[:, None], prims.size[:, None],
                                        self.points, self.iters)
@@ -1191,9 +1310,9 @@ class RobotCollisionModel:
 
     # ------------------------------------------------------------------ flattened pairs + Jacobian
     @staticmethod
-    def _batch(prims: Primitives, B: int, like: torch.Tensor) -> Primitives:
-        if prims.pose.dtype != like.dtype or prims.pose.device != like.device:
-            prims = prims.to(dtype=like.dtype, device=like.device)
+    def _batch(prims: Primitives, B: int, dtype, device) -> Primitives:
+        if prims.pose.dtype != dtype or prims.pose.device != device:
+            prims = prims.to(dtype=dtype, device=device)
         if prims.batch == B:
             return prims
         if prims.batch != 1:
@@ -1223,20 +1342,67 @@ class RobotCollisionModel:
             other = torch.cat([torch.full_like(tab, -1), obs_o, tgt_o, con_o, pj])
             cm = k["capmask"]
             jmask = torch.cat([cm[tab], cm[obs_c], cm[tgt_c], cm[con_c], cm[pi] - cm[pj]])  # (P, n_chain)
-            k["layouts"][key] = dict(groups=groups, capsule=capsule, other=other, jmask=jmask,
-                                     prim_c=torch.cat([obs_c, tgt_c, con_c]),
-                                     prim_o=torch.cat([obs_o, tgt_o + n_obs, con_o + n_obs]), tab=tab)
+            prim_c = torch.cat([obs_c, tgt_c, con_c])
+            r = k["radii"].unsqueeze(-1)                                          # (C, 1)
+            normal = torch.zeros(3, len(tab), 1, dtype=r.dtype, device=dev)
+            normal[2] = 1.0  # the table's
+            k["layouts"][key] = dict(groups=groups, capsule=capsule, other=other, jmask=jmask, prim_c=prim_c,
+                                     prim_o=torch.cat([obs_o, tgt_o + n_obs, con_o + n_obs]), tab=tab,
+                                     r_tab=r[tab], r_prim=r[prim_c], table_normal=normal,
+                                     num_pairs=int(starts[-1]))
         return k["layouts"][key]
 
-    def evaluate(self, q: torch.Tensor, scene: CollisionScene | None = None, T: torch.Tensor | None = None,
-                 jacobian: bool = True) -> CollisionDistances:
+    def prepare(self, scene: CollisionScene | None, batch: int, dtype=torch.float64, device="cpu") -> PreparedScene:
+        """The scene's part of :meth:`evaluate`, laid out per pair (pass it to :meth:`evaluate`).
+
+        Parameters
+        ----------
+        scene : CollisionScene or None
+            ``None``: table at z = 0 and self-collision only.
+        batch : int
+            Number of configurations ``B`` it will be evaluated for (the scene's batch, or any
+            for a scene of batch 1).
+        dtype, device
+            Those of the configurations.
+
+        Returns
+        -------
+        PreparedScene
+        """
+        scene = CollisionScene() if scene is None else scene
+        B, device = int(batch), torch.device(device)
+        k = self._consts(dtype, device)
+        obs = scene.obstacles if scene.obstacles is not None else Primitives.empty(B, dtype, device)
+        tgt = scene.target if scene.target is not None else Primitives.empty(B, dtype, device)
+        obs, tgt = self._batch(obs, B, dtype, device), self._batch(tgt, B, dtype, device)
+        lay = self._layout(k, obs.num, tgt.num, scene.table_height is not None)
+        shapes = R = tr = h = prim_valid = None
+        vs = [torch.ones(len(lay["tab"]), B, dtype=torch.bool, device=device)]
+        po = lay["prim_o"]
+        if len(po):
+            code = torch.cat([obs.shape, tgt.shape], 1).T.index_select(0, po)     # (P2, B)
+            pose = torch.cat([obs.pose, tgt.pose], 1).permute(2, 3, 1, 0).index_select(2, po)  # (4, 4, P2, B)
+            size = torch.cat([obs.size, tgt.size], 1).permute(2, 1, 0).index_select(1, po)     # (3, P2, B)
+            valid = torch.cat([obs.mask(), tgt.mask()], 1).T.index_select(0, po)
+            shapes = _shapes(code)
+            R, tr, h = pose[:3, :3], pose[:3, 3], _half_dims(shapes, size)
+            prim_valid = None if bool(valid.all()) else valid
+            vs.append(valid)
+        vs.append(torch.ones(len(k["pi"]), B, dtype=torch.bool, device=device))
+        valid = torch.cat(vs, 0).T.contiguous()                                   # (B, P)
+        return PreparedScene(scene, B, dtype, device, lay, shapes, R, tr, h, prim_valid, valid, bool(valid.all()))
+
+    def evaluate(self, q: torch.Tensor, scene: CollisionScene | PreparedScene | None = None,
+                 T: torch.Tensor | None = None, jacobian: bool = True) -> CollisionDistances:
         """All signed distances robot-vs-scene and self, flattened to ``P`` pairs, with ``d/dq``.
 
         Parameters
         ----------
         q : (B, 14) tensor
-        scene : CollisionScene or None
-            ``None``: table at z = 0 and self-collision only.
+        scene : CollisionScene, PreparedScene or None
+            ``None``: table at z = 0 and self-collision only. A :class:`PreparedScene` (from
+            :meth:`prepare`, for ``B`` configurations in ``q``'s dtype and device) saves
+            laying the scene out again.
         T : (F, B, 4, 4) tensor or None
             ``robot.forward_kinematics(q)`` if already computed.
         jacobian : bool
@@ -1247,78 +1413,73 @@ class RobotCollisionModel:
         CollisionDistances
             ``d`` is differentiable by autograd as well (through FK).
         """
-        scene = CollisionScene() if scene is None else scene
         if T is None:
             T = self.robot.forward_kinematics(q)  # before any reshape: FK memoises on the tensor itself
         q = self.robot.check_q(q)
         B = q.shape[0]
+        prep = scene if isinstance(scene, PreparedScene) else self.prepare(scene, B, T.dtype, T.device)
+        if prep.batch != B or prep.dtype != T.dtype or prep.device != T.device:
+            raise ValueError(f"scene prepared for {prep.batch} configurations ({prep.dtype}, {prep.device}), "
+                             f"got {B} ({T.dtype}, {T.device})")
         k = self._consts(T.dtype, T.device)
+        lay = prep.layout
         X = self._ends(T, k)                                                      # (3, 2, C, B)
-        r = k["radii"].unsqueeze(-1)                                              # (C, 1)
-        obs = scene.obstacles if scene.obstacles is not None else Primitives.empty(B, T.dtype, T.device)
-        tgt = scene.target if scene.target is not None else Primitives.empty(B, T.dtype, T.device)
-        obs, tgt = self._batch(obs, B, T), self._batch(tgt, B, T)
-        lay = self._layout(k, obs.num, tgt.num, scene.table_height is not None)
 
-        ds, ss, ns, vs = [], [], [], []
+        ds, ss, ns = [], [], []
         # table: the lower endpoint decides (exact)
         tab = lay["tab"]
         if len(tab):
             Xt = X.index_select(2, tab)                                           # (3, 2, Ct, B)
-            low = Xt[2, 0] <= Xt[2, 1]
-            ds.append(torch.minimum(Xt[2, 0], Xt[2, 1]) - scene.table_height - r[tab])
+            za, zb = Xt[2].unbind(0)
+            low = za <= zb
+            ds.append(torch.minimum(za, zb) - prep.scene.table_height - lay["r_tab"])
             ss.append(torch.where(low, Xt[:, 0], Xt[:, 1]))
-            nz = torch.zeros_like(Xt[:, 0])
-            nz[2] = 1.0
-            ns.append(nz)
-            vs.append(torch.ones(low.shape, dtype=torch.bool, device=T.device))
+            ns.append(lay["table_normal"].expand(3, len(tab), B))
         # obstacles and target: one batched capsule-primitive call, pairs first
-        pc, po = lay["prim_c"], lay["prim_o"]
+        pc = lay["prim_c"]
         if len(pc):
-            shape = torch.cat([obs.shape, tgt.shape], 1).T.index_select(0, po)    # (P2, B)
-            pose = torch.cat([obs.pose, tgt.pose], 1).permute(2, 3, 1, 0).index_select(2, po)  # (4, 4, P2, B)
-            size = torch.cat([obs.size, tgt.size], 1).permute(2, 1, 0).index_select(1, po)     # (3, P2, B)
-            valid = torch.cat([obs.mask(), tgt.mask()], 1).T.index_select(0, po)
             Xp = X.index_select(2, pc)
-            d, s, n = _capsule_primitive(Xp[:, 0], Xp[:, 1], r[pc], shape, pose[:3, :3], pose[:3, 3], size,
+            d, s, n = _capsule_primitive(Xp[:, 0], Xp[:, 1], lay["r_prim"], prep.shapes, prep.R, prep.tr, prep.h,
                                          self.points, self.iters)
-            ds.append(torch.where(valid, d, torch.full_like(d, self.pad_distance)))
+            ds.append(d if prep.prim_valid is None else torch.where(prep.prim_valid, d, self.pad_distance))
             ss.append(s)
             ns.append(n)
-            vs.append(valid)
         # self
-        pi, pj = k["pairs"].unbind(-1)
+        pi, pj = k["pi"], k["pj"]
         if len(pi):
             Xi, Xj = X.index_select(2, pi), X.index_select(2, pj)
-            d, p1, _, n = _capsule_capsule(Xi[:, 0], Xi[:, 1], r[pi], Xj[:, 0], Xj[:, 1], r[pj], True)
+            d, p1, _, n = _capsule_capsule(Xi[:, 0], Xi[:, 1], k["r_i"], Xj[:, 0], Xj[:, 1], k["r_j"], True)
             ds.append(d)
             ss.append(p1)
             ns.append(n)
-            vs.append(torch.ones(d.shape, dtype=torch.bool, device=T.device))
         if ds:
-            d, valid = torch.cat(ds, 0), torch.cat(vs, 0)                          # (P, B)
+            d = torch.cat(ds, 0)                                                  # (P, B)
             s, n = torch.cat(ss, 1), torch.cat(ns, 1)                              # (3, P, B)
         else:
-            d, valid = T.new_zeros(0, B), torch.zeros(0, B, dtype=torch.bool, device=T.device)
+            d = T.new_zeros(0, B)
             s = n = T.new_zeros(3, 0, B)
         J = None
         if jacobian:
             J = self._jacobian(T, s, n, lay["jmask"], k)                          # (B, P, 14)
-            if not bool(valid.all()):
-                J = J * valid.T.unsqueeze(-1)
-        return CollisionDistances(d.T.contiguous(), J, valid.T.contiguous(), lay["groups"], lay["capsule"],
+            if not prep.all_valid:
+                J = J * prep.valid.unsqueeze(-1)
+        return CollisionDistances(d.T.contiguous(), J, prep.valid, lay["groups"], lay["capsule"],
                                   lay["other"], s.permute(2, 1, 0), n.permute(2, 1, 0))
 
     def _jacobian(self, T, s, n, jmask, k):
         """(B, P, 14) from witness points ``s`` and normals ``n`` ((3, P, B) tensors)."""
         z, o = self.robot.joint_axes_world(T)                                     # (n_chain, B, 3)
-        rev = k["revolute"].view(-1, 1, 1)
-        twist = torch.cat([torch.where(rev, z, torch.zeros_like(z)),
-                           torch.where(rev, torch.linalg.cross(o, z), z)], -1).permute(1, 2, 0)  # (B, 6, n)
+        if k["all_revolute"]:
+            twist = torch.cat([z, torch.linalg.cross(o, z)], -1)
+        else:
+            rev = k["revolute"].view(-1, 1, 1)
+            twist = torch.cat([torch.where(rev, z, torch.zeros_like(z)),
+                               torch.where(rev, torch.linalg.cross(o, z), z)], -1)
         s, n = s.detach(), n.detach()
         wrench = torch.cat([_cross(s, n), n], 0).permute(2, 1, 0)                 # (B, P, 6)
-        Jc = torch.bmm(wrench.contiguous(), twist.contiguous())                   # (B, P, n_chain)
-        return (Jc * jmask) @ k["E"]
+        Jc = torch.bmm(wrench.contiguous(), twist.permute(1, 2, 0).contiguous())  # (B, P, n_chain)
+        B, P, nc = Jc.shape
+        return torch.mm((Jc * jmask).view(B * P, nc), k["E"]).view(B, P, -1)    # what `@` folds to
 
     def distances_and_jacobian(self, q: torch.Tensor, scene: CollisionScene | None = None,
                                T: torch.Tensor | None = None):

@@ -49,26 +49,28 @@ class CostController:
         -------
         f : (B,) tensor, J : (B, 14) tensor
         """
-        y, Jy = self.features.features_and_jacobian(q, object_pose.to(q))
-        yp = self.pre.transform(y)
-        Jp = self.pre.transform_jacobian(Jy)
+        y, Jy = self.features.features_and_jacobian(q, _cast(object_pose, q))
         dt = next(self.cost.parameters()).dtype
+        yp = _cast(self.pre.transform(y), dt)
+        Jp = _cast(self.pre.transform_jacobian(Jy), dt)
         with torch.no_grad():
-            f = self.cost(yp.to(dt))
-            J = self.cost.grad_q(yp.to(dt), Jp.to(dt))
-        return f.to(q.dtype), J.to(q.dtype)
+            f = self.cost(yp)
+            J = self.cost.grad_q(yp, Jp)
+        return _cast(f, q), _cast(J, q)
 
     def tasks_for(self, sb, world):
         """Task function of Eq. (8) for a scene batch."""
         obj = sb.target_pose
+        rw: dict = {}  # (B, dtype, device) -> the task's r and w (constants)
 
         def tasks(q, step):
             f, J = self.gradient(q, obj)
             self._last = (q, q._version, f)  # the merit of this cycle reuses f(q_t)
-            B = q.shape[0]
-            r = torch.full((B, 1), -self.delta2, dtype=q.dtype, device=q.device)
-            w = torch.full((B, 1), self.delta1, dtype=q.dtype, device=q.device)
-            return [Task(J.unsqueeze(1), r, w)]
+            key = (q.shape[0], q.dtype, q.device)
+            if key not in rw:
+                rw[key] = (torch.full((q.shape[0], 1), -self.delta2, dtype=q.dtype, device=q.device),
+                           torch.full((q.shape[0], 1), self.delta1, dtype=q.dtype, device=q.device))
+            return [Task(J.unsqueeze(1), *rw[key])]
 
         return tasks
 
@@ -80,21 +82,33 @@ class CostController:
         linearised step from chattering across a sharp minimum of f.
         """
         obj = sb.target_pose
+        stacked: dict = {}  # (A, dtype, device) -> the object poses of A stacked copies of the batch
 
         def merit(q_cand, q):
             A, B, n = q_cand.shape
             last = self._last
             cached = last is not None and last[0] is q and last[1] == q._version
             f0 = last[2] if cached else self.value(q, obj)
-            f = self.value(q_cand.reshape(-1, n), obj.to(q).repeat(A, 1, 1)).reshape(A, B)
-            step = ((q_cand - q.unsqueeze(0)) ** 2).sum(-1)
-            return step + self.delta1 * (f - f0.unsqueeze(0) + self.delta2) ** 2
+            key = (A, q.dtype, q.device)
+            if key not in stacked:
+                stacked[key] = obj.to(q).repeat(A, 1, 1)
+            f = self.value(q_cand.reshape(-1, n), stacked[key]).reshape(A, B)
+            dq = q_cand - q.unsqueeze(0)
+            e = f - f0.unsqueeze(0) + self.delta2
+            return (dq * dq).sum(-1) + self.delta1 * (e * e)
 
         return merit
 
     def value(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
         """(B,) f o phi at ``q`` (B, 14)."""
-        yp = self.pre.transform(self.features(q, object_pose.to(q)))
+        yp = self.pre.transform(self.features(q, _cast(object_pose, q)))
         dt = next(self.cost.parameters()).dtype
         with torch.no_grad():
-            return self.cost(yp.to(dt)).to(q.dtype)
+            return _cast(self.cost(_cast(yp, dt)), q)
+
+
+def _cast(x: torch.Tensor, to) -> torch.Tensor:
+    """``x`` in the dtype ``to`` (or that of the tensor ``to``, and its device); ``x`` itself when it is already."""
+    if isinstance(to, torch.Tensor):
+        return x if (x.dtype == to.dtype and x.device == to.device) else x.to(to)
+    return x if x.dtype == to else x.to(to)

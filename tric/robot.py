@@ -9,6 +9,10 @@ the library does not do are done here:
 * Chains are built in float32; ``.to(float64)`` keeps float32-rounded offsets. The float64
   chain here gets its static offsets and axes rebuilt from the URDF numbers in float64.
 
+:meth:`Robot.forward_kinematics` memoises its last result (same tensor or an identical view of
+it, unmodified) and :meth:`Robot.take_rows` carries the memo over to selected rows: the controller
+evaluates FK once per cycle (see :func:`tric.control.rollout`).
+
 For large batches, :func:`chain_fk` is the same FK as a pure tensor function (explicit tensor
 arguments from :meth:`Robot.fk_inputs`), and :class:`CompiledKernel` wraps such a function in
 ``torch.compile`` with the 4 x 4 matrix products fused into the generated loops, falling back
@@ -246,6 +250,7 @@ class Robot:
         self._chain64 = chain
         self._chains = {(torch.float64, torch.device("cpu")): chain}
         self._fk_last = None  # (q, q._version, T) of the last call (see forward_kinematics)
+        self._axes_last = None  # (T, T._version, z, o) of the last joint_axes_world call
         self._fk_inputs: dict = {}
         self.frame_to_idx = dict(chain.frame_to_idx)
 
@@ -322,8 +327,8 @@ class Robot:
 
     def expand(self, q: torch.Tensor) -> torch.Tensor:
         """Actuated ``q`` (B, dof) to the chain's joint vector (B, n_chain), applying ``<mimic>``."""
-        E = self._E.to(q.dtype).to(q.device)
-        return q @ E.T + self._c.to(q.dtype).to(q.device)
+        E, c = self.fk_inputs(q.dtype, q.device)[:2]
+        return q @ E.T + c
 
     def forward_kinematics(self, q: torch.Tensor) -> torch.Tensor:
         """World poses of every frame.
@@ -336,15 +341,49 @@ class Robot:
         -------
         (F, B, 4, 4) tensor
             Indexed by :attr:`frame_to_idx`. Do not modify it in place: a second call with the
-            same, unmodified ``q`` tensor (no autograd) returns the same result tensor.
+            same, unmodified ``q`` tensor (no autograd), or with an identical view of the same
+            tensor (``x.reshape(...)`` twice), returns the same result tensor. See also
+            :meth:`take_rows`.
         """
-        last = self._fk_last
-        if last is not None and last[0] is q and last[1] == q._version and not q.requires_grad:
-            return last[2]  # the controller asks for the same q twice per cycle (clearance, then the method)
+        T = self._memoised_fk(q)
+        if T is not None:
+            return T  # the controller asks for the same q twice per cycle (clearance, then the method)
         q2 = self.check_q(q)
         T = self.chain_for(q2.dtype, q2.device).forward_kinematics_tensor(self.expand(q2))
-        self._fk_last = None if (q.requires_grad or T.requires_grad) else (q, q._version, T)
+        self._fk_last = None if (q.requires_grad or T.requires_grad or q.is_inference()) else (q, q._version, T)
         return T
+
+    def _memoised_fk(self, q: torch.Tensor) -> torch.Tensor | None:
+        """The memoised FK result of ``q`` (see :meth:`forward_kinematics`), or None."""
+        last = self._fk_last
+        if (last is not None and isinstance(q, torch.Tensor) and not q.requires_grad and _same_elements(q, last[0])
+                and q._version == last[1]):
+            return last[2]
+        return None
+
+    def take_rows(self, q: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+        """``q[index]`` (B', dof) for ``q`` (B, dof), carrying the FK memo over.
+
+        When the memo of :meth:`forward_kinematics` holds ``q`` (the same tensor or an identical
+        view), it then holds the result with the same rows of the FK result, so that a
+        :meth:`forward_kinematics` call on the returned tensor computes nothing: the controller
+        core picks its step among candidates whose FK the method's merit has computed. The rows
+        are the same numbers a fresh FK gives (FK is row by row).
+
+        Parameters
+        ----------
+        q : (B, dof) tensor
+        index : (B',) long tensor
+
+        Returns
+        -------
+        (B', dof) tensor
+        """
+        T = self._memoised_fk(q)
+        out = q.index_select(0, index)
+        if T is not None and not out.is_inference():
+            self._fk_last = (out, out._version, T.index_select(1, index))
+        return out
 
     def frame_indices(self, names: Sequence[str]) -> list[int]:
         missing = [n for n in names if n not in self.frame_to_idx]
@@ -371,6 +410,10 @@ class Robot:
     def joint_axes_world(self, T: torch.Tensor):
         """World axis and origin of every chain joint from an FK result.
 
+        The result for the last ``T`` is memoised (same tensor, unmodified, no autograd): the
+        controller asks for it twice per FK result (distance Jacobian, then feature Jacobian).
+        Do not modify the returned tensors in place.
+
         Parameters
         ----------
         T : (F, B, 4, 4) tensor from :meth:`forward_kinematics`
@@ -379,10 +422,15 @@ class Robot:
         -------
         z : (n_chain, B, 3) tensor, o : (n_chain, B, 3) tensor
         """
+        last = self._axes_last
+        if last is not None and last[0] is T and last[1] == T._version:
+            return last[2], last[3]
         ch = self.chain_for(T.dtype, T.device)
-        Tj = T[ch._dof_frame_indices]
+        Tj = T.index_select(0, ch._dof_frame_indices)
         z = (Tj[..., :3, :3] @ ch.axes.unsqueeze(1).unsqueeze(-1)).squeeze(-1)
-        return z, Tj[..., :3, 3]
+        o = Tj[..., :3, 3]
+        self._axes_last = None if (T.requires_grad or T.is_inference()) else (T, T._version, z, o)
+        return z, o
 
     def fk_inputs(self, dtype: torch.dtype, device="cpu") -> tuple:
         """Tensors and flags for :func:`chain_fk` in ``dtype`` on ``device`` (built once, cached).
@@ -424,6 +472,16 @@ class Robot:
     def within_limits(self, q: torch.Tensor, tol: float = 1e-9) -> torch.Tensor:
         """(B,) bool: every joint within its limits (up to ``tol``)."""
         return ((q >= self.lower.to(q) - tol) & (q <= self.upper.to(q) + tol)).all(-1)
+
+
+def _same_elements(a: torch.Tensor, b: torch.Tensor) -> bool:
+    """``a`` is ``b``, or both are identical views of one base tensor (the same elements in
+    memory; views share their base's version counter, so equal versions mean equal values)."""
+    if a is b:
+        return True
+    base = a._base
+    return (base is not None and base is b._base and a.dtype == b.dtype and a.shape == b.shape
+            and a.stride() == b.stride() and a.storage_offset() == b.storage_offset())
 
 
 # ---------------------------------------------------------------------- frame Jacobians

@@ -15,10 +15,12 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 
 from tric.control import CONTACT, SCENE, SELF, TARGET
-from tric.geometry import CollisionScene, Primitives, RobotCollisionModel, sdf_primitive
+from tric.geometry import CollisionScene, PreparedScene, Primitives, RobotCollisionModel, sdf_primitive
 from tric.scenes import SceneBatch
 
 
@@ -38,6 +40,14 @@ LWA3_SDH_SELF_EXCLUSIONS = (
 )
 """Self-collision pairs of the bundled robot that only the capsules' overshoot (their round
 ends reach 4-6 cm past the modules) brings into contact: neighbours around one joint module."""
+
+
+class _WorldScene(NamedTuple):
+    """A scene batch laid out for :meth:`World._distances`."""
+
+    scene: PreparedScene
+    shift: torch.Tensor  # (B, P) added to the distances: pad_allowance for contact pairs, +inf in padded slots
+    kind: torch.Tensor   # (P,) kind of each pair
 
 
 class World:
@@ -84,33 +94,41 @@ class World:
         """
         if index is not None:
             sb = sb[index]
-        return self._distances(q, collision_scene(sb.to(dtype=q.dtype, device=q.device)), jacobian)
+        return self._distances(q, self._prepare(sb, q), jacobian)
 
-    def _distances(self, q: torch.Tensor, cs: CollisionScene, jacobian: bool):
-        if cs.target.batch != q.shape[0]:
-            raise ValueError(f"{q.shape[0]} configurations for {cs.target.batch} scenes")
-        r = self.collision.evaluate(q, cs, jacobian=jacobian)
-        d = r.d.masked_fill(~r.valid, float("inf"))
-        key = (d.shape[1], d.device, tuple((g.start, g.stop) for g in r.groups.values()))
+    def _prepare(self, sb: SceneBatch, like: torch.Tensor) -> "_WorldScene":
+        """The scene batch laid out for :meth:`_distances` in ``like``'s dtype and device."""
+        cs = collision_scene(sb.to(dtype=like.dtype, device=like.device))
+        prep = self.collision.prepare(cs, cs.target.batch, like.dtype, like.device)
+        groups = prep.layout["groups"]
+        P = prep.layout["num_pairs"]
+        key = (P, prep.device, tuple((g.start, g.stop) for g in groups.values()))
         if key not in self._kinds:
-            kind = torch.full((d.shape[1],), SCENE, dtype=torch.long, device=d.device)
-            kind[r.groups["target"]] = TARGET
-            kind[r.groups["contact"]] = CONTACT
-            kind[r.groups["self"]] = SELF
+            kind = torch.full((P,), SCENE, dtype=torch.long, device=prep.device)
+            kind[groups["target"]] = TARGET
+            kind[groups["contact"]] = CONTACT
+            kind[groups["self"]] = SELF
             self._kinds[key] = kind
-        d[:, r.groups["contact"]] += self.pad_allowance
-        return d, r.J, self._kinds[key]
+        shift = torch.zeros(P, dtype=like.dtype, device=prep.device)
+        shift[groups["contact"]] = self.pad_allowance
+        return _WorldScene(prep, shift.masked_fill(~prep.valid, float("inf")), self._kinds[key])
+
+    def _distances(self, q: torch.Tensor, ws: "_WorldScene", jacobian: bool):
+        if ws.scene.batch != q.shape[0]:
+            raise ValueError(f"{q.shape[0]} configurations for {ws.scene.batch} scenes")
+        r = self.collision.evaluate(q, ws.scene, jacobian=jacobian)
+        return r.d + ws.shift, r.J, ws.kind
 
     def clearance_fn(self, sb: SceneBatch):
         """:meth:`clearance` bound to a scene batch: the controller core's :class:`tric.control.Clearance`."""
-        whole: dict = {}  # (dtype, device) -> the batch's CollisionScene, built once
+        whole: dict = {}  # (dtype, device) -> the batch laid out for the distances, built once
 
         def clearance(q, index=None, jacobian=True):
             if index is not None:
                 return self.clearance(q, sb, index, jacobian)
             key = (q.dtype, q.device)
             if key not in whole:
-                whole[key] = collision_scene(sb.to(dtype=q.dtype, device=q.device))
+                whole[key] = self._prepare(sb, q)
             return self._distances(q, whole[key], jacobian)
 
         return clearance

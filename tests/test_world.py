@@ -1,0 +1,44 @@
+"""The world's clearance (tric.world): the collision model's distances with the controller's
+conventions, from a scene batch laid out once.
+
+Checked against :meth:`tric.geometry.RobotCollisionModel.evaluate` on the batch's own
+:class:`tric.geometry.CollisionScene`: padded obstacle slots read ``+inf``, the finger pairs
+(contact) are shifted by the pad allowance, every other pair is the model's distance itself.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from tric.control import CONTACT, SCENE, SELF, TARGET
+from tric.scenes import Scene, Shape, batch
+from tric.teacher import home_posture
+from tric.world import World, collision_scene
+
+F64 = torch.float64
+
+
+def test_clearance_matches_the_collision_model(robot):
+    world = World(robot)
+    scenes = [Scene("cyl", Shape.cylinder(0.04, 0.2, (0.6, 0.0, 0.3)), (Shape.box((0.04, 0.4, 0.4), (0.5, 0.3, 0.5)),)),
+              Scene("ball", Shape.sphere(0.05, (0.5, -0.2, 0.4)))]  # padded: one obstacle slot unused
+    sb = batch(scenes)
+    g = torch.Generator().manual_seed(5)
+    q = robot.clamp(home_posture().expand(2, -1) + 0.2 * torch.randn(2, robot.dof, generator=g, dtype=F64))
+    r = world.collision.evaluate(q, collision_scene(sb))
+    expected = r.d.masked_fill(~r.valid, float("inf"))
+    expected[:, r.groups["contact"]] += world.pad_allowance
+    clearance = world.clearance_fn(sb)
+    for d, J, kind in (clearance(q), clearance(q.clone()), world.clearance(q, sb)):
+        assert torch.equal(d, expected)
+        assert torch.equal(J, r.J)
+        assert bool(torch.isinf(d[1, r.groups["obstacles"]]).any()) and bool(torch.isfinite(d[0]).all())
+        for group, k in (("table", SCENE), ("obstacles", SCENE), ("target", TARGET), ("contact", CONTACT),
+                         ("self", SELF)):
+            assert bool((kind[r.groups[group]] == k).all()), group
+    # rows of other scenes (the safety check's backtracking)
+    index = torch.tensor([1, 1, 0])
+    d, J, _ = clearance(q[index], index)
+    assert torch.equal(d, expected[index]) and torch.equal(J, r.J[index])
+    d, J, _ = clearance(q, None, False)
+    assert J is None and torch.equal(d, expected)
