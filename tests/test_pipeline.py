@@ -138,6 +138,14 @@ def test_train_writes_run_directory(work, tric_run):
     assert ret == res["summary"]["grasp_error_mean"]
     assert res["training"]["demonstrations"] == 3 and res["training"]["M"] == 8
     assert res["training"]["features"] >= 1
+    # train.restarts = 4 (default): seeds 0..3, the kept one has the lowest imitation error
+    hist = res["training"]["history"]
+    table = hist["restarts"]
+    assert [r["seed"] for r in table] == [0, 1, 2, 3]
+    errs = [r["imitation_error"] for r in table]
+    assert all(e > 0 for e in errs) and hist["selected"] == errs.index(min(errs))
+    assert hist["settings"]["seed"] == table[hist["selected"]]["seed"]
+    assert hist["total"][-1] == pytest.approx(table[hist["selected"]]["final_loss"], abs=0)
     # the cache holds exactly one data set (all 27 grid scenes; the N = 3 subset is taken from it)
     assert len(list((work / "cache").glob("dataset-*.pt"))) == 1
     # the checkpoint: plain tensors, the resolved config inside
@@ -149,6 +157,8 @@ def test_train_writes_run_directory(work, tric_run):
     log = json.loads((out / "log.json").read_text())["scalars"]
     assert log["eval/grasp_error_mean"][-1][1] == pytest.approx(ret, abs=1e-12)
     assert "loss/total" in log and len(log["loss/total"]) >= 2
+    assert [v for _, v in log["loss/total"]] == hist["total"]  # the kept restart's iterations
+    assert [v for _, v in log["select/imitation_error"]] == errs
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     ea = EventAccumulator(str(out))

@@ -178,13 +178,22 @@ def dataset(cfg, robot, world, progress=True):
 
 
 # ------------------------------------------------------------------------------- training
-def fit_method(cfg, robot, world, ds, dcfg, logger=None):
-    """Fit preprocessing and the method on the data set.
+def fit_method(cfg, robot, world, ds, dcfg, logger=None, progress=False):
+    """Fit preprocessing and the method on the data set, over ``train.restarts`` initialisations.
+
+    Each restart is trained with its own seed (:func:`tric.selection.restart_seeds`); the one
+    whose controller ends closest to the demonstrations on the training scenes is kept
+    (:func:`tric.selection.imitation_error`). With one restart nothing is rolled out.
 
     Returns
     -------
     method, ckpt_parts : dict (for :func:`tric.checkpoint.save_checkpoint`), history : dict
+        ``history["restarts"]`` lists each restart's seed, final loss and imitation error;
+        ``history["selected"]`` is the index kept. The kept restart's per-iteration history
+        is replayed into ``logger``.
     """
+    from tric.selection import imitation_error, restart_seeds
+
     m = cfg.model
     name = str(m.name)
     if name not in METHODS:
@@ -192,9 +201,34 @@ def fit_method(cfg, robot, world, ds, dcfg, logger=None):
     unknown = set(m.keys()) - MODEL_KEYS[name]
     if unknown:
         raise ConfigError(f"model: unknown setting(s) {sorted(unknown)} for {name}; known: {sorted(MODEL_KEYS[name])}")
+    restarts = int(cfg.train.get("restarts", 1))
+    if restarts < 1:
+        raise ConfigError(f"train.restarts={restarts} must be >= 1")
     pre = FeaturePreprocessor.fit(ds.raw_training_features(dcfg.M), ds.feature_names, float(m.prune_threshold),
                                   range_floor=float(m.get("range_floor", 0.0)))
     ctrl = controller_config(cfg)
+    best, table = None, []
+    for r, seed in enumerate(restart_seeds(int(cfg.seed), restarts)):
+        fit = _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed)
+        err = float(imitation_error(fit[0], ds, world, ctrl).mean()) if restarts > 1 else None
+        h = fit[2]
+        table.append({"seed": seed, "final_loss": h["total"][-1] if "total" in h else h["final_loss"],
+                      "imitation_error": err})
+        if progress and restarts > 1:
+            print(f"restart {r + 1}/{restarts} (seed {seed}): imitation error {err:.4f}", flush=True)
+        if best is None or (err is not None and err < table[best[0]]["imitation_error"]):
+            best = (r, fit)
+    r, (method, parts, hist) = best
+    hist["restarts"], hist["selected"] = table, r
+    if logger is not None:
+        logger.log_restarts(hist)
+    return method, parts, hist
+
+
+def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int):
+    """One training of the configured method with initialisation ``seed`` (see :func:`fit_method`)."""
+    m = cfg.model
+    name = str(m.name)
     if name == "tric":
         from tric.learned import CostController
         from tric.training import train_cost
@@ -203,11 +237,10 @@ def fit_method(cfg, robot, world, ds, dcfg, logger=None):
         if K < 0:
             raise ConfigError(f"model.K={K} must be >= 0")
         steps = ds.steps(pre, dcfg.M, dtype=torch.float64)
-        cb = logger.training_callback() if logger is not None else None
         kw = dict(alpha_n=float(cfg.loss.alpha_n), alpha_g=float(cfg.loss.alpha_g), alpha_w=float(cfg.loss.alpha_w),
-                  iterations=int(cfg.train.iterations), seed=int(cfg.seed))
+                  iterations=int(cfg.train.iterations), seed=seed)
         rounds = int(cfg.train.get("offending_rounds", 0))
-        cost, hist = train_cost(steps, K, callback=cb if rounds == 0 else None, **kw)
+        cost, hist = train_cost(steps, K, **kw)
         if rounds:
             import copy
 
@@ -215,13 +248,13 @@ def fit_method(cfg, robot, world, ds, dcfg, logger=None):
             from tric.scenes import parse_scenes
 
             scenes = parse_scenes({"scenes": ds.scenes})
-            for r in range(rounds):  # Eq. (6)'s offending answers from the learned controller (tric.offending)
+            for _ in range(rounds):  # Eq. (6)'s offending answers from the learned controller (tric.offending)
                 probe = copy.deepcopy(cost)
                 probe.normalize_()
                 states = rollout_states(CostController(robot, probe, pre, float(m.delta1), float(m.delta2)),
                                         scenes, world, ctrl, int(cfg.train.get("offending_states", 10)))
                 steps = augment(steps, ds, pre, states, TaskFeatures(robot))
-                cost, hist = train_cost(steps, K, callback=cb if r == rounds - 1 else None, **kw)
+                cost, hist = train_cost(steps, K, **kw)
             hist["offending_rounds"] = rounds
             hist["samples_per_step"] = steps.M
         scale = cost.normalize_()
@@ -238,7 +271,7 @@ def fit_method(cfg, robot, world, ds, dcfg, logger=None):
     ii, tt = torch.nonzero(valid, as_tuple=True)
     y = pre.transform(ds.y[ii, tt].to(torch.float64))
     u = (ds.q[ii, tt + 1] - ds.q[ii, tt]).to(torch.float64)
-    policy, hist = train_policy(y, u, loss=str(m.loss), seed=int(cfg.seed), hidden=int(m.hidden))
+    policy, hist = train_policy(y, u, loss=str(m.loss), seed=seed, hidden=int(m.hidden))
     method = PolicyController(robot, policy, pre, float(m.precision), ctrl.record_every, name=name)
     hp = {"D": pre.dim, "hidden": int(m.hidden), "precision": float(m.precision), "record_every": ctrl.record_every}
     return method, {"method": name, "model_hparams": hp, "state_dict": policy.state_dict(), "pre": pre}, hist
@@ -262,7 +295,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:
         t_train = time.perf_counter()
-        method, parts, hist = fit_method(cfg, robot, world, ds, dcfg, logger)
+        method, parts, hist = fit_method(cfg, robot, world, ds, dcfg, logger, progress)
         t_train = time.perf_counter() - t_train
         config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],

@@ -69,6 +69,25 @@ class RunLogger:
 
         return cb
 
+    def log_restarts(self, hist: dict) -> None:
+        """The kept training's per-iteration scalars and every restart's selection numbers.
+
+        ``hist`` is :func:`tric.pipeline.fit_method`'s history: a TRIC history's iterations are
+        replayed through :meth:`training_callback` (the same tags as a live callback);
+        ``select/imitation_error`` and ``select/final_loss`` get one point per restart (step =
+        restart index) and ``select/selected`` the index kept.
+        """
+        if "iteration" in hist:
+            cb = self.training_callback()
+            for i, it in enumerate(hist["iteration"]):
+                terms = {k: hist[k][i] for k in ("total", "L_n", "L_g", "L1") if hist[k][i] is not None}
+                cb(it, terms, hist["grad_norm"][i], hist["n_active"][i])
+        for r, row in enumerate(hist.get("restarts", [])):
+            if row["imitation_error"] is not None:
+                self.scalar("select/imitation_error", row["imitation_error"], r)
+            self.scalar("select/final_loss", row["final_loss"], r)
+        self.scalar("select/selected", hist.get("selected", 0))
+
     # ----------------------------------------------------------------- run summaries
     def _eval_scalars(self, results: dict) -> dict:
         s = results["summary"]
