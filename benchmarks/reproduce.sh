@@ -1,13 +1,18 @@
 #!/usr/bin/env bash
 # The whole reproduction (paper Sec. 4): every experiment sweep (3 seeds) with the joblib launcher,
 # the teacher on the test sets, then the report. Usage: bash benchmarks/reproduce.sh [OUT]
+# Data sets and fits are cached in OUT/cache, empty at the start: every data set is built and
+# every distinct fit trained once during the run (train.cache=true: sweeps that score the same
+# model on other scenes, e.g. Fig. 7 and the obstacle, reuse the fit; tric.pipeline.fit_cache_path).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-multirun/reproduce}
+rm -rf "$OUT/cache"
 mkdir -p "$OUT"
 start=$(date +%s)
 for e in validation fig5_samples fig6_demos fig7_dpl cylinder obstacle features tric_wide_noise; do
-  python train.py -m experiment=$e hydra.sweep.dir="$OUT/$e" > "$OUT/$e.log" 2>&1 || echo "sweep $e: some jobs failed (see $OUT/$e.log)"
+  python train.py -m experiment=$e hydra.sweep.dir="$OUT/$e" train.cache=true data.cache_dir="$OUT/cache" \
+    > "$OUT/$e.log" 2>&1 || echo "sweep $e: some jobs failed (see $OUT/$e.log)"
 done
 for s in validation grid cylinder_test obstacle; do
   python evaluate.py method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -322,6 +323,45 @@ def _run(script, args, cwd):
     env.pop("TRIC_COMPILE", None)
     return subprocess.run([sys.executable, str(ROOT / script), *args], cwd=cwd, capture_output=True, text=True,
                           timeout=600, env=env)
+
+
+@pytest.mark.slow
+def test_fit_cache_reuses_an_identical_fit_only(work, tric_run, tmp_path):
+    """train.cache=true: the second run with the same training settings loads the fit (other
+    evaluation settings allowed) and gives the same numbers; another loss weight, or a broken
+    cache entry, trains again."""
+    from tric.pipeline import fit_cache_path, setup, train
+
+    cache = tmp_path / "cache"
+    shutil.copytree(work / "cache", cache)  # the data set only: the first run must train
+    ov = lambda *extra: _compose("config", _train_overrides(work, "train.cache=true", f"data.cache_dir={cache}",
+                                                            "logger.tensorboard=false", *extra))
+    train(ov(), out_dir=tmp_path / "a", progress=False)
+    a = _results(tmp_path / "a")
+    fits = list(cache.glob("fit-*.pt"))
+    robot, _ = setup(ov())
+    from tric.data import DataConfig
+
+    assert fits == [fit_cache_path(ov(), robot, DataConfig.from_dict(dict(ov().data)))]
+    assert not a["training"]["from_cache"]
+    # the reference run (no cache) trained the same model: same results
+    for x, y in zip(a["scenes"], _results(tric_run[0])["scenes"]):
+        assert x["grasp_error"] == pytest.approx(y["grasp_error"], abs=1e-12)
+    train(ov("eval.pictures=true"), out_dir=tmp_path / "b", progress=False)  # evaluation settings are not in the key
+    b = _results(tmp_path / "b")
+    assert b["training"]["from_cache"] and b["training"]["history"] == a["training"]["history"]
+    assert [r["grasp_error"] for r in b["scenes"]] == [r["grasp_error"] for r in a["scenes"]]
+    ca, cb = (torch.load(tmp_path / d / "checkpoint.pt", weights_only=True) for d in "ab")
+    assert all(torch.equal(ca["state_dict"][k], cb["state_dict"][k]) for k in ca["state_dict"])
+    log = json.loads((tmp_path / "b" / "log.json").read_text())["scalars"]
+    assert [v for _, v in log["loss/total"]] == a["training"]["history"]["total"]  # replayed from the cache
+    train(ov("loss.alpha_w=0.002"), out_dir=tmp_path / "c", progress=False)
+    assert not _results(tmp_path / "c")["training"]["from_cache"] and len(list(cache.glob("fit-*.pt"))) == 2
+    fits[0].write_bytes(b"not a checkpoint")
+    train(ov(), out_dir=tmp_path / "d", progress=False)
+    d = _results(tmp_path / "d")
+    assert not d["training"]["from_cache"]
+    assert [r["grasp_error"] for r in d["scenes"]] == [r["grasp_error"] for r in a["scenes"]]
 
 
 @pytest.mark.slow

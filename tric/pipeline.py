@@ -17,7 +17,7 @@ import torch
 
 import tric
 from tric.control import ControllerConfig
-from tric.data import DataConfig, build_dataset, cached, load_demonstrations
+from tric.data import DataConfig, build_dataset, cache_key, cached, load_demonstrations
 from tric.evaluation import evaluate as run_evaluation
 from tric.evaluation import format_table, write_json
 from tric.features import FeaturePreprocessor, TaskFeatures
@@ -140,6 +140,30 @@ def valid_sample_fn(robot, world, scenes):
     return valid
 
 
+def _data_spec(cfg, robot):
+    """What makes the data set: ``(dcfg, scenes, used, key, demonstrations)``.
+
+    ``key`` is the JSON-able dict the cache key is hashed from; ``demonstrations`` is ``(q,
+    lengths)`` of a ``data.demonstrations`` file, else None (the teacher demonstrates).
+    """
+    try:
+        dcfg = DataConfig.from_dict(_plain(cfg.data))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"data: {exc}") from None
+    demos = None
+    if dcfg.demonstrations:
+        q, lengths, scenes = load_demonstrations(dcfg.demonstrations, robot)
+        used = scenes[: dcfg.N] if dcfg.N < len(scenes) else scenes
+        key = {"demonstrations": hashlib.sha256(Path(dcfg.demonstrations).read_bytes()).hexdigest()}
+        demos = (q, lengths)
+    else:
+        scenes, used = training_scenes(cfg, dcfg)
+        key = {"scenes": [s.to_dict() for s in scenes], "teacher": _plain(cfg.teacher), "control": _plain(cfg.control)}
+    key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed, single_joint=dcfg.single_joint,
+               collision=_plain(cfg.robot.get("collision", {})), source=_source_hash(), version=tric.__version__)
+    return dcfg, scenes, used, key, demos
+
+
 def dataset(cfg, robot, world, progress=True):
     """The training data set (cached) for ``cfg.scene`` / ``data.demonstrations``, all scenes of the set.
 
@@ -147,31 +171,19 @@ def dataset(cfg, robot, world, progress=True):
     -------
     ds : DemoSet (all demonstrations of the set), subset : list of int (the ``data.N`` used)
     """
-    try:
-        dcfg = DataConfig.from_dict(_plain(cfg.data))
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"data: {exc}") from None
+    dcfg, scenes, used, key, demos = _data_spec(cfg, robot)
     ctrl, tcfg = controller_config(cfg), teacher_config(cfg)
-    if dcfg.demonstrations:
-        q, lengths, scenes = load_demonstrations(dcfg.demonstrations, robot)
-        used = scenes[: dcfg.N] if dcfg.N < len(scenes) else scenes
-        key = {"demonstrations": hashlib.sha256(Path(dcfg.demonstrations).read_bytes()).hexdigest()}
 
-        def build():
-            return build_dataset(robot, scenes, q, lengths, valid_sample_fn(robot, world, scenes), dcfg, progress)
-    else:
-        scenes, used = training_scenes(cfg, dcfg)
-        key = {"scenes": [s.to_dict() for s in scenes], "teacher": _plain(cfg.teacher), "control": _plain(cfg.control)}
-
-        def build():
+    def build():
+        if demos is not None:
+            q, lengths = demos
+        else:
             if progress:
                 print(f"building the data set: teacher demonstrations on {len(scenes)} scenes "
                       f"({ctrl.steps} control cycles), then noisy samples", flush=True)
             q, lengths, _ = teacher_demonstrations(robot, world, scenes, tcfg, ctrl)
-            return build_dataset(robot, scenes, q, lengths, valid_sample_fn(robot, world, scenes), dcfg, progress)
+        return build_dataset(robot, scenes, q, lengths, valid_sample_fn(robot, world, scenes), dcfg, progress)
 
-    key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed, single_joint=dcfg.single_joint,
-               collision=_plain(cfg.robot.get("collision", {})), source=_source_hash(), version=tric.__version__)
     ds = cached(key, dcfg.cache_dir, build, progress)
     names = [s.name for s in scenes]
     return ds, [names.index(s.name) for s in used], dcfg
@@ -277,6 +289,41 @@ def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int):
     return method, {"method": name, "model_hparams": hp, "state_dict": policy.state_dict(), "pre": pre}, hist
 
 
+def fit_cache_path(cfg, robot, dcfg) -> Path:
+    """Where ``train.cache`` keeps the fit of this config: ``<data.cache_dir>/fit-<key>.pt``.
+
+    The key hashes everything a fit depends on: the data set's cache key, the demonstrations
+    used and ``data.M``, the ``model``, ``loss``, ``train`` and ``control`` settings, the seed,
+    every source file of the package and the torch version. Evaluation settings are not part
+    of it: sweeps that train the same model and score it on different scenes (Fig. 7) train once.
+    """
+    _, _, used, data_key, _ = _data_spec(cfg, robot)
+    src = hashlib.sha256()
+    for f in sorted(Path(tric.__file__).parent.glob("*.py")):
+        src.update(f.read_bytes())
+    train_cfg = {k: v for k, v in _plain(cfg.train).items() if k != "cache"}
+    parts = {"data": data_key, "used": [s.name for s in used], "M": dcfg.M, "model": _plain(cfg.model),
+             "loss": _plain(cfg.loss), "train": train_cfg, "control": _plain(cfg.control), "seed": int(cfg.seed),
+             "source": src.hexdigest(), "torch": torch.__version__}
+    return Path(dcfg.cache_dir) / f"fit-{cache_key(parts)}.pt"
+
+
+def _load_fit(path: Path, robot):
+    """A cached fit as ``(method, parts, history, seconds)``, or None when absent or unreadable."""
+    from tric.checkpoint import CheckpointError, controller_from_checkpoint
+
+    if not path.is_file():
+        return None
+    try:
+        method, ck = controller_from_checkpoint(path, robot)
+        hist, seconds = ck["metrics"]["history"], float(ck["metrics"]["seconds"])
+    except (CheckpointError, KeyError, TypeError, ValueError):  # a broken entry is refitted, never trusted
+        return None
+    parts = {"method": ck["method"], "model_hparams": dict(ck["model"]), "state_dict": ck["state_dict"],
+             "pre": method.pre}
+    return method, parts, hist, seconds
+
+
 def train(cfg, out_dir=None, progress=True) -> float:
     """``python train.py``: data, training, checkpoint, evaluation, table. Returns the mean grasp error."""
     from omegaconf import OmegaConf
@@ -294,15 +341,26 @@ def train(cfg, out_dir=None, progress=True) -> float:
     ds = ds_all.subset(used)
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:
-        t_train = time.perf_counter()
-        method, parts, hist = fit_method(cfg, robot, world, ds, dcfg, logger, progress)
-        t_train = time.perf_counter() - t_train
         config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+        fit_path = fit_cache_path(cfg, robot, dcfg) if bool(cfg.train.get("cache", False)) else None
+        hit = _load_fit(fit_path, robot) if fit_path is not None else None
+        if hit is not None:
+            method, parts, hist, t_train = hit
+            logger.log_restarts(hist)
+            if progress:
+                print(f"trained model from the fit cache: {fit_path}", flush=True)
+        else:
+            t_train = time.perf_counter()
+            method, parts, hist = fit_method(cfg, robot, world, ds, dcfg, logger, progress)
+            t_train = time.perf_counter() - t_train
+            if fit_path is not None:
+                save_checkpoint(fit_path, parts["method"], parts["model_hparams"], parts["state_dict"], parts["pre"],
+                                robot, config_yaml, metrics={"history": hist, "seconds": t_train})
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
                         parts["pre"], robot, config_yaml)
         results, ro, sb = run_evaluation(method, scenes_eval, world, ctrl)
         results["training"] = {"seconds": t_train, "demonstrations": ds.N, "M": dcfg.M,
-                               "features": parts["pre"].dim, "history": hist}
+                               "features": parts["pre"].dim, "history": hist, "from_cache": hit is not None}
         results["seconds"] = time.perf_counter() - t0
         try:  # logging adds the feature analysis to the results; they are written even if it fails
             logger.log_run(cfg, method, parts, results, ro, sb, robot, scenes_eval, pictures=bool(cfg.eval.pictures))

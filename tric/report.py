@@ -2,8 +2,8 @@
 
 Each PATH is a multirun directory (``multirun/DATE/TIME``) or a single run directory. A job is
 a folder with ``.hydra/overrides.yaml``; its result is ``results.json``. Jobs are grouped by
-experiment (the ``experiment=`` override) and, within one, by every swept override except
-``seed``; each group gives the mean +- std over seeds of the validation grasp error and the
+experiment (the ``experiment=`` override) and, within one, by every override except ``seed``,
+``hydra.*`` and the storage settings (:data:`STORAGE_KEYS`); each group gives the mean +- std over seeds of the validation grasp error and the
 mean success rate, with the number of runs. A job without a readable ``results.json`` (failed,
 killed, still running) is listed under "missing or broken runs", never silently dropped.
 
@@ -20,6 +20,8 @@ import statistics
 from pathlib import Path
 
 X_AXIS = {"fig5_samples": "data.M", "fig6_demos": "data.N", "fig7_dpl": "eval.scenes"}
+STORAGE_KEYS = ("train.cache", "data.cache_dir")
+"""Overrides that say where data and fits are stored, not what is computed: not part of a variant."""
 TITLES = {"fig5_samples": "Fig. 5: the effect of M", "fig6_demos": "Fig. 6: the effect of N",
           "fig7_dpl": "Fig. 7: distance between training and test scenes"}
 
@@ -64,7 +66,7 @@ def group(jobs: list[dict]) -> dict:
         ov = dict(j["overrides"])
         exp = ov.pop("experiment", "(none)")
         ov.pop("seed", None)
-        variant = tuple(sorted((k, v) for k, v in ov.items() if not k.startswith("hydra.")))
+        variant = tuple(sorted((k, v) for k, v in ov.items() if not k.startswith("hydra.") and k not in STORAGE_KEYS))
         out.setdefault(exp, {}).setdefault(variant, []).append(j)
     return out
 

@@ -134,7 +134,8 @@ class RunLogger:
         if self.writer is not None:
             hp = {"method": parts["method"], "K": int(cfg.model.get("K", -1)), "M": int(cfg.data.M),
                   "N": int(cfg.data.N), "alpha_n": float(cfg.loss.alpha_n), "alpha_g": float(cfg.loss.alpha_g),
-                  "alpha_w": float(cfg.loss.alpha_w), "seed": int(cfg.seed)}
+                  "alpha_w": float(cfg.loss.alpha_w), "seed": int(cfg.seed),
+                  "restarts": int(cfg.train.get("restarts", 1))}
             self.writer.add_hparams(hp, {f"hparam/{k.split('/')[1]}": v for k, v in metrics.items()},
                                     run_name="hparams")
 
