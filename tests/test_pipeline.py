@@ -326,6 +326,19 @@ def _run(script, args, cwd):
 
 
 @pytest.mark.slow
+def test_non_finite_training_names_the_restart_and_writes_nothing(work, tric_run):
+    from tric.pipeline import train
+    from tric.training import TrainingError
+
+    out = work / "run_overflow"
+    cfg = _compose("config", _train_overrides(work, "loss.alpha_w=1e308", "logger.tensorboard=false"))
+    with pytest.raises(TrainingError, match=r"restart 1/4 \(seed 0\): training stopped at the initial point: the value "
+                                            r"of (L1|objective) is not finite"):
+        train(cfg, out_dir=out, progress=False)
+    assert not (out / "checkpoint.pt").exists() and not (out / "results.json").exists()
+
+
+@pytest.mark.slow
 def test_fit_cache_reuses_an_identical_fit_only(work, tric_run, tmp_path):
     """train.cache=true: the second run with the same training settings loads the fit (other
     evaluation settings allowed) and gives the same numbers; another loss weight, or a broken

@@ -205,6 +205,7 @@ def fit_method(cfg, robot, world, ds, dcfg, logger=None, progress=False):
         is replayed into ``logger``.
     """
     from tric.selection import imitation_error, restart_seeds
+    from tric.training import TrainingError
 
     m = cfg.model
     name = str(m.name)
@@ -221,7 +222,13 @@ def fit_method(cfg, robot, world, ds, dcfg, logger=None, progress=False):
     ctrl = controller_config(cfg)
     best, table = None, []
     for r, seed in enumerate(restart_seeds(int(cfg.seed), restarts)):
-        fit = _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed)
+        try:
+            fit = _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed)
+        except TrainingError as exc:
+            if restarts == 1:
+                raise
+            raise TrainingError(f"restart {r + 1}/{restarts} (seed {seed}): {exc}", iteration=exc.iteration,
+                                term=exc.term, cost=exc.cost, history=exc.history) from None
         err = float(imitation_error(fit[0], ds, world, ctrl).mean()) if restarts > 1 else None
         h = fit[2]
         table.append({"seed": seed, "final_loss": h["total"][-1] if "total" in h else h["final_loss"],
