@@ -570,13 +570,19 @@ def test_jacobian_against_finite_differences_and_autograd(robot, random_q):
     np.testing.assert_allclose(J32[smooth].numpy(), J4[smooth].numpy(), atol=2e-3)
 
 
-def test_padding_layout_and_batching(robot, model):
-    g = torch.Generator().manual_seed(14)
+def _padded(robot, seed, valid):
+    """Three random configurations, a scene near them and the same scene with obstacle slots masked by ``valid``."""
+    g = torch.Generator().manual_seed(seed)
     q = robot.clamp(0.3 * torch.randn(3, robot.dof, generator=g, dtype=F64))
     scene = _near_scene(robot, q)
-    valid = torch.tensor([[True, False, True], [True, True, True], [False, False, False]])
     padded = CollisionScene(Primitives(scene.obstacles.shape, scene.obstacles.pose, scene.obstacles.size, valid),
                             scene.target)
+    return q, scene, padded
+
+
+def test_padding_layout_and_batching(robot, model):
+    valid = torch.tensor([[True, False, True], [True, True, True], [False, False, False]])
+    q, scene, padded = _padded(robot, 14, valid)
     res = model.evaluate(q, padded)
     lay = model.layout(padded)
     C, Ct, Cg, S = model.num_capsules, len(model.table_capsules), len(model.target_capsules), len(model.self_pairs)
@@ -609,12 +615,8 @@ def test_prepared_scene_gives_the_same_distances(robot, model):
     """A scene laid out once (:meth:`RobotCollisionModel.prepare`) gives the distances, Jacobians and
     witnesses of evaluating the scene itself, bit for bit, for every configuration batch it serves;
     a mismatched batch is refused."""
-    g = torch.Generator().manual_seed(15)
-    q = robot.clamp(0.3 * torch.randn(3, robot.dof, generator=g, dtype=F64))
-    scene = _near_scene(robot, q)
     valid = torch.tensor([[True, False, True], [True, True, True], [False, False, True]])
-    padded = CollisionScene(Primitives(scene.obstacles.shape, scene.obstacles.pose, scene.obstacles.size, valid),
-                            scene.target)
+    q, scene, padded = _padded(robot, 15, valid)
     shared = CollisionScene(Primitives(*(x[:1] for x in (scene.obstacles.shape, scene.obstacles.pose,
                                                          scene.obstacles.size))), None)
     for sc in (scene, padded, shared, None):
