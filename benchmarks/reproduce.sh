@@ -10,7 +10,7 @@ OUT=${1:-multirun/reproduce}
 rm -rf "$OUT/cache"
 mkdir -p "$OUT"
 start=$(date +%s)
-for e in validation fig5_samples fig6_demos fig7_dpl cylinder obstacle features tric_wide_noise; do
+for e in validation fig5_samples fig6_demos fig7_dpl cylinder obstacle features tric_wide_noise obstacle_wide_noise; do
   python train.py -m experiment=$e hydra.sweep.dir="$OUT/$e" train.cache=true data.cache_dir="$OUT/cache" \
     > "$OUT/$e.log" 2>&1 || echo "sweep $e: some jobs failed (see $OUT/$e.log)"
 done
@@ -18,5 +18,5 @@ for s in validation grid cylinder_test obstacle; do
   python evaluate.py method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
 python -m tric.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
-  "$OUT"/features "$OUT"/tric_wide_noise --out "$OUT" > /dev/null
+  "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise --out "$OUT" > /dev/null
 echo "reproduction: $(( $(date +%s) - start )) s wall; report: $OUT/report.md"
