@@ -157,7 +157,7 @@ def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=N
 def _step(q: torch.Tensor, tasks: Sequence[Task], pr: "_PriorTerms", cfg: ControllerConfig) -> torch.Tensor:
     """:func:`solve_step` from the prior terms :func:`_prior_terms` at ``q``."""
     B, n = q.shape
-    H = _damping(n, cfg.damping, q).expand(B, n, n)
+    H = torch.diag_embed(q.new_full((B, n), cfg.damping))  # H0 = damping * I
     g = None
     for t in tasks:
         Aw = t.A * t.w.expand_as(t.r).unsqueeze(-1)
@@ -165,8 +165,7 @@ def _step(q: torch.Tensor, tasks: Sequence[Task], pr: "_PriorTerms", cfg: Contro
         H = H + torch.bmm(AwT, t.A)
         gt = torch.bmm(AwT, t.r.unsqueeze(-1)).squeeze(-1)
         g = gt if g is None else g + gt
-    # joint limits: diagonal tasks pushing joints back inside the margin (in place: H is new after a task)
-    H = H if g is not None else H.clone()
+    # joint limits: diagonal tasks pushing joints back inside the margin (H is a fresh tensor here)
     H.diagonal(dim1=1, dim2=2).add_(cfg.limit_precision * pr.active)
     gl = cfg.limit_precision * cfg.prior_gain * pr.limit_gap
     g = gl if g is None else g + gl
@@ -180,19 +179,6 @@ def _step(q: torch.Tensor, tasks: Sequence[Task], pr: "_PriorTerms", cfg: Contro
         raise FloatingPointError("controller step: the normal equations are not positive definite (non-finite task?)")
     scale = (dq.abs().amax(-1, keepdim=True) / cfg.max_step).clamp_min(1.0)
     return dq / scale
-
-
-_CONSTANTS: dict = {}
-"""Small constant tensors of the controller core, built once per value, dtype and device."""
-
-
-def _damping(n: int, damping: float, like: torch.Tensor) -> torch.Tensor:
-    """(n, n) ``damping * I`` (H0, the step-length term), cached."""
-    key = ("H0", n, float(damping), like.dtype, like.device)
-    if key not in _CONSTANTS:
-        with torch.inference_mode(False):
-            _CONSTANTS[key] = damping * torch.eye(n, dtype=like.dtype, device=like.device)
-    return _CONSTANTS[key]
 
 
 class _PriorTerms(NamedTuple):
@@ -238,16 +224,10 @@ def _prior_cost(fr: torch.Tensor, dq: torch.Tensor, pr: _PriorTerms, cfg: Contro
 
 
 def margins(kind: torch.Tensor, cfg: ControllerConfig, like: torch.Tensor) -> torch.Tensor:
-    """(P,) the margin of each distance pair from its kind (cached for the last ``kind`` tensor)."""
-    values = (cfg.collision_margin, cfg.target_margin, cfg.self_margin, cfg.contact_margin)
-    if kind.is_inference():
-        return torch.tensor(values, dtype=like.dtype, device=like.device)[kind]
-    key = ("margins", values, like.dtype, like.device)
-    last = _CONSTANTS.get(key)
-    if last is None or last[0] is not kind or last[1] != kind._version:
-        m = torch.tensor(values, dtype=like.dtype, device=like.device)[kind]
-        last = _CONSTANTS[key] = (kind, kind._version, m)
-    return last[2]
+    """(P,) the margin of each distance pair from its kind."""
+    m = torch.tensor([cfg.collision_margin, cfg.target_margin, cfg.self_margin, cfg.contact_margin],
+                     dtype=like.dtype, device=like.device)
+    return m[kind]
 
 
 def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | None = None,

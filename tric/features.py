@@ -318,7 +318,7 @@ class FeaturePreprocessor:
         self.keep = keep.to(torch.long)
         self.threshold = threshold
         self.names = [self.raw_names[i] for i in self.keep.tolist()]
-        self._kept_cache: dict = {}  # (dtype, device) -> ((lo, scale, keep), their kept entries there)
+        self._kept_cache: dict = {}  # (dtype, device) -> keep, lo[keep], scale[keep] there (fixed once fitted)
 
     @property
     def dim(self) -> int:
@@ -377,13 +377,11 @@ class FeaturePreprocessor:
     def _kept(self, like: torch.Tensor):
         """``keep``, ``lo[keep]`` and ``scale[keep]`` in ``like``'s dtype and device (cached)."""
         key = (like.dtype, like.device)
-        src = (self.lo, self.scale, self.keep)
-        hit = self._kept_cache.get(key)
-        if hit is None or any(a is not b for a, b in zip(hit[0], src)):
+        if key not in self._kept_cache:
             with torch.inference_mode(False):  # normal tensors even when first built in inference mode
                 k = self.keep.to(like.device)
-                hit = self._kept_cache[key] = (src, (k, self.lo.to(like)[k], self.scale.to(like)[k]))
-        return hit[1]
+                self._kept_cache[key] = (k, self.lo.to(like)[k], self.scale.to(like)[k])
+        return self._kept_cache[key]
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict:

@@ -1065,10 +1065,11 @@ class RobotCollisionModel:
 
     Jacobians (:meth:`evaluate`) are analytic. For a witness point ``p`` moving with its link and
     the unit normal ``n`` of the distance at ``p``, ``d(dist)/d(theta_j) = n . (z_j x (p - o_j))``
-    for the chain joints ``j`` that move the link (revolute; ``n . z_j`` for prismatic), written
-    as the product of the wrench ``(p x n, n)`` with the joint twist ``(z_j, o_j x z_j)``; the chain
-    joints map to the actuated ones by ``robot.coupling()``. For a self pair the two links'
-    contributions share the wrench and their common ancestors cancel.
+    for the chain joints ``j`` that move the link (all revolute: :meth:`tric.robot.Robot.load`
+    refuses prismatic joints), written as the product of the wrench ``(p x n, n)`` with the joint
+    twist ``(z_j, o_j x z_j)``; the chain joints map to the actuated ones by
+    ``robot.coupling()``. For a self pair the two links' contributions share the wrench and their
+    common ancestors cancel.
 
     Parameters
     ----------
@@ -1160,9 +1161,6 @@ class RobotCollisionModel:
         self._cap_joint_mask64 = A[:, self.capsule_frames].T.contiguous()           # (C, n_chain)
         self.self_pairs = torch.zeros(0, 2, dtype=torch.long)
         self._cache = {}
-        ch = robot.chain_for(torch.float64, "cpu")
-        rev = getattr(ch, "_dof_is_revolute", None)
-        self._revolute = (torch.ones(A.shape[0], dtype=torch.bool) if rev is None else rev.to(torch.bool).cpu())
 
         # self-collision pairs
         def capsule_parent(link):
@@ -1236,8 +1234,6 @@ class RobotCollisionModel:
                 contact=self.contact_capsules.to(device),
                 pairs=self.self_pairs.to(device),
                 capmask=self._cap_joint_mask64.to(dtype=dtype, device=device),
-                revolute=self._revolute.to(device),
-                all_revolute=bool(self._revolute.all()),
                 E=self.robot.coupling(dtype, device),
                 layouts={},
             )
@@ -1469,12 +1465,7 @@ class RobotCollisionModel:
     def _jacobian(self, T, s, n, jmask, k):
         """(B, P, 14) from witness points ``s`` and normals ``n`` ((3, P, B) tensors)."""
         z, o = self.robot.joint_axes_world(T)                                     # (n_chain, B, 3)
-        if k["all_revolute"]:
-            twist = torch.cat([z, torch.linalg.cross(o, z)], -1)
-        else:
-            rev = k["revolute"].view(-1, 1, 1)
-            twist = torch.cat([torch.where(rev, z, torch.zeros_like(z)),
-                               torch.where(rev, torch.linalg.cross(o, z), z)], -1)
+        twist = torch.cat([z, torch.linalg.cross(o, z)], -1)  # revolute joints (Robot.load refuses prismatic ones)
         s, n = s.detach(), n.detach()
         wrench = torch.cat([_cross(s, n), n], 0).permute(2, 1, 0)                 # (B, P, 6)
         Jc = torch.bmm(wrench.contiguous(), twist.permute(1, 2, 0).contiguous())  # (B, P, n_chain)

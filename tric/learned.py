@@ -49,14 +49,14 @@ class CostController:
         -------
         f : (B,) tensor, J : (B, 14) tensor
         """
-        y, Jy = self.features.features_and_jacobian(q, _cast(object_pose, q))
+        y, Jy = self.features.features_and_jacobian(q, object_pose.to(q))
         dt = next(self.cost.parameters()).dtype
-        yp = _cast(self.pre.transform(y), dt)
-        Jp = _cast(self.pre.transform_jacobian(Jy), dt)
+        yp = self.pre.transform(y).to(dt)
+        Jp = self.pre.transform_jacobian(Jy).to(dt)
         with torch.no_grad():
             f = self.cost(yp)
             J = self.cost.grad_q(yp, Jp)
-        return _cast(f, q), _cast(J, q)
+        return f.to(q), J.to(q)
 
     def tasks_for(self, sb, world):
         """Task function of Eq. (8) for a scene batch."""
@@ -101,14 +101,7 @@ class CostController:
 
     def value(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
         """(B,) f o phi at ``q`` (B, 14)."""
-        yp = self.pre.transform(self.features(q, _cast(object_pose, q)))
+        yp = self.pre.transform(self.features(q, object_pose.to(q)))
         dt = next(self.cost.parameters()).dtype
         with torch.no_grad():
-            return _cast(self.cost(_cast(yp, dt)), q)
-
-
-def _cast(x: torch.Tensor, to) -> torch.Tensor:
-    """``x`` in the dtype ``to`` (or that of the tensor ``to``, and its device); ``x`` itself when it is already."""
-    if isinstance(to, torch.Tensor):
-        return x if (x.dtype == to.dtype and x.device == to.device) else x.to(to)
-    return x if x.dtype == to else x.to(to)
+            return self.cost(yp.to(dt)).to(q)

@@ -164,14 +164,16 @@ def _data_spec(cfg, robot):
     return dcfg, scenes, used, key, demos
 
 
-def dataset(cfg, robot, world, progress=True):
+def dataset(cfg, robot, world, progress=True, spec=None):
     """The training data set (cached) for ``cfg.scene`` / ``data.demonstrations``, all scenes of the set.
+
+    ``spec``: :func:`_data_spec` of ``cfg`` if the caller has it already.
 
     Returns
     -------
     ds : DemoSet (all demonstrations of the set), subset : list of int (the ``data.N`` used)
     """
-    dcfg, scenes, used, key, demos = _data_spec(cfg, robot)
+    dcfg, scenes, used, key, demos = spec if spec is not None else _data_spec(cfg, robot)
     ctrl, tcfg = controller_config(cfg), teacher_config(cfg)
 
     def build():
@@ -190,7 +192,7 @@ def dataset(cfg, robot, world, progress=True):
 
 
 # ------------------------------------------------------------------------------- training
-def fit_method(cfg, robot, world, ds, dcfg, logger=None, progress=False):
+def fit_method(cfg, robot, world, ds, dcfg, progress=False):
     """Fit preprocessing and the method on the data set, over ``train.restarts`` initialisations.
 
     Each restart is trained with its own seed (:func:`tric.selection.restart_seeds`); the one
@@ -201,8 +203,8 @@ def fit_method(cfg, robot, world, ds, dcfg, logger=None, progress=False):
     -------
     method, ckpt_parts : dict (for :func:`tric.checkpoint.save_checkpoint`), history : dict
         ``history["restarts"]`` lists each restart's seed, final loss and imitation error;
-        ``history["selected"]`` is the index kept. The kept restart's per-iteration history
-        is replayed into ``logger``.
+        ``history["selected"]`` is the index kept (:meth:`tric.tblog.RunLogger.log_restarts`
+        logs both and the kept restart's iterations).
     """
     from tric.selection import imitation_error, restart_seeds
     from tric.training import TrainingError
@@ -239,8 +241,6 @@ def fit_method(cfg, robot, world, ds, dcfg, logger=None, progress=False):
             best = (r, fit)
     r, (method, parts, hist) = best
     hist["restarts"], hist["selected"] = table, r
-    if logger is not None:
-        logger.log_restarts(hist)
     return method, parts, hist
 
 
@@ -296,15 +296,16 @@ def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int):
     return method, {"method": name, "model_hparams": hp, "state_dict": policy.state_dict(), "pre": pre}, hist
 
 
-def fit_cache_path(cfg, robot, dcfg) -> Path:
+def fit_cache_path(cfg, robot, dcfg, spec=None) -> Path:
     """Where ``train.cache`` keeps the fit of this config: ``<data.cache_dir>/fit-<key>.pt``.
 
     The key hashes everything a fit depends on: the data set's cache key, the demonstrations
     used and ``data.M``, the ``model``, ``loss``, ``train`` and ``control`` settings, the seed,
     every source file of the package and the torch version. Evaluation settings are not part
     of it: sweeps that train the same model and score it on different scenes (Fig. 7) train once.
+    ``spec``: :func:`_data_spec` of ``cfg`` if the caller has it already.
     """
-    _, _, used, data_key, _ = _data_spec(cfg, robot)
+    _, _, used, data_key, _ = spec if spec is not None else _data_spec(cfg, robot)
     src = hashlib.sha256()
     for f in sorted(Path(tric.__file__).parent.glob("*.py")):
         src.update(f.read_bytes())
@@ -344,25 +345,26 @@ def train(cfg, out_dir=None, progress=True) -> float:
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
     scenes_eval = eval_scenes(cfg)  # fail early on a bad scene file
-    ds_all, used, dcfg = dataset(cfg, robot, world, progress)
+    spec = _data_spec(cfg, robot)
+    ds_all, used, dcfg = dataset(cfg, robot, world, progress, spec)
     ds = ds_all.subset(used)
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:
         config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
-        fit_path = fit_cache_path(cfg, robot, dcfg) if bool(cfg.train.get("cache", False)) else None
+        fit_path = fit_cache_path(cfg, robot, dcfg, spec) if bool(cfg.train.get("cache", False)) else None
         hit = _load_fit(fit_path, robot) if fit_path is not None else None
         if hit is not None:
             method, parts, hist, t_train = hit
-            logger.log_restarts(hist)
             if progress:
                 print(f"trained model from the fit cache: {fit_path}", flush=True)
         else:
             t_train = time.perf_counter()
-            method, parts, hist = fit_method(cfg, robot, world, ds, dcfg, logger, progress)
+            method, parts, hist = fit_method(cfg, robot, world, ds, dcfg, progress)
             t_train = time.perf_counter() - t_train
             if fit_path is not None:
                 save_checkpoint(fit_path, parts["method"], parts["model_hparams"], parts["state_dict"], parts["pre"],
                                 robot, config_yaml, metrics={"history": hist, "seconds": t_train})
+        logger.log_restarts(hist)
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
                         parts["pre"], robot, config_yaml)
         results, ro, sb = run_evaluation(method, scenes_eval, world, ctrl)

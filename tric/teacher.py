@@ -136,7 +136,7 @@ class Teacher:
     """
 
     def __init__(self, robot, target_sdf, cfg: TeacherConfig = TeacherConfig(), posture_target=None,
-                 target_axis=None, step_cost: float = 0.2, target_center=None):
+                 target_axis=None, target_center=None):
         self.robot = robot
         self.target_sdf = target_sdf
         self.cfg = cfg
@@ -144,9 +144,9 @@ class Teacher:
         self.target_axis = target_axis        # (B, 3) unit axes of elongated targets (zeros: none) or None
         self.target_center = target_center    # (B, 3) their centres (needed with target_axis)
         self._names = ("palm_center",) + TIPS + DIGITS
+        self._frames = robot.frame_indices(self._names)
         self._batch = None if posture_target is None else posture_target.shape[0]
         self._last = None
-        self.step_cost = float(step_cost)
         self._knuckle = knuckle_index(robot)
 
     def _target_sdf(self, p: torch.Tensor):
@@ -190,7 +190,7 @@ class Teacher:
         if jacobian:
             p, R, Jv, Jw = frame_jacobians(self.robot, T, self._names)
         else:
-            Tl = T[self.robot.frame_indices(self._names)].transpose(0, 1)
+            Tl = T[self._frames].transpose(0, 1)
             p, R, Jv, Jw = Tl[..., :3, 3], Tl[..., :3, :3], None, None
         sdf, grad = self._target_sdf(p)
         phi, dphi = potential(sdf, c.scale)
@@ -275,7 +275,7 @@ class Teacher:
         fixed = self._last[2]
         A, B, n = q_cand.shape
         vals = self.terms(q_cand.reshape(A * B, n), jacobian=False)
-        m = self.step_cost * ((q_cand - q.unsqueeze(0)) ** 2).sum(-1)
+        m = self.cfg.step_cost * ((q_cand - q.unsqueeze(0)) ** 2).sum(-1)
         for (y, _, _, _), (tgt, w) in zip(vals, fixed):
             r = y.reshape(A, B, -1) - tgt.unsqueeze(0)
             m = m + (w.unsqueeze(0) * r * r).sum(-1)
@@ -306,7 +306,7 @@ class TeacherMethod:
                                        torch.tensor(c.knuckle_elongated, dtype=torch.float64))
         axis = sb.target_pose[:, :3, 2] * (sb.target_code == CYLINDER).to(torch.float64).unsqueeze(-1)
         teacher = Teacher(self.robot, world.target_sdf(sb), c, posture_target=target, target_axis=axis,
-                          step_cost=c.step_cost, target_center=sb.target_pose[:, :3, 3])
+                          target_center=sb.target_pose[:, :3, 3])
         self._cache = (sb, teacher)
         return teacher
 
