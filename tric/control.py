@@ -191,14 +191,15 @@ class _PriorTerms(NamedTuple):
     gap: torch.Tensor | None   # (B, P) distance into the margin
 
 
-def _prior_terms(q, lower, upper, clearance, cfg: ControllerConfig) -> _PriorTerms:
+def _prior_terms(q, lower, upper, clearance, cfg: ControllerConfig, margin=None) -> _PriorTerms:
+    """The terms at ``q``; ``margin`` is :func:`margins` of the clearance's kinds if the caller has it."""
     lo_gap = torch.relu(cfg.limit_margin - (q - lower))
     hi_gap = torch.relu(cfg.limit_margin - (upper - q))
     active = ((lo_gap > 0) | (hi_gap > 0)).to(q.dtype)
     if clearance is None:
         return _PriorTerms(active, lo_gap - hi_gap, None, None, None)
     d, Jd, kind = clearance
-    gap = torch.relu(margins(kind, cfg, d) - d)
+    gap = torch.relu((margins(kind, cfg, d) if margin is None else margin) - d)
     return _PriorTerms(active, lo_gap - hi_gap, Jd, cfg.collision_precision * (gap > 0).to(q.dtype), gap)
 
 
@@ -274,9 +275,12 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
     take_rows = getattr(robot, "take_rows", None)  # a Robot carries its FK memo over to the chosen rows
+    kind = margin = None  # the pairs' kinds (fixed for a scene batch) and their margins
     for step in range(cfg.steps):
         tasks = tasks_fn(q, step)
-        pr = _prior_terms(q, lower, upper, cl, cfg)  # shared by the step and the priors' part of the merit
+        if cl is not None and cl[2] is not kind:
+            kind, margin = cl[2], margins(cl[2], cfg, q)
+        pr = _prior_terms(q, lower, upper, cl, cfg, margin)  # shared by the step and the priors' part of the merit
         dq = _step(q, tasks, pr, cfg)
         if merit is not None:
             trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
