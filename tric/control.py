@@ -119,12 +119,17 @@ class Rollout:
         Smallest distance (rad) of any joint to its limit at each cycle.
     step_fraction : (B, steps) tensor
         The backtracking fraction taken at each cycle.
+    safety : (B, steps) bool tensor or None
+        Cycles where the hard safety layer acted: the step was clamped into the joint limits,
+        or cut by the backtracking (or replaced by the priors' own step) because the full step
+        would have lowered the clearance. None where a caller built a Rollout without it.
     """
 
     q: torch.Tensor
     min_clearance: torch.Tensor
     limit_margin: torch.Tensor
     step_fraction: torch.Tensor
+    safety: torch.Tensor | None = None
 
     def recorded(self, every: int) -> torch.Tensor:
         """(B, steps // every + 1, n): the samples a demonstration keeps (t = 0 included)."""
@@ -271,7 +276,7 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     cl = clearance(q, None, True) if clearance is not None else None
     d_now = cl[0].amin(-1) if cl is not None else inf
     ones = torch.ones(B, dtype=q.dtype, device=q.device)  # the step fraction where the full step is admissible
-    qs, dmins, lms, fracs = [q], [d_now], [limit_margin(q, lower, upper)], []
+    qs, dmins, lms, fracs, acted = [q], [d_now], [limit_margin(q, lower, upper)], [], []
     alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
     take_rows = getattr(robot, "take_rows", None)  # a Robot carries its FK memo over to the chosen rows
@@ -293,6 +298,8 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
             cand = take_rows(flat, pick) if take_rows is not None else flat.index_select(0, pick)
         else:
             cand = torch.clamp(q + dq, lower, upper)
+        raw = q + dq
+        clamped = ((raw < lower) | (raw > upper)).any(-1)  # the safety layer's clamp acts on these rows
         frac = ones
         if clearance is None:
             q = cand
@@ -301,6 +308,7 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
             cl_new = clearance(cand, None, True)
             d_new = cl_new[0].amin(-1)
             bad = d_new < floor
+            clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step
             if bool(bad.any()):
                 idx = rows[bad]
                 q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper)
@@ -326,7 +334,9 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
         dmins.append(d_now)
         lms.append(limit_margin(q, lower, upper))
         fracs.append(frac)
-    return Rollout(torch.stack(qs, 1), torch.stack(dmins, 1), torch.stack(lms, 1), torch.stack(fracs, 1))
+        acted.append(clamped)
+    return Rollout(torch.stack(qs, 1), torch.stack(dmins, 1), torch.stack(lms, 1), torch.stack(fracs, 1),
+                   torch.stack(acted, 1))
 
 
 def _backtrack(q, dq, idx, floor, alphas, clearance, lower, upper):

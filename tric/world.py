@@ -119,6 +119,34 @@ class World:
         r = self.collision.evaluate(q, ws.scene, jacobian=jacobian)
         return r.d + ws.shift, r.J, ws.kind
 
+    def penetration(self, q: torch.Tensor, sb: SceneBatch, index: torch.Tensor | None = None) -> dict:
+        """Deepest penetration of any robot capsule, with no pad allowance.
+
+        Parameters
+        ----------
+        q : (B', 14) tensor
+        sb : SceneBatch
+        index : (B',) long tensor or None
+            Scene of each row (None: row i is scene i).
+
+        Returns
+        -------
+        dict of (B',) tensors (m, >= 0): ``target`` (every capsule, fingers included, into the
+        target), ``obstacles`` (into the obstacles; 0 without any) and ``table``.
+        """
+        if index is not None:
+            sb = sb[index]
+        ws = self._prepare(sb, q)
+        r = self.collision.evaluate(q, ws.scene, jacobian=False)
+        d = r.d.masked_fill(~ws.scene.valid, float("inf"))
+        groups = ws.scene.layout["groups"]
+        out = {}
+        for name, parts in (("target", ("target", "contact")), ("obstacles", ("obstacles",)), ("table", ("table",))):
+            cols = [d[:, groups[g]] for g in parts if g in groups and groups[g].stop > groups[g].start]
+            dmin = torch.cat(cols, 1).amin(1) if cols else q.new_full((q.shape[0],), float("inf"))
+            out[name] = (-dmin).clamp_min(0.0)
+        return out
+
     def clearance_fn(self, sb: SceneBatch):
         """:meth:`clearance` bound to a scene batch: the controller core's :class:`tric.control.Clearance`."""
         whole: dict = {}  # (dtype, device) -> the batch laid out for the distances, built once
