@@ -18,6 +18,8 @@ from pathlib import Path
 
 import torch
 
+from tric.evaluation import collision_free_with_allowance_rate
+
 SETS = (("(a) training", "perturbed_0"), ("(b) 2 cm", "perturbed_2"), ("(c) 4 cm", "perturbed_4"))
 METHODS = (("TRIC K=30", {"model": "tric", "model.K": 30}), ("TRIC K=0", {"model": "tric", "model.K": 0}),
            ("DPL Eq. (1)", {"model": "dpl_mse"}), ("DPL Eq. (2)", {"model": "dpl_howard"}))
@@ -98,7 +100,7 @@ def aggregate(rows) -> list[dict]:
                     "grasp_error_mean": statistics.fmean(errs),
                     "grasp_error_std": statistics.pstdev(errs) if len(errs) > 1 else sel[0]["grasp_error_std"],
                     "success_rate": statistics.fmean(r["success_rate"] for r in sel),
-                    "collision_free_rate": statistics.fmean(r["collision_free_rate"] for r in sel)})
+                    "collision_free_rate": statistics.fmean(collision_free_with_allowance_rate(r) for r in sel)})
     return out
 
 

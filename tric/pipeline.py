@@ -72,6 +72,23 @@ def controller_config(cfg) -> ControllerConfig:
         raise ConfigError(f"control: {exc}") from None
 
 
+def physics_settings(cfg) -> dict:
+    """``eval.physics`` and ``eval.success`` as keyword arguments of :func:`tric.evaluation.evaluate`."""
+    from tric.evaluation import SUCCESS_CRITERIA
+    from tric.physics import PhysicsConfig
+
+    e = cfg.eval
+    physics = e.get("physics", False)
+    if not isinstance(physics, bool):
+        raise ConfigError(f"eval.physics must be true or false, got {physics!r}")
+    crit = e.get("success", "geometric")
+    if crit not in SUCCESS_CRITERIA:
+        raise ConfigError(f"eval.success must be one of {list(SUCCESS_CRITERIA)}, got {crit!r}")
+    if crit != "geometric" and not physics:
+        raise ConfigError(f"eval.success={crit} needs the physics hold test (eval.physics=true)")
+    return {"physics": PhysicsConfig() if physics else None, "success_criterion": crit}
+
+
 def teacher_config(cfg) -> TeacherConfig:
     try:
         return TeacherConfig.from_dict(_plain(cfg.teacher))
@@ -345,6 +362,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
     scenes_eval = eval_scenes(cfg)  # fail early on a bad scene file
+    phys = physics_settings(cfg)    # and on a bad eval.physics / eval.success
     spec = _data_spec(cfg, robot)
     ds_all, used, dcfg = dataset(cfg, robot, world, progress, spec)
     ds = ds_all.subset(used)
@@ -367,7 +385,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
         logger.log_restarts(hist)
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
                         parts["pre"], robot, config_yaml)
-        results, ro, sb = run_evaluation(method, scenes_eval, world, ctrl)
+        results, ro, sb = run_evaluation(method, scenes_eval, world, ctrl, **phys)
         results["training"] = {"seconds": t_train, "demonstrations": ds.N, "M": dcfg.M,
                                "features": parts["pre"].dim, "history": hist, "from_cache": hit is not None}
         results["seconds"] = time.perf_counter() - t0
@@ -398,7 +416,7 @@ def evaluate(cfg, out_dir=None) -> float:
     else:
         raise ConfigError(f"evaluate.py needs checkpoint=RUN_DIR or method=teacher (got method={cfg.get('method')!r})")
     scenes = eval_scenes(cfg, default=cfg.scene)
-    results, ro, sb = run_evaluation(method, scenes, world, ctrl)
+    results, ro, sb = run_evaluation(method, scenes, world, ctrl, **physics_settings(cfg))
     write_json(results, out / "results.json")
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:

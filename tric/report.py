@@ -19,6 +19,8 @@ import json
 import statistics
 from pathlib import Path
 
+from tric.evaluation import collision_free_with_allowance_rate
+
 X_AXIS = {"fig5_samples": "data.M", "fig6_demos": "data.N", "fig7_dpl": "eval.scenes"}
 STORAGE_KEYS = ("train.cache", "data.cache_dir")
 """Overrides that say where data and fits are stored, not what is computed: not part of a variant."""
@@ -77,7 +79,11 @@ def summarize(runs: list[dict]) -> dict:
     return {"runs": len(runs), "grasp_error_mean": statistics.fmean(errs),
             "grasp_error_std": statistics.pstdev(errs) if len(errs) > 1 else 0.0,
             "success_rate": statistics.fmean(succ),
-            "collision_free_rate": statistics.fmean(r["results"]["summary"]["collision_free_rate"] for r in runs)}
+            "collision_free_rate": statistics.fmean(collision_free_with_allowance_rate(r["results"]["summary"])
+                                                    for r in runs),
+            # the MuJoCo hold test (tric.physics), where every run has it (older results do not)
+            "physics_success_rate": statistics.fmean(r["results"]["summary"]["physics_success_rate"] for r in runs)
+            if all("physics_success_rate" in r["results"]["summary"] for r in runs) else None}
 
 
 def _num(v):
@@ -93,15 +99,18 @@ def report(paths, out: Path | None = None) -> str:
     out.mkdir(parents=True, exist_ok=True)
     lines = ["# Sweep report", "", f"{len(jobs)} jobs under {', '.join(map(str, paths))}.", ""]
     for exp, variants in sorted(group(jobs).items()):
-        lines += [f"## {exp}", "", "| variant | grasp error (mean +- std over seeds) | success | collision-free | runs |",
-                  "|---|---|---|---|---|"]
+        lines += [f"## {exp}", "", "| variant | grasp error (mean +- std over seeds) | success | physics hold | "
+                  "collision-free (pad allowance) | runs |",
+                  "|---|---|---|---|---|---|"]
         rows = []
         for variant, runs in sorted(variants.items(), key=lambda kv: [(_num(v) if isinstance(_num(v), float) else 0,
                                                                      str(v)) for _, v in kv[0]]):
             s = summarize(runs)
             name = ", ".join(f"{k}={v}" for k, v in variant) or "(defaults)"
             lines.append(f"| {name} | {s['grasp_error_mean']:.3f} +- {s['grasp_error_std']:.3f} | "
-                         f"{s['success_rate']:.2f} | {s['collision_free_rate']:.2f} | {s['runs']} |")
+                         f"{s['success_rate']:.2f} | "
+                         f"{'-' if s['physics_success_rate'] is None else format(s['physics_success_rate'], '.2f')} | "
+                         f"{s['collision_free_rate']:.2f} | {s['runs']} |")
             rows.append({**dict(variant), **s})
         lines.append("")
         x = X_AXIS.get(exp)
@@ -111,7 +120,8 @@ def report(paths, out: Path | None = None) -> str:
             for r in rows:
                 r["series"] = ", ".join(f"{k}={r[k]}" for k, _ in sorted(r.items())
                                         if k not in (x, "series", "runs", "grasp_error_mean", "grasp_error_std",
-                                                     "success_rate", "collision_free_rate")) or "TRIC"
+                                                     "success_rate", "collision_free_rate",
+                                                     "physics_success_rate")) or "TRIC"
                 r[x] = _num(r[x])
             fig = metric_vs_parameter_figure(rows, x=x, series="series", hlines={"success threshold": 0.25},
                                              ylabel="grasp error", title=TITLES[exp])

@@ -91,8 +91,10 @@ class RunLogger:
     # ----------------------------------------------------------------- run summaries
     def _eval_scalars(self, results: dict) -> dict:
         s = results["summary"]
-        keys = ("grasp_error_mean", "grasp_error_std", "success_rate", "collision_free_rate", "within_limits_rate")
-        out = {f"eval/{k}": float(s[k]) for k in keys}
+        keys = ("grasp_error_mean", "grasp_error_std", "success_rate", "geometric_success_rate",
+                "collision_free_with_pad_allowance_rate", "within_limits_rate", "physics_success_rate",
+                "epsilon_mean", "force_closure_rate", "max_penetration_mean_m", "safety_interventions_mean")
+        out = {f"eval/{k}": float(s[k]) for k in keys if k in s}
         for k, v in out.items():
             self.scalar(k, v)
         return out
