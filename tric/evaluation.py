@@ -125,6 +125,7 @@ def score(ro, sb, world, physics=None, success_criterion: str = "geometric") -> 
         if physics is not None:
             row["physics_success"] = bool(phys[i]["physics_success"])
             row["physics_drift_m"] = float(phys[i]["physics_drift_m"])
+            row["physics_initial_penetration_m"] = float(phys[i]["physics_initial_penetration_m"])
             if success_criterion == "physics":
                 row["success"] = bool(row["physics_success"] and ok_lim)
             elif success_criterion == "both":

@@ -24,8 +24,12 @@ simulator). For each final posture ``q`` (B, 14) and its scene:
 
 The grasp **holds** if the target's centre stays within ``hold_radius`` (2 cm) of where it was
 at the start, in the palm frame (the ``palm_center`` landmark), at every check (every
-``check_every`` s) of the whole test; ``drift`` is the largest such displacement (m). The test
-is deterministic (MuJoCo on one thread, no noise).
+``check_every`` s) of the whole test; ``drift`` is the largest such displacement (m). A posture
+whose hand geoms (the URDF's boxes, not the capsules) already overlap the target by more than
+``max_initial_penetration`` (5 mm, about what the SDH's rubber pads can be indented) is no grasp
+and fails: MuJoCo's soft contacts would push the bodies apart with forces no hand exerts, and a
+finger embedded in the object can "hold" it with one contact. The test is deterministic (MuJoCo
+on one thread, no noise).
 
 Physical parameters (:class:`PhysicsConfig`) are chosen for a real SDH and a light plastic
 object, not for any test's outcome: Coulomb friction mu = 0.5 (rubber pads on plastic are 0.5-1;
@@ -75,6 +79,7 @@ class PhysicsConfig:
     finger_armature: float = 1e-3  # kg m^2
     elliptic: bool = True          # elliptic friction cones (MuJoCo's advice for grasping)
     impratio: float = 10.0         # frictional-to-normal impedance ratio (idem: less slip creep)
+    max_initial_penetration: float = 0.005  # m: deeper real-geometry overlap of hand and target at the start is no grasp
     check_every: float = 0.01      # s between drift checks (and recorded frames)
 
     @classmethod
@@ -232,6 +237,8 @@ class HoldModel:
             "target_qadr": model.joint("target_free").qposadr[0],
             "palm": model.body(PALM_FRAME).id,
             "target_geom": model.geom("target_geom").id,
+            "hand_geoms": np.array([g for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name in hand]),
+            "obstacle_geoms": np.array([model.geom(f"obstacle_{k}").id for k in range(len(obstacles))], dtype=int),
             "finger_geoms": np.array([g for g in range(model.ngeom)
                                       if model.body(model.geom_bodyid[g]).name in hand
                                       and model.body(model.geom_bodyid[g]).name != palm_body]),
@@ -270,10 +277,12 @@ class HoldResult:
 
     holds: bool
     drift: float                  # m, largest displacement of the target in the palm frame
+    initial_penetration: float    # m, deepest overlap of the hand's geoms with the target at the start
     t: np.ndarray = field(repr=False)          # (F,) s, time of each recorded frame
     drift_t: np.ndarray = field(repr=False)    # (F,) m
     frames: list | None = field(default=None, repr=False)  # per frame (geom_xpos (G, 3), geom_xmat (G, 9))
     model: object = field(default=None, repr=False)
+    ids: dict | None = field(default=None, repr=False)
 
 
 def initial_data(model, ids, q: np.ndarray):
@@ -314,6 +323,9 @@ def simulate(model, ids, q: np.ndarray, close_dir: np.ndarray, cfg: PhysicsConfi
         return R.T @ (data.xpos[tgt] - data.xpos[palm])
 
     r0 = rel()
+    tg = ids["target_geom"]
+    dists = [c.dist for c in data.contact[:data.ncon] if tg in (c.geom1, c.geom2)]
+    pen0 = float(max(0.0, -min(dists))) if dists else 0.0
     extra = math.radians(cfg.close_extra_deg) * close_dir
     lo = model.jnt_range[model.actuator_trnid[:, 0], 0]
     hi = model.jnt_range[model.actuator_trnid[:, 0], 1]
@@ -350,8 +362,9 @@ def simulate(model, ids, q: np.ndarray, close_dir: np.ndarray, cfg: PhysicsConfi
         raise FloatingPointError("physics hold test: the simulation diverged")
     drift_t = np.asarray(drifts)
     drift = float(drift_t.max())
-    return HoldResult(bool(drift <= cfg.hold_radius), drift, np.asarray(ts), drift_t,
-                      frames if record else None, model)
+    holds = drift <= cfg.hold_radius and pen0 <= cfg.max_initial_penetration
+    return HoldResult(bool(holds), drift, pen0, np.asarray(ts), drift_t,
+                      frames if record else None, model, ids)
 
 
 def hold_test(robot, q, sb, cfg: PhysicsConfig = PhysicsConfig(), record: bool = False,
@@ -416,7 +429,8 @@ def assess(robot, q, sb, cfg: PhysicsConfig = PhysicsConfig(), physics: bool = T
         row = {"epsilon": eps, "contacts": int(len(p))}
         if physics:
             r = simulate(model, ids, qn[i], dirs[i], cfg, record)
-            row.update(physics_success=r.holds, physics_drift_m=r.drift)
+            row.update(physics_success=r.holds, physics_drift_m=r.drift,
+                       physics_initial_penetration_m=r.initial_penetration)
             if record:
                 row["_hold"] = r
         out.append(row)
