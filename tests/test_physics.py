@@ -137,3 +137,27 @@ def test_summary_reads_old_rows():
     rows = [{"grasp_error": 0.1, "success": True, "min_clearance": 0.01, "within_limits": True}]
     s = summarize("old", rows)
     assert s["collision_free_with_pad_allowance_rate"] == 1.0 and "physics_success_rate" not in s
+
+
+def _eval_cfg(*overrides):
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        return compose(config_name="evaluate", overrides=list(overrides))
+
+
+def test_eval_physics_settings():
+    from tric.pipeline import ConfigError, physics_settings
+
+    assert physics_settings(_eval_cfg())["physics"] is not None  # the default: on
+    assert physics_settings(_eval_cfg("eval.physics=false"))["physics"] is None
+    assert physics_settings(_eval_cfg("eval.success=physics"))["success_criterion"] == "physics"
+    with pytest.raises(ConfigError, match="needs the physics hold test"):
+        physics_settings(_eval_cfg("eval.physics=false", "eval.success=physics"))
+    with pytest.raises(ConfigError, match="eval.success must be one of"):
+        physics_settings(_eval_cfg("eval.success=loose"))
+    with pytest.raises(ConfigError, match="eval.physics must be true or false"):
+        physics_settings(_eval_cfg("eval.physics=maybe"))

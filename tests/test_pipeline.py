@@ -37,8 +37,10 @@ scenes:
     target: {shape: sphere, radius: 0.05, position: [0.5, 0.0, 0.02]}
 """
 
-SUMMARY_KEYS = {"method", "scenes", "grasp_error_mean", "grasp_error_std", "success_rate", "collision_free_rate"}
-SCENE_KEYS = {"name", "grasp_error", "success", "min_clearance", "within_limits"}
+SUMMARY_KEYS = {"method", "scenes", "grasp_error_mean", "grasp_error_std", "success_rate",
+                "collision_free_with_pad_allowance_rate", "physics_success_rate", "epsilon_mean"}
+SCENE_KEYS = {"name", "grasp_error", "success", "clearance_with_pad_allowance_m", "within_limits",
+              "max_penetration_m", "safety_interventions", "epsilon", "physics_success", "physics_drift_m"}
 
 
 @pytest.fixture(scope="module")
@@ -76,12 +78,12 @@ def _check_results(res, method, names):
     for r in rows:
         assert SCENE_KEYS <= set(r), set(r)
         assert 0.0 <= r["grasp_error"] <= 1.0
-        assert r["min_clearance"] >= 0.0 and r["within_limits"]  # the controller core's guarantees
+        assert r["clearance_with_pad_allowance_m"] >= 0.0 and r["within_limits"]  # the controller core's guarantees
         assert r["success"] == (r["grasp_error"] < 0.25)
     errs = torch.tensor([r["grasp_error"] for r in rows], dtype=torch.float64)
     assert s["grasp_error_mean"] == pytest.approx(float(errs.mean()), abs=1e-12)
     assert s["grasp_error_std"] == pytest.approx(float(errs.std(unbiased=False)), abs=1e-12)
-    assert s["collision_free_rate"] == 1.0
+    assert s["collision_free_with_pad_allowance_rate"] == 1.0
     assert s["success_rate"] == pytest.approx(sum(r["success"] for r in rows) / len(rows))
 
 
@@ -184,7 +186,7 @@ def test_evaluate_checkpoint_reproduces_training_evaluation(work, tric_run):
     assert ret == res["summary"]["grasp_error_mean"]
     for a, b in zip(res["scenes"], ref["scenes"]):
         assert a["grasp_error"] == pytest.approx(b["grasp_error"], abs=1e-9)
-        assert a["min_clearance"] == pytest.approx(b["min_clearance"], abs=1e-9)
+        assert a["clearance_with_pad_allowance_m"] == pytest.approx(b["clearance_with_pad_allowance_m"], abs=1e-9)
     _png_ok(ev / "grasps_tric.png")
     import trimesh
 
@@ -221,7 +223,7 @@ def test_evaluate_teacher_matches_the_evaluator(work, robot_world):
                                   world, ControllerConfig(steps=20))
     for a, b in zip(res["scenes"], direct["scenes"]):
         assert a["grasp_error"] == pytest.approx(b["grasp_error"], abs=1e-12)
-        assert a["min_clearance"] == pytest.approx(b["min_clearance"], abs=1e-12)
+        assert a["clearance_with_pad_allowance_m"] == pytest.approx(b["clearance_with_pad_allowance_m"], abs=1e-12)
 
 
 # ------------------------------------------------------------------------------------ bad input

@@ -237,12 +237,12 @@ def test_teacher_grasps_grid_subset(robot, teacher_run):
     assert [r["name"] for r in results["scenes"]] == [s.name for s in scenes] == ["grid_000", "grid_111", "grid_222"]
     for r in results["scenes"]:
         assert r["grasp_error"] < 0.25, r
-        assert r["min_clearance"] >= 0.0, r
+        assert r["clearance_with_pad_allowance_m"] >= 0.0, r
         assert r["within_limits"] and r["success"], r
         assert all(abs(d) < 10.0 for d in r["tip_distance_mm"]), r   # every fingertip within 1 cm of the surface
     s = results["summary"]
     assert s["method"] == "teacher" and s["scenes"] == 3
-    assert s["success_rate"] == 1.0 and s["collision_free_rate"] == 1.0
+    assert s["success_rate"] == 1.0 and s["collision_free_with_pad_allowance_rate"] == 1.0
     assert s["grasp_error_mean"] == pytest.approx(np.mean([r["grasp_error"] for r in results["scenes"]]), abs=1e-15)
     # independent of the rollout's bookkeeping: limits and clearance recomputed at every cycle
     assert bool((ro.q >= robot.lower).all()) and bool((ro.q <= robot.upper).all())
@@ -289,7 +289,7 @@ def test_teacher_goes_around_the_obstacle(robot):
     assert bool((through < -0.02).all()), through  # the unobstructed motion would pass through B
     res, ro_b, _ = evaluate(TeacherMethod(robot), scenes, world, ControllerConfig())
     for row in res["scenes"]:
-        assert row["success"] and row["min_clearance"] >= 0.0, row
+        assert row["success"] and row["clearance_with_pad_allowance_m"] >= 0.0, row
 
 
 @pytest.mark.slow
@@ -303,7 +303,7 @@ def test_teacher_grasps_rotated_cylinders(robot):
 
     res, _, _ = evaluate(TeacherMethod(robot), load_scene_set("cylinder_test"), World(robot), ControllerConfig())
     errs = [r["grasp_error"] for r in res["scenes"]]
-    assert res["summary"]["collision_free_rate"] == 1.0
+    assert res["summary"]["collision_free_with_pad_allowance_rate"] == 1.0
     assert all(e < 0.25 for e in errs), errs
 
 
