@@ -153,10 +153,10 @@ def test_eval_physics_settings():
     from tric.pipeline import ConfigError, physics_settings
 
     assert physics_settings(_eval_cfg())["physics"] is not None  # the default: on
-    assert physics_settings(_eval_cfg("eval.physics=false"))["physics"] is None
-    assert physics_settings(_eval_cfg("eval.success=physics"))["success_criterion"] == "physics"
+    assert physics_settings(_eval_cfg())["success_criterion"] == "both"
+    assert physics_settings(_eval_cfg("eval.physics=false", "eval.success=geometric"))["physics"] is None
     with pytest.raises(ConfigError, match="needs the physics hold test"):
-        physics_settings(_eval_cfg("eval.physics=false", "eval.success=physics"))
+        physics_settings(_eval_cfg("eval.physics=false"))
     with pytest.raises(ConfigError, match="eval.success must be one of"):
         physics_settings(_eval_cfg("eval.success=loose"))
     with pytest.raises(ConfigError, match="eval.physics must be true or false"):

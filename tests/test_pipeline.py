@@ -79,7 +79,8 @@ def _check_results(res, method, names):
         assert SCENE_KEYS <= set(r), set(r)
         assert 0.0 <= r["grasp_error"] <= 1.0
         assert r["clearance_with_pad_allowance_m"] >= 0.0 and r["within_limits"]  # the controller core's guarantees
-        assert r["success"] == (r["grasp_error"] < 0.25)
+        assert r["geometric_success"] == (r["grasp_error"] < 0.25)
+        assert r["success"] == (r["geometric_success"] and r["physics_success"])  # eval.success=both
     errs = torch.tensor([r["grasp_error"] for r in rows], dtype=torch.float64)
     assert s["grasp_error_mean"] == pytest.approx(float(errs.mean()), abs=1e-12)
     assert s["grasp_error_std"] == pytest.approx(float(errs.std(unbiased=False)), abs=1e-12)

@@ -44,6 +44,7 @@ def _rows_of_postures(robot, world, q, sb, phys_cfg):
         out.append({"name": sb.names[i], "grasp_error": float(g["grasp_error"][i]),
                     "geometric_success": bool(float(g["grasp_error"][i]) < SUCCESS_THRESHOLD and float(clear[i]) >= 0),
                     "physics_success": bool(ph[i]["physics_success"]), "physics_drift_m": ph[i]["physics_drift_m"],
+                    "physics_initial_penetration_m": ph[i]["physics_initial_penetration_m"],
                     "epsilon": ph[i]["epsilon"]})
     return out
 
@@ -119,6 +120,15 @@ def tables(rows) -> str:
         P = np.array([bool(r["physics_success"]) for r in rows])
         lines.append(f"| {label}: yes | {int((A & P).sum())} | {int((A & ~P).sum())} |")
         lines.append(f"| {label}: no | {int((~A & P).sum())} | {int((~A & ~P).sum())} |")
+    fp = [r for r in rows if r["geometric_success"] and not r["physics_success"]]
+    fn = [r for r in rows if not r["geometric_success"] and r["physics_success"]]
+    pen = lambda r: 1000 * r.get("physics_initial_penetration_m", float("nan"))  # noqa: E731
+    lines += ["", f"Geometric success but drops ({len(fp)}): hand geoms start inside the target by "
+              + ", ".join(f"{pen(r):.0f}" for r in fp) + " mm; drift "
+              + ", ".join(f"{1000 * r['physics_drift_m']:.0f}" for r in fp) + " mm.",
+              "", f"Geometric failure but holds ({len(fn)}): grasp errors "
+              + ", ".join(f"{r['grasp_error']:.2f}" for r in fn) + "; epsilon "
+              + ", ".join(f"{r['epsilon']:.3f}" for r in fn) + "."]
     return "\n".join(lines) + "\n"
 
 

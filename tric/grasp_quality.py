@@ -25,8 +25,9 @@ can resist in the worst direction with unit total normal force.
 
 Contacts: every finger link (every body below the palm with a joint above it, the URDF's
 collision boxes through MuJoCo's geom distance) within ``contact_distance`` (5 mm) of the
-target's surface gives one contact at its nearest point on the target, normal from the target's
-signed distance (:func:`tric.geometry.sdf_primitive`).
+target's surface, on either side (a link more than 5 mm inside the object is no contact: it is
+a collision, which the hold test fails), gives one contact at its nearest point on the target,
+normal from the target's signed distance (:func:`tric.geometry.sdf_primitive`).
 """
 
 from __future__ import annotations
@@ -130,7 +131,7 @@ def grasp_contacts(model, data, finger_geoms, target_geom: int, target_code: int
     ft = np.zeros(6)
     for g in finger_geoms:
         dist = mujoco.mj_geomDistance(model, data, int(g), int(target_geom), contact_distance + 0.01, ft)
-        if dist <= contact_distance:
+        if abs(dist) <= contact_distance:  # a link deep inside the target is not at its surface
             pts.append(ft[3:].copy())  # the nearest point on the target
             dists.append(dist)
     if not pts:

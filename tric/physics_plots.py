@@ -87,10 +87,11 @@ def filmstrip(results, titles, times=(0.0, 0.5, 1.0, 1.5, 2.5, 4.0), half_width:
     return fig
 
 
-def held_and_dropped(out_dir, seed: int = 0):
+def held_and_dropped(out_dir, seed: int = 0, tensorboard=None):
     """The teacher's grasp of ``validation_00`` (held) and the same grasp with the hand's joints
     spoiled by 0.15 rad of Gaussian noise (the first draw from ``seed`` on that drops), as
-    ``physics_hold_filmstrip.png`` in ``out_dir``. Returns the path."""
+    ``physics_hold_filmstrip.png`` in ``out_dir`` (and as the image ``physics/hold_filmstrip`` in
+    the TensorBoard folder ``tensorboard``, if given). Returns the path."""
     from pathlib import Path
 
     import torch
@@ -121,10 +122,20 @@ def held_and_dropped(out_dir, seed: int = 0):
     out.mkdir(parents=True, exist_ok=True)
     path = out / "physics_hold_filmstrip.png"
     fig.savefig(path, dpi=90)
+    if tensorboard is not None:
+        from tric.tblog import RunLogger
+
+        log = RunLogger(tensorboard)
+        log.figure("physics/hold_filmstrip", fig)
+        log.close()
     return path
 
 
 if __name__ == "__main__":
-    import sys
+    import argparse
 
-    print(held_and_dropped(sys.argv[1] if len(sys.argv) > 1 else "results"))
+    ap = argparse.ArgumentParser(description="filmstrip of a held and a dropped grasp")
+    ap.add_argument("out", nargs="?", default="results")
+    ap.add_argument("--tensorboard", default=None, help="also log the figure to this TensorBoard folder")
+    a = ap.parse_args()
+    print(held_and_dropped(a.out, tensorboard=a.tensorboard))

@@ -85,7 +85,8 @@ def physics_settings(cfg) -> dict:
     if crit not in SUCCESS_CRITERIA:
         raise ConfigError(f"eval.success must be one of {list(SUCCESS_CRITERIA)}, got {crit!r}")
     if crit != "geometric" and not physics:
-        raise ConfigError(f"eval.success={crit} needs the physics hold test (eval.physics=true)")
+        raise ConfigError(f"eval.success={crit} needs the physics hold test: set eval.physics=true, "
+                          f"or eval.success=geometric to score without it")
     return {"physics": PhysicsConfig() if physics else None, "success_criterion": crit}
 
 
