@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
@@ -11,7 +10,7 @@ import torch
 from tric.control import ControllerConfig, Task, rollout
 from tric.evaluation import evaluate, summarize
 from tric.physics import PhysicsConfig, PostureError, assess, check_postures, closing_directions, hold_test
-from tric.scenes import batch, load_scene_set
+from tric.scenes import load_scene_set
 from tric.teacher import TeacherMethod
 from tric.world import World
 

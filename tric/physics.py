@@ -59,7 +59,7 @@ PUSH_DIRECTIONS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 
 
 @dataclass
 class PhysicsConfig:
-    """Numbers of the hold test (``conf/eval/default.yaml``'s ``physics_*`` keys are these)."""
+    """Numbers of the hold test (``eval.physics=true`` uses these defaults; module docstring for the reasons)."""
 
     timestep: float = 0.001        # s
     object_mass: float = 0.2       # kg
@@ -168,6 +168,10 @@ class HoldModel:
         self.robot = robot
         self.cfg = cfg
         self.urdf_path = str(robot.path)
+        from pathlib import Path
+
+        if not Path(self.urdf_path).is_file():
+            raise ValueError(f"physics: the robot must be loaded from a URDF file (got {self.urdf_path!r})")
         spec = mujoco.MjSpec.from_file(self.urdf_path)
         self._check_spec(spec)
 
