@@ -160,3 +160,31 @@ def test_eval_physics_settings():
         physics_settings(_eval_cfg("eval.success=loose"))
     with pytest.raises(ConfigError, match="eval.physics must be true or false"):
         physics_settings(_eval_cfg("eval.physics=maybe"))
+
+
+def test_filmstrip_of_a_recorded_test(robot, teacher_run, tmp_path):
+    from tric.physics_plots import filmstrip
+
+    _, ro, sb = teacher_run
+    r = hold_test(robot, ro.q[:1, -1], sb[[0]], record=True)[0]
+    assert len(r.frames) == len(r.t) and r.t[-1] == pytest.approx(PhysicsConfig().duration)
+    fig = filmstrip([r], ["held"], times=(0.0, 2.0))
+    assert len(fig.axes) == 2
+    fig.savefig(tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 1000
+
+
+def test_calibration_tables_count_by_hand():
+    from tric.calibration import tables
+
+    def row(src, g, p, e):
+        return {"source": src, "set": "s", "geometric_success": g, "physics_success": p, "epsilon": e,
+                "grasp_error": 0.1, "physics_drift_m": 0.01, "physics_initial_penetration_m": 0.0}
+
+    rows = [row("a", True, True, 0.1), row("a", True, False, 0.0), row("a", False, False, 0.0),
+            row("spoiled 0.1 rad, hand joints", False, True, 0.2)]
+    text = tables(rows)
+    assert "| a | 3 | 0.67 | 0.33 | 0.33 | 67 % | 100 % | 67 % |" in text
+    assert "| all grasps | 4 | 0.50 | 0.50 | 0.50 | 50 % | 100 % | 50 % |" in text
+    assert "| geometric success: yes | 1 | 1 |" in text and "| geometric success: no | 1 | 1 |" in text
+    assert "| epsilon > 0: yes | 2 | 0 |" in text and "| epsilon > 0: no | 0 | 2 |" in text
