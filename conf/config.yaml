@@ -16,8 +16,12 @@ defaults:
 
 seed: 0          # training seed (cost / policy initialisation)
 hydra:            # sweeps: joblib runs one job per core (hydra.launcher.n_jobs=N to change)
+  job:
+    name: train   # the log file is train.log, also under tric-train
+  run:            # run and job folders are named from the overrides (tric.paths.run_name): TensorBoard's run names
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}${tric_name:${hydra.overrides.task},_}
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${hydra.job.num}
+    subdir: ${hydra.job.num}${tric_name:${hydra.overrides.task},_}
 
 threads: 1       # torch intra-op threads (1: small batched steps run faster without thread hand-offs)

@@ -12,3 +12,8 @@ defaults:
 method: null       # teacher (a built-in method) when no checkpoint is given
 checkpoint: null   # a training run directory (or its checkpoint.pt)
 threads: 1
+hydra:
+  job:
+    name: evaluate   # the log file is evaluate.log, also under tric-evaluate
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}${tric_name:${hydra.overrides.task},_}

@@ -36,6 +36,13 @@ def _small(tmp: Path, cache: Path) -> list[str]:
             f"data.cache_dir={cache}", "hydra.launcher.n_jobs=1"]
 
 
+def _job(sweep: Path, num: int) -> Path:
+    """Job ``num``'s folder (``<num>_<overrides>``, conf/config.yaml's hydra.sweep.subdir)."""
+    found = [d for d in sweep.iterdir() if d.is_dir() and d.name.split("_", 1)[0] == str(num)]
+    assert len(found) == 1, sorted(p.name for p in sweep.iterdir())
+    return found[0]
+
+
 def _sweep(args, tmp: Path, check=True):
     r = subprocess.run([sys.executable, "train.py", "-m", *args, f"hydra.sweep.dir={tmp}"], cwd=REPO,
                        capture_output=True, text=True, timeout=600)
@@ -63,7 +70,7 @@ def test_experiment_smoke_sweep(name, tmp_path_factory):
     tmp = tmp_path_factory.mktemp(name)
     cache = tmp_path_factory.getbasetemp() / "cache"
     _sweep([f"experiment={name}", *_small(tmp, cache), *PIN[name]], tmp / "sweep")
-    assert (tmp / "sweep" / "0" / "results.json").is_file()
+    assert (_job(tmp / "sweep", 0) / "results.json").is_file()
 
 
 @pytest.mark.slow
@@ -75,8 +82,8 @@ def test_submitit_local_sweep_and_report(tmp_path_factory):
     args = ["hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10", *_small(tmp, cache)]
     args = [a for a in args if not a.startswith("hydra.launcher.n_jobs")] + ["seed=0,1", "model.K=0"]
     _sweep(args, tmp / "sweep")
-    for job in ("0", "1"):
-        assert (tmp / "sweep" / job / "results.json").is_file()
+    for job in (0, 1):
+        assert (_job(tmp / "sweep", job) / "results.json").is_file()
     text = report([tmp / "sweep"], tmp / "report")
     assert "data.M=4" in text and text.count("| 2 |") == 1  # one variant, two seeds
     assert "cache_dir" not in text  # where data is stored is no part of a variant (tric.report.STORAGE_KEYS)
@@ -91,7 +98,7 @@ def test_failed_job_is_reported_and_the_others_kept(tmp_path_factory):
     cache = tmp_path_factory.getbasetemp() / "cache"
     r = _sweep([*_small(tmp, cache), "model.K=0,-1"], tmp / "sweep", check=False)
     assert r.returncode != 0  # the sweep says a job failed
-    assert (tmp / "sweep" / "0" / "results.json").is_file()  # the good job's results are on disk
+    assert (_job(tmp / "sweep", 0) / "results.json").is_file()  # the good job's results are on disk
     text = report([tmp / "sweep"], tmp / "report")
     missing = text.split("## Missing or broken runs")[1]
     assert "model.K': '-1'" in missing and "no results.json" in missing

@@ -26,7 +26,9 @@ METHODS = (("TRIC K=30", {"model": "tric", "model.K": 30}), ("TRIC K=0", {"model
 def _compose(overrides):
     from hydra import compose, initialize_config_dir
 
-    conf = Path(__file__).resolve().parent.parent / "conf"
+    from tric.paths import conf_dir
+
+    conf = conf_dir()
     with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
         return compose("config", overrides=overrides)
 

@@ -276,7 +276,11 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
     take_rows = getattr(robot, "take_rows", None)  # a Robot carries its FK memo over to the chosen rows
     kind = margin = None  # the pairs' kinds (fixed for a scene batch) and their margins
+    from tric.progress import bar
+
+    cycles = bar(cfg.steps, f"rollout ({B} scenes)")
     for step in range(cfg.steps):
+        cycles.update()
         tasks = tasks_fn(q, step)
         if cl is not None and cl[2] is not kind:
             kind, margin = cl[2], margins(cl[2], cfg, q)
@@ -326,6 +330,7 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
         dmins.append(d_now)
         lms.append(limit_margin(q, lower, upper))
         fracs.append(frac)
+    cycles.close()
     return Rollout(torch.stack(qs, 1), torch.stack(dmins, 1), torch.stack(lms, 1), torch.stack(fracs, 1))
 
 

@@ -288,20 +288,10 @@ def cached(key_parts: dict, cache_dir, build, progress: bool = True) -> DemoSet:
 
 
 def _progress(enabled: bool, **kw):
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        enabled = False
-    if not enabled:
-        class _Null:
-            def update(self, *_):
-                pass
+    """A bar (:func:`tric.progress.bar`) when ``enabled`` and someone watches (a terminal, no multirun)."""
+    from tric.progress import bar, watched
 
-            def close(self):
-                pass
-
-        return _Null()
-    return tqdm(**kw)
+    return bar(kw.get("total"), kw.get("desc", ""), on=bool(enabled) and watched())
 
 
 def load_demonstrations(path, robot):

@@ -10,6 +10,7 @@ Both return the mean grasp error, so a Hydra sweeper can optimise it.
 from __future__ import annotations
 
 import hashlib
+import logging
 import time
 from pathlib import Path
 
@@ -31,6 +32,17 @@ MODEL_KEYS = {"tric": {"name", "K", "delta1", "delta2", "prune_threshold", "rang
               "dpl_mse": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"},
               "dpl_howard": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"}}
 _SOURCES = ("control.py", "teacher.py", "geometry.py", "world.py", "features.py", "robot.py", "data.py", "scenes.py")
+
+
+log = logging.getLogger(__name__)
+"""The run's story (Hydra writes it to ``<run dir>/train.log`` / ``evaluate.log`` and the console)."""
+
+
+def _say(text: str) -> None:
+    """Log ``text``; print it too when no logging handler is set up (outside a Hydra app)."""
+    log.info(text)
+    if not logging.getLogger().handlers:
+        print(text, flush=True)
 
 
 class ConfigError(ValueError):
@@ -180,19 +192,21 @@ def dataset(cfg, robot, world, progress=True, spec=None):
         if demos is not None:
             q, lengths = demos
         else:
-            if progress:
-                print(f"building the data set: teacher demonstrations on {len(scenes)} scenes "
-                      f"({ctrl.steps} control cycles), then noisy samples", flush=True)
+            log.info("building the data set: teacher demonstrations on %d scenes (%d control cycles), then %d noisy "
+                     "samples per step", len(scenes), ctrl.steps, dcfg.M_build)
             q, lengths, _ = teacher_demonstrations(robot, world, scenes, tcfg, ctrl)
         return build_dataset(robot, scenes, q, lengths, valid_sample_fn(robot, world, scenes), dcfg, progress)
 
+    t0 = time.perf_counter()
     ds = cached(key, dcfg.cache_dir, build, progress)
+    log.info("data set: %d demonstrations, %d noisy samples per step (%.1f s; cache %s)", ds.N, ds.q_noise.shape[2],
+             time.perf_counter() - t0, dcfg.cache_dir)
     names = [s.name for s in scenes]
     return ds, [names.index(s.name) for s in used], dcfg
 
 
 # ------------------------------------------------------------------------------- training
-def fit_method(cfg, robot, world, ds, dcfg, progress=False):
+def fit_method(cfg, robot, world, ds, dcfg, progress=False, logger=None):
     """Fit preprocessing and the method on the data set, over ``train.restarts`` initialisations.
 
     Each restart is trained with its own seed (:func:`tric.selection.restart_seeds`); the one
@@ -205,7 +219,10 @@ def fit_method(cfg, robot, world, ds, dcfg, progress=False):
         ``history["restarts"]`` lists each restart's seed, final loss and imitation error;
         ``history["selected"]`` is the index kept (:meth:`tric.tblog.RunLogger.log_restarts`
         logs both and the kept restart's iterations).
+    logger : tric.tblog.RunLogger, optional
+        Gets every restart's iterations live (:meth:`~tric.tblog.RunLogger.restart_callback`).
     """
+    from tric.progress import bar
     from tric.selection import imitation_error, restart_seeds
     from tric.training import TrainingError
 
@@ -223,29 +240,49 @@ def fit_method(cfg, robot, world, ds, dcfg, progress=False):
                                   range_floor=float(m.get("range_floor", 0.0)))
     ctrl = controller_config(cfg)
     best, table = None, []
+    iters = int(cfg.train.iterations) if name == "tric" else None
+    log.info("training %s: %d restart(s), %d features after preprocessing", name, restarts, pre.dim)
+    outer = bar(restarts, "restarts") if restarts > 1 else None
     for r, seed in enumerate(restart_seeds(int(cfg.seed), restarts)):
+        inner = bar(iters, f"L-BFGS (seed {seed})") if iters else None
+        cb = logger.restart_callback(r, seed, restarts, inner) if logger is not None else (
+            (lambda *a, _b=inner: _b.update()) if inner is not None else None)
         try:
-            fit = _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed)
+            fit = _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed, callback=cb)
         except TrainingError as exc:
             if restarts == 1:
                 raise
             raise TrainingError(f"restart {r + 1}/{restarts} (seed {seed}): {exc}", iteration=exc.iteration,
                                 term=exc.term, cost=exc.cost, history=exc.history) from None
+        finally:
+            if inner is not None:
+                inner.close()
         err = float(imitation_error(fit[0], ds, world, ctrl).mean()) if restarts > 1 else None
         h = fit[2]
         table.append({"seed": seed, "final_loss": h["total"][-1] if "total" in h else h["final_loss"],
                       "imitation_error": err})
-        if progress and restarts > 1:
-            print(f"restart {r + 1}/{restarts} (seed {seed}): imitation error {err:.4f}", flush=True)
+        log.info("restart %d/%d (seed %d): final loss %.6g%s", r + 1, restarts, seed, table[-1]["final_loss"],
+                 f", imitation error {err:.4f}" if err is not None else "")
+        if outer is not None:
+            outer.update()
         if best is None or (err is not None and err < table[best[0]]["imitation_error"]):
             best = (r, fit)
+    if outer is not None:
+        outer.close()
     r, (method, parts, hist) = best
+    if restarts > 1:
+        log.info("kept restart %d (seed %d): the lowest imitation error", r + 1, table[r]["seed"])
+    if logger is not None:
+        logger.mark_kept(r)
     hist["restarts"], hist["selected"] = table, r
     return method, parts, hist
 
 
-def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int):
-    """One training of the configured method with initialisation ``seed`` (see :func:`fit_method`)."""
+def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int, callback=None):
+    """One training of the configured method with initialisation ``seed`` (see :func:`fit_method`).
+
+    ``callback``: :func:`tric.training.train_cost`'s per-iteration callback (TRIC's first fit).
+    """
     m = cfg.model
     name = str(m.name)
     if name == "tric":
@@ -259,7 +296,7 @@ def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int):
         kw = dict(alpha_n=float(cfg.loss.alpha_n), alpha_g=float(cfg.loss.alpha_g), alpha_w=float(cfg.loss.alpha_w),
                   iterations=int(cfg.train.iterations), seed=seed)
         rounds = int(cfg.train.get("offending_rounds", 0))
-        cost, hist = train_cost(steps, K, **kw)
+        cost, hist = train_cost(steps, K, callback=callback, **kw)
         if rounds:
             import copy
 
@@ -346,28 +383,35 @@ def train(cfg, out_dir=None, progress=True) -> float:
     ctrl = controller_config(cfg)
     scenes_eval = eval_scenes(cfg)  # fail early on a bad scene file
     spec = _data_spec(cfg, robot)
+    from tric.progress import set_enabled
+
+    set_enabled(progress)
+    log.info("run directory: %s", out)
     ds_all, used, dcfg = dataset(cfg, robot, world, progress, spec)
     ds = ds_all.subset(used)
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:
         config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+        logger.log_config(config_yaml)
         fit_path = fit_cache_path(cfg, robot, dcfg, spec) if bool(cfg.train.get("cache", False)) else None
         hit = _load_fit(fit_path, robot) if fit_path is not None else None
         if hit is not None:
             method, parts, hist, t_train = hit
-            if progress:
-                print(f"trained model from the fit cache: {fit_path}", flush=True)
+            log.info("trained model from the fit cache: %s", fit_path)
         else:
             t_train = time.perf_counter()
-            method, parts, hist = fit_method(cfg, robot, world, ds, dcfg, progress)
+            method, parts, hist = fit_method(cfg, robot, world, ds, dcfg, progress, logger=logger)
             t_train = time.perf_counter() - t_train
+            log.info("training: %.1f s", t_train)
             if fit_path is not None:
                 save_checkpoint(fit_path, parts["method"], parts["model_hparams"], parts["state_dict"], parts["pre"],
                                 robot, config_yaml, metrics={"history": hist, "seconds": t_train})
         logger.log_restarts(hist)
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
                         parts["pre"], robot, config_yaml)
+        log.info("evaluating on %d scenes (%d control cycles)", len(scenes_eval), ctrl.steps)
         results, ro, sb = run_evaluation(method, scenes_eval, world, ctrl)
+        _after_evaluation(method, results, ro, sb, world, scenes_eval, out, logger)
         results["training"] = {"seconds": t_train, "demonstrations": ds.N, "M": dcfg.M,
                                "features": parts["pre"].dim, "history": hist, "from_cache": hit is not None}
         results["seconds"] = time.perf_counter() - t0
@@ -377,18 +421,53 @@ def train(cfg, out_dir=None, progress=True) -> float:
             write_json(results, out / "results.json")
     finally:
         logger.close()
-    print(format_table(results))
-    print(f"run directory: {out}")
+    _say(format_table(results))
+    _say(f"run directory: {out}")
     return float(results["summary"]["grasp_error_mean"])
 
 
-def evaluate(cfg, out_dir=None) -> float:
+def _after_evaluation(method, results, ro, sb, world, scenes, out: Path, logger) -> None:
+    """What the viewer and TensorBoard need of an evaluation: ``rollout.npz`` and the per-cycle curves.
+
+    ``rollout.npz`` (:func:`tric.view.load_run` reads it): ``q`` (B, T+1, 14) float32 every
+    control cycle of every scene, ``names`` (B,), ``scenes`` (the scenes in the scene-file
+    format), ``grasp_error`` and ``success`` (B,), ``joint_names`` and the curves of
+    :func:`tric.tblog.rollout_curves` (``curve_f``, ``curve_target_distance``,
+    ``curve_clearance``, (B, T+1)).
+    """
+    import io
+
+    import numpy as np
+    import yaml
+
+    from tric.fileio import atomic_write
+    from tric.tblog import rollout_curves
+
+    curves = rollout_curves(method, ro, sb, world)
+    rows = {r["name"]: r for r in results["scenes"]}
+    arrays = {"q": ro.q.detach().cpu().numpy().astype(np.float32), "names": np.array(list(sb.names)),
+              "scenes": np.array(yaml.safe_dump({"scenes": [s.to_dict() for s in scenes]}, sort_keys=False)),
+              "grasp_error": np.array([rows[n]["grasp_error"] for n in sb.names]),
+              "success": np.array([bool(rows[n]["success"]) for n in sb.names]),
+              "joint_names": np.array(list(world.robot.joint_names)), "method": np.array(method.name),
+              **{f"curve_{k}": v.astype(np.float32) for k, v in curves.items()}}
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write(out / "rollout.npz", lambda tmp: Path(tmp).write_bytes(buf.getvalue()))
+    logger.log_rollout_curves(curves, list(sb.names))
+
+
+def evaluate(cfg, out_dir=None, progress=True) -> float:
     """``python evaluate.py``: score the teacher or a checkpoint on ``scene`` / ``eval.scenes_file``."""
     from tric.checkpoint import controller_from_checkpoint
     from tric.tblog import RunLogger
 
+    from tric.progress import set_enabled
+
     out = _output_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    set_enabled(progress)
+    log.info("run directory: %s", out)
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
     if cfg.get("checkpoint"):
@@ -398,15 +477,20 @@ def evaluate(cfg, out_dir=None) -> float:
     else:
         raise ConfigError(f"evaluate.py needs checkpoint=RUN_DIR or method=teacher (got method={cfg.get('method')!r})")
     scenes = eval_scenes(cfg, default=cfg.scene)
+    log.info("evaluating %s on %d scenes (%d control cycles)", method.name, len(scenes), ctrl.steps)
     results, ro, sb = run_evaluation(method, scenes, world, ctrl)
     write_json(results, out / "results.json")
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:
-        logger.log_evaluation(method, results, ro, sb, robot, scenes, pictures=bool(cfg.eval.pictures))
+        from omegaconf import OmegaConf
+
+        logger.log_config(OmegaConf.to_yaml(cfg, resolve=True))
+        _after_evaluation(method, results, ro, sb, world, scenes, out, logger)
+        logger.log_evaluation(method, results, ro, sb, robot, scenes, pictures=bool(cfg.eval.pictures), cfg=cfg)
     finally:
         logger.close()
-    print(format_table(results))
-    print(f"run directory: {out}")
+    _say(format_table(results))
+    _say(f"run directory: {out}")
     return float(results["summary"]["grasp_error_mean"])
 
 
@@ -422,6 +506,7 @@ def main_guard(fn, cfg):
     try:
         return fn(cfg)
     except (ConfigError, SceneError, RobotModelError, CheckpointError, DemonstrationError, TrainingError) as exc:
+        log.error("%s", exc)  # the log file keeps it too (Hydra's console handler writes to stdout)
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
 

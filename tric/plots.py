@@ -396,3 +396,52 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
         ax.legend(fontsize=8, frameon=False)
     _save(fig, path, dpi)
     return fig
+
+
+# ---------------------------------------------------------------------------------- rollouts
+CURVE_LABELS = {"f": "learned cost f(phi(q))", "target_distance": "fingertip distance to target (m)",
+                "clearance": "clearance (m)"}
+
+
+def rollout_curves_figure(curves: Mapping, names: Sequence[str], path=None, dpi: int = 100):
+    """Per-control-cycle curves of an evaluation rollout, one panel per quantity, one line per scene.
+
+    Parameters
+    ----------
+    curves : mapping of str to (B, T+1) array
+        :func:`tric.tblog.rollout_curves` (``f``, ``target_distance``, ``clearance``).
+    names : sequence of str
+        (B,) scene names (legend, outside the panels).
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    keys = [k for k in ("f", "target_distance", "clearance") if k in curves]
+    if not keys:
+        raise ValueError("no curves to draw")
+    fig = _figure(4.2 * len(keys) + 1.8, 3.6)
+    B = np.asarray(curves[keys[0]]).shape[0]
+    right = 1.0 - 1.8 / (4.2 * len(keys) + 1.8)
+    fig.subplots_adjust(left=0.06, right=right - 0.01, bottom=0.15, top=0.86, wspace=0.3)
+    lines = []
+    for j, k in enumerate(keys):
+        ax = fig.add_subplot(1, len(keys), j + 1)
+        a = np.asarray(curves[k], dtype=np.float64)
+        for b in range(B):
+            (ln,) = ax.plot(np.arange(a.shape[1]), a[b], lw=0.9, color=f"C{b % 10}",
+                            ls=("-", "--", ":")[(b // 10) % 3])
+            if j == 0:
+                lines.append(ln)
+        if k == "clearance":
+            ax.axhline(0.0, color="C3", lw=0.8, ls="--")
+        ax.set_xlabel("control cycle")
+        ax.set_title(CURVE_LABELS.get(k, k), fontsize=10)
+        ax.grid(True, alpha=0.3)
+        ax.spines[["top", "right"]].set_visible(False)
+    fig.legend(lines, [str(n) for n in names], loc="center left", bbox_to_anchor=(right, 0.5), fontsize=7,
+               frameon=False, title="scene", title_fontsize=8)
+    fig.suptitle("Evaluation rollouts, per control cycle", fontsize=11)
+    _save(fig, path, dpi)
+    return fig

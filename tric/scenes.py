@@ -98,6 +98,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from tric.paths import conf_dir
+
 SPHERE = 0
 BOX = 1
 CYLINDER = 2
@@ -111,8 +113,8 @@ TABLE_Z = 0.0
 TOL = 1e-9
 """Tolerance (m) of the table and overlap checks."""
 
-SCENE_CONF_DIR = Path(__file__).resolve().parent.parent / "conf" / "scene"
-"""Where the built-in scene-set configs live (the source tree's ``conf/scene``)."""
+SCENE_CONF_DIR = conf_dir() / "scene"
+"""Where the built-in scene-set configs live (``conf/scene`` of a checkout, ``tric/conf/scene`` of a wheel)."""
 
 # size fields of each shape in the file format, in the order of the size row
 _SIZE_FIELDS = {"sphere": ("radius",), "box": ("size",), "cylinder": ("radius", "length")}

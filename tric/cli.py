@@ -1,0 +1,39 @@
+"""Console scripts of the installed package (``[project.scripts]`` in ``pyproject.toml``).
+
+    tric-train [overrides]          # = python train.py   (Hydra, configs in the package)
+    tric-evaluate [overrides]       # = python evaluate.py
+    tric-report SWEEP... [--out D]  # = python -m tric.report
+
+The Hydra mains read the configs from :func:`tric.paths.conf_dir` (``tric/conf`` of a wheel,
+``conf/`` of a checkout), so they work from any folder; run and sweep directories are made
+below the current folder, as with the scripts.
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig
+
+from tric.paths import conf_dir
+from tric.pipeline import evaluate, main_guard, train
+
+_CONF = str(conf_dir())
+
+
+@hydra.main(config_path=_CONF, config_name="config", version_base="1.3")
+def train_main(cfg: DictConfig) -> float:
+    """``tric-train``: train a method, evaluate it, print the table (see ``train.py``)."""
+    return main_guard(train, cfg)
+
+
+@hydra.main(config_path=_CONF, config_name="evaluate", version_base="1.3")
+def evaluate_main(cfg: DictConfig) -> float:
+    """``tric-evaluate``: score the teacher or a checkpoint (see ``evaluate.py``)."""
+    return main_guard(evaluate, cfg)
+
+
+def report_main(argv=None) -> None:
+    """``tric-report``: RESULTS.md-style tables and figures from sweep folders (:mod:`tric.report`)."""
+    from tric.report import main
+
+    main(argv)
