@@ -85,7 +85,7 @@ def test_submitit_local_sweep_and_report(tmp_path_factory):
     for job in (0, 1):
         assert (_job(tmp / "sweep", job) / "results.json").is_file()
     text = report([tmp / "sweep"], tmp / "report")
-    assert "data.M=4" in text and text.count("| 2 |") == 1  # one variant, two seeds
+    assert "M = 4" in text and text.count("| 2 |") == 1  # one variant, two seeds
     assert "cache_dir" not in text  # where data is stored is no part of a variant (tric.report.STORAGE_KEYS)
     assert (tmp / "report" / "report.md").is_file()
 

@@ -156,7 +156,7 @@ def test_train_writes_run_directory(work, tric_run):
     assert conf["train"]["iterations"] == 5 and conf["data"]["M"] == 8 and conf["control"]["steps"] == 60
     # log.json and the event file carry the same eval scalars as results.json
     log = json.loads((out / "log.json").read_text())["scalars"]
-    assert log["eval/grasp_error_mean"][-1][1] == pytest.approx(ret, abs=1e-12)
+    assert log["score/grasp_error_mean"][-1][1] == pytest.approx(ret, abs=1e-12)
     assert "loss/total" in log and len(log["loss/total"]) >= 2
     assert [v for _, v in log["loss/total"]] == hist["total"]  # the kept restart's iterations
     assert [v for _, v in log["select/imitation_error"]] == errs
@@ -165,8 +165,8 @@ def test_train_writes_run_directory(work, tric_run):
     ea = EventAccumulator(str(out))
     ea.Reload()
     tags = set(ea.Tags()["scalars"])
-    assert {"loss/total", "eval/grasp_error_mean", "eval/success_rate"} <= tags, tags
-    assert ea.Scalars("eval/grasp_error_mean")[-1].value == pytest.approx(ret, abs=1e-6)
+    assert {"loss/total", "score/grasp_error_mean", "score/success_rate"} <= tags, tags
+    assert ea.Scalars("score/grasp_error_mean")[-1].value == pytest.approx(ret, abs=1e-6)
 
 
 @pytest.mark.slow

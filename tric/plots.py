@@ -301,7 +301,7 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
                                hlines: Mapping[str, float] | None = None, x_order: Sequence | None = None,
                                xscale: str = "linear", xlabel: str | None = None, ylabel: str | None = None,
                                title: str | None = None, ylim=None, dodge: float | None = None, path=None,
-                               dpi: int = 100):
+                               dpi: int = 100, yerr_label: str | None = None, legend_outside: bool = True):
     """A metric against a parameter, one line with error bars per series (Figs. 5, 6, 7).
 
     Parameters
@@ -330,7 +330,11 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
     dodge : float, optional
         Horizontal offset between series (in x units; default 0.06 for categorical x, 0 else).
     path : str or Path, optional
-        Save a PNG there.
+        Save a PNG there (and a PDF beside it for a ``.png`` path).
+    yerr_label : str, optional
+        What the error bars are (e.g. ``"std over seeds"``): the legend's title says so.
+    legend_outside : bool
+        The legend right of the axes, off the data (default); else inside, where matplotlib finds room.
 
     Returns
     -------
@@ -358,9 +362,10 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
     n = len(groups)
     if dodge is None:
         dodge = 0.06 if categorical else 0.0
-    fig = _figure(6.0, 4.2)
+    fig = _figure(8.4 if legend_outside else 6.0, 4.2)
     ax = fig.add_subplot(1, 1, 1)
-    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.13, top=0.9)
+    fig.subplots_adjust(left=0.1 if legend_outside else 0.13, right=0.66 if legend_outside else 0.97, bottom=0.13,
+                        top=0.9)
     markers = "osD^vP*X"
     for i, (name, rs) in enumerate(groups.items()):
         rs = sorted(rs, key=xv)
@@ -382,6 +387,8 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
         if len(xs_all) <= 8:
             ax.set_xticks(xs_all, [f"{v:g}" for v in xs_all])
             ax.minorticks_off()
+        if xscale == "log" and len(xs_all) > 1:
+            ax.set_xlim(xs_all[0] / 1.25, xs_all[-1] * 1.25)
     if ylim is not None:
         ax.set_ylim(*ylim)
     elif all(float(r[y]) >= 0 for r in rows) and all(float(v) >= 0 for v in (hlines or {}).values()):
@@ -393,8 +400,15 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
     ax.grid(True, alpha=0.3)
     ax.spines[["top", "right"]].set_visible(False)
     if ax.get_legend_handles_labels()[1]:
-        ax.legend(fontsize=8, frameon=False)
+        title = f"error bars: {yerr_label}" if yerr_label else None
+        if legend_outside:
+            ax.legend(fontsize=8, frameon=False, loc="center left", bbox_to_anchor=(1.02, 0.5), title=title,
+                      title_fontsize=8)
+        else:
+            ax.legend(fontsize=8, frameon=False, loc="best", title=title, title_fontsize=8)
     _save(fig, path, dpi)
+    if path is not None and str(path).endswith(".png"):
+        fig.savefig(str(path)[:-4] + ".pdf")
     return fig
 
 

@@ -62,9 +62,10 @@ class RunLogger:
             self.writer = SummaryWriter(log_dir=str(self.out))
 
     # ----------------------------------------------------------------- primitives
-    def scalar(self, tag: str, value: float, step: int = 0) -> None:
+    def scalar(self, tag: str, value: float, step: int = 0, tensorboard: bool = True) -> None:
+        """``value`` at ``step`` into ``log.json`` and (``tensorboard``) the event file."""
         self.scalars.setdefault(tag, []).append([int(step), float(value)])
-        if self.writer is not None:
+        if self.writer is not None and tensorboard:
             self.writer.add_scalar(tag, float(value), int(step))
 
     def figure(self, tag: str, fig, png_name: str | None = None, step: int = 0) -> None:
@@ -143,7 +144,7 @@ class RunLogger:
         wrote its curves live into the run (one restart), a TRIC history's iterations are
         replayed through :meth:`training_callback` (the same tags); ``select/imitation_error``
         and ``select/final_loss`` get one point per restart (step = restart index),
-        ``select/selected`` the index kept, and a text table marks the kept restart.
+        ``select/selected`` (``log.json`` only) the index kept, and a text table marks the kept restart.
         """
         if "iteration" in hist and not self._live_main:
             cb = self.training_callback()
@@ -155,7 +156,7 @@ class RunLogger:
             if row["imitation_error"] is not None:
                 self.scalar("select/imitation_error", row["imitation_error"], r)
             self.scalar("select/final_loss", row["final_loss"], r)
-        self.scalar("select/selected", hist.get("selected", 0))
+        self.scalar("select/selected", hist.get("selected", 0), tensorboard=False)  # TensorBoard: the text table
         if len(rows) > 1:
             sel = hist.get("selected", 0)
             lines = ["| restart | seed | final loss | imitation error | kept |", "|---|---|---|---|---|"]
@@ -196,8 +197,8 @@ class RunLogger:
 
         rows = results["scenes"]
         n = min(GRASP_PANELS, len(rows))
-        titles = [f"{r['name']}: {r['grasp_error']:.2f}" for r in rows[:n]]
-        fig = grasp_figure(robot, ro.q[:n, -1], list(scenes)[:n], titles=titles)
+        fig = grasp_figure(robot, ro.q[:n, -1], list(scenes)[:n], titles=[r["name"] for r in rows[:n]],
+                           errors=[r["grasp_error"] for r in rows[:n]], success=[r["success"] for r in rows[:n]])
         self.figure(f"eval/{name}_grasps", fig, f"grasps_{name}.png")
         from tric.viz import grasp_scene, save_glb
 

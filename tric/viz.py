@@ -10,7 +10,7 @@ What is drawn
   meshed with :mod:`trimesh` (cylinders with ``sections`` = 16 sides, boxes), moved to its
   link's world pose and flat-shaded with a light from above the camera; arm links grey, the
   SDH dark;
-* the target object in red, obstacles in translucent grey, the table top (z = 0) as a
+* the target object in red, obstacles in translucent blue with dark edges, the table top (z = 0) as a
   translucent square of 0.1 m tiles around the workspace;
 * optionally the landmark frames (Sec. 4.1) as dots: fingertips ``tip_1..3`` (large; finger 1
   orange, finger 2 green, thumb blue), lower digits ``digit_1..3`` (small, same colours),
@@ -50,8 +50,11 @@ VIEWS = ("overview", "close-up")
 ARM_COLOR = (0.70, 0.72, 0.76)
 HAND_COLOR = (0.36, 0.38, 0.44)
 TARGET_COLOR = (0.84, 0.15, 0.16)
-OBSTACLE_COLOR = (0.55, 0.57, 0.60)
-OBSTACLE_ALPHA = 0.35
+OBSTACLE_COLOR = (0.16, 0.40, 0.78)
+OBSTACLE_ALPHA = 0.55
+"""Obstacles: a saturated blue, half transparent (the arm behind stays visible), with dark edges."""
+OBSTACLE_EDGE = (0.05, 0.15, 0.40, 0.9)
+SUCCESS_COLOR, FAILURE_COLOR = "#1a7f37", "#c62828"
 TABLE_COLOR = (0.80, 0.72, 0.58)
 TABLE_ALPHA = 0.35
 LANDMARK_COLORS = {
@@ -365,7 +368,7 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
     eye = view_direction(elev, azim)
     light = _light(eye)
 
-    # every face of the picture: (tri (F,3,3), normal (F,3), rgb (F,3), alpha)
+    # every face of the picture: (tri (F,3,3), normal (F,3), rgb (F,3), alpha[, edge rgba])
     parts = []
     tri, nrm, rgb = robot_triangles(robot, q)
     parts.append((tri[0], nrm[0], rgb, 1.0))
@@ -379,7 +382,7 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
     parts.append((t_tri, t_nrm, np.tile(TARGET_COLOR, (len(t_tri), 1)), 1.0))
     for o in obj.obstacles:
         o_tri, o_nrm = _object_triangles(o)
-        parts.append((o_tri, o_nrm, np.tile(OBSTACLE_COLOR, (len(o_tri), 1)), OBSTACLE_ALPHA))
+        parts.append((o_tri, o_nrm, np.tile(OBSTACLE_COLOR, (len(o_tri), 1)), OBSTACLE_ALPHA, OBSTACLE_EDGE))
 
     # limits
     centre = np.asarray(obj.target[1])[:3, 3]
@@ -402,7 +405,20 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
 
     # cull faces looking away, shade, one collection for the painter's sort
     verts, face_rgba, edge_rgba = [], [], []
-    for tri_k, nrm_k, rgb_k, alpha in parts:
+    obstacle_edges, clipped = [], []
+    for tri_k, nrm_k, rgb_k, alpha, *edge in parts:
+        if edge:  # obstacles: every edge drawn (the back ones too), so that the box reads as a box
+            segs = _outline_segments(tri_k)
+            if view == "close-up":  # an obstacle reaching out of the cube is cut at its faces
+                segs = np.array([c for c in (_clip_polygon(sg, lo, hi) for sg in segs) if len(c) == 2]).reshape(-1, 2, 3)
+                front = nrm_k @ eye > 1e-9
+                for t, c in zip(tri_k[front], _shade(rgb_k[front], nrm_k[front], light)):
+                    poly = _clip_polygon(t, lo, hi)
+                    if len(poly) >= 3:
+                        clipped.append((poly, (*c, alpha)))
+            obstacle_edges.append((segs, edge[0]))
+            if view == "close-up":
+                continue
         front = nrm_k @ eye > 1e-9
         if view == "close-up":  # faces wholly outside the cube only cost time
             inside = ((tri_k >= lo - 0.05) & (tri_k <= hi + 0.05)).all(-1).any(-1)
@@ -426,10 +442,20 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
             tab = Poly3DCollection(quads, facecolors=(*TABLE_COLOR, TABLE_ALPHA),
                                    edgecolors=(*(0.6 * np.asarray(TABLE_COLOR)), 0.5), linewidths=0.4, zorder=0)
             ax.add_collection3d(tab, autolim=False)
-    if verts:
-        coll = Poly3DCollection(np.concatenate(verts), facecolors=np.concatenate(face_rgba),
-                                edgecolors=np.concatenate(edge_rgba), linewidths=0.35, zorder=1)
+    if verts or clipped:
+        polys = list(np.concatenate(verts)) if verts else []
+        fc = list(np.concatenate(face_rgba)) if verts else []
+        ec = list(np.concatenate(edge_rgba)) if verts else []
+        for poly, rgba in clipped:
+            polys.append(poly)
+            fc.append(rgba)
+            ec.append((*rgba[:3], 0.0))
+        coll = Poly3DCollection(polys, facecolors=fc, edgecolors=ec, linewidths=0.35, zorder=1)
         ax.add_collection3d(coll, autolim=False)
+    for segs, edge in obstacle_edges:
+        from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+        ax.add_collection3d(Line3DCollection(segs, colors=[edge], linewidths=0.9, zorder=2), autolim=False)
     if path_points is not None:
         p = np.asarray(path_points, dtype=np.float64).reshape(-1, 3)
         ax.plot(p[:, 0], p[:, 1], p[:, 2], color=PATH_COLOR, lw=1.3, zorder=3)
@@ -458,6 +484,48 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
     return ax
 
 
+def _clip_polygon(poly: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``poly`` (P, 3) cut to the box [lo, hi] (Sutherland-Hodgman; a 2-point polygon is a segment)."""
+    pts = [np.asarray(p, dtype=np.float64) for p in poly]
+    closed = len(pts) > 2
+    for axis in range(3):
+        for bound, sign in ((lo[axis], 1.0), (hi[axis], -1.0)):
+            out = []
+            n = len(pts)
+            pairs = [(pts[i], pts[(i + 1) % n]) for i in range(n if closed else n - 1)]
+            if not pairs:
+                return np.zeros((0, 3))
+            for a, b in pairs:
+                da, db = sign * (a[axis] - bound), sign * (b[axis] - bound)
+                if da >= 0:
+                    out.append(a)
+                if (da >= 0) != (db >= 0):
+                    out.append(a + (b - a) * (da / (da - db)))
+                if not closed and db >= 0 and (a is pairs[-1][0]):
+                    out.append(b)
+            pts = out
+            if len(pts) < 2:
+                return np.zeros((0, 3))
+    return np.array(pts)
+
+
+def _outline_segments(tri: np.ndarray) -> np.ndarray:
+    """(S, 2, 3) the edges of a triangle mesh between faces that are not coplanar (a box's 12 edges)."""
+    from collections import defaultdict
+
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-12)
+    faces_of = defaultdict(list)
+    key = np.round(tri, 6)
+    for f in range(len(tri)):
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            e = tuple(sorted((tuple(key[f, a]), tuple(key[f, b]))))
+            faces_of[e].append(f)
+    segs = [np.array(e) for e, fs in faces_of.items()
+            if len(fs) != 2 or abs(float(normals[fs[0]] @ normals[fs[1]])) < 0.999]
+    return np.stack(segs) if segs else np.zeros((0, 2, 3))
+
+
 # ---------------------------------------------------------------------------------- figures
 def _new_figure(width: float, height: float):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -478,7 +546,7 @@ def _save(fig, path, dpi) -> None:
 
 def grasp_figure(robot, qs, scenes, titles: Sequence[str] | None = None, views: Sequence[str] = VIEWS,
                  path=None, errors=None, landmarks: bool = True, ncols: int | None = None,
-                 panel_size: float = 2.3, dpi: int = 100):
+                 panel_size: float = 2.3, dpi: int = 100, success=None, legend: bool = True):
     """Final postures of a batch of scenes: for each scene an overview and a close-up.
 
     Parameters
@@ -503,6 +571,12 @@ def grasp_figure(robot, qs, scenes, titles: Sequence[str] | None = None, views: 
     panel_size : float
         Inches per panel.
     dpi : int
+    success : (B,) sequence of bool, optional
+        Each scene's success (:mod:`tric.evaluation`): "success" (green) or "FAILURE" (red)
+        appended to its title, in that colour.
+    legend : bool
+        A legend under the panels: the finger colours (finger 1, finger 2, thumb, palm centre),
+        target, obstacle.
 
     Returns
     -------
@@ -527,22 +601,50 @@ def grasp_figure(robot, qs, scenes, titles: Sequence[str] | None = None, views: 
         if len(err) != B:
             raise ValueError(f"{len(err)} errors for {B} scenes")
         names = [f"{n}  e = {e:.3f}" for n, e in zip(names, err)]
+    colors = ["black"] * B
+    if success is not None:
+        ok = [bool(v) for v in (success.tolist() if hasattr(success, "tolist") else success)]
+        if len(ok) != B:
+            raise ValueError(f"{len(ok)} success flags for {B} scenes")
+        names = [f"{n}  {'success' if v else 'FAILURE'}" for n, v in zip(names, ok)]
+        colors = [SUCCESS_COLOR if v else FAILURE_COLOR for v in ok]
     nc = ncols or math.ceil(math.sqrt(B))
     nr = math.ceil(B / nc)
     V = len(views)
-    fig = _new_figure(nc * V * panel_size, nr * (panel_size + 0.25))
-    subs = np.asarray(fig.subfigures(nr, nc, squeeze=False)).reshape(-1)
+    strip = 0.42 if legend else 0.0  # inches for the legend row
+    fig = _new_figure(nc * V * panel_size, nr * (panel_size + 0.25) + strip)
+    ratios = [panel_size + 0.25] * nr + ([strip] if legend else [])
+    subs = np.asarray(fig.subfigures(len(ratios), nc, squeeze=False, height_ratios=ratios))[:nr].reshape(-1)
     for b, sub in enumerate(subs):
         if b >= B:
             continue
         sub.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.9, wspace=0.0)
-        sub.suptitle(names[b], fontsize=9, y=0.97)
+        sub.suptitle(names[b], fontsize=9, y=0.97, color=colors[b])
         for v, view in enumerate(views):
             ax = sub.add_subplot(1, V, v + 1, projection="3d")
             render_scene(ax, robot, q[b], objs[b], view=view,
                          landmarks=landmarks and view == "close-up")
+    if legend:
+        fig.legend(handles=legend_handles(landmarks, any(o.obstacles for o in objs)), loc="lower center",
+                   ncols=7, fontsize=8, frameon=False, bbox_to_anchor=(0.5, 0.0))
     _save(fig, path, dpi)
     return fig
+
+
+def legend_handles(landmarks: bool = True, obstacles: bool = True) -> list:
+    """Legend entries of the pictures: the fingertip colours (dots), target and obstacle (patches)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    h = []
+    if landmarks:
+        for lm, text in (("tip_1", "finger 1 tip"), ("tip_2", "finger 2 tip"), ("tip_3", "thumb tip"),
+                         ("palm_center", "palm centre")):
+            h.append(Line2D([], [], ls="none", marker="o", ms=6, color=LANDMARK_COLORS[lm], label=text))
+    h.append(Patch(facecolor=TARGET_COLOR, label="target"))
+    if obstacles:
+        h.append(Patch(facecolor=(*OBSTACLE_COLOR, OBSTACLE_ALPHA), edgecolor=OBSTACLE_EDGE, label="obstacle"))
+    return h
 
 
 def trajectory_figure(robot, q_traj, scene, every: int | None = None, views: Sequence[str] = VIEWS, title=None,
