@@ -406,9 +406,11 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
                       title_fontsize=8)
         else:
             ax.legend(fontsize=8, frameon=False, loc="best", title=title, title_fontsize=8)
-    _save(fig, path, dpi)
-    if path is not None and str(path).endswith(".png"):
-        fig.savefig(str(path)[:-4] + ".pdf")
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=dpi, bbox_inches="tight")
+        if str(path).endswith(".png"):
+            fig.savefig(str(path)[:-4] + ".pdf", bbox_inches="tight")
     return fig
 
 

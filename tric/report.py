@@ -179,8 +179,15 @@ def label(key: str, value: str) -> str:
     return f"{key} = {value}"
 
 
+LABEL_ORDER = ("model", "model.K", "loss.alpha_g", "data.M", "data.N", "eval.scenes")
+"""The order of the parts of a variant's name (the paper's: "K = 30, L_g on"); other keys follow."""
+
+
 def variant_label(variant, skip=()) -> str:
-    return ", ".join(label(k, v) for k, v in variant if k not in skip) or "defaults"
+    """``(("loss.alpha_g", "0.4"), ("model.K", "30"))`` -> ``"K = 30, L_g on"`` (``"defaults"`` if empty)."""
+    items = sorted(((k, v) for k, v in variant if k not in skip),
+                   key=lambda kv: (LABEL_ORDER.index(kv[0]) if kv[0] in LABEL_ORDER else len(LABEL_ORDER), kv[0]))
+    return ", ".join(label(k, v) for k, v in items) or "defaults"
 
 
 # ------------------------------------------------------------------------------- jobs
@@ -303,26 +310,36 @@ def _figure(section: Section, exp: str, rows: list[dict], teacher: dict, out: Pa
                                      xscale="log" if section.log_x else "linear", xlabel=xlabel,
                                      ylabel="grasp error", title=section.figure, yerr_label="std over seeds")
     name = f"{exp}.png"
-    fig.savefig(out / name, dpi=150)
-    fig.savefig(out / f"{exp}.pdf")
+    fig.savefig(out / name, dpi=150, bbox_inches="tight")
+    fig.savefig(out / f"{exp}.pdf", bbox_inches="tight")
     return [name]
 
 
 # ------------------------------------------------------------------------------- document
+def common_overrides(variants) -> tuple:
+    """The ``(key, value)`` pairs every variant of an experiment shares (one sweep's command-line settings)."""
+    vs = [set(v) for v in variants]
+    return tuple(sorted(set.intersection(*vs))) if len(vs) > 1 else ()
+
+
 def _table(section: Section, exp: str, variants: dict, csv_rows: list) -> tuple[list[str], list[dict]]:
-    lines = [f"**`experiment={exp}`**", "",
+    common = common_overrides(variants)
+    head = f"**`experiment={exp}`**"
+    if common:
+        head += " with " + ", ".join(f"`{k}={v}`" for k, v in common) + " in every run"
+    lines = [head, "",
              "| variant | grasp error (mean +- std over seeds) | success | collision-free | per seed | runs | paper |",
              "|---|---|---|---|---|---|---|"]
     rows = []
     for variant, runs in sorted(variants.items(), key=lambda kv: _sort_key(kv[0])):
         s = summarize(runs)
-        name = variant_label(variant)
-        paper = _paper(section, exp, variant)
+        name = variant_label(tuple(kv for kv in variant if kv not in common))
+        paper = _paper(section, exp, variant) if not common else ""
         per_seed = ", ".join(f"{e:.3f}" for e in s["per_seed"])
         lines.append(f"| {name} | {s['grasp_error_mean']:.3f} +- {s['grasp_error_std']:.3f} | "
                      f"{s['success_rate']:.2f} | {s['collision_free_rate']:.2f} | {per_seed} | {s['runs']} | "
                      f"{paper} |")
-        rows.append({**s, "variant": variant, "variant_dict": dict(variant)})
+        rows.append({**s, "variant": tuple(kv for kv in variant if kv not in common), "variant_dict": dict(variant)})
         csv_rows.append({"section": section.key, "experiment": exp, "variant": name,
                          "overrides": " ".join(f"{k}={v}" for k, v in variant), "runs": s["runs"],
                          "grasp_error_mean": f"{s['grasp_error_mean']:.6f}",
