@@ -132,6 +132,9 @@ class RolloutViewer:
         self.server = viser.ViserServer(host=host, port=port, label=f"tric: {Path(run_dir).name}", verbose=False)
         self.port = self.server.get_port()
         self.server.scene.set_up_direction("+z")
+        cam = self.server.initial_camera  # from the front left, onto the workspace (tric.viz's overview)
+        cam.position, cam.look_at = (1.55, -1.25, 1.05), (0.4, 0.0, 0.35)
+        cam.fov = 50.0 * np.pi / 180.0
         self.server.scene.add_grid("/table", width=1.6, height=1.6, cell_size=0.1, position=(0.4, 0.0, 0.0))
         urdf = yourdfpy.URDF.load(str(getattr(self.robot, "path", None) or default_urdf_path()))
         self.urdf = ViserUrdf(self.server, urdf, root_node_name="/robot")
