@@ -296,7 +296,7 @@ def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int, callback=None):
         kw = dict(alpha_n=float(cfg.loss.alpha_n), alpha_g=float(cfg.loss.alpha_g), alpha_w=float(cfg.loss.alpha_w),
                   iterations=int(cfg.train.iterations), seed=seed)
         rounds = int(cfg.train.get("offending_rounds", 0))
-        cost, hist = train_cost(steps, K, callback=callback, **kw)
+        cost, hist = train_cost(steps, K, callback=None if rounds else callback, **kw)  # retrained below: replayed
         if rounds:
             import copy
 

@@ -72,7 +72,9 @@ class Section:
     log_x : bool
         Logarithmic x axis.
     teacher : tuple of str
-        Scene sets whose teacher runs get a row (and a dashed line in the figure).
+        Scene sets whose teacher runs get a row in the section's teacher table.
+    teacher_line : tuple of str
+        Scene sets whose teacher runs get a dashed line in the figure.
     paper : tuple of (dict, str)
         The paper's numbers: ``({override: value}, "0.09 +- 0.02")`` matches every variant
         with those overrides; ``({"method": "teacher", "scene": S}, ...)`` a teacher row.
@@ -89,6 +91,7 @@ class Section:
     figure: str = ""
     log_x: bool = False
     teacher: tuple = ()
+    teacher_line: tuple = ()
     paper: tuple = ()
     paper_text: str = ""
     pictures: tuple = field(default_factory=tuple)
@@ -106,12 +109,12 @@ SECTIONS: tuple[Section, ...] = (
                               "TRIC, seed 0, on the validation scenes"),)),
     Section("fig5_samples", "Fig. 5: the number of noisy samples M", ("fig5_samples",),
             intro="`python train.py -m experiment=fig5_samples`: M in {5, 10, 20, 40, 60} x K in {0, 30} x L_g on/off.",
-            x="data.M", figure="Fig. 5: the effect of M", log_x=True, teacher=("validation",),
+            x="data.M", figure="Fig. 5: the effect of M", log_x=True, teacher_line=("validation",),
             paper_text="\"More samples allow better training of f, but with 60 samples the performance is close to "
                        "the teacher\"; \"the term L_g ... is beneficial\" (curves only, no numbers)."),
     Section("fig6_demos", "Fig. 6: the number of demonstrations N", ("fig6_demos",),
             intro="`python train.py -m experiment=fig6_demos`: N in {3, 9, 27} x K in {0, 30} x L_g on/off.",
-            x="data.N", figure="Fig. 6: the effect of N", log_x=True, teacher=("validation",),
+            x="data.N", figure="Fig. 6: the effect of N", log_x=True, teacher_line=("validation",),
             paper_text="\"with as few as 3 trajectories TRIC could learn grasping\"; \"the mediocre performance of "
                        "TRIC with K = 30 at N = 9\" (curves only, no numbers)."),
     Section("fig7_dpl", "Fig. 7: distance between training and test scenes", ("fig7_dpl",),
@@ -301,7 +304,7 @@ def _figure(section: Section, exp: str, rows: list[dict], teacher: dict, out: Pa
     if any(isinstance(t[x], str) for t in table):
         order = [label(x, v) for v in sorted({r["variant_dict"][x] for r in rows})]
     hlines = {"success threshold (0.25)": 0.25}
-    for s in section.teacher:
+    for s in section.teacher_line:
         if s in teacher:
             hlines[f"teacher ({s})"] = teacher[s]["results"]["summary"]["grasp_error_mean"]
     xlabel = {"data.M": "M (noisy samples per time step)", "data.N": "N (demonstrations)",

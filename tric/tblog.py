@@ -120,8 +120,15 @@ class RunLogger:
         (:meth:`mark_kept` names the kept one once chosen).
         """
         if restarts == 1 or self.writer is None:
-            self._live_main = self._live_main or (restarts == 1)
-            return self.training_callback(None if restarts == 1 else _NullWriter(), bar)
+            cb = self.training_callback(None if restarts == 1 else _NullWriter(), bar)
+            if restarts > 1:
+                return cb
+
+            def live(*args):  # the run's own curves come live (no replay), once a training calls back
+                self._live_main = True
+                cb(*args)
+
+            return live
         from torch.utils.tensorboard import SummaryWriter
 
         folder = self.out / "restarts" / f"{r}_seed{seed}"

@@ -51,8 +51,8 @@ ARM_COLOR = (0.70, 0.72, 0.76)
 HAND_COLOR = (0.36, 0.38, 0.44)
 TARGET_COLOR = (0.84, 0.15, 0.16)
 OBSTACLE_COLOR = (0.16, 0.40, 0.78)
-OBSTACLE_ALPHA = 0.55
-"""Obstacles: a saturated blue, half transparent (the arm behind stays visible), with dark edges."""
+OBSTACLE_ALPHA = 0.7
+"""Obstacles: a saturated blue, 70 % opaque (the arm behind stays visible), with dark edges."""
 OBSTACLE_EDGE = (0.05, 0.15, 0.40, 0.9)
 SUCCESS_COLOR, FAILURE_COLOR = "#1a7f37", "#c62828"
 TABLE_COLOR = (0.80, 0.72, 0.58)
