@@ -153,7 +153,7 @@ def test_tensorboard_run(trained):
     assert "score/grasp_error_mean" in {m.name.tag for m in exp.metric_infos}
     assert "config/text_summary" in main.Tags()["tensors"]
     assert not (trained / "hparams").exists()  # HParams live in the run itself
-    assert {"eval/tric_grasps", "eval/rollout_curves", "features/scores"} <= set(main.Tags()["images"])
+    assert {"pictures/tric_grasps", "pictures/rollout_curves", "pictures/feature_scores"} <= set(main.Tags()["images"])
 
 
 @pytest.mark.slow

@@ -18,8 +18,9 @@ lost. Adding a section is one :class:`Section` entry in :data:`SECTIONS`.
 
 Writes ``report.md``, ``report.csv`` (one row per experiment and variant) and the figures into
 ``--out`` (default: the first PATH); ``--results FILE`` writes the same document to FILE with
-figure links relative to FILE's folder (``benchmarks/reproduce.sh``: ``--out results
---results RESULTS.md``).
+figure links relative to FILE's folder and the discussion merged (``benchmarks/reproduce.sh``:
+``--out results --results RESULTS.md``). Without ``--results`` (or ``--discussion DIR``) the
+report of one's own sweep carries the measured sections only.
 """
 
 from __future__ import annotations
@@ -420,7 +421,7 @@ def build(paths, out: Path, discussion_dir=None, link_prefix: str = "", sections
     jobs = [read_job(j) for j in find_jobs(paths)]
     groups = group(jobs)
     teacher = _teacher_jobs(jobs)
-    discussions = read_discussions(discussion_dir if discussion_dir is not None else DISCUSSION_DIR)
+    discussions = read_discussions(discussion_dir) if discussion_dir is not None else {}
     csv_rows: list = []
     shown = set()
     lines = ["# Results", "",
@@ -430,6 +431,9 @@ def build(paths, out: Path, discussion_dir=None, link_prefix: str = "", sections
              f"`tric.report.SECTIONS`. {METRIC_NOTE}", ""]
 
     def section_text(sec: Section) -> list[str]:
+        if not any(e in groups for e in sec.experiments) and not any(t in teacher for t in sec.teacher) \
+                and sec.key not in discussions:
+            return []  # nothing measured, nothing written
         body = []
         if sec.intro:
             body += [sec.intro, ""]
@@ -481,6 +485,11 @@ CSV_FIELDS = ("section", "experiment", "variant", "overrides", "runs", "grasp_er
 def report(paths, out: Path | None = None, results: Path | None = None, discussion_dir=None) -> str:
     """Write ``report.md``, ``report.csv`` and the figures into ``out``; the document to ``results`` too.
 
+    The discussion files (``discussion_dir``; :data:`DISCUSSION_DIR` when ``results`` is given
+    and no folder is named) are merged only into a document that asks for them: a plain report
+    of one's own sweep has the measured sections alone. A section with neither runs nor
+    discussion is left out.
+
     Returns
     -------
     str
@@ -488,6 +497,8 @@ def report(paths, out: Path | None = None, results: Path | None = None, discussi
     """
     out = Path(out or paths[0])
     out.mkdir(parents=True, exist_ok=True)
+    if discussion_dir is None and results is not None:
+        discussion_dir = DISCUSSION_DIR
     text, rows = build(paths, out, discussion_dir)
     (out / "report.md").write_text(text)
     with open(out / "report.csv", "w", newline="") as fh:
@@ -508,7 +519,8 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="folder for report.md, report.csv and the figures (default: the "
                                                 "first path)")
     ap.add_argument("--results", default=None, help="also write the document here (e.g. RESULTS.md)")
-    ap.add_argument("--discussion", default=None, help=f"folder of the discussion files (default: {DISCUSSION_DIR})")
+    ap.add_argument("--discussion", default=None, help=f"merge the discussion files of this folder (default with "
+                                                       f"--results: {DISCUSSION_DIR}; else none)")
     args = ap.parse_args(argv)
     print(report(args.paths, args.out, args.results, args.discussion))
 

@@ -10,11 +10,12 @@ names come from the overrides, ``conf/config.yaml``'s run and sweep directories)
   restart's imitation error and final loss (step = restart index).
 * ``rollout/*``: per control cycle on the evaluation scenes, the learned cost f (TRIC), the
   mean fingertip distance to the target surface and the clearance (mean and worst over scenes);
-  the figure ``eval/rollout_curves`` has every scene's curves.
+  the figure ``pictures/rollout_curves`` has every scene's curves.
 * HParams: the method and every setting a shipped experiment varies (:data:`HPARAMS`), with the
   evaluation metrics (``score/*``, written once, only there and in ``log.json``).
-* Text ``config``: the resolved config. Images: the feature scores (Fig. 9), the landmark-pair
-  maps (Fig. 10), the final grasps (also PNG beside the events).
+* Text ``config``: the resolved config. Images (``pictures/*``, sorted after the loss curves):
+  the feature scores (Fig. 9), the landmark-pair maps (Fig. 10), the final grasps (each scene
+  marked success or failure), the rollout curves (also PNG beside the events).
 
 The same scalars go to ``log.json`` so scripts can aggregate sweeps without TensorBoard.
 """
@@ -195,7 +196,7 @@ class RunLogger:
                 self.scalar(f"rollout/{key}_{'min' if key == 'clearance' else 'max'}", worst[t], t)
         from tric.plots import rollout_curves_figure
 
-        self.figure("eval/rollout_curves", rollout_curves_figure(curves, names), "rollout_curves.png")
+        self.figure("pictures/rollout_curves", rollout_curves_figure(curves, names), "rollout_curves.png")
 
     def _grasps(self, robot, ro, sb, scenes, results, pictures: bool, name: str):
         if not pictures:
@@ -206,7 +207,7 @@ class RunLogger:
         n = min(GRASP_PANELS, len(rows))
         fig = grasp_figure(robot, ro.q[:n, -1], list(scenes)[:n], titles=[r["name"] for r in rows[:n]],
                            errors=[r["grasp_error"] for r in rows[:n]], success=[r["success"] for r in rows[:n]])
-        self.figure(f"eval/{name}_grasps", fig, f"grasps_{name}.png")
+        self.figure(f"pictures/{name}_grasps", fig, f"grasps_{name}.png")
         from tric.viz import grasp_scene, save_glb
 
         save_glb(grasp_scene(robot, ro.q[:, -1], list(scenes)), self.out / f"grasps_{name}.glb")
@@ -224,8 +225,8 @@ class RunLogger:
 
             scores = cost.scores().detach().cpu()
             names = parts["pre"].names
-            self.figure("features/scores", feature_scores_figure(scores, names), "feature_scores.png")
-            self.figure("features/pair_maps", landmark_pair_maps_figure(scores, names), "feature_pair_maps.png")
+            self.figure("pictures/feature_scores", feature_scores_figure(scores, names), "feature_scores.png")
+            self.figure("pictures/feature_pair_maps", landmark_pair_maps_figure(scores, names), "feature_pair_maps.png")
             act = active_features(scores)
             results.setdefault("features", {})["active_95"] = int(act.to(torch.int64).sum())
             order = scores.argsort(descending=True)[:20].tolist()
