@@ -263,7 +263,14 @@ def _num(v):
 
 
 def _sort_key(variant):
-    return [(0, _num(v), "") if isinstance(_num(v), float) else (1, 0.0, str(v)) for _, v in variant]
+    """Numbers by value; named values (``model=...``) in the order of :data:`LABELS`, then by name."""
+    def one(k, v):
+        if isinstance(_num(v), float):
+            return (0, _num(v), "")
+        names = list(LABELS[k]) if isinstance(LABELS.get(k), dict) else []
+        return (1, float(names.index(v)) if v in names else float(len(names)), str(v))
+
+    return [one(k, v) for k, v in variant]
 
 
 def _teacher_jobs(jobs: list[dict]) -> dict:
