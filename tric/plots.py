@@ -301,7 +301,7 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
                                hlines: Mapping[str, float] | None = None, x_order: Sequence | None = None,
                                xscale: str = "linear", xlabel: str | None = None, ylabel: str | None = None,
                                title: str | None = None, ylim=None, dodge: float | None = None, path=None,
-                               dpi: int = 100):
+                               dpi: int = 100, yerr_label: str | None = None, legend_outside: bool = True):
     """A metric against a parameter, one line with error bars per series (Figs. 5, 6, 7).
 
     Parameters
@@ -330,7 +330,11 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
     dodge : float, optional
         Horizontal offset between series (in x units; default 0.06 for categorical x, 0 else).
     path : str or Path, optional
-        Save a PNG there.
+        Save a PNG there (and a PDF beside it for a ``.png`` path).
+    yerr_label : str, optional
+        What the error bars are (e.g. ``"std over seeds"``): the legend's title says so.
+    legend_outside : bool
+        The legend right of the axes, off the data (default); else inside, where matplotlib finds room.
 
     Returns
     -------
@@ -358,9 +362,10 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
     n = len(groups)
     if dodge is None:
         dodge = 0.06 if categorical else 0.0
-    fig = _figure(6.0, 4.2)
+    fig = _figure(8.4 if legend_outside else 6.0, 4.2)
     ax = fig.add_subplot(1, 1, 1)
-    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.13, top=0.9)
+    fig.subplots_adjust(left=0.1 if legend_outside else 0.13, right=0.66 if legend_outside else 0.97, bottom=0.13,
+                        top=0.9)
     markers = "osD^vP*X"
     for i, (name, rs) in enumerate(groups.items()):
         rs = sorted(rs, key=xv)
@@ -382,6 +387,8 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
         if len(xs_all) <= 8:
             ax.set_xticks(xs_all, [f"{v:g}" for v in xs_all])
             ax.minorticks_off()
+        if xscale == "log" and len(xs_all) > 1:
+            ax.set_xlim(xs_all[0] / 1.25, xs_all[-1] * 1.25)
     if ylim is not None:
         ax.set_ylim(*ylim)
     elif all(float(r[y]) >= 0 for r in rows) and all(float(v) >= 0 for v in (hlines or {}).values()):
@@ -393,6 +400,64 @@ def metric_vs_parameter_figure(table: Sequence[Mapping], x: str, y: str = "grasp
     ax.grid(True, alpha=0.3)
     ax.spines[["top", "right"]].set_visible(False)
     if ax.get_legend_handles_labels()[1]:
-        ax.legend(fontsize=8, frameon=False)
+        title = f"error bars: {yerr_label}" if yerr_label else None
+        if legend_outside:
+            ax.legend(fontsize=8, frameon=False, loc="center left", bbox_to_anchor=(1.02, 0.5), title=title,
+                      title_fontsize=8)
+        else:
+            ax.legend(fontsize=8, frameon=False, loc="best", title=title, title_fontsize=8)
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=dpi, bbox_inches="tight")
+        if str(path).endswith(".png"):
+            fig.savefig(str(path)[:-4] + ".pdf", bbox_inches="tight")
+    return fig
+
+
+# ---------------------------------------------------------------------------------- rollouts
+CURVE_LABELS = {"f": "learned cost f(phi(q))", "target_distance": "fingertip distance to target (m)",
+                "clearance": "clearance (m)"}
+
+
+def rollout_curves_figure(curves: Mapping, names: Sequence[str], path=None, dpi: int = 100):
+    """Per-control-cycle curves of an evaluation rollout, one panel per quantity, one line per scene.
+
+    Parameters
+    ----------
+    curves : mapping of str to (B, T+1) array
+        :func:`tric.tblog.rollout_curves` (``f``, ``target_distance``, ``clearance``).
+    names : sequence of str
+        (B,) scene names (legend, outside the panels).
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    keys = [k for k in ("f", "target_distance", "clearance") if k in curves]
+    if not keys:
+        raise ValueError("no curves to draw")
+    fig = _figure(4.2 * len(keys) + 1.8, 3.6)
+    B = np.asarray(curves[keys[0]]).shape[0]
+    right = 1.0 - 1.8 / (4.2 * len(keys) + 1.8)
+    fig.subplots_adjust(left=0.06, right=right - 0.01, bottom=0.15, top=0.86, wspace=0.3)
+    lines = []
+    for j, k in enumerate(keys):
+        ax = fig.add_subplot(1, len(keys), j + 1)
+        a = np.asarray(curves[k], dtype=np.float64)
+        for b in range(B):
+            (ln,) = ax.plot(np.arange(a.shape[1]), a[b], lw=0.9, color=f"C{b % 10}",
+                            ls=("-", "--", ":")[(b // 10) % 3])
+            if j == 0:
+                lines.append(ln)
+        if k == "clearance":
+            ax.axhline(0.0, color="C3", lw=0.8, ls="--")
+        ax.set_xlabel("control cycle")
+        ax.set_title(CURVE_LABELS.get(k, k), fontsize=10)
+        ax.grid(True, alpha=0.3)
+        ax.spines[["top", "right"]].set_visible(False)
+    fig.legend(lines, [str(n) for n in names], loc="center left", bbox_to_anchor=(right, 0.5), fontsize=7,
+               frameon=False, title="scene", title_fontsize=8)
+    fig.suptitle("Evaluation rollouts, per control cycle", fontsize=11)
     _save(fig, path, dpi)
     return fig
