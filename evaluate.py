@@ -8,7 +8,8 @@
 import hydra
 from omegaconf import DictConfig
 
-from tric.pipeline import evaluate, main_guard
+from tric.guard import main_guard, run_app
+from tric.pipeline import evaluate
 
 
 @hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
@@ -17,4 +18,4 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
-    main()
+    run_app(main)  # Hydra's own refusals: one line, exit code 2 (tric.guard)

@@ -9,7 +9,8 @@
 import hydra
 from omegaconf import DictConfig
 
-from tric.pipeline import main_guard, train
+from tric.guard import main_guard, run_app
+from tric.pipeline import train
 
 
 @hydra.main(config_path="conf", config_name="config", version_base="1.3")
@@ -18,4 +19,4 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
-    main()
+    run_app(main)  # Hydra's own refusals: one line, exit code 2 (tric.guard)

@@ -16,8 +16,10 @@ defaults:
 
 seed: 0          # training seed (cost / policy initialisation)
 hydra:            # sweeps: joblib runs one job per core (hydra.launcher.n_jobs=N to change)
+  run:              # unique_dir: created exclusively, _2, _3, ... when a run of the same second has it (tric.guard)
+    dir: ${unique_dir:outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}}
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: ${unique_dir:multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}}
     subdir: ${hydra.job.num}
 
 threads: 1       # torch intra-op threads (1: small batched steps run faster without thread hand-offs)

@@ -12,3 +12,8 @@ defaults:
 method: null       # teacher (a built-in method) when no checkpoint is given
 checkpoint: null   # a training run directory (or its checkpoint.pt)
 threads: 1
+hydra:
+  run:              # unique_dir: created exclusively, _2, _3, ... when a run of the same second has it (tric.guard)
+    dir: ${unique_dir:outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}}
+  sweep:
+    dir: ${unique_dir:multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}}

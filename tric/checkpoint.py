@@ -18,6 +18,7 @@ checkpoint or replaces a good one.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import torch
@@ -74,14 +75,18 @@ def load_checkpoint(path, robot) -> dict:
     p = resolve_path(path)
     if not p.is_file():
         raise CheckpointError(p, "no such checkpoint (pass a training run directory or its checkpoint.pt)")
+    _check_archive(p)
     try:
         ckpt = torch.load(p, weights_only=True, map_location="cpu")
     except Exception as exc:  # noqa: BLE001 - unreadable is one clear error
-        raise CheckpointError(p, f"cannot be read as a tric checkpoint: {type(exc).__name__}: {exc}") from None
+        # torch's own message may advise weights_only=False, which would run the file's code: never pass it on
+        raise CheckpointError(p, f"cannot be read as a tric checkpoint ({type(exc).__name__}: a damaged file, or one "
+                                 "holding objects other than tensors and plain data, which tric never loads)") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise CheckpointError(p, "not a tric checkpoint")
     if ckpt.get("version") != VERSION:
         raise CheckpointError(p, f"checkpoint version {ckpt.get('version')} (this tric reads {VERSION})")
+    _check_structure(p, ckpt)
     r = ckpt["robot"]
     if list(r["joint_names"]) != list(robot.joint_names):
         raise CheckpointError(p, f"made for robot '{r['name']}' with joints {r['joint_names']}, "
@@ -96,6 +101,53 @@ def load_checkpoint(path, robot) -> dict:
     return ckpt
 
 
+_STRUCTURE = {"method": str, "model": dict, "state_dict": dict, "preprocessing": dict, "robot": dict}
+_ROBOT = {"name": str, "fingerprint": str, "joint_names": list, "feature_names": list}
+_PRE = {"raw_names": list, "lo": torch.Tensor, "scale": torch.Tensor, "keep": torch.Tensor}
+
+
+def _check_archive(p: Path) -> None:
+    """Bound a checkpoint before torch reads it: file size and its zip members' declared sizes."""
+    import zipfile
+
+    from tric.limits import max_bytes
+
+    cap = max_bytes("TRIC_MAX_CHECKPOINT_MB")
+    size = p.stat().st_size
+    if size > cap:
+        raise CheckpointError(p, f"file is {size / 2**20:.1f} MB, above the limit of {cap / 2**20:g} MB "
+                                 "(TRIC_MAX_CHECKPOINT_MB)")
+    try:
+        with zipfile.ZipFile(p) as zf:
+            total = sum(i.file_size for i in zf.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError):
+        raise CheckpointError(p, "not a tric checkpoint (not a torch zip archive, or truncated)") from None
+    if total > cap:
+        raise CheckpointError(p, f"members hold {total / 2**20:.1f} MB uncompressed, above the limit of "
+                                 f"{cap / 2**20:g} MB (TRIC_MAX_CHECKPOINT_MB)")
+
+
+def _check_structure(p: Path, ckpt: dict) -> None:
+    """Every entry tric reads is there, of the right kind, and every tensor is finite."""
+    for group, want in (("", _STRUCTURE), ("robot.", _ROBOT), ("preprocessing.", _PRE)):
+        d = ckpt if not group else ckpt[group[:-1]]
+        for key, kind in want.items():
+            if key not in d:
+                raise CheckpointError(p, f"entry '{group}{key}' is missing")
+            if not isinstance(d[key], kind):
+                raise CheckpointError(p, f"entry '{group}{key}' is a {type(d[key]).__name__}, expected {kind.__name__}")
+    tensors = [(f"state_dict.{k}", v) for k, v in ckpt["state_dict"].items()]
+    tensors += [(f"preprocessing.{k}", ckpt["preprocessing"][k]) for k in ("lo", "scale")]
+    for name, t in tensors:
+        if not isinstance(t, torch.Tensor):
+            raise CheckpointError(p, f"entry '{name}' is a {type(t).__name__}, expected a tensor")
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise CheckpointError(p, f"entry '{name}' holds NaN or inf values")
+    for key, v in ckpt["model"].items():
+        if isinstance(v, float) and not math.isfinite(v):
+            raise CheckpointError(p, f"entry 'model.{key}' is {v}")
+
+
 def controller_from_checkpoint(path, robot):
     """Rebuild the controller (a method for the evaluator) from a checkpoint.
 
@@ -105,7 +157,22 @@ def controller_from_checkpoint(path, robot):
     ckpt : dict
     """
     ckpt = load_checkpoint(path, robot)
-    pre = FeaturePreprocessor.from_state_dict(ckpt["preprocessing"])
+    try:
+        return _rebuild(path, ckpt, robot), ckpt
+    except CheckpointError:
+        raise
+    except (KeyError, ValueError, TypeError, IndexError, RuntimeError) as exc:  # entries that do not fit together
+        what = f"entry {exc} is missing" if isinstance(exc, KeyError) else " ".join(str(exc).split())[:300]
+        raise CheckpointError(resolve_path(path), f"cannot rebuild the controller: {what}") from None
+
+
+def _rebuild(path, ckpt, robot):
+    """The controller of a checked checkpoint (see :func:`controller_from_checkpoint`)."""
+    pre_sd = ckpt["preprocessing"]
+    keep, n = pre_sd["keep"], len(pre_sd["raw_names"])
+    if keep.dtype not in (torch.int64, torch.int32) or keep.dim() != 1 or (keep.numel() and (keep.min() < 0 or keep.max() >= n)):
+        raise CheckpointError(resolve_path(path), f"entry 'preprocessing.keep' is not a list of feature indices below {n}")
+    pre = FeaturePreprocessor.from_state_dict(pre_sd)
     m = ckpt["model"]
     if ckpt["method"] == "tric":
         from tric.cost import Cost
@@ -117,7 +184,7 @@ def controller_from_checkpoint(path, robot):
             raise CheckpointError(resolve_path(path), f"cost parameters do not match the model settings: {exc}") from None
         if cost.D != pre.dim:
             raise CheckpointError(resolve_path(path), f"cost has {cost.D} inputs, preprocessing gives {pre.dim}")
-        return CostController(robot, cost, pre, m["delta1"], m["delta2"]), ckpt
+        return CostController(robot, cost, pre, float(m["delta1"]), float(m["delta2"]))
     if ckpt["method"] in ("dpl_mse", "dpl_howard"):
         from tric.dpl import Policy
         from tric.dpl_control import PolicyController
@@ -126,5 +193,5 @@ def controller_from_checkpoint(path, robot):
             policy = Policy.from_state_dict(ckpt["state_dict"])
         except (KeyError, ValueError) as exc:
             raise CheckpointError(resolve_path(path), f"policy parameters do not match: {exc}") from None
-        return PolicyController(robot, policy, pre, m["precision"], m["record_every"], name=ckpt["method"]), ckpt
+        return PolicyController(robot, policy, pre, float(m["precision"]), int(m["record_every"]), name=ckpt["method"])
     raise CheckpointError(resolve_path(path), f"unknown method {ckpt['method']!r}")

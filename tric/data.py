@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -273,18 +274,32 @@ def build_dataset(robot, scenes, demos_q: torch.Tensor, lengths: torch.Tensor, v
 
 def cached(key_parts: dict, cache_dir, build, progress: bool = True) -> DemoSet:
     """Load the data set for ``key_parts`` from ``cache_dir`` or build and store it atomically."""
+    from tric.fileio import file_lock
+
     key = cache_key({**key_parts, "format_version": FORMAT_VERSION})
     path = Path(cache_dir) / f"dataset-{key}.pt"
-    if path.is_file():
-        try:
-            ds = DemoSet.from_state_dict(torch.load(path, weights_only=True))
-            ds.check()
-            return ds
-        except Exception:  # noqa: BLE001 - a corrupt or inconsistent cache entry is rebuilt, never trusted
-            pass
-    ds = build()
-    atomic_torch_save(ds.state_dict(), path)
+    ds = _read_cached(path)
+    if ds is not None:
+        return ds
+    with file_lock(path.with_name(path.name + ".lock")):  # concurrent runs on one key build it once
+        ds = _read_cached(path)  # another run may have built it while this one waited
+        if ds is None:
+            ds = build()
+            atomic_torch_save(ds.state_dict(), path)
     return ds
+
+
+def _read_cached(path: Path) -> DemoSet | None:
+    """The cached data set at ``path``, or None when absent, unreadable or inconsistent."""
+    if not path.is_file():
+        return None
+    try:
+        ds = DemoSet.from_state_dict(torch.load(path, weights_only=True))
+        ds.check()
+        os.utime(path)  # the prune command (python -m tric.cache) keeps the most recently used
+        return ds
+    except Exception:  # noqa: BLE001 - a corrupt or inconsistent cache entry is rebuilt, never trusted
+        return None
 
 
 def _progress(enabled: bool, **kw):
@@ -320,15 +335,14 @@ def load_demonstrations(path, robot):
     from tric.scenes import parse_scenes
 
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except (OSError, ValueError) as exc:
-        raise DemonstrationError(path, f"cannot read as .npz: {exc}") from None
-    missing = {"q", "lengths", "scenes"} - set(data)
-    if missing:
-        raise DemonstrationError(path, f"missing array(s) {sorted(missing)} (need q, lengths, scenes)")
+    data = _read_npz(path)
     q, lengths = data["q"], data["lengths"]
+    from tric.limits import limit
+
+    if q.ndim == 3 and (q.shape[0] > limit("TRIC_MAX_SCENES") or q.shape[1] > limit("TRIC_MAX_STEPS") + 1):
+        raise DemonstrationError(path, f"q has shape {q.shape}: above the limits of {limit('TRIC_MAX_SCENES')} "
+                                       f"demonstrations (TRIC_MAX_SCENES) and {limit('TRIC_MAX_STEPS')} steps "
+                                       "(TRIC_MAX_STEPS)")
     n = robot.dof
     if q.ndim != 3 or q.shape[2] != n or q.shape[1] < 2:
         raise DemonstrationError(path, f"q must have shape (N, T+1, {n}) with T >= 1, got {q.shape}")
@@ -352,16 +366,90 @@ def load_demonstrations(path, robot):
                                            f"outside its limits [{lo[c]:.4f}, {hi[c]:.4f}]")
     import yaml
 
+    from tric.limits import safe_yaml_load
+
+    if data["scenes"].ndim != 0 or data["scenes"].dtype.kind != "U":
+        raise DemonstrationError(path, f"scenes must be one string (the scene-file YAML), got "
+                                       f"{data['scenes'].dtype} {data['scenes'].shape}")
+
+    def fail(problem):
+        raise DemonstrationError(f"{path}[scenes]", problem)
+
     try:
-        scenes = parse_scenes(yaml.safe_load(str(data["scenes"])), source=f"{path}[scenes]")
+        scenes = parse_scenes(safe_yaml_load(str(data["scenes"]), fail), source=f"{path}[scenes]")
     except yaml.YAMLError as exc:
-        raise DemonstrationError(path, f"scenes is not valid YAML: {exc}") from None
+        raise DemonstrationError(path, f"scenes is not valid YAML: {' '.join(str(exc).split())}") from None
     if len(scenes) != N:
         raise DemonstrationError(path, f"{len(scenes)} scenes for {N} demonstrations")
     qt = torch.from_numpy(np.where(np.isfinite(q), q, 0.0).astype(np.float64))
     for i in range(N):  # pad with the last state: padded entries never enter training
         qt[i, lengths[i] + 1:] = qt[i, lengths[i]]
     return qt, torch.from_numpy(lengths.astype(np.int64)), scenes
+
+
+DEMO_MEMBERS = {"q": ("f",), "lengths": ("i", "u"), "scenes": ("U",)}
+"""The members of a demonstrations ``.npz`` and the dtype kinds each may have."""
+
+
+def _read_npz(path: Path) -> dict:
+    """The arrays of a demonstrations ``.npz``, bounded before anything is decompressed.
+
+    The zip directory is read first: only the members of :data:`DEMO_MEMBERS` are accepted,
+    each at most ``TRIC_MAX_NPZ_MB`` uncompressed (the sizes the directory declares; the reader
+    stops there). Each member's ``.npy`` header is then read and its dtype and declared size
+    checked before its data are.
+    """
+    import zipfile
+
+    from tric.limits import max_bytes
+
+    def fail(problem):
+        raise DemonstrationError(path, problem)
+
+    if not path.is_file():
+        fail("no such file" if not path.exists() else "not a regular file")
+    cap = max_bytes("TRIC_MAX_NPZ_MB")
+    if path.stat().st_size > cap:
+        fail(f"file is {path.stat().st_size / 2**20:.1f} MB, above the limit of {cap / 2**20:g} MB (TRIC_MAX_NPZ_MB)")
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        fail(f"cannot read as .npz (not a zip archive, or truncated): {type(exc).__name__}")
+    out = {}
+    with zf:
+        infos = zf.infolist()
+        names = [i.filename for i in infos]
+        extra = sorted(set(names) - {f"{k}.npy" for k in DEMO_MEMBERS})
+        if extra or len(names) != len(set(names)):
+            fail(f"unexpected member(s) {extra or names}: a demonstrations file holds only q, lengths and scenes")
+        missing = sorted(k for k in DEMO_MEMBERS if f"{k}.npy" not in names)
+        if missing:
+            fail(f"missing array(s) {missing} (need q, lengths, scenes)")
+        for info in infos:
+            name = info.filename[:-4]
+            if info.file_size > cap:
+                fail(f"member {name} is {info.file_size / 2**20:.1f} MB uncompressed, above the limit of "
+                     f"{cap / 2**20:g} MB (TRIC_MAX_NPZ_MB)")
+            try:
+                with zf.open(info) as f:
+                    version = np.lib.format.read_magic(f)
+                    read_header = {(1, 0): np.lib.format.read_array_header_1_0,
+                                   (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+                    if read_header is None:
+                        fail(f"member {name}: unsupported .npy version {version}")
+                    shape, _, dtype = read_header(f)
+                    if dtype.hasobject or dtype.kind not in DEMO_MEMBERS[name]:
+                        fail(f"member {name} has dtype {dtype}, expected kind {'/'.join(DEMO_MEMBERS[name])}")
+                    n = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+                    if n > info.file_size:
+                        fail(f"member {name} declares {n} bytes of data in a {info.file_size}-byte member")
+                with zf.open(info) as f:  # checked: read it (read_array reads the header again)
+                    out[name] = np.lib.format.read_array(f, allow_pickle=False)
+            except DemonstrationError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - a damaged member: CRC, truncation, bad header
+                fail(f"member {name} cannot be read: {type(exc).__name__}: {' '.join(str(exc).split())[:200]}")
+    return out
 
 
 def save_demonstrations(path, q: torch.Tensor, lengths: torch.Tensor, scenes) -> None:

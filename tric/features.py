@@ -354,6 +354,10 @@ class FeaturePreprocessor:
         scale = torch.where(varying, 1.0 / rng.clamp_min(max(min_range, range_floor)), torch.zeros_like(rng))
         y01 = (y - lo) * scale
         idx = torch.nonzero(varying).squeeze(1)
+        if idx.numel() == 0:
+            raise ValueError(f"no feature varies by more than min_range={min_range:g} over the {y.shape[0]} fitting "
+                             "rows (equal postures?): fit the preprocessing on varied data (demonstrations and "
+                             "noisy samples)")
         yc = y01[:, idx] - y01[:, idx].mean(0)
         yc = yc / torch.linalg.vector_norm(yc, dim=0).clamp_min(1e-300)
         C = (yc.T @ yc).abs()

@@ -26,15 +26,9 @@ from tric.scenes import SceneError, grid_subset, load_scene_file, load_scene_set
 from tric.teacher import TeacherConfig, TeacherMethod
 from tric.world import World
 
-METHODS = ("tric", "dpl_mse", "dpl_howard")
-MODEL_KEYS = {"tric": {"name", "K", "delta1", "delta2", "prune_threshold", "range_floor"},
-              "dpl_mse": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"},
-              "dpl_howard": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"}}
+from tric.schema import METHODS, MODEL_KEYS, ConfigError  # noqa: F401 - the config schema lives in tric.schema
+
 _SOURCES = ("control.py", "teacher.py", "geometry.py", "world.py", "features.py", "robot.py", "data.py", "scenes.py")
-
-
-class ConfigError(ValueError):
-    """An unknown or invalid config value (names the key)."""
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -79,14 +73,24 @@ def teacher_config(cfg) -> TeacherConfig:
         raise ConfigError(f"teacher: {exc}") from None
 
 
-def eval_scenes(cfg, default=None):
-    """The evaluation scenes: ``eval.scenes_file``, else ``default`` (a scene config), else ``eval.scenes``."""
+def eval_scenes(cfg, default=None, robot=None):
+    """The evaluation scenes: ``eval.scenes_file``, else ``default`` (a scene config), else ``eval.scenes``.
+
+    With ``robot``, scenes out of its reach or inside its base are refused
+    (:func:`tric.scenes.check_scenes_for_robot`).
+    """
+    from tric.scenes import check_scenes_for_robot
+
     e = cfg.eval
     if e.get("scenes_file"):
-        return load_scene_file(e.scenes_file)
-    if default is not None:
-        return load_scene_set(default)
-    return load_scene_set(str(e.scenes))
+        scenes, source = load_scene_file(e.scenes_file), e.scenes_file
+    elif default is not None:
+        scenes, source = load_scene_set(default), f"scene set '{default.get('name', '?')}'"
+    else:
+        scenes, source = load_scene_set(str(e.scenes)), f"scene set '{e.scenes}'"
+    if robot is not None:
+        check_scenes_for_robot(scenes, robot, source)
+    return scenes
 
 
 def _source_hash() -> str:
@@ -153,6 +157,9 @@ def _data_spec(cfg, robot):
     demos = None
     if dcfg.demonstrations:
         q, lengths, scenes = load_demonstrations(dcfg.demonstrations, robot)
+        from tric.scenes import check_scenes_for_robot
+
+        check_scenes_for_robot(scenes, robot, f"{dcfg.demonstrations}[scenes]")
         used = scenes[: dcfg.N] if dcfg.N < len(scenes) else scenes
         key = {"demonstrations": hashlib.sha256(Path(dcfg.demonstrations).read_bytes()).hexdigest()}
         demos = (q, lengths)
@@ -344,7 +351,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     out.mkdir(parents=True, exist_ok=True)
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
-    scenes_eval = eval_scenes(cfg)  # fail early on a bad scene file
+    scenes_eval = eval_scenes(cfg, robot=robot)  # fail early on a bad scene file
     spec = _data_spec(cfg, robot)
     ds_all, used, dcfg = dataset(cfg, robot, world, progress, spec)
     ds = ds_all.subset(used)
@@ -391,13 +398,15 @@ def evaluate(cfg, out_dir=None) -> float:
     out.mkdir(parents=True, exist_ok=True)
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
+    if cfg.get("checkpoint") and cfg.get("method"):
+        raise ConfigError(f"checkpoint={cfg.checkpoint!r} and method={cfg.method!r}: give one of them, not both")
     if cfg.get("checkpoint"):
         method, _ = controller_from_checkpoint(cfg.checkpoint, robot)
     elif cfg.get("method") == "teacher":
         method = TeacherMethod(robot, teacher_config(cfg))
     else:
         raise ConfigError(f"evaluate.py needs checkpoint=RUN_DIR or method=teacher (got method={cfg.get('method')!r})")
-    scenes = eval_scenes(cfg, default=cfg.scene)
+    scenes = eval_scenes(cfg, default=cfg.scene, robot=robot)
     results, ro, sb = run_evaluation(method, scenes, world, ctrl)
     write_json(results, out / "results.json")
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
@@ -411,17 +420,7 @@ def evaluate(cfg, out_dir=None) -> float:
 
 
 def main_guard(fn, cfg):
-    """Run ``fn(cfg)`` turning the project's input errors into one clear message and exit code 2."""
-    import sys
+    """Validate ``cfg`` and run ``fn(cfg)``: bad input ends in one line and exit code 2 (:func:`tric.guard.main_guard`)."""
+    from tric.guard import main_guard as guard
 
-    from tric.checkpoint import CheckpointError
-    from tric.data import DemonstrationError
-    from tric.errors import RobotModelError
-    from tric.training import TrainingError
-
-    try:
-        return fn(cfg)
-    except (ConfigError, SceneError, RobotModelError, CheckpointError, DemonstrationError, TrainingError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
-
+    return guard(fn, cfg)

@@ -188,6 +188,17 @@ class Robot:
             raise RobotModelError(path, f"pytorch-kinematics cannot build a chain: {type(exc).__name__}: {exc}") from None
 
         joints = {j.name: j for j in urdf.robot.joints}
+        for j in urdf.robot.joints:  # NaN or inf numbers would surface as index errors deep in the geometry
+            if j.origin is not None and not np.isfinite(np.asarray(j.origin, dtype=np.float64)).all():
+                raise RobotModelError(path, f"joint '{j.name}' has a non-finite <origin>")
+            if j.type == "revolute" and j.limit is not None:
+                lo, hi = j.limit.lower, j.limit.upper
+                if lo is None or hi is None or not (math.isfinite(float(lo)) and math.isfinite(float(hi))):
+                    raise RobotModelError(path, f"joint '{j.name}' has a non-finite <limit lower={lo} upper={hi}>")
+            if j.mimic is not None:
+                for v in (j.mimic.multiplier, j.mimic.offset):
+                    if v is not None and not math.isfinite(float(v)):
+                        raise RobotModelError(path, f"joint '{j.name}' has a non-finite <mimic> value {v}")
         movable = [j for j in urdf.robot.joints if j.type != "fixed"]
         self.joint_names = [j.name for j in movable if j.mimic is None]
         if dof is not None and len(self.joint_names) != dof:
@@ -257,6 +268,27 @@ class Robot:
         # parent link of every frame, for adjacency in the collision model
         self.parent_link = {j.child: j.parent for j in urdf.robot.joints}
         self.collision_primitives = self._collision_primitives(urdf)
+        for cp in self.collision_primitives:
+            if not all(math.isfinite(v) and v > 0 for v in cp.size):
+                raise RobotModelError(path, f"link '{cp.link}' has a <collision> {cp.shape} with size {cp.size}: "
+                                            "every size must be a finite number > 0")
+            if not np.isfinite(cp.origin).all():
+                raise RobotModelError(path, f"link '{cp.link}' has a <collision> with a non-finite <origin>")
+        # what the description says about the workspace (scene checks, tric.scenes.check_scenes_for_robot)
+        path_joints = {}
+        for ln in self.parent_link:
+            chain_js, cur = [], ln
+            while cur in child_joint:
+                chain_js.append(child_joint[cur])
+                cur = child_joint[cur].parent
+            path_joints[ln] = chain_js
+        self.static_links = tuple(sorted(
+            {ln.name for ln in urdf.robot.links if ln.name not in self.parent_link}
+            | {ln for ln, js in path_joints.items() if all(j.type == "fixed" for j in js)}))
+        self.reach = max(sum(0.0 if j.origin is None else float(np.linalg.norm(np.asarray(j.origin)[:3, 3]))
+                             for j in path_joints.get(f, ())) for f in self.landmarks) if self.landmarks else 0.0
+        """Upper bound (m) of a landmark's distance from the root frame's origin (the sum of the
+        joint offsets along its chain), from the URDF."""
         self.fingerprint = hashlib.sha256(
             ("|".join(self.joint_names) + "#" + "|".join(self.landmarks) + "#" + text).encode()).hexdigest()[:16]
 

@@ -361,6 +361,42 @@ def check_scene(scene: Scene, source="<scene>") -> None:
             raise SceneError(source, "overlaps the target", scene=scene.name, field=f"obstacles[{i}]")
 
 
+def check_scenes_for_robot(scenes: Sequence[Scene], robot, source="<scenes>") -> None:
+    """Refuse scenes the robot cannot be asked to grasp in, from what its URDF says.
+
+    A target whose nearest point is farther from the robot's root frame than
+    :attr:`tric.robot.Robot.reach` (the sum of the joint offsets to its farthest landmark: no
+    posture reaches beyond it), and any object that overlaps a link no joint moves (the arm's
+    base, :attr:`tric.robot.Robot.static_links`), are refused: such a scene measures nothing.
+
+    Raises
+    ------
+    SceneError
+        Naming ``source``, the scene and the object.
+    """
+    fixed = []
+    prims = [cp for cp in robot.collision_primitives if cp.link in robot.static_links]
+    if prims:
+        q0 = torch.zeros(1, robot.dof, dtype=torch.float64)
+        poses = robot.link_poses(q0, [cp.link for cp in prims])[0].numpy()
+        for cp, T in zip(prims, poses):
+            W = T @ cp.origin
+            R = W[:3, :3]
+            rpy = (math.atan2(R[2, 1], R[2, 2]), math.asin(max(-1.0, min(1.0, -R[2, 0]))), math.atan2(R[1, 0], R[0, 0]))
+            size = tuple(cp.size) + (0.0,) * (3 - len(cp.size))
+            fixed.append((cp.link, Shape(cp.shape, size, tuple(W[:3, 3]), rpy)))
+    for s in scenes:
+        t = s.target
+        near = float(np.linalg.norm(t.position)) - float(np.linalg.norm(t.half_extents()))
+        if near > robot.reach:
+            raise SceneError(source, f"{near:.3f} m from the robot's base, beyond its reach of {robot.reach:.3f} m "
+                                     f"(the joint offsets of {robot.path.name})", scene=s.name, field="target.position")
+        for where, obj in [("target", t)] + [(f"obstacles[{i}]", o) for i, o in enumerate(s.obstacles)]:
+            for link, shape in fixed:
+                if shapes_overlap(obj, shape):
+                    raise SceneError(source, f"overlaps the robot's fixed link '{link}'", scene=s.name, field=where)
+
+
 # ---------------------------------------------------------------------------------- parsing
 class _Reader:
     """Checks values of a scene file or set config, raising :class:`SceneError` on the first
@@ -426,6 +462,17 @@ class _Reader:
             size = size + (0.0,) * (3 - len(size))
         position = self.vector(value["position"], f"{where}.position")
         rpy = self.vector(value["rpy"], f"{where}.rpy") if "rpy" in value else (0.0, 0.0, 0.0)
+        from tric.limits import limit
+
+        big_size, big_pos = limit("TRIC_MAX_SIZE_M"), limit("TRIC_MAX_COORDINATE_M")
+        for name, vals in ((f"{where}.{fields[0]}" if kind != "box" else f"{where}.size", size),):
+            if max(vals) > big_size:
+                self.fail(name, f"size {max(vals):g} m is above the limit of {big_size:g} m (TRIC_MAX_SIZE_M)")
+        if max(abs(v) for v in position) > big_pos:
+            self.fail(f"{where}.position", f"{position} is more than {big_pos:g} m from the robot's base "
+                                           "(TRIC_MAX_COORDINATE_M)")
+        if max(abs(v) for v in rpy) > 100.0:
+            self.fail(f"{where}.rpy", f"angles {rpy} rad: expected values within +-100 rad")
         return Shape(kind, size, position, rpy)
 
     def box(self, value, where):
@@ -450,6 +497,11 @@ def parse_scenes(data, source="<scenes>") -> list[Scene]:
     items = data["scenes"]
     if isinstance(items, (str, bytes)) or not isinstance(items, Sequence) or not items:
         top.fail("scenes", "expected a non-empty list of scenes")
+    from tric.limits import limit
+
+    if len(items) > limit("TRIC_MAX_SCENES"):
+        top.fail("scenes", f"{len(items)} scenes, above the limit of {limit('TRIC_MAX_SCENES')} "
+                           "(set TRIC_MAX_SCENES to allow more)")
     scenes, names = [], {}
     for index, item in enumerate(items):
         label = item.get("name") if isinstance(item, Mapping) and isinstance(item.get("name"), str) else f"#{index}"
@@ -465,6 +517,9 @@ def parse_scenes(data, source="<scenes>") -> list[Scene]:
         obstacles = [] if obstacles is None else obstacles
         if isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, Sequence):
             r.fail("obstacles", "expected a list")
+        if len(obstacles) > limit("TRIC_MAX_OBSTACLES"):
+            r.fail("obstacles", f"{len(obstacles)} obstacles, above the limit of {limit('TRIC_MAX_OBSTACLES')} "
+                                "per scene (set TRIC_MAX_OBSTACLES to allow more)")
         scene = Scene(label, target, tuple(r.shape(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)))
         check_scene(scene, source)
         scenes.append(scene)
@@ -481,14 +536,24 @@ def load_scene_file(path) -> list[Scene]:
     """
     import yaml
 
+    from tric.limits import check_file_size, safe_yaml_load
+
+    def fail(problem):
+        raise SceneError(path, problem)
+
     try:
-        text = Path(path).read_text()
+        if not Path(path).is_file():
+            fail("no such file" if not Path(path).exists() else "not a regular file")
+        check_file_size(path, "TRIC_MAX_SCENE_FILE_MB", fail)  # before reading (tric.limits)
+        text = Path(path).read_bytes().decode("utf-8")
     except OSError as exc:
         raise SceneError(path, f"cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(path, f"not a UTF-8 text file (byte {exc.start}): a scene file is YAML text") from None
     try:
-        data = yaml.safe_load(text)
+        data = safe_yaml_load(text, fail)
     except yaml.YAMLError as exc:
-        raise SceneError(path, f"not valid YAML: {exc}") from None
+        raise SceneError(path, f"not valid YAML: {' '.join(str(exc).split())}") from None
     return parse_scenes(data, path)
 
 
