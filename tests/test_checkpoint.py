@@ -167,8 +167,7 @@ def test_not_a_checkpoint_is_refused(tmp_path, robot, fitted, what):
         controller_from_checkpoint(path if what != "missing" else tmp_path / "nope", robot)
     msg = str(info.value)
     assert msg.startswith(str(tmp_path))
-    if what not in ("garbage", "pickled_object"):  # these carry torch's own (multi-line) explanation
-        assert "\n" not in msg, msg
+    assert "\n" not in msg and "weights_only=False" not in msg, msg  # one line, and never torch's unsafe advice
     expected = {"missing": "no such checkpoint", "garbage": "cannot be read", "other_dict": "not a tric checkpoint",
                 "list": "not a tric checkpoint", "version": "version", "pickled_object": "cannot be read",
                 "method": "unknown method"}[what]

@@ -121,7 +121,7 @@ def _check_archive(p: Path) -> None:
         with zipfile.ZipFile(p) as zf:
             total = sum(i.file_size for i in zf.infolist())
     except (zipfile.BadZipFile, OSError, ValueError, EOFError):
-        raise CheckpointError(p, "not a tric checkpoint (not a torch zip archive, or truncated)") from None
+        raise CheckpointError(p, "cannot be read as a tric checkpoint (not a torch zip archive, or truncated)") from None
     if total > cap:
         raise CheckpointError(p, f"members hold {total / 2**20:.1f} MB uncompressed, above the limit of "
                                  f"{cap / 2**20:g} MB (TRIC_MAX_CHECKPOINT_MB)")

@@ -281,11 +281,15 @@ def cached(key_parts: dict, cache_dir, build, progress: bool = True) -> DemoSet:
     ds = _read_cached(path)
     if ds is not None:
         return ds
-    with file_lock(path.with_name(path.name + ".lock")):  # concurrent runs on one key build it once
-        ds = _read_cached(path)  # another run may have built it while this one waited
-        if ds is None:
-            ds = build()
-            atomic_torch_save(ds.state_dict(), path)
+    lock = path.with_name(path.name + ".lock")
+    with file_lock(lock):  # concurrent runs on one key build it once
+        try:
+            ds = _read_cached(path)  # another run may have built it while this one waited
+            if ds is None:
+                ds = build()
+                atomic_torch_save(ds.state_dict(), path)
+        finally:  # removed while held: a later run finds the entry (or takes a fresh lock) and re-checks under it
+            lock.unlink(missing_ok=True)
     return ds
 
 

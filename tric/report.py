@@ -130,6 +130,16 @@ def main(argv=None):
     ap.add_argument("paths", nargs="+")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    import sys
+
+    for p in map(Path, args.paths):  # refuse before any work: one line, exit code 2
+        if not p.is_dir():
+            print(f"error: {p}: {'no such directory' if not p.exists() else 'not a directory'} "
+                  "(pass multirun/DATE/TIME or a run directory)", file=sys.stderr)
+            sys.exit(2)
+    if not find_jobs(args.paths):
+        print(f"error: {', '.join(args.paths)}: no runs found (no */.hydra/overrides.yaml)", file=sys.stderr)
+        sys.exit(2)
     print(report(args.paths, args.out))
 
 

@@ -303,7 +303,14 @@ class Robot:
             Naming the file and the problem, for anything it cannot use.
         """
         path = Path(path) if path is not None else default_urdf_path()
+        from tric.limits import check_file_size
+
+        def fail(problem):
+            raise RobotModelError(path, problem)
+
         try:
+            if path.is_file():
+                check_file_size(path, "TRIC_MAX_URDF_MB", fail)  # before reading (tric.limits)
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise RobotModelError(path, f"cannot read: {exc.strerror or exc}") from None

@@ -543,7 +543,7 @@ def load_scene_file(path) -> list[Scene]:
 
     try:
         if not Path(path).is_file():
-            fail("no such file" if not Path(path).exists() else "not a regular file")
+            fail("cannot read: " + ("no such file" if not Path(path).exists() else "not a regular file"))
         check_file_size(path, "TRIC_MAX_SCENE_FILE_MB", fail)  # before reading (tric.limits)
         text = Path(path).read_bytes().decode("utf-8")
     except OSError as exc:
