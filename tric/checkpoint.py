@@ -34,7 +34,7 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be used here (names the file and the problem)."""
 
     def __init__(self, path, problem):
-        super().__init__(f"{path}: {problem}")
+        super().__init__(f"{path}: {' '.join(str(problem).split())}")
 
 
 def save_checkpoint(path, method: str, model_hparams: dict, state_dict: dict, pre: FeaturePreprocessor, robot,

@@ -48,7 +48,7 @@ class DemonstrationError(ValueError):
     """A demonstration file that cannot be used (names the file and the problem)."""
 
     def __init__(self, path, problem):
-        super().__init__(f"{path}: {problem}")
+        super().__init__(f"{path}: {' '.join(str(problem).split())}")
 
 
 @dataclass

@@ -6,5 +6,5 @@ class RobotModelError(ValueError):
 
     def __init__(self, path, problem):
         self.path = str(path)
-        self.problem = problem
-        super().__init__(f"{self.path}: {problem}")
+        self.problem = " ".join(str(problem).split())  # one line, whatever a parser put in it
+        super().__init__(f"{self.path}: {self.problem}")

@@ -150,6 +150,12 @@ def _strict_parse(path: Path, text: str):
             cur = parent_of[cur]
 
 
+def _max_m(name: str) -> float:
+    from tric.limits import limit
+
+    return float(limit(name))
+
+
 class Robot:
     """A kinematic tree from a URDF, with coupled joints and batched FK.
 
@@ -191,6 +197,9 @@ class Robot:
         for j in urdf.robot.joints:  # NaN or inf numbers would surface as index errors deep in the geometry
             if j.origin is not None and not np.isfinite(np.asarray(j.origin, dtype=np.float64)).all():
                 raise RobotModelError(path, f"joint '{j.name}' has a non-finite <origin>")
+            if j.origin is not None and np.abs(np.asarray(j.origin, dtype=np.float64)[:3, 3]).max() > _max_m("TRIC_MAX_COORDINATE_M"):
+                raise RobotModelError(path, f"joint '{j.name}' has an <origin> offset above "
+                                            f"{_max_m('TRIC_MAX_COORDINATE_M'):g} m (TRIC_MAX_COORDINATE_M)")
             if j.type == "revolute" and j.limit is not None:
                 lo, hi = j.limit.lower, j.limit.upper
                 if lo is None or hi is None or not (math.isfinite(float(lo)) and math.isfinite(float(hi))):
@@ -269,9 +278,9 @@ class Robot:
         self.parent_link = {j.child: j.parent for j in urdf.robot.joints}
         self.collision_primitives = self._collision_primitives(urdf)
         for cp in self.collision_primitives:
-            if not all(math.isfinite(v) and v > 0 for v in cp.size):
+            if not all(math.isfinite(v) and 0 < v <= _max_m("TRIC_MAX_SIZE_M") for v in cp.size):
                 raise RobotModelError(path, f"link '{cp.link}' has a <collision> {cp.shape} with size {cp.size}: "
-                                            "every size must be a finite number > 0")
+                                            f"every size must be a finite number > 0 and <= {_max_m('TRIC_MAX_SIZE_M'):g} m")
             if not np.isfinite(cp.origin).all():
                 raise RobotModelError(path, f"link '{cp.link}' has a <collision> with a non-finite <origin>")
         # what the description says about the workspace (scene checks, tric.scenes.check_scenes_for_robot)

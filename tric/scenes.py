@@ -124,7 +124,7 @@ class SceneError(ValueError):
 
     def __init__(self, source, problem: str, *, scene: str | None = None, field: str | None = None):
         self.source = str(source)
-        self.problem = problem
+        self.problem = problem = " ".join(str(problem).split())  # one line
         self.scene = scene
         self.field = field
         parts = [self.source]
