@@ -183,7 +183,7 @@ def run_app(main) -> None:
         from omegaconf.errors import OmegaConfBaseException
 
         if isinstance(exc, (HydraException, OmegaConfBaseException, ValueError)):
-            msg = one_line(exc)
+            msg = _bad_override(exc) or one_line(exc)
             if isinstance(exc.__cause__, OmegaConfBaseException):
                 msg += " (" + one_line(exc.__cause__).split(" full_key:")[0] + ")"
             print(f"error: {msg}", file=sys.stderr)
@@ -191,3 +191,22 @@ def run_app(main) -> None:
         print(f"error: internal error: {type(exc).__name__}: {one_line(exc)} (set {DEBUG_ENV}=1 for the traceback)",
               file=sys.stderr)
         sys.exit(1)
+
+
+def _bad_override(exc) -> str | None:
+    """For an override that does not parse: the message naming it (Hydra's names no override)."""
+    from hydra.errors import OverrideParseException
+
+    if not isinstance(exc, OverrideParseException):
+        return None
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    for arg in sys.argv[1:]:
+        if arg.startswith("-"):
+            continue
+        try:
+            parser.parse_overrides([arg])
+        except OverrideParseException as e:
+            return f"override {arg!r} does not parse: {one_line(e).split(' See https')[0]}"
+    return None
