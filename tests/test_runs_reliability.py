@@ -152,4 +152,7 @@ def test_sigkill_during_each_write_loses_nothing(tmp_path):
             node = cfg
             for part in key.lstrip("+").split("."):
                 node = node[part]
+            if isinstance(node, dict):  # a group choice (scene=file): the chosen config's name
+                assert node.get("name") == value, (ck, key, value, node)
+                continue
             assert str(node) == value or yaml.safe_load(value) == node, (ck, key, value, node)
