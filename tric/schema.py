@@ -190,6 +190,10 @@ SCHEMA: dict[str, Key] = {
 }
 """Every checked key: ``"group.key" -> Key``."""
 
+APP_ONLY = {"method": "evaluate", "checkpoint": "evaluate", "seed": "train", "model": "train", "loss": "train",
+            "train": "train", "data": "train"}
+"""Top-level keys and groups that only one script reads."""
+
 CLOSED_GROUPS = ("model", "loss", "train", "data", "control", "teacher", "eval", "logger", "robot")
 """Groups whose unknown keys are refused (``scene`` is checked by its reader for its kind)."""
 
@@ -309,6 +313,8 @@ def validate(cfg, app: str = "train") -> None:
             continue
         if any(key.startswith(k + ".") for k, s in schema.items() if s.type == "any"):
             continue
+        if key in APP_ONLY and APP_ONLY[key] != app:
+            raise ConfigError(f"{key}: not a setting of {app}.py (it is one of {APP_ONLY[key]}.py)")
         if key in schema:
             if isinstance(value, str) and value == "???":
                 raise ConfigError(f"{key}: missing (give it as an override, {key}=...)")
@@ -341,7 +347,7 @@ def _cross_checks(c: dict, app: str) -> None:
         scene = c.get("scene")
         if (isinstance(scene, dict) and scene.get("kind") == "grid" and not data.get("demonstrations")
                 and data.get("N") not in (3, 9, 27)):
-            raise ConfigError(f"data.N={data.get('N')}: expected 3, 9 or 27 (the grid's documented subsets)")
+            raise ConfigError(f"data.N={data.get('N')}: expected one of the grid's documented subsets 3, 9 and 27")
     if app == "evaluate":
         if c.get("checkpoint") and c.get("method"):
             raise ConfigError(f"checkpoint={c['checkpoint']!r} and method={c['method']!r}: give one of them, not both")
