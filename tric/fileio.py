@@ -69,7 +69,7 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def clean_stale_temps(folder, depth: int = 1, max_age_s: float = 7 * 86400.0) -> list:
+def clean_stale_temps(folder, depth: int = 1, max_age_s: float = 7 * 86400.0, max_entries: int = 20000) -> list:
     """Remove the temporary files of killed :func:`atomic_write` calls under ``folder``.
 
     A temporary file is named ``<name>.tric-tmp.<host>.<pid>.<random><suffix>``; it is stale
@@ -81,6 +81,8 @@ def clean_stale_temps(folder, depth: int = 1, max_age_s: float = 7 * 86400.0) ->
     folder : str or Path
     depth : int
         Folder levels searched (1: ``folder`` itself).
+    max_entries : int
+        Stop after looking at this many directory entries (a bound on the time spent).
 
     Returns
     -------
@@ -94,6 +96,7 @@ def clean_stale_temps(folder, depth: int = 1, max_age_s: float = 7 * 86400.0) ->
     if not root.is_dir():
         return removed
     level = [root]
+    seen = 0
     for _ in range(max(depth, 1)):
         nxt = []
         for d in level:
@@ -101,6 +104,9 @@ def clean_stale_temps(folder, depth: int = 1, max_age_s: float = 7 * 86400.0) ->
                 entries = list(os.scandir(d))
             except OSError:
                 continue
+            seen += len(entries)
+            if seen > max_entries:
+                return removed
             for e in entries:
                 if e.is_dir(follow_symlinks=False):
                     nxt.append(Path(e.path))
