@@ -411,7 +411,7 @@ def _read_npz(path: Path) -> dict:
         raise DemonstrationError(path, problem)
 
     if not path.is_file():
-        fail("no such file" if not path.exists() else "not a regular file")
+        fail("cannot read: " + ("no such file" if not path.exists() else "not a regular file"))
     cap = max_bytes("TRIC_MAX_NPZ_MB")
     if path.stat().st_size > cap:
         fail(f"file is {path.stat().st_size / 2**20:.1f} MB, above the limit of {cap / 2**20:g} MB (TRIC_MAX_NPZ_MB)")
@@ -443,7 +443,8 @@ def _read_npz(path: Path) -> dict:
                         fail(f"member {name}: unsupported .npy version {version}")
                     shape, _, dtype = read_header(f)
                     if dtype.hasobject or dtype.kind not in DEMO_MEMBERS[name]:
-                        fail(f"member {name} has dtype {dtype}, expected kind {'/'.join(DEMO_MEMBERS[name])}")
+                        fail(f"member {name} has dtype {dtype}, expected "
+                             f"{ {'q': 'floating point', 'lengths': 'integer', 'scenes': 'a string'}[name] } values")
                     n = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
                     if n > info.file_size:
                         fail(f"member {name} declares {n} bytes of data in a {info.file_size}-byte member")
