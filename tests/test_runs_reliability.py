@@ -89,8 +89,9 @@ def test_bad_input_exits_2_with_one_line_and_failed(tmp_path):
 
 
 def test_two_runs_at_once_never_collide_and_build_once(tmp_path):
+    """Two identical trainings started together: two run directories, one data set, one fit."""
     base = str(tmp_path / "runs" / "same-second")
-    procs = [start("train.py", tiny(tmp_path, base), tmp_path) for _ in range(2)]
+    procs = [start("train.py", tiny(tmp_path, base) + ["train.cache=true"], tmp_path) for _ in range(2)]
     results = [finish(p) for p in procs]
     for rc, out, err in results:
         assert rc == 0, err[-2000:]
@@ -103,7 +104,9 @@ def test_two_runs_at_once_never_collide_and_build_once(tmp_path):
     built = sum(out.count("building the data set") for _, out, _ in results)
     assert built == 1, [out for _, out, _ in results]
     assert len(list((tmp_path / "cache").glob("dataset-*.pt"))) == 1
-    assert not temps(tmp_path)
+    assert sum(out.count("from the fit cache") for _, out, _ in results) == 1  # the fit too: one trains, one loads
+    assert len(list((tmp_path / "cache").glob("fit-*.pt"))) == 1
+    assert not list((tmp_path / "cache").glob("*.lock")) and not temps(tmp_path)
 
 
 KILLER = """

@@ -9,6 +9,7 @@ Both return the mean grasp error, so a Hydra sweeper can optimise it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import time
 from pathlib import Path
@@ -21,6 +22,7 @@ from tric.data import DataConfig, build_dataset, cache_key, cached, load_demonst
 from tric.evaluation import evaluate as run_evaluation
 from tric.evaluation import format_table, write_json
 from tric.features import FeaturePreprocessor, TaskFeatures
+from tric.fileio import file_lock
 from tric.robot import Robot
 from tric.scenes import SceneError, grid_subset, load_scene_file, load_scene_set
 from tric.teacher import TeacherConfig, TeacherMethod
@@ -356,9 +358,13 @@ def train(cfg, out_dir=None, progress=True) -> float:
     ds_all, used, dcfg = dataset(cfg, robot, world, progress, spec)
     ds = ds_all.subset(used)
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
+    fit_lock = contextlib.ExitStack()
     try:
         config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
         fit_path = fit_cache_path(cfg, robot, dcfg, spec) if bool(cfg.train.get("cache", False)) else None
+        if fit_path is not None:  # identical fits started together train once (tric.fileio.file_lock)
+            fit_lock.enter_context(file_lock(fit_path.with_name(fit_path.name + ".lock")))
+            fit_lock.callback(fit_path.with_name(fit_path.name + ".lock").unlink, missing_ok=True)  # as tric.data.cached
         hit = _load_fit(fit_path, robot) if fit_path is not None else None
         if hit is not None:
             method, parts, hist, t_train = hit
@@ -371,6 +377,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
             if fit_path is not None:
                 save_checkpoint(fit_path, parts["method"], parts["model_hparams"], parts["state_dict"], parts["pre"],
                                 robot, config_yaml, metrics={"history": hist, "seconds": t_train})
+        fit_lock.close()
         logger.log_restarts(hist)
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
                         parts["pre"], robot, config_yaml)
@@ -383,6 +390,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
         finally:
             write_json(results, out / "results.json")
     finally:
+        fit_lock.close()
         logger.close()
     print(format_table(results))
     print(f"run directory: {out}")
