@@ -28,6 +28,7 @@ from tric.scenes import SceneError, grid_subset, load_scene_file, load_scene_set
 from tric.teacher import TeacherConfig, TeacherMethod
 from tric.world import World
 
+from tric import guard as _guard  # noqa: F401 - registers the ${unique_dir:...} resolver of conf/*.yaml
 from tric.schema import METHODS, MODEL_KEYS, ConfigError  # noqa: F401 - the config schema lives in tric.schema
 
 _SOURCES = ("control.py", "teacher.py", "geometry.py", "world.py", "features.py", "robot.py", "data.py", "scenes.py")
