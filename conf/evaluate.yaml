@@ -15,5 +15,7 @@ threads: 1
 hydra:
   job:
     name: evaluate   # the log file is evaluate.log, also under tric-evaluate
-  run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}${tric_name:${hydra.overrides.task},_}
+  run:               # unique_dir: created exclusively, _2, _3, ... when a run of the same second has it (tric.guard)
+    dir: ${unique_dir:outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}${tric_name:${hydra.overrides.task},_}}
+  sweep:
+    dir: ${unique_dir:multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}}

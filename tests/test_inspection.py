@@ -167,8 +167,8 @@ def test_rollout_npz_is_what_was_scored(trained, robot):
     assert [bool(s) for s in run.success] == [r["success"] for r in res["scenes"]]
     np.testing.assert_allclose(run.grasp_error, [r["grasp_error"] for r in res["scenes"]], atol=1e-12)
     assert len(run.scenes[1].obstacles) == 1
-    # the clearance curve's minimum is results.json's min_clearance (float32 storage)
-    np.testing.assert_allclose(run.curves["clearance"].min(1), [r["min_clearance"] for r in res["scenes"]], atol=1e-6)
+    # the clearance curve's minimum is results.json's clearance_with_pad_allowance_m (float32 storage)
+    np.testing.assert_allclose(run.curves["clearance"].min(1), [r["clearance_with_pad_allowance_m"] for r in res["scenes"]], atol=1e-6)
     # fingertip traces against yourdfpy's forward kinematics (independent of pytorch-kinematics)
     import yourdfpy
 

@@ -9,6 +9,7 @@ Both return the mean grasp error, so a Hydra sweeper can optimise it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import time
@@ -22,15 +23,15 @@ from tric.data import DataConfig, build_dataset, cache_key, cached, load_demonst
 from tric.evaluation import evaluate as run_evaluation
 from tric.evaluation import format_table, write_json
 from tric.features import FeaturePreprocessor, TaskFeatures
+from tric.fileio import file_lock
 from tric.robot import Robot
 from tric.scenes import SceneError, grid_subset, load_scene_file, load_scene_set
 from tric.teacher import TeacherConfig, TeacherMethod
 from tric.world import World
 
-METHODS = ("tric", "dpl_mse", "dpl_howard")
-MODEL_KEYS = {"tric": {"name", "K", "delta1", "delta2", "prune_threshold", "range_floor"},
-              "dpl_mse": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"},
-              "dpl_howard": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"}}
+from tric import guard as _guard  # noqa: F401 - registers the ${unique_dir:...} resolver of conf/*.yaml
+from tric.schema import METHODS, MODEL_KEYS, ConfigError  # noqa: F401 - the config schema lives in tric.schema
+
 _SOURCES = ("control.py", "teacher.py", "geometry.py", "world.py", "features.py", "robot.py", "data.py", "scenes.py")
 
 
@@ -43,10 +44,6 @@ def _say(text: str) -> None:
     log.info(text)
     if not logging.getLogger().handlers:
         print(text, flush=True)
-
-
-class ConfigError(ValueError):
-    """An unknown or invalid config value (names the key)."""
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -109,14 +106,24 @@ def teacher_config(cfg) -> TeacherConfig:
         raise ConfigError(f"teacher: {exc}") from None
 
 
-def eval_scenes(cfg, default=None):
-    """The evaluation scenes: ``eval.scenes_file``, else ``default`` (a scene config), else ``eval.scenes``."""
+def eval_scenes(cfg, default=None, robot=None):
+    """The evaluation scenes: ``eval.scenes_file``, else ``default`` (a scene config), else ``eval.scenes``.
+
+    With ``robot``, scenes out of its reach or inside its base are refused
+    (:func:`tric.scenes.check_scenes_for_robot`).
+    """
+    from tric.scenes import check_scenes_for_robot
+
     e = cfg.eval
     if e.get("scenes_file"):
-        return load_scene_file(e.scenes_file)
-    if default is not None:
-        return load_scene_set(default)
-    return load_scene_set(str(e.scenes))
+        scenes, source = load_scene_file(e.scenes_file), e.scenes_file
+    elif default is not None:
+        scenes, source = load_scene_set(default), f"scene set '{default.get('name', '?')}'"
+    else:
+        scenes, source = load_scene_set(str(e.scenes)), f"scene set '{e.scenes}'"
+    if robot is not None:
+        check_scenes_for_robot(scenes, robot, source)
+    return scenes
 
 
 def _source_hash() -> str:
@@ -183,6 +190,9 @@ def _data_spec(cfg, robot):
     demos = None
     if dcfg.demonstrations:
         q, lengths, scenes = load_demonstrations(dcfg.demonstrations, robot)
+        from tric.scenes import check_scenes_for_robot
+
+        check_scenes_for_robot(scenes, robot, f"{dcfg.demonstrations}[scenes]")
         used = scenes[: dcfg.N] if dcfg.N < len(scenes) else scenes
         key = {"demonstrations": hashlib.sha256(Path(dcfg.demonstrations).read_bytes()).hexdigest()}
         demos = (q, lengths)
@@ -399,7 +409,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     out.mkdir(parents=True, exist_ok=True)
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
-    scenes_eval = eval_scenes(cfg)  # fail early on a bad scene file
+    scenes_eval = eval_scenes(cfg, robot=robot)  # fail early on a bad scene file
     phys = physics_settings(cfg)    # and on a bad eval.physics / eval.success
     spec = _data_spec(cfg, robot)
     from tric.progress import set_enabled
@@ -409,10 +419,14 @@ def train(cfg, out_dir=None, progress=True) -> float:
     ds_all, used, dcfg = dataset(cfg, robot, world, progress, spec)
     ds = ds_all.subset(used)
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
+    fit_lock = contextlib.ExitStack()
     try:
         config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
         logger.log_config(config_yaml)
         fit_path = fit_cache_path(cfg, robot, dcfg, spec) if bool(cfg.train.get("cache", False)) else None
+        if fit_path is not None:  # identical fits started together train once (tric.fileio.file_lock)
+            fit_lock.enter_context(file_lock(fit_path.with_name(fit_path.name + ".lock")))
+            fit_lock.callback(fit_path.with_name(fit_path.name + ".lock").unlink, missing_ok=True)  # as tric.data.cached
         hit = _load_fit(fit_path, robot) if fit_path is not None else None
         if hit is not None:
             method, parts, hist, t_train = hit
@@ -425,6 +439,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
             if fit_path is not None:
                 save_checkpoint(fit_path, parts["method"], parts["model_hparams"], parts["state_dict"], parts["pre"],
                                 robot, config_yaml, metrics={"history": hist, "seconds": t_train})
+        fit_lock.close()
         logger.log_restarts(hist)
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
                         parts["pre"], robot, config_yaml)
@@ -439,6 +454,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
         finally:
             write_json(results, out / "results.json")
     finally:
+        fit_lock.close()
         logger.close()
     _say(format_table(results))
     _say(f"run directory: {out}")
@@ -489,13 +505,15 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
     log.info("run directory: %s", out)
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
+    if cfg.get("checkpoint") and cfg.get("method"):
+        raise ConfigError(f"checkpoint={cfg.checkpoint!r} and method={cfg.method!r}: give one of them, not both")
     if cfg.get("checkpoint"):
         method, _ = controller_from_checkpoint(cfg.checkpoint, robot)
     elif cfg.get("method") == "teacher":
         method = TeacherMethod(robot, teacher_config(cfg))
     else:
         raise ConfigError(f"evaluate.py needs checkpoint=RUN_DIR or method=teacher (got method={cfg.get('method')!r})")
-    scenes = eval_scenes(cfg, default=cfg.scene)
+    scenes = eval_scenes(cfg, default=cfg.scene, robot=robot)
     log.info("evaluating %s on %d scenes (%d control cycles)", method.name, len(scenes), ctrl.steps)
     results, ro, sb = run_evaluation(method, scenes, world, ctrl, **physics_settings(cfg))
     write_json(results, out / "results.json")
@@ -514,18 +532,7 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
 
 
 def main_guard(fn, cfg):
-    """Run ``fn(cfg)`` turning the project's input errors into one clear message and exit code 2."""
-    import sys
+    """Validate ``cfg`` and run ``fn(cfg)``: bad input ends in one line and exit code 2 (:func:`tric.guard.main_guard`)."""
+    from tric.guard import main_guard as guard
 
-    from tric.checkpoint import CheckpointError
-    from tric.data import DemonstrationError
-    from tric.errors import RobotModelError
-    from tric.training import TrainingError
-
-    try:
-        return fn(cfg)
-    except (ConfigError, SceneError, RobotModelError, CheckpointError, DemonstrationError, TrainingError) as exc:
-        log.error("%s", exc)  # the log file keeps it too (Hydra's console handler writes to stdout)
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
-
+    return guard(fn, cfg)
