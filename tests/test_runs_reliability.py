@@ -96,7 +96,7 @@ def test_two_runs_at_once_never_collide_and_build_once(tmp_path):
     for rc, out, err in results:
         assert rc == 0, err[-2000:]
     dirs = sorted({line.split("run directory: ")[1].strip() for _, out, _ in results for line in out.splitlines()
-                   if line.startswith("run directory: ")})
+                   if "run directory: " in line})
     assert dirs == sorted([base, base + "_2"])
     for d in map(Path, dirs):
         assert json.loads((d / "results.json").read_text())["summary"]["grasp_error_mean"] >= 0
