@@ -9,6 +9,7 @@ defaults:
   - control: default
   - teacher: default
   - eval: default
+  - planner: none       # planner=ompl: the global planner of tric.planning
   - logger: tensorboard
   - experiment: null
   - override hydra/launcher: joblib   # -m sweeps run locally in parallel; hydra/launcher=submitit_slurm on a cluster

@@ -6,6 +6,7 @@ defaults:
   - control: default
   - teacher: default
   - eval: default
+  - planner: none       # planner=ompl: the global planner of tric.planning
   - logger: tensorboard
   - _self_
 

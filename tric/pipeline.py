@@ -79,6 +79,27 @@ def teacher_config(cfg) -> TeacherConfig:
         raise ConfigError(f"teacher: {exc}") from None
 
 
+def planner_config(cfg):
+    """The ``planner`` group (:class:`tric.planning.PlannerConfig`); ``planner: none`` when absent."""
+    from tric.planning import PlannerConfig
+
+    try:
+        group = cfg.get("planner")
+        return PlannerConfig.from_dict(_plain(group) if group is not None else {"name": "none"})
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"planner: {exc}") from None
+
+
+def evaluate_method(cfg, method, scenes, world, ctrl):
+    """The one evaluator, through the global planner when ``planner=ompl`` (:mod:`tric.planning`)."""
+    pcfg = planner_config(cfg)
+    if pcfg.name == "none":
+        return run_evaluation(method, scenes, world, ctrl)
+    from tric.planning import evaluate_planned
+
+    return evaluate_planned(method, scenes, world, ctrl, pcfg)
+
+
 def eval_scenes(cfg, default=None):
     """The evaluation scenes: ``eval.scenes_file``, else ``default`` (a scene config), else ``eval.scenes``."""
     e = cfg.eval
@@ -345,6 +366,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
     scenes_eval = eval_scenes(cfg)  # fail early on a bad scene file
+    planner_config(cfg)  # and on a bad planner setting
     spec = _data_spec(cfg, robot)
     ds_all, used, dcfg = dataset(cfg, robot, world, progress, spec)
     ds = ds_all.subset(used)
@@ -367,7 +389,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
         logger.log_restarts(hist)
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
                         parts["pre"], robot, config_yaml)
-        results, ro, sb = run_evaluation(method, scenes_eval, world, ctrl)
+        results, ro, sb = evaluate_method(cfg, method, scenes_eval, world, ctrl)
         results["training"] = {"seconds": t_train, "demonstrations": ds.N, "M": dcfg.M,
                                "features": parts["pre"].dim, "history": hist, "from_cache": hit is not None}
         results["seconds"] = time.perf_counter() - t0
@@ -391,6 +413,7 @@ def evaluate(cfg, out_dir=None) -> float:
     out.mkdir(parents=True, exist_ok=True)
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
+    planner_config(cfg)  # fail early on a bad planner setting
     if cfg.get("checkpoint"):
         method, _ = controller_from_checkpoint(cfg.checkpoint, robot)
     elif cfg.get("method") == "teacher":
@@ -398,7 +421,7 @@ def evaluate(cfg, out_dir=None) -> float:
     else:
         raise ConfigError(f"evaluate.py needs checkpoint=RUN_DIR or method=teacher (got method={cfg.get('method')!r})")
     scenes = eval_scenes(cfg, default=cfg.scene)
-    results, ro, sb = run_evaluation(method, scenes, world, ctrl)
+    results, ro, sb = evaluate_method(cfg, method, scenes, world, ctrl)
     write_json(results, out / "results.json")
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:

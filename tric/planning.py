@@ -54,17 +54,17 @@ class PlannerConfig:
 
     name: str = "none"             # none: today's local controller; ompl: this module
     algorithm: str = "RRTConnect"  # an OMPL geometric planner (PLANNERS)
-    time_limit: float = 5.0        # s of OMPL planning per scene (all goals together)
+    time_limit: float = 5.0        # CPU s (one core) of OMPL search per scene, all goals together
     seed: int = 0                  # OMPL's RNG and the random starts
-    pool: int = 2048               # random configurations screened for starts
-    starts: int = 192              # descents run at once (one batch)
-    descent_steps: int = 150       # control cycles of each descent
+    pool: int = 20000              # random configurations screened for starts
+    starts: int = 96               # descents run at once (one batch)
+    descent_steps: int = 80        # control cycles of each descent
     goals: int = 4                 # lowest-cost goals tried, best first
     pre_distance: float = 0.08     # m: pre-grasp = last descent cycle with the palm this far from the target
     start_radius: float = 0.25     # m: random starts have the palm centre between pre_distance and this from the target
     margin_fraction: float = 0.5   # valid state: every pair >= this x the controller's margin of its kind
-    resolution: float = 0.02       # rad: max joint change between checked states along a motion
-    simplify: float = 1.0          # s of path simplification (0: none)
+    resolution: float = 0.03       # rad: max joint change between checked states along a motion
+    simplify: float = 0.5          # s of path simplification (0: none)
     track_speed: float = 0.04      # rad per cycle of the reference along the path (max_step is 0.05)
     track_precision: float = 1e3
     settle: int = 20               # cycles holding the pre-grasp before the method takes over
@@ -139,7 +139,7 @@ class StateChecker:
     def __init__(self, world, scene, ctrl: ControllerConfig, margin_fraction: float, dtype=torch.float64):
         self.world, self.scene, self.dtype = world, scene, dtype
         self.ctrl, self.fraction = ctrl, float(margin_fraction)
-        self.lower, self.upper = world.robot.lower.to(dtype), world.robot.upper.to(dtype)
+        self.lower, self.upper = world.robot.lower.to(torch.float64), world.robot.upper.to(torch.float64)
         self._fns: dict = {}   # batch size -> the world's clearance bound to that many copies of the scene
         self.calls = 0         # clearance calls
         self.states = 0        # states checked
@@ -162,6 +162,7 @@ class StateChecker:
 
     def valid(self, q: torch.Tensor) -> torch.Tensor:
         """(B,) bool: within the joint limits and every pair at least its (fractional) margin."""
+        q = q.to(torch.float64)
         inside = ((q >= self.lower - 1e-12) & (q <= self.upper + 1e-12)).all(-1)
         return inside & (self.slack(q) >= 0.0)
 
@@ -219,7 +220,7 @@ def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: Planne
     """
     from tric.teacher import home_posture
 
-    dt = checker.dtype
+    dt = torch.float64
     lo, hi = robot.lower.to(dt), robot.upper.to(dt)
     home = home_posture(dt)
     arm = 7 if robot.dof >= 7 else robot.dof
@@ -253,15 +254,16 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
     checker = checker or StateChecker(world, scene, ctrl, cfg.margin_fraction)
     if generator is None:
         generator = torch.Generator().manual_seed(int(cfg.seed))
-    sb1 = batch([scene], dtype=checker.dtype)
+    dt = torch.float64  # the descents run in the evaluation's precision
+    sb1 = batch([scene], dtype=dt)
     q0 = random_starts(robot, checker, method_cost(method, sb1, world), world.target_sdf(sb1), cfg, generator)
     n = robot.dof
-    empty = torch.zeros(0, n, dtype=checker.dtype)
+    empty = torch.zeros(0, n, dtype=dt)
     if q0.shape[0] == 0:
-        return GoalSet(empty, empty, torch.zeros(0, dtype=checker.dtype), torch.zeros(0, dtype=torch.long), 0,
+        return GoalSet(empty, empty, torch.zeros(0, dtype=dt), torch.zeros(0, dtype=torch.long), 0,
                        time.perf_counter() - t0)
     S = q0.shape[0]
-    sb = batch([scene] * S, dtype=checker.dtype)
+    sb = batch([scene] * S, dtype=dt)
     dctrl = dataclasses.replace(ctrl, steps=int(cfg.descent_steps))
     merit = method.merit_for(sb, world) if hasattr(method, "merit_for") else None
     ro = rollout(method.tasks_for(sb, world), q0, robot, world.clearance_fn(sb), dctrl, merit)
@@ -277,7 +279,8 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
     t_idx = torch.arange(T1).expand(S, -1)
     pre = torch.where(far, t_idx, torch.zeros_like(t_idx)).amax(-1)  # 0 (the start) when never far
     q_pre = ro.q[torch.arange(S), pre]
-    pre_ok = checker.valid(q_pre)
+    reached = sdf[:, -1] < cfg.pre_distance  # a goal has the palm nearer than its pre-grasp
+    pre_ok = checker.valid(q_pre) & reached
     cost = torch.where(pre_ok, cost, torch.full_like(cost, float("inf")))
     order = torch.argsort(cost)
     keep = order[torch.isfinite(cost[order])][: cfg.goals]
@@ -292,11 +295,11 @@ class PlanResult:
     path: torch.Tensor | None
     goal: int | None             # index into the GoalSet reached (None: no path)
     reason: str
-    planning_seconds: float      # OMPL solve + simplification
-    goal_seconds: float          # goal postures (descents)
+    planning_seconds: float      # OMPL solve + simplification (wall clock)
+    goal_seconds: float          # goal postures (descents, wall clock)
     goal_cost: float | None
     checks: int                  # states checked by the validity and motion checkers
-
+    cpu_seconds: float = math.nan  # this process's CPU time for the whole scene (goals + path): one core
 
 def _ompl():
     try:
@@ -324,6 +327,7 @@ class JointPlanner:
         ob, og, ou = _ompl()
         self.ob, self.og, self.ou = ob, og, ou
         self.checker, self.cfg = checker, cfg
+        self.motions = 0  # motion checks
         n = checker.lower.numel()
         self.n = n
         self.space = ob.RealVectorStateSpace(n)
@@ -339,15 +343,27 @@ class JointPlanner:
         self.si.setMotionValidator(self._mv)
 
     def _tensor(self, s) -> torch.Tensor:
-        return torch.tensor([s[i] for i in range(self.n)], dtype=self.checker.dtype)
+        return torch.tensor([s[i] for i in range(self.n)], dtype=torch.float64)
 
     def _valid(self, s) -> bool:
         return bool(self.checker.valid(self._tensor(s).unsqueeze(0))[0])
 
     def motion_valid(self, q0: torch.Tensor, q1: torch.Tensor) -> bool:
-        """Every state interpolated from ``q0`` to ``q1`` (the end included, the start not) valid."""
+        """Every state interpolated from ``q0`` to ``q1`` (the end included, the start not) valid.
+
+        Checked in two batched calls: every fourth state first (a motion through an obstacle
+        is usually refused there), then the others.
+        """
+        self.motions += 1
         qs = interpolate(q0, q1, self.cfg.resolution, include_start=False)
-        return bool(self.checker.valid(qs).all())
+        if qs.shape[0] <= 4:
+            return bool(self.checker.valid(qs).all())
+        coarse = torch.zeros(qs.shape[0], dtype=torch.bool)
+        coarse[3::4] = True
+        coarse[-1] = True
+        if not bool(self.checker.valid(qs[coarse]).all()):
+            return False
+        return bool(self.checker.valid(qs[~coarse]).all())
 
     def _state(self, q: torch.Tensor):
         s = self.space.allocState()
@@ -367,10 +383,11 @@ class JointPlanner:
         self.ss.clear()
         self.ss.setStartAndGoalStates(self._state(q_start), self._state(q_goal))
         self.ss.setPlanner(getattr(self.og, self.cfg.algorithm)(self.si))
-        status = self.ss.solve(float(time_limit))
+        c0 = time.process_time()  # the limit is CPU time of this process (one core), not the wall clock under load
+        status = self.ss.solve(self.ob.PlannerTerminationCondition(lambda: time.process_time() - c0 > time_limit))
         exact = self.ss.haveExactSolutionPath()
         if not exact:
-            return None, f"no path within {time_limit:.2f} s ({status.asString()})", time.perf_counter() - t0
+            return None, f"no path within {time_limit:.2f} CPU s ({status.asString()})", time.perf_counter() - t0
         if self.cfg.simplify > 0:
             self.ss.simplifySolution(float(self.cfg.simplify))
         p = self.ss.getSolutionPath()
@@ -393,23 +410,31 @@ def _motion_validator(ob, planner: "JointPlanner"):
 
 def plan_scene(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConfig, q_start: torch.Tensor) -> PlanResult:
     """Goals by descent, then OMPL to the best pre-grasp it reaches within ``cfg.time_limit``."""
+    c0 = time.process_time()
+    res = _plan_scene(method, scene, world, ctrl, cfg, q_start)
+    res.cpu_seconds = time.process_time() - c0
+    return res
+
+
+def _plan_scene(method, scene, world, ctrl, cfg, q_start) -> PlanResult:
     _, _, ou = _ompl()
     ou.RNG.setSeed(int(cfg.seed) + 1)  # OMPL's seed must be positive
-    checker = StateChecker(world, scene, ctrl, cfg.margin_fraction)
+    # float32 distances for the planner's checks: ~1e-7 m rounding, far below any margin
+    checker = StateChecker(world, scene, ctrl, cfg.margin_fraction, dtype=torch.float32)
     gs = goal_postures(method, scene, world, ctrl, cfg, checker)
     if gs.q_goal.shape[0] == 0:
         why = "no collision-free random start near the target" if gs.starts == 0 else \
-            "no descent ended collision-free with a valid pre-grasp"
+            f"no descent ended collision-free with the palm within {cfg.pre_distance} m of the target and a valid pre-grasp"
         return PlanResult(None, None, why, 0.0, gs.seconds, None, checker.states)
     jp = JointPlanner(checker, cfg)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     reasons = []
     for k in range(gs.q_goal.shape[0]):
-        left = cfg.time_limit - (time.perf_counter() - t0)
+        left = cfg.time_limit - (time.process_time() - c0)
         if left <= 0.05:
             reasons.append(f"goal {k}: no time left")
             break
-        path, reason, _ = jp.plan(q_start.to(checker.dtype), gs.q_pre[k], left)
+        path, reason, _ = jp.plan(q_start.to(torch.float64), gs.q_pre[k], left)
         if path is not None:
             return PlanResult(path, k, reason, time.perf_counter() - t0, gs.seconds, float(gs.cost[k]), checker.states)
         reasons.append(f"goal {k}: {reason}")
@@ -556,7 +581,8 @@ def evaluate_planned(method, scenes, world, ctrl: ControllerConfig, cfg: Planner
         r["finger_penetration_m"] = f
         r["planning"] = {"found": p.path is not None, "reason": p.reason, "goal": p.goal, "goal_cost": p.goal_cost,
                          "planning_seconds": p.planning_seconds, "goal_seconds": p.goal_seconds,
-                         "waypoints": 0 if p.path is None else int(p.path.shape[0]), "states_checked": p.checks}
+                         "cpu_seconds": p.cpu_seconds, "waypoints": 0 if p.path is None else int(p.path.shape[0]),
+                         "states_checked": p.checks}
         if p.path is None:
             r["success"] = False
         r["success"] = bool(r["success"] and a >= 0.0)
@@ -565,6 +591,7 @@ def evaluate_planned(method, scenes, world, ctrl: ControllerConfig, cfg: Planner
     summary["planner"] = {"algorithm": cfg.algorithm, "time_limit": cfg.time_limit, "seed": cfg.seed,
                           "paths_found": sum(p.path is not None for p in plans),
                           "median_seconds": float(np.median(times)) if times else math.nan,
+                          "median_cpu_seconds": float(np.median([p.cpu_seconds for p in plans])),
                           "median_planning_seconds": float(np.median([p.planning_seconds for p in plans])),
                           "median_goal_seconds": float(np.median([p.goal_seconds for p in plans]))}
     summary["seconds"] = time.perf_counter() - t0

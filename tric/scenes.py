@@ -71,6 +71,9 @@ parameters of that kind)
   and ``obstacle.side`` = 6 cm to the side (horizontal, across that line), so the straight
   approach of the hand runs into it while a way around remains. B appears in no training set.
 * ``file`` (kind ``file``): the scenes of the file at ``path`` (``scene=file scene.path=PATH``).
+* ``clutter`` (kind ``list``: the scenes written out under ``scenes:`` in the scene-file format):
+  10 targets under lids or shelf boards, beside walls, among boxes, for the global planner
+  (:mod:`tric.planning`); the local controllers stop at the lid.
 
 Random draws use only ``numpy.random.default_rng(seed).random`` (53-bit doubles from PCG64's bit
 stream, which NumPy keeps stable), Gaussians by Box-Muller from those, so the sets do not change
@@ -624,8 +627,13 @@ def _build_file(cfg, r: _Reader):
     return load_scene_file(cfg["path"])
 
 
+def _build_list(cfg, r: _Reader):
+    r.mapping(cfg, "", ("name", "kind", "scenes"), ("scenes",))
+    return parse_scenes({"scenes": cfg["scenes"]}, r.source)
+
+
 _BUILDERS = {"grid": _build_grid, "uniform": _build_uniform, "perturbed": _build_perturbed,
-             "cylinder": _build_cylinder, "obstacle": _build_obstacle, "file": _build_file}
+             "cylinder": _build_cylinder, "obstacle": _build_obstacle, "file": _build_file, "list": _build_list}
 
 
 def available_scene_sets(conf_dir=None) -> list[str]:
@@ -682,7 +690,7 @@ def load_scene_set(name_or_cfg, conf_dir=None) -> list[Scene]:
     if cfg["kind"] not in _BUILDERS:
         r.fail("kind", f"unknown kind {cfg['kind']!r} (expected one of {', '.join(_BUILDERS)})")
     scenes = _BUILDERS[cfg["kind"]](cfg, r)
-    if cfg["kind"] != "file":  # files are checked as they are read
+    if cfg["kind"] not in ("file", "list"):  # files and lists are checked as they are read
         for s in scenes:
             check_scene(s, source)
     return scenes

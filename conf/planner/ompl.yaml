@@ -1,0 +1,19 @@
+# The global planner of tric.planning (planner=ompl): goal postures by batched descent of the method's cost
+# from random collision-free starts, an OMPL joint-space path home -> pre-grasp, then the method closes the grasp.
+name: ompl
+algorithm: RRTConnect    # an OMPL geometric planner: RRTConnect, RRT, BITstar, RRTstar, InformedRRTstar, PRM, KPIECE1, ...
+time_limit: 5.0          # CPU s (this process, one core) of OMPL search per scene, all goals together; no path: the scene fails
+seed: 0                  # OMPL's RNG and the random starts (deterministic when a path is found within the limit)
+pool: 20000              # random configurations screened (one batched FK, then clearance of those near the target)
+starts: 96               # at most this many descents, run at once as one batch
+descent_steps: 80        # control cycles of each descent
+goals: 4                 # lowest-cost goals tried, best first
+pre_distance: 0.08       # m: pre-grasp = the descent's last cycle with the palm this far from the target
+start_radius: 0.25       # m: starts have the palm between pre_distance and this from the target surface
+margin_fraction: 0.5     # a valid state keeps every pair at this fraction of the controller's margin of its kind
+resolution: 0.03         # rad: the motion checker's largest joint change between checked states
+simplify: 0.5            # s of OMPL path simplification (0: none)
+track_speed: 0.04        # rad per cycle of the tracking reference along the path (the velocity limit is 0.05)
+track_precision: 1000.0  # precision of the tracking task
+settle: 20               # cycles holding the pre-grasp before the method takes over
+close_steps: 200         # cycles of the method's own controller after that
