@@ -59,7 +59,7 @@ class PlannerConfig:
     pool: int = 20000              # random configurations screened for starts
     starts: int = 96               # descents run at once (one batch)
     descent_steps: int = 80        # control cycles of each descent
-    goals: int = 4                 # lowest-cost goals tried, best first
+    goals: int = 4                 # lowest-cost goals kept (straight lines tried best first, then one search to all)
     pre_distance: float = 0.08     # m: pre-grasp = last descent cycle with the palm this far from the target
     start_radius: float = 0.25     # m: random starts have the palm centre between pre_distance and this from the target
     margin_fraction: float = 0.5   # valid state: every pair >= this x the controller's margin of its kind
@@ -199,7 +199,8 @@ class GoalSet:
         Descent cycle of each pre-grasp.
     starts : int
         Collision-free random starts the descents ran from.
-    seconds : float
+    seconds, cpu_seconds : float
+        Wall clock and CPU time of this process.
     """
 
     q_goal: torch.Tensor
@@ -208,6 +209,7 @@ class GoalSet:
     pre_index: torch.Tensor
     starts: int
     seconds: float
+    cpu_seconds: float = math.nan
 
 
 def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: PlannerConfig, generator: torch.Generator):
@@ -249,7 +251,7 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
         Possibly empty (k = 0) when no random start was collision-free or no descent ended
         collision-free with a valid pre-grasp.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     robot = world.robot
     checker = checker or StateChecker(world, scene, ctrl, cfg.margin_fraction)
     if generator is None:
@@ -284,7 +286,8 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
     cost = torch.where(pre_ok, cost, torch.full_like(cost, float("inf")))
     order = torch.argsort(cost)
     keep = order[torch.isfinite(cost[order])][: cfg.goals]
-    return GoalSet(qT[keep], q_pre[keep], cost[keep], pre[keep], S, time.perf_counter() - t0)
+    return GoalSet(qT[keep], q_pre[keep], cost[keep], pre[keep], S, time.perf_counter() - t0,
+                   time.process_time() - c0)
 
 
 # ------------------------------------------------------------------------------ OMPL
@@ -300,6 +303,7 @@ class PlanResult:
     goal_cost: float | None
     checks: int                  # states checked by the validity and motion checkers
     cpu_seconds: float = math.nan  # this process's CPU time for the whole scene (goals + path): one core
+    goal_cpu_seconds: float = math.nan  # of which the goal postures
 
 def _ompl():
     try:
@@ -372,21 +376,41 @@ class JointPlanner:
         return s
 
     def plan(self, q_start: torch.Tensor, q_goal: torch.Tensor, time_limit: float):
-        """``(path (m, n) or None, reason, seconds)``: a simplified path, or why there is none."""
+        """A simplified path from ``q_start`` (n,) to one of the goals ``q_goal`` ((n,) or (k, n), best first).
+
+        The straight line to each goal is tried first, in order; then one search with all valid
+        goals as OMPL ``GoalStates`` (RRT-Connect grows a goal tree from each), stopped after
+        ``time_limit`` CPU seconds of this process.
+
+        Returns
+        -------
+        path : (m, n) tensor or None
+        reason : str
+            Why there is no path, or how it was found.
+        seconds : float
+            Wall clock.
+        """
         t0 = time.perf_counter()
+        goals = q_goal.reshape(-1, self.n).to(torch.float64)
         if not bool(self.checker.valid(q_start.unsqueeze(0))[0]):
             return None, "start posture in collision (or within the planning margin)", 0.0
-        if not bool(self.checker.valid(q_goal.unsqueeze(0))[0]):
+        ok = self.checker.valid(goals)
+        if not bool(ok.any()):
             return None, "pre-grasp posture in collision (or within the planning margin)", 0.0
-        if self.motion_valid(q_start, q_goal):  # the straight line is free: no search needed
-            return torch.stack([q_start, q_goal]), "exact solution (straight line)", time.perf_counter() - t0
+        goals = goals[ok]
+        for g in goals:
+            if self.motion_valid(q_start, g):  # the straight line is free: no search needed
+                return torch.stack([q_start, g]), "exact solution (straight line)", time.perf_counter() - t0
         self.ss.clear()
-        self.ss.setStartAndGoalStates(self._state(q_start), self._state(q_goal))
+        self.ss.setStartState(self._state(q_start))
+        gs = self.ob.GoalStates(self.si)
+        for g in goals:
+            gs.addState(self._state(g))
+        self.ss.setGoal(gs)
         self.ss.setPlanner(getattr(self.og, self.cfg.algorithm)(self.si))
         c0 = time.process_time()  # the limit is CPU time of this process (one core), not the wall clock under load
         status = self.ss.solve(self.ob.PlannerTerminationCondition(lambda: time.process_time() - c0 > time_limit))
-        exact = self.ss.haveExactSolutionPath()
-        if not exact:
+        if not self.ss.haveExactSolutionPath():
             return None, f"no path within {time_limit:.2f} CPU s ({status.asString()})", time.perf_counter() - t0
         if self.cfg.simplify > 0:
             self.ss.simplifySolution(float(self.cfg.simplify))
@@ -409,14 +433,15 @@ def _motion_validator(ob, planner: "JointPlanner"):
 
 
 def plan_scene(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConfig, q_start: torch.Tensor) -> PlanResult:
-    """Goals by descent, then OMPL to the best pre-grasp it reaches within ``cfg.time_limit``."""
+    """Goals by descent, then OMPL to one of their pre-grasps within ``cfg.time_limit`` CPU seconds."""
     c0 = time.process_time()
-    res = _plan_scene(method, scene, world, ctrl, cfg, q_start)
+    res, gs = _plan_scene(method, scene, world, ctrl, cfg, q_start)
     res.cpu_seconds = time.process_time() - c0
+    res.goal_cpu_seconds = gs.cpu_seconds
     return res
 
 
-def _plan_scene(method, scene, world, ctrl, cfg, q_start) -> PlanResult:
+def _plan_scene(method, scene, world, ctrl, cfg, q_start):
     _, _, ou = _ompl()
     ou.RNG.setSeed(int(cfg.seed) + 1)  # OMPL's seed must be positive
     # float32 distances for the planner's checks: ~1e-7 m rounding, far below any margin
@@ -425,20 +450,14 @@ def _plan_scene(method, scene, world, ctrl, cfg, q_start) -> PlanResult:
     if gs.q_goal.shape[0] == 0:
         why = "no collision-free random start near the target" if gs.starts == 0 else \
             f"no descent ended collision-free with the palm within {cfg.pre_distance} m of the target and a valid pre-grasp"
-        return PlanResult(None, None, why, 0.0, gs.seconds, None, checker.states)
+        return PlanResult(None, None, why, 0.0, gs.seconds, None, checker.states), gs
     jp = JointPlanner(checker, cfg)
-    t0, c0 = time.perf_counter(), time.process_time()
-    reasons = []
-    for k in range(gs.q_goal.shape[0]):
-        left = cfg.time_limit - (time.process_time() - c0)
-        if left <= 0.05:
-            reasons.append(f"goal {k}: no time left")
-            break
-        path, reason, _ = jp.plan(q_start.to(torch.float64), gs.q_pre[k], left)
-        if path is not None:
-            return PlanResult(path, k, reason, time.perf_counter() - t0, gs.seconds, float(gs.cost[k]), checker.states)
-        reasons.append(f"goal {k}: {reason}")
-    return PlanResult(None, None, "; ".join(reasons), time.perf_counter() - t0, gs.seconds, None, checker.states)
+    t0 = time.perf_counter()
+    path, reason, _ = jp.plan(q_start.to(torch.float64), gs.q_pre, cfg.time_limit)
+    if path is None:
+        return PlanResult(None, None, reason, time.perf_counter() - t0, gs.seconds, None, checker.states), gs
+    k = int((gs.q_pre - path[-1]).abs().amax(-1).argmin())  # the goal the path ends at
+    return PlanResult(path, k, reason, time.perf_counter() - t0, gs.seconds, float(gs.cost[k]), checker.states), gs
 
 
 # ------------------------------------------------------------------------------ execution
@@ -581,7 +600,7 @@ def evaluate_planned(method, scenes, world, ctrl: ControllerConfig, cfg: Planner
         r["finger_penetration_m"] = f
         r["planning"] = {"found": p.path is not None, "reason": p.reason, "goal": p.goal, "goal_cost": p.goal_cost,
                          "planning_seconds": p.planning_seconds, "goal_seconds": p.goal_seconds,
-                         "cpu_seconds": p.cpu_seconds, "waypoints": 0 if p.path is None else int(p.path.shape[0]),
+                         "cpu_seconds": p.cpu_seconds, "goal_cpu_seconds": p.goal_cpu_seconds, "waypoints": 0 if p.path is None else int(p.path.shape[0]),
                          "states_checked": p.checks}
         if p.path is None:
             r["success"] = False

@@ -7,7 +7,7 @@ seed: 0                  # OMPL's RNG and the random starts (deterministic when 
 pool: 20000              # random configurations screened (one batched FK, then clearance of those near the target)
 starts: 96               # at most this many descents, run at once as one batch
 descent_steps: 80        # control cycles of each descent
-goals: 4                 # lowest-cost goals tried, best first
+goals: 4                 # lowest-cost goals kept: straight lines to them tried best first, then one OMPL search to all
 pre_distance: 0.08       # m: pre-grasp = the descent's last cycle with the palm this far from the target
 start_radius: 0.25       # m: starts have the palm between pre_distance and this from the target surface
 margin_fraction: 0.5     # a valid state keeps every pair at this fraction of the controller's margin of its kind

@@ -1,6 +1,6 @@
 # Clutter (tric.planning, planner=ompl): 10 spheres under lids or shelf boards, beside walls, among boxes.
-# Designed so that the local controllers stop at the clutter; each admits a grasp: the planner with the
-# teacher's cost finds one (results/discussion/clutter.md). Scene-file format (tric.scenes), written out inline.
+# Each admits a grasp: the planner with the teacher's cost finds one (results/discussion/clutter.md);
+# the local controllers stop at the clutter in most. Scene-file format (tric.scenes), written out inline.
 name: clutter
 kind: list
 scenes:
@@ -51,19 +51,19 @@ scenes:
   - name: clutter_7   # a tilted lid over the target and boxes beside it
     target: {shape: sphere, radius: 0.05, position: [0.45, -0.1, 0.25]}
     obstacles:
-      - {shape: box, size: [0.28, 0.28, 0.02], position: [0.47, -0.1, 0.39], rpy: [0.2, 0.0, 0.3]}
-      - {shape: box, size: [0.08, 0.08, 0.2], position: [0.45, 0.07, 0.1]}
-      - {shape: box, size: [0.08, 0.08, 0.2], position: [0.45, -0.27, 0.1]}
+      - {shape: box, size: [0.24, 0.26, 0.02], position: [0.47, -0.1, 0.41], rpy: [0.2, 0.0, 0.3]}
+      - {shape: box, size: [0.08, 0.08, 0.14], position: [0.47, 0.08, 0.07]}
+      - {shape: box, size: [0.08, 0.08, 0.14], position: [0.47, -0.28, 0.07]}
   - name: clutter_8   # a high target under a shelf board, a wall behind it
     target: {shape: sphere, radius: 0.05, position: [0.6, 0.1, 0.45]}
     obstacles:
       - {shape: box, size: [0.3, 0.35, 0.02], position: [0.62, 0.1, 0.63]}
       - {shape: box, size: [0.02, 0.35, 0.64], position: [0.78, 0.1, 0.32]}
       - {shape: box, size: [0.3, 0.35, 0.02], position: [0.62, 0.1, 0.34]}
-  - name: clutter_9   # a lid on two posts, walls on both sides and a box in front
-    target: {shape: sphere, radius: 0.05, position: [0.65, 0.0, 0.2]}
+  - name: clutter_9   # a lid on a wall at the left, a post at the right and a box in front
+    target: {shape: sphere, radius: 0.05, position: [0.6, 0.0, 0.2]}
     obstacles:
-      - {shape: box, size: [0.24, 0.36, 0.02], position: [0.66, 0.0, 0.38]}
-      - {shape: box, size: [0.24, 0.02, 0.37], position: [0.66, 0.18, 0.185]}
-      - {shape: box, size: [0.24, 0.02, 0.37], position: [0.66, -0.18, 0.185]}
+      - {shape: box, size: [0.24, 0.38, 0.02], position: [0.62, 0.0, 0.38]}
+      - {shape: box, size: [0.24, 0.02, 0.37], position: [0.62, 0.19, 0.185]}
+      - {shape: box, size: [0.04, 0.04, 0.37], position: [0.72, -0.17, 0.185]}
       - {shape: box, size: [0.06, 0.1, 0.06], position: [0.45, 0.0, 0.03]}
