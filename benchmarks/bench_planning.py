@@ -1,0 +1,68 @@
+"""Planning time of the global planner (tric.planning) per clutter scene, on one core.
+
+    python benchmarks/bench_planning.py [--checkpoint RUN_DIR] [--scenes clutter] [--json out.json]
+
+For each scene of the set: the goal postures (batched descents of the method's cost) and the
+OMPL search with simplification, as ``planner=ompl`` runs them (``conf/planner/ompl.yaml``),
+without the execution rollout. Prints per scene the CPU seconds of this process (one thread:
+the figure that the load of other processes on a shared machine changes least) split into
+goals and path, the wall seconds, and the medians; the target is a median of at most 5 s per
+scene. The method is the teacher, or a trained run with ``--checkpoint``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoint", default=None, help="a training run directory (default: the teacher)")
+    ap.add_argument("--scenes", default="clutter")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+
+    import torch
+    import yaml
+
+    from tric.checkpoint import controller_from_checkpoint
+    from tric.control import ControllerConfig
+    from tric.planning import PlannerConfig, plan_scene
+    from tric.robot import Robot
+    from tric.scenes import SCENE_CONF_DIR, load_scene_set
+    from tric.teacher import TeacherMethod, home_posture
+    from tric.world import World
+
+    torch.set_num_threads(1)
+    robot = Robot.load()
+    world = World(robot)
+    ctrl = ControllerConfig()
+    cfg = PlannerConfig.from_dict(yaml.safe_load((SCENE_CONF_DIR.parent / "planner" / "ompl.yaml").read_text()))
+    method = TeacherMethod(robot) if args.checkpoint is None else controller_from_checkpoint(args.checkpoint, robot)[0]
+    print(f"load average before: {os.getloadavg()[0]:.2f}; method {method.name}; {cfg.algorithm}, "
+          f"time limit {cfg.time_limit} CPU s, {cfg.starts} starts", flush=True)
+    rows = []
+    for s in load_scene_set(args.scenes):
+        t0 = time.perf_counter()
+        p = plan_scene(method, s, world, ctrl, cfg, home_posture())
+        wall = time.perf_counter() - t0
+        rows.append({"scene": s.name, "found": p.path is not None, "cpu_s": p.cpu_seconds, "goal_cpu_s": p.goal_cpu_seconds,
+                     "path_cpu_s": p.cpu_seconds - p.goal_cpu_seconds, "wall_s": wall, "reason": p.reason})
+        r = rows[-1]
+        print(f"{s.name:<12} found {str(r['found']):<6} cpu {r['cpu_s']:6.2f} s (goals {r['goal_cpu_s']:5.2f}, "
+              f"path {r['path_cpu_s']:5.2f})  wall {wall:6.2f} s  {p.reason[:60]}", flush=True)
+    med = {k: statistics.median(r[k] for r in rows) for k in ("cpu_s", "goal_cpu_s", "path_cpu_s", "wall_s")}
+    print(f"median per scene: cpu {med['cpu_s']:.2f} s (goals {med['goal_cpu_s']:.2f}, path {med['path_cpu_s']:.2f}), "
+          f"wall {med['wall_s']:.2f} s; target <= 5 s: {'pass' if med['cpu_s'] <= 5.0 else 'fail'}; "
+          f"paths {sum(r['found'] for r in rows)}/{len(rows)}; load average after: {os.getloadavg()[0]:.2f}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"rows": rows, "median": med, "method": method.name}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
