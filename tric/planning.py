@@ -28,7 +28,8 @@ might be used in a global planner to avoid local minima." This module is that pl
 A state is valid when every distance pair is at least ``margin_fraction`` times the
 controller's margin of its kind (:func:`tric.control.margins`): a path at the full margins
 never wakes C_prior, one at half of them wakes it gently. A scene with no path within
-``time_limit`` fails with the planner's reason (``planning.reason`` in ``results.json``); the
+``time_limit`` CPU seconds (this process, one core: the figure that other processes' load on a
+shared machine changes least) fails with the planner's reason (``planning.reason`` in ``results.json``); the
 robot then stays at home.
 """
 
@@ -263,7 +264,7 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
     empty = torch.zeros(0, n, dtype=dt)
     if q0.shape[0] == 0:
         return GoalSet(empty, empty, torch.zeros(0, dtype=dt), torch.zeros(0, dtype=torch.long), 0,
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, time.process_time() - c0)
     S = q0.shape[0]
     sb = batch([scene] * S, dtype=dt)
     dctrl = dataclasses.replace(ctrl, steps=int(cfg.descent_steps))
