@@ -73,7 +73,7 @@ parameters of that kind)
 * ``file`` (kind ``file``): the scenes of the file at ``path`` (``scene=file scene.path=PATH``).
 * ``clutter`` (kind ``list``: the scenes written out under ``scenes:`` in the scene-file format):
   10 targets under lids or shelf boards, beside walls, among boxes, for the global planner
-  (:mod:`tric.planning`); the local controllers stop at the lid.
+  (:mod:`tric.planning`); the local controllers stop at the clutter in most of them.
 
 Random draws use only ``numpy.random.default_rng(seed).random`` (53-bit doubles from PCG64's bit
 stream, which NumPy keeps stable), Gaussians by Box-Muller from those, so the sets do not change
