@@ -95,10 +95,10 @@ def test_path_found_is_collision_free_at_fine_interpolation(robot, world):
 
 def test_time_limit_without_a_path_is_a_reason(robot, world):
     q0, q1, scene = _blocked(robot)
-    cfg = PlannerConfig(name="ompl", time_limit=0.01)
+    cfg = PlannerConfig(name="ompl", time_limit=1e-6)  # spent before the search's first iteration
     ch = StateChecker(world, scene, CTRL, cfg.margin_fraction, dtype=torch.float32)
     path, reason, _ = JointPlanner(ch, cfg).plan(q0, q1, cfg.time_limit)
-    assert path is None and reason.startswith("no path within 0.01 CPU s")
+    assert path is None and reason.startswith("no path within 0.00 CPU s")
     bad = q1.clone()
     bad[:] = home_posture()
     scene_bad = Scene("home_blocked", scene.target, scene.obstacles + (Shape.sphere(0.1, tuple(
