@@ -20,7 +20,7 @@ from tric.scenes import (BOX, CYLINDER, PAD, SPHERE, Scene, SceneError, Shape, b
 LOW = np.array([0.35, -0.25, 0.15])
 HIGH = np.array([0.75, 0.25, 0.55])
 SIZES = {"grid": 27, "validation": 15, "perturbed_0": 30, "perturbed_2": 30, "perturbed_4": 30,
-         "cylinder_train": 10, "cylinder_test": 10, "obstacle": 10}
+         "cylinder_train": 10, "cylinder_test": 10, "obstacle": 10, "clutter": 10}
 TRAINING = ("grid", "cylinder_train")
 
 
