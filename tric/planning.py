@@ -56,7 +56,7 @@ class PlannerConfig:
     name: str = "none"             # none: today's local controller; ompl: this module
     algorithm: str = "RRTConnect"  # an OMPL geometric planner (PLANNERS)
     time_limit: float = 5.0        # CPU s (one core) of OMPL search per scene, all goals together
-    seed: int = 0                  # OMPL's RNG and the random starts
+    seed: int = 0                  # the random starts (per scene), OMPL's RNG (effective once per process)
     pool: int = 20000              # random configurations screened for starts
     starts: int = 96               # descents run at once (one batch)
     descent_steps: int = 80        # control cycles of each descent

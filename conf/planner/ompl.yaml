@@ -3,7 +3,7 @@
 name: ompl
 algorithm: RRTConnect    # an OMPL geometric planner: RRTConnect, RRT, BITstar, RRTstar, InformedRRTstar, PRM, KPIECE1, ...
 time_limit: 5.0          # CPU s (this process, one core) of OMPL search per scene, all goals together; no path: the scene fails
-seed: 0                  # OMPL's RNG and the random starts (deterministic when a path is found within the limit)
+seed: 0                  # the random starts (per scene) and OMPL's RNG (once per process); see results/discussion/clutter.md on determinism
 pool: 20000              # random configurations screened (one batched FK, then clearance of those near the target)
 starts: 96               # at most this many descents, run at once as one batch
 descent_steps: 80        # control cycles of each descent
