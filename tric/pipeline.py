@@ -106,6 +106,28 @@ def teacher_config(cfg) -> TeacherConfig:
         raise ConfigError(f"teacher: {exc}") from None
 
 
+def planner_config(cfg):
+    """The ``planner`` group (:class:`tric.planning.PlannerConfig`); ``planner: none`` when absent."""
+    from tric.planning import PlannerConfig
+
+    try:
+        group = cfg.get("planner")
+        return PlannerConfig.from_dict(_plain(group) if group is not None else {"name": "none"})
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"planner: {exc}") from None
+
+
+def evaluate_method(cfg, method, scenes, world, ctrl):
+    """The one evaluator, through the global planner when ``planner=ompl`` (:mod:`tric.planning`)."""
+    pcfg = planner_config(cfg)
+    phys = physics_settings(cfg)
+    if pcfg.name == "none":
+        return run_evaluation(method, scenes, world, ctrl, **phys)
+    from tric.planning import evaluate_planned
+
+    return evaluate_planned(method, scenes, world, ctrl, pcfg, **phys)
+
+
 def eval_scenes(cfg, default=None, robot=None):
     """The evaluation scenes: ``eval.scenes_file``, else ``default`` (a scene config), else ``eval.scenes``.
 
@@ -411,6 +433,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     ctrl = controller_config(cfg)
     scenes_eval = eval_scenes(cfg, robot=robot)  # fail early on a bad scene file
     phys = physics_settings(cfg)    # and on a bad eval.physics / eval.success
+    planner_config(cfg)  # and on a bad planner setting
     spec = _data_spec(cfg, robot)
     from tric.progress import set_enabled
 
@@ -444,7 +467,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
         save_checkpoint(out / "checkpoint.pt", parts["method"], parts["model_hparams"], parts["state_dict"],
                         parts["pre"], robot, config_yaml)
         log.info("evaluating on %d scenes (%d control cycles)", len(scenes_eval), ctrl.steps)
-        results, ro, sb = run_evaluation(method, scenes_eval, world, ctrl, **phys)
+        results, ro, sb = evaluate_method(cfg, method, scenes_eval, world, ctrl)
         _after_evaluation(method, results, ro, sb, world, scenes_eval, out, logger)
         results["training"] = {"seconds": t_train, "demonstrations": ds.N, "M": dcfg.M,
                                "features": parts["pre"].dim, "history": hist, "from_cache": hit is not None}
@@ -507,6 +530,7 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
     ctrl = controller_config(cfg)
     if cfg.get("checkpoint") and cfg.get("method"):
         raise ConfigError(f"checkpoint={cfg.checkpoint!r} and method={cfg.method!r}: give one of them, not both")
+    planner_config(cfg)  # fail early on a bad planner setting
     if cfg.get("checkpoint"):
         method, _ = controller_from_checkpoint(cfg.checkpoint, robot)
     elif cfg.get("method") == "teacher":
@@ -515,7 +539,7 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
         raise ConfigError(f"evaluate.py needs checkpoint=RUN_DIR or method=teacher (got method={cfg.get('method')!r})")
     scenes = eval_scenes(cfg, default=cfg.scene, robot=robot)
     log.info("evaluating %s on %d scenes (%d control cycles)", method.name, len(scenes), ctrl.steps)
-    results, ro, sb = run_evaluation(method, scenes, world, ctrl, **physics_settings(cfg))
+    results, ro, sb = evaluate_method(cfg, method, scenes, world, ctrl)
     write_json(results, out / "results.json")
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:
