@@ -16,6 +16,8 @@ import statistics
 import sys
 from pathlib import Path
 
+from tric.evaluation import clearance_with_allowance
+
 
 def main(argv):
     rows, reasons = [], []
@@ -28,7 +30,7 @@ def main(argv):
         sc, s = res["scenes"], res["summary"]
         ok = [i for i, r in enumerate(sc) if r["success"]]
         planned = "planner" in s
-        clear = min(r["arm_palm_clearance"] if planned else r["min_clearance"] for r in sc)
+        clear = min(r["arm_palm_clearance"] if planned else clearance_with_allowance(r) for r in sc)
         paths = f"{s['planner']['paths_found']}/{len(sc)}" if planned else "-"
         cpu = "-"
         if planned:

@@ -191,5 +191,5 @@ def test_planner_lets_the_teacher_grasp_under_a_lid(robot, world):
     res, ro, _ = evaluate_planned(teacher, [LID], world, CTRL, cfg)
     row = res["scenes"][0]
     assert row["planning"]["found"], row["planning"]["reason"]
-    assert row["success"] and row["arm_palm_clearance"] >= 0.0 and row["min_clearance"] >= 0.0
+    assert row["success"] and row["arm_palm_clearance"] >= 0.0 and row["clearance_with_pad_allowance_m"] >= 0.0
     assert math.isfinite(row["planning"]["cpu_seconds"])

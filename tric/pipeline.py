@@ -86,7 +86,7 @@ def physics_settings(cfg) -> dict:
     from tric.evaluation import SUCCESS_CRITERIA
     from tric.physics import PhysicsConfig
 
-    e = cfg.eval
+    e = cfg.get("eval") or {}
     physics = e.get("physics", False)
     if not isinstance(physics, bool):
         raise ConfigError(f"eval.physics must be true or false, got {physics!r}")
