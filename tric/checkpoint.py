@@ -82,9 +82,10 @@ def load_checkpoint(path, robot) -> dict:
         # torch's own message may advise weights_only=False, which would run the file's code: never pass it on
         raise CheckpointError(p, f"cannot be read as a tric checkpoint ({type(exc).__name__}: a damaged file, or one "
                                  "holding objects other than tensors and plain data, which tric never loads)") from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+    if not isinstance(ckpt, dict) or not isinstance(ckpt.get("format"), str) or ckpt["format"] != FORMAT:
         raise CheckpointError(p, "not a tric checkpoint")
-    if ckpt.get("version") != VERSION:
+    version = ckpt.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version != VERSION:
         raise CheckpointError(p, f"checkpoint version {ckpt.get('version')} (this tric reads {VERSION})")
     _check_structure(p, ckpt)
     r = ckpt["robot"]
