@@ -3,6 +3,7 @@ defaults:
   - robot: lwa3_sdh
   - scene: grid          # training scenes (grid: the paper's 27 demonstrations)
   - data: default
+  - features: default
   - model: tric
   - loss: default
   - train: default

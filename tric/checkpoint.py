@@ -47,7 +47,7 @@ def save_checkpoint(path, method: str, model_hparams: dict, state_dict: dict, pr
         "state_dict": {k: v.detach().cpu().clone() for k, v in state_dict.items()},
         "preprocessing": pre.state_dict(),
         "robot": {"name": robot.name, "fingerprint": robot.fingerprint, "joint_names": list(robot.joint_names),
-                  "feature_names": list(TaskFeatures(robot).names)},
+                  "feature_names": list(TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names)).names)},
         "config": config_yaml,
         "metrics": dict(metrics or {}),
     }
@@ -89,7 +89,7 @@ def load_checkpoint(path, robot) -> dict:
     if r["fingerprint"] != robot.fingerprint:
         raise CheckpointError(p, f"made for another robot model (URDF fingerprint {r['fingerprint']}, "
                                  f"loaded {robot.path} has {robot.fingerprint})")
-    if list(r["feature_names"]) != list(TaskFeatures(robot).names):
+    if list(r["feature_names"]) != list(TaskFeatures(robot, joints=TaskFeatures.has_joints(r["feature_names"])).names):
         raise CheckpointError(p, "made with another feature set (feature names differ)")
     if list(ckpt["preprocessing"]["raw_names"]) != list(r["feature_names"]):
         raise CheckpointError(p, "preprocessing does not match the feature names")

@@ -59,6 +59,10 @@ class DataConfig:
     N: int = 27                 # demonstrations (3, 9 or 27: nested subsets of the grid)
     sigma: float = 0.05         # rad, Eq. (12)
     single_joint: float = 0.0   # fraction of samples perturbing one joint only (the lab's script); 0: Eq. (12)
+    fingers_only: float = 0.0   # fraction of the samples of the last ``fingers_steps`` steps perturbing the hand's joints only (the lab's script)
+    fingers_steps: int = 0      # recorded steps at the end of each demonstration that get fingers-only samples
+    holdout: int = 0            # > 1: leave every holdout-th used demonstration out (a split of the training scenes)
+    holdout_fold: int = 0       # which residue is left out: demonstrations i with i % holdout == holdout_fold
     seed: int = 0
     max_rounds: int = 200       # redraw rounds for the noisy samples
     cache_dir: str = ".cache/tric"
@@ -71,7 +75,21 @@ class DataConfig:
         out = cls(**checked_fields(cls, d, "data"))
         if out.M < 1 or out.M > out.M_build:
             raise ValueError(f"data.M={out.M} must be between 1 and data.M_build={out.M_build}")
+        if not 0.0 <= out.fingers_only <= 1.0 or out.fingers_steps < 0:
+            raise ValueError(f"data.fingers_only={out.fingers_only} must be in [0, 1] and "
+                             f"data.fingers_steps={out.fingers_steps} >= 0")
+        if out.holdout < 0 or out.holdout == 1 or (out.holdout and not 0 <= out.holdout_fold < out.holdout):
+            raise ValueError(f"data.holdout={out.holdout} must be 0 (off) or >= 2 and data.holdout_fold="
+                             f"{out.holdout_fold} in [0, holdout)")
         return out
+
+    def split(self, used: Sequence) -> tuple[list, list]:
+        """``used`` -> (trained on, held out): every ``holdout``-th item (residue ``holdout_fold``) left out."""
+        used = list(used)
+        if not self.holdout:
+            return used, []
+        held = [u for i, u in enumerate(used) if i % self.holdout == self.holdout_fold]
+        return [u for i, u in enumerate(used) if i % self.holdout != self.holdout_fold], held
 
 
 @dataclass
@@ -114,6 +132,22 @@ class DemoSet:
     @property
     def N(self) -> int:
         return self.q.shape[0]
+
+    def with_joints(self, joint_names: Sequence[str]) -> "DemoSet":
+        """The same data with the joint angles appended to every feature vector (``features.joints``).
+
+        Matches :class:`tric.features.TaskFeatures` with ``joints=True``: features ``(..., F + n)``
+        (``q`` after the pair features), Jacobians gain the identity block ``d q / d q``.
+        """
+        from tric.features import TaskFeatures
+
+        if TaskFeatures.has_joints(self.feature_names):
+            return self
+        N, T1, n = self.q.shape
+        eye = torch.eye(n, dtype=self.J.dtype).expand(N, T1, n, n)
+        return DemoSet(self.q, self.lengths, torch.cat([self.y, self.q.to(self.y)], -1), torch.cat([self.J, eye], -2),
+                       self.q_noise, torch.cat([self.y_noise, self.q_noise.to(self.y_noise)], -1), self.eps,
+                       self.scenes, list(self.feature_names) + [TaskFeatures.JOINT_PREFIX + j for j in joint_names])
 
     def subset(self, index: Sequence[int]) -> "DemoSet":
         idx = torch.as_tensor(list(index), dtype=torch.long)
@@ -178,19 +212,40 @@ class DemoSet:
         return torch.cat([self.y[mask], yn.reshape(-1, yn.shape[-1])]).to(torch.float64)
 
 
-def _noise(k: int, n: int, sigma: float, single_joint: float, generator, dtype) -> torch.Tensor:
-    """(k, n) Gaussian noise; a fraction ``single_joint`` of the rows perturb one random joint only."""
+def _noise(k: int, n: int, sigma: float, single_joint: float, generator, dtype, only=None) -> torch.Tensor:
+    """(k, n) Gaussian noise; a fraction ``single_joint`` of the rows perturb one random joint only.
+
+    ``only``: optional (k, n) 0/1 mask; each row's noise is multiplied by it (all ones: no restriction;
+    the hand's joints: a fingers-only sample).
+    """
     e = sigma * torch.randn(k, n, generator=generator, dtype=dtype)
     if single_joint > 0:
         one = torch.rand(k, generator=generator, dtype=dtype) < single_joint
         j = torch.randint(n, (k,), generator=generator)
         mask = torch.nn.functional.one_hot(j, n).to(dtype)
         e = torch.where(one.unsqueeze(-1), e * mask, e)
+    if only is not None:
+        e = e * only.to(dtype)
     return e
 
 
+def hand_joints(robot) -> torch.Tensor:
+    """(n,) bool: the actuated joints that do not move the palm (the fingers), read off the kinematics.
+
+    A joint is the hand's when a 0.1 rad turn of it, at q = 0 and at the middle of the limits,
+    leaves ``palm_center`` where it was (to 1e-9 m).
+    """
+    n = robot.dof
+    base = torch.stack([torch.zeros(n, dtype=torch.float64), (robot.lower + robot.upper).to(torch.float64) / 2])
+    q = base.unsqueeze(1) + 0.1 * torch.eye(n, dtype=torch.float64).unsqueeze(0)  # (2, n, n)
+    p0 = robot.link_poses(base, ["palm_center"])[:, 0, :3, 3]  # (2, 3)
+    p = robot.link_poses(q.reshape(-1, n), ["palm_center"])[:, 0, :3, 3].reshape(2, n, 3)
+    return ((p - p0.unsqueeze(1)).norm(dim=-1) < 1e-9).all(0)
+
+
 def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: torch.Generator, valid_fn,
-                       max_rounds: int = 200, single_joint: float = 0.0) -> torch.Tensor:
+                       max_rounds: int = 200, single_joint: float = 0.0, fingers=None, fingers_only: float = 0.0,
+                       hand=None) -> torch.Tensor:
     """Eq. (12): M samples around each configuration, redrawn until ``valid_fn`` accepts them.
 
     Parameters
@@ -201,13 +256,22 @@ def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: to
         Within limits and collision-free for the scene of configuration ``owner``.
     single_joint : float
         Fraction of samples that perturb one joint only (the lab's variant; 0 is Eq. (12)).
+    fingers : (P,) bool tensor, optional
+        Configurations (the last steps of each demonstration) where a fraction ``fingers_only``
+        of the samples perturb the ``hand`` joints ((n,) bool) only: the lab's samples that
+        teach the cost the finger shape at the goal. None / 0: every sample as Eq. (12).
 
     Returns
     -------
     (P, M, n) tensor
     """
     P, n = q_prev.shape
-    out = q_prev.unsqueeze(1) + _noise(P * M, n, sigma, single_joint, generator, q_prev.dtype).reshape(P, M, n)
+    only = None
+    if fingers is not None and fingers_only > 0:
+        pick = (torch.rand(P, M, generator=generator, dtype=q_prev.dtype) < fingers_only) & fingers.unsqueeze(1)
+        only = torch.where(pick.reshape(-1, 1), hand.to(q_prev.dtype).expand(P * M, n),
+                           torch.ones(P * M, n, dtype=q_prev.dtype))
+    out = q_prev.unsqueeze(1) + _noise(P * M, n, sigma, single_joint, generator, q_prev.dtype, only).reshape(P, M, n)
     owner = torch.arange(P).unsqueeze(1).expand(P, M).reshape(-1)
     flat = out.reshape(P * M, n)
     bad = ~valid_fn(flat, owner)
@@ -215,7 +279,8 @@ def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: to
         if not bool(bad.any()):
             return flat.reshape(P, M, n)
         idx = torch.nonzero(bad).squeeze(1)
-        flat[idx] = q_prev[owner[idx]] + _noise(idx.numel(), n, sigma, single_joint, generator, q_prev.dtype)
+        flat[idx] = q_prev[owner[idx]] + _noise(idx.numel(), n, sigma, single_joint, generator, q_prev.dtype,
+                                                None if only is None else only[idx])
         bad[idx] = ~valid_fn(flat[idx], owner[idx])
     raise RuntimeError(f"{int(bad.sum())} noisy samples still invalid after {max_rounds} redraw rounds "
                        f"(sigma={sigma}); a demonstration state may be in collision")
@@ -258,7 +323,13 @@ def build_dataset(robot, scenes, demos_q: torch.Tensor, lengths: torch.Tensor, v
     def valid_owner(q, owner):
         return valid_fn(q, owner_scene[owner])
 
-    q_noise = draw_noisy_samples(q_prev, cfg.M_build, cfg.sigma, gen, valid_owner, cfg.max_rounds, cfg.single_joint)
+    fingers, hand = None, None
+    if cfg.fingers_only > 0 and cfg.fingers_steps > 0:  # q_{t-1} of the last fingers_steps steps of each demonstration
+        t_prev = torch.arange(T).unsqueeze(0).expand(N, T)
+        fingers = (t_prev >= (lengths.unsqueeze(1) - cfg.fingers_steps)).reshape(-1)
+        hand = hand_joints(robot)
+    q_noise = draw_noisy_samples(q_prev, cfg.M_build, cfg.sigma, gen, valid_owner, cfg.max_rounds, cfg.single_joint,
+                                 fingers, cfg.fingers_only, hand)
     q_noise = q_noise.reshape(N, T, cfg.M_build, n)
     bar.update(1)
     flat = q_noise.reshape(-1, n).to(torch.float32)

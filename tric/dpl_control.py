@@ -21,7 +21,7 @@ class PolicyController:
     def __init__(self, robot, policy, pre, precision: float = 1000.0, record_every: int = 5, name: str = "dpl"):
         self.robot, self.policy, self.pre = robot, policy, pre
         self.precision, self.record_every, self.name = float(precision), int(record_every), name
-        self.features = TaskFeatures(robot)
+        self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints
 
     def step(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
         """(B, 14) the policy's step per recorded sample at ``q`` (B, 14)."""

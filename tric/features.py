@@ -105,9 +105,15 @@ class TaskFeatures:
     robot : Robot
     landmarks : sequence of str
         The robot landmark frames; the object is prepended as landmark ``"object"``.
+    joints : bool
+        Append the robot's joint angles q (14 more features named ``"q:<joint>"``, Jacobian the
+        identity), as the lab's code did (``features.joints``; ``GetFeatures`` in
+        cambyse/PO-LGP ``usr/NJ/10-nik-graspdata/EnergyRoutines.h``). Off: Eq. (18) alone.
     """
 
-    def __init__(self, robot: Robot, landmarks: Sequence[str] = LANDMARK_FRAMES):
+    JOINT_PREFIX = "q:"
+
+    def __init__(self, robot: Robot, landmarks: Sequence[str] = LANDMARK_FRAMES, joints: bool = False):
         self.robot = robot
         self.landmarks = ("object",) + tuple(landmarks)
         self._frames = robot.frame_indices(landmarks)
@@ -121,7 +127,19 @@ class TaskFeatures:
         self._pidx = self._pb * L + self._pa  # index into the L x L pair grid
         self.n_pairs = len(pairs)
         self.names = [f"{c}:{self.landmarks[a]}@{self.landmarks[b]}" for c in COORDS for b, a in pairs]
+        self.joints = bool(joints)
+        if self.joints:
+            self.names += [self.JOINT_PREFIX + j for j in robot.joint_names]
         self.dim = len(self.names)
+
+    @classmethod
+    def has_joints(cls, names: Sequence[str]) -> bool:
+        """Whether a feature-name list (e.g. a preprocessor's ``raw_names``) holds the joint angles."""
+        return any(str(n).startswith(cls.JOINT_PREFIX) for n in names)
+
+    def _append_q(self, y: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """(B, 224) pair features -> (B, dim): q appended when :attr:`joints`."""
+        return torch.cat([y, q.to(y)], dim=-1) if self.joints else y
 
     # ------------------------------------------------------------------ helpers
     def _indices(self, device):
@@ -173,7 +191,7 @@ class TaskFeatures:
         """
         T = self.robot.forward_kinematics(q)
         p, R = self._landmark_poses(T, object_pose)
-        return _stack_norms(_pair_vectors(p, R, self._indices(T.device)[1]))
+        return self._append_q(_stack_norms(_pair_vectors(p, R, self._indices(T.device)[1])), q)
 
     def features_batched(self, q: torch.Tensor, object_pose: torch.Tensor, chunk: int | None = None,
                          compile: bool | None = None) -> torch.Tensor:
@@ -220,7 +238,7 @@ class TaskFeatures:
         q, obj = q.contiguous(), obj.contiguous()
         dev = q.device
         args = self._indices(dev) + tuple(self.robot.fk_inputs(q.dtype, dev))
-        out = torch.empty(B, self.dim, dtype=q.dtype, device=dev)
+        out = torch.empty(B, 4 * self.n_pairs, dtype=q.dtype, device=dev)
         with torch.no_grad():
             for s in range(0, B, C):
                 qc = q[s:s + C]
@@ -233,7 +251,7 @@ class TaskFeatures:
                     qc = torch.cat([qc, qc[-1:].expand(C - n, -1)])
                     oc = oc if shared else torch.cat([oc, oc[-1:].expand(C - n, 4, 4)])
                 out[s:s + n] = _COMPILED_FEATURES(qc, oc, *args)[:n]
-        return out
+        return self._append_q(out, q)
 
     def jacobian(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
         """Feature Jacobian d(phi)/dq.
@@ -277,8 +295,11 @@ class TaskFeatures:
         n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
         # d n = (x / n) . d x, per pair: one batch of (1 x 3) @ (3 x 14) products
         dn = torch.bmm((x / n.clamp_min(1e-12)).reshape(B * P, 1, 3), dx)  # (B P, 1, 14)
-        J = torch.cat([dx.view(B, P, 3, -1).transpose(1, 2), dn.view(B, 1, P, -1)], dim=1).reshape(B, self.dim, -1)
+        J = torch.cat([dx.view(B, P, 3, -1).transpose(1, 2), dn.view(B, 1, P, -1)], dim=1).reshape(B, 4 * P, -1)
         y = torch.cat([x, n], dim=-1).transpose(1, 2).reshape(B, -1)
+        if self.joints:  # d q / d q = I
+            J = torch.cat([J, torch.eye(J.shape[-1], dtype=J.dtype, device=J.device).expand(B, -1, -1)], dim=1)
+            y = self._append_q(y, q)
         return y, J
 
     def _pair_signs(self, dtype, device) -> torch.Tensor:

@@ -34,7 +34,7 @@ class CostController:
     def __init__(self, robot, cost, pre, delta1: float = 1000.0, delta2: float = 0.03, name: str = "tric"):
         self.robot, self.cost, self.pre = robot, cost, pre
         self.delta1, self.delta2, self.name = float(delta1), float(delta2), name
-        self.features = TaskFeatures(robot)
+        self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints
         self._last = None  # (q, version, f(q)) of the last task evaluation
 
     def gradient(self, q: torch.Tensor, object_pose: torch.Tensor):

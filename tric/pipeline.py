@@ -86,6 +86,15 @@ def eval_scenes(cfg, default=None):
         return load_scene_file(e.scenes_file)
     if default is not None:
         return load_scene_set(default)
+    if str(e.scenes) == "heldout":  # the training scenes that data.holdout leaves out (a split of the training set)
+        try:
+            dcfg = DataConfig.from_dict(_plain(cfg.data))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"data: {exc}") from None
+        held = dcfg.split(training_scenes(cfg, dcfg)[1])[1]
+        if not held:
+            raise ConfigError("eval.scenes=heldout needs data.holdout >= 2 (the demonstrations left out of training)")
+        return held
     return load_scene_set(str(e.scenes))
 
 
@@ -153,14 +162,17 @@ def _data_spec(cfg, robot):
     demos = None
     if dcfg.demonstrations:
         q, lengths, scenes = load_demonstrations(dcfg.demonstrations, robot)
-        used = scenes[: dcfg.N] if dcfg.N < len(scenes) else scenes
+        used = dcfg.split(scenes[: dcfg.N] if dcfg.N < len(scenes) else scenes)[0]
         key = {"demonstrations": hashlib.sha256(Path(dcfg.demonstrations).read_bytes()).hexdigest()}
         demos = (q, lengths)
     else:
         scenes, used = training_scenes(cfg, dcfg)
+        used = dcfg.split(used)[0]  # data.holdout: the left-out demonstrations are never trained on
         key = {"scenes": [s.to_dict() for s in scenes], "teacher": _plain(cfg.teacher), "control": _plain(cfg.control)}
     key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed, single_joint=dcfg.single_joint,
                collision=_plain(cfg.robot.get("collision", {})), source=_source_hash(), version=tric.__version__)
+    if dcfg.fingers_only > 0 and dcfg.fingers_steps > 0:  # only when on: the paper's data sets keep their keys
+        key.update(fingers_only=dcfg.fingers_only, fingers_steps=dcfg.fingers_steps)
     return dcfg, scenes, used, key, demos
 
 
@@ -257,7 +269,7 @@ def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int):
             raise ConfigError(f"model.K={K} must be >= 0")
         steps = ds.steps(pre, dcfg.M, dtype=torch.float64)
         kw = dict(alpha_n=float(cfg.loss.alpha_n), alpha_g=float(cfg.loss.alpha_g), alpha_w=float(cfg.loss.alpha_w),
-                  iterations=int(cfg.train.iterations), seed=seed)
+                  iterations=int(cfg.train.iterations), seed=seed, reduction=str(cfg.loss.get("reduction", "mean")))
         rounds = int(cfg.train.get("offending_rounds", 0))
         cost, hist = train_cost(steps, K, **kw)
         if rounds:
@@ -272,7 +284,7 @@ def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int):
                 probe.normalize_()
                 states = rollout_states(CostController(robot, probe, pre, float(m.delta1), float(m.delta2)),
                                         scenes, world, ctrl, int(cfg.train.get("offending_states", 10)))
-                steps = augment(steps, ds, pre, states, TaskFeatures(robot))
+                steps = augment(steps, ds, pre, states, TaskFeatures(robot, joints=TaskFeatures.has_joints(ds.feature_names)))
                 cost, hist = train_cost(steps, K, **kw)
             hist["offending_rounds"] = rounds
             hist["samples_per_step"] = steps.M
@@ -311,6 +323,7 @@ def fit_cache_path(cfg, robot, dcfg, spec=None) -> Path:
         src.update(f.read_bytes())
     train_cfg = {k: v for k, v in _plain(cfg.train).items() if k != "cache"}
     parts = {"data": data_key, "used": [s.name for s in used], "M": dcfg.M, "model": _plain(cfg.model),
+             "features": _plain(cfg.get("features", {})),
              "loss": _plain(cfg.loss), "train": train_cfg, "control": _plain(cfg.control), "seed": int(cfg.seed),
              "source": src.hexdigest(), "torch": torch.__version__}
     return Path(dcfg.cache_dir) / f"fit-{cache_key(parts)}.pt"
@@ -348,6 +361,8 @@ def train(cfg, out_dir=None, progress=True) -> float:
     spec = _data_spec(cfg, robot)
     ds_all, used, dcfg = dataset(cfg, robot, world, progress, spec)
     ds = ds_all.subset(used)
+    if bool(cfg.get("features", {}).get("joints", False)):  # features.joints: q appended (tric.features.TaskFeatures)
+        ds = ds.with_joints(robot.joint_names)
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     try:
         config_yaml = OmegaConf.to_yaml(cfg, resolve=True)

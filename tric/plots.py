@@ -184,7 +184,8 @@ def landmark_pair_maps(scores, names, landmarks: Sequence[str] = DEFAULT_LANDMAR
     ----------
     scores : (D,) array or tensor
     names : sequence of str
-        (D,) names ``"c:a@b"``; any subset of the 224 (pruned features are simply absent).
+        (D,) names ``"c:a@b"``; any subset of the 224 (pruned features are simply absent); joint
+        angles ``"q:<joint>"`` (``features.joints``) have no pair and are left out of the maps.
     landmarks : sequence of str
         The L landmarks, in row/column order.
 
@@ -200,6 +201,8 @@ def landmark_pair_maps(scores, names, landmarks: Sequence[str] = DEFAULT_LANDMAR
     maps = np.full((len(COORDS), L, L), np.nan)
     seen = set()
     for name, v in zip(names, s):
+        if name.startswith("q:"):  # features.joints: no landmark pair
+            continue
         c, a, b = parse_feature_name(name)
         for lm in (a, b):
             if lm not in idx:

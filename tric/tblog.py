@@ -135,7 +135,16 @@ class RunLogger:
             hp = {"method": parts["method"], "K": int(cfg.model.get("K", -1)), "M": int(cfg.data.M),
                   "N": int(cfg.data.N), "alpha_n": float(cfg.loss.alpha_n), "alpha_g": float(cfg.loss.alpha_g),
                   "alpha_w": float(cfg.loss.alpha_w), "seed": int(cfg.seed),
-                  "restarts": int(cfg.train.get("restarts", 1))}
+                  "restarts": int(cfg.train.get("restarts", 1)),
+                  "prune_threshold": float(cfg.model.get("prune_threshold", -1)),
+                  "range_floor": float(cfg.model.get("range_floor", -1)),
+                  "reduction": str(cfg.loss.get("reduction", "mean")),
+                  "joints": bool(cfg.get("features", {}).get("joints", False)),
+                  "sigma": float(cfg.data.sigma), "single_joint": float(cfg.data.get("single_joint", 0.0)),
+                  "fingers_only": float(cfg.data.get("fingers_only", 0.0)),
+                  "fingers_steps": int(cfg.data.get("fingers_steps", 0)),
+                  "data_seed": int(cfg.data.get("seed", 0)), "holdout": int(cfg.data.get("holdout", 0)),
+                  "holdout_fold": int(cfg.data.get("holdout_fold", 0))}
             self.writer.add_hparams(hp, {f"hparam/{k.split('/')[1]}": v for k, v in metrics.items()},
                                     run_name="hparams")
 

@@ -4,7 +4,11 @@ M_build: 60        # noisy samples drawn and cached
 N: 27              # demonstrations: 3, 9 or 27 (nested subsets of the grid, tric.scenes.grid_subset)
 sigma: 0.05        # rad, Eq. (12)
 single_joint: 0.0  # fraction of samples perturbing one joint only (the lab's script); 0 is Eq. (12)
-seed: 0            # data seed (noisy samples); scenes have their own seeds
+fingers_only: 0.0  # fraction of the last fingers_steps steps' samples that perturb the hand's joints only (the lab's script)
+fingers_steps: 0   # recorded steps at the end of each demonstration with fingers-only samples (0: off)
+holdout: 0         # >= 2: leave every holdout-th demonstration out of training (eval.scenes=heldout scores them)
+holdout_fold: 0    # which of the holdout residues is left out
+seed: ${seed}      # data seed (noisy samples), tied to the training seed; scenes have their own seeds
 max_rounds: 200
 cache_dir: .cache/tric
 demonstrations: null   # an .npz of your own demonstrations (tric.data.load_demonstrations)
