@@ -230,17 +230,14 @@ def _noise(k: int, n: int, sigma: float, single_joint: float, generator, dtype, 
 
 
 def hand_joints(robot) -> torch.Tensor:
-    """(n,) bool: the actuated joints that do not move the palm (the fingers), read off the kinematics.
+    """(n,) bool: the actuated joints that do not move the palm (the fingers), read off the URDF's tree.
 
-    A joint is the hand's when a 0.1 rad turn of it, at q = 0 and at the middle of the limits,
-    leaves ``palm_center`` where it was (to 1e-9 m).
+    An actuated joint is the hand's when none of the chain joints it drives (through the
+    coupling of :meth:`tric.robot.Robot.coupling`) is an ancestor of ``palm_center``.
     """
-    n = robot.dof
-    base = torch.stack([torch.zeros(n, dtype=torch.float64), (robot.lower + robot.upper).to(torch.float64) / 2])
-    q = base.unsqueeze(1) + 0.1 * torch.eye(n, dtype=torch.float64).unsqueeze(0)  # (2, n, n)
-    p0 = robot.link_poses(base, ["palm_center"])[:, 0, :3, 3]  # (2, 3)
-    p = robot.link_poses(q.reshape(-1, n), ["palm_center"])[:, 0, :3, 3].reshape(2, n, 3)
-    return ((p - p0.unsqueeze(1)).norm(dim=-1) < 1e-9).all(0)
+    palm = robot.ancestor_mask(torch.float64)[:, robot.frame_indices(["palm_center"])[0]]  # (n_chain,)
+    drives = robot.coupling(torch.float64) != 0  # (n_chain, n)
+    return ~(drives & (palm != 0).unsqueeze(1)).any(0)
 
 
 def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: torch.Generator, valid_fn,
