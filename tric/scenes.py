@@ -580,7 +580,7 @@ def _build_perturbed(cfg, r: _Reader):
 
 
 def _build_cylinder(cfg, r: _Reader):
-    r.mapping(cfg, "", ("name", "kind", "position", "radius", "length", "angle", "count", "seed"),
+    r.mapping(cfg, "", ("name", "kind", "position", "radius", "length", "angle", "count", "seed", "offset"),
               ("position", "radius", "length", "angle", "count", "seed"))
     position = r.vector(cfg["position"], "position")
     radius = r.number(cfg["radius"], "radius", positive=True)
@@ -588,16 +588,27 @@ def _build_cylinder(cfg, r: _Reader):
     r.mapping(cfg["angle"], "angle", ("low", "high"), ("low", "high"))
     lo, hi = r.number(cfg["angle"]["low"], "angle.low"), r.number(cfg["angle"]["high"], "angle.high")
     rng = np.random.default_rng(r.integer(cfg["seed"], "seed"))
-    angles = lo + (hi - lo) * rng.random(r.integer(cfg["count"], "count", 1))
-    return [Scene(f"{cfg['name']}_{k:02d}", Shape.cylinder(radius, length, position, (0.0, float(a), 0.0)))
-            for k, a in enumerate(angles)]
+    count = r.integer(cfg["count"], "count", 1)
+    angles = lo + (hi - lo) * rng.random(count)
+    positions = np.tile(np.asarray(position, dtype=float), (count, 1))
+    if cfg.get("offset") is not None:  # moved horizontally by a distance uniform in [low, high], direction uniform
+        r.mapping(cfg["offset"], "offset", ("low", "high"), ("low", "high"))
+        dlo, dhi = r.number(cfg["offset"]["low"], "offset.low"), r.number(cfg["offset"]["high"], "offset.high")
+        if not 0.0 <= dlo <= dhi:
+            r.fail("offset", f"need 0 <= low <= high, got {dlo}, {dhi}")
+        dist, phi = dlo + (dhi - dlo) * rng.random(count), 2 * math.pi * rng.random(count)
+        positions[:, 0] += dist * np.cos(phi)
+        positions[:, 1] += dist * np.sin(phi)
+    return [Scene(f"{cfg['name']}_{k:02d}", Shape.cylinder(radius, length, tuple(float(v) for v in p), (0.0, float(a), 0.0)))
+            for k, (a, p) in enumerate(zip(angles, positions))]
 
 
 _OBSTACLE_KEYS = ("size", "approach_from", "fraction", "side")
 
 
 def _build_obstacle(cfg, r: _Reader):
-    r.mapping(cfg, "", ("name", "kind", "obstacle") + _UNIFORM_KEYS, ("obstacle",) + _UNIFORM_KEYS)
+    r.mapping(cfg, "", ("name", "kind", "obstacle", "targets") + _UNIFORM_KEYS,
+              ("obstacle", "box", "radius") + (() if cfg.get("targets") == "grid" else ("count", "seed")))
     ob = r.mapping(cfg["obstacle"], "obstacle", _OBSTACLE_KEYS, _OBSTACLE_KEYS)
     size = r.vector(ob["size"], "obstacle.size", positive=True)
     start = np.asarray(r.vector(ob["approach_from"], "obstacle.approach_from"))
@@ -605,8 +616,12 @@ def _build_obstacle(cfg, r: _Reader):
     if not 0.0 < frac < 1.0:
         r.fail("obstacle.fraction", f"must be between 0 and 1, got {frac}")
     side = r.number(ob["side"], "obstacle.side")
+    targets = cfg.get("targets", "uniform")
+    if targets not in ("uniform", "grid"):
+        r.fail("targets", f"must be 'uniform' or 'grid', got {targets!r}")
+    spheres = _build_grid({k: cfg[k] for k in ("name", "box", "radius")}, r) if targets == "grid" else _uniform_spheres(cfg, r)
     scenes = []
-    for s in _uniform_spheres(cfg, r):
+    for s in spheres:
         c = np.asarray(s.target.position)
         d = start - c
         lateral = np.cross(d, [0.0, 0.0, 1.0])
