@@ -14,9 +14,20 @@ for e in validation fig5_samples fig6_demos fig7_dpl cylinder obstacle features 
   python train.py -m experiment=$e hydra.sweep.dir="$OUT/$e" train.cache=true data.cache_dir="$OUT/cache" \
     > "$OUT/$e.log" 2>&1 || echo "sweep $e: some jobs failed (see $OUT/$e.log)"
 done
-for s in validation grid cylinder_test obstacle; do
+# issue 11: the cylinder models on cylinders moved 5-10 cm, the obstacle models on the second layout
+# (the same fits: train.cache=true), then the final sets drawn once (scored after every choice was frozen)
+python train.py -m experiment=cylinder eval.scenes=cylinder_shifted hydra.sweep.dir="$OUT/cylinder_shifted" train.cache=true \
+  data.cache_dir="$OUT/cache" > "$OUT/cylinder_shifted.log" 2>&1 || echo "sweep cylinder_shifted: some jobs failed"
+python train.py -m experiment=obstacle eval.scenes=obstacle_large hydra.sweep.dir="$OUT/obstacle_large" train.cache=true \
+  data.cache_dir="$OUT/cache" > "$OUT/obstacle_large.log" 2>&1 || echo "sweep obstacle_large: some jobs failed"
+for e in validation:validation_final cylinder:cylinder_final obstacle:obstacle_final; do
+  python train.py -m experiment=${e%%:*} eval.scenes=${e##*:} hydra.sweep.dir="$OUT/${e##*:}" train.cache=true \
+    data.cache_dir="$OUT/cache" > "$OUT/${e##*:}.log" 2>&1 || echo "sweep ${e##*:}: some jobs failed"
+done
+for s in validation grid cylinder_test obstacle cylinder_shifted obstacle_large validation_final cylinder_final obstacle_final; do
   python evaluate.py method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
 python -m tric.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
-  "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise --out "$OUT" > /dev/null
+  "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise "$OUT"/cylinder_shifted "$OUT"/obstacle_large \
+  "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/obstacle_final --out "$OUT" > /dev/null
 echo "reproduction: $(( $(date +%s) - start )) s wall; report: $OUT/report.md"

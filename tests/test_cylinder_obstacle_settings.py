@@ -169,8 +169,10 @@ def test_defaults_and_seed_tie_compose():
     cfg = _compose([])
     assert cfg.loss.reduction == "mean" and cfg.features.joints is False
     assert cfg.data.seed == 0 and cfg.data.fingers_only == 0.0 and cfg.data.holdout == 0
-    assert _compose(["seed=3"]).data.seed == 3          # the noisy samples follow the training seed
-    assert _compose(["seed=3", "data.seed=0"]).data.seed == 0   # unless pinned
+    assert _compose(["seed=3"]).data.seed == 0          # the defaults keep the paper runs' samples
+    assert _compose(["seed=3", "data.seed=${seed}"]).data.seed == 3   # tied to the training seed
+    for e in ("cylinder", "obstacle"):  # the experiments of issue 11 tie it: their +- includes sampling variance
+        assert _compose([f"experiment={e}", "seed=2"]).data.seed == 2
 
 
 @pytest.mark.slow

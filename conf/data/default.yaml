@@ -8,7 +8,7 @@ fingers_only: 0.0  # fraction of the last fingers_steps steps' samples that pert
 fingers_steps: 0   # recorded steps at the end of each demonstration with fingers-only samples (0: off)
 holdout: 0         # >= 2: leave every holdout-th demonstration out of training (eval.scenes=heldout scores them)
 holdout_fold: 0    # which of the holdout residues is left out
-seed: ${seed}      # data seed (noisy samples), tied to the training seed; scenes have their own seeds
+seed: 0            # data seed (noisy samples); data.seed=${seed} ties it to the training seed (the cylinder and obstacle experiments do); scenes have their own seeds
 max_rounds: 200
 cache_dir: .cache/tric
 demonstrations: null   # an .npz of your own demonstrations (tric.data.load_demonstrations)

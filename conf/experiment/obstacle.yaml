@@ -1,9 +1,16 @@
 # @package _global_
 # Sec. 4.2, fourth experiment (Fig. 8b): trained without obstacles, evaluated with a box B in the approach.
-#   python train.py -m experiment=obstacle
+#   python train.py experiment=obstacle          # K = 30, seed 0: the model the experiment uses
+#   python train.py -m experiment=obstacle       # seeds 0, 1, 2
+#   python train.py -m experiment=obstacle eval.scenes=obstacle_large   # the second layout (same fits with train.cache=true)
+# Settings chosen on training data only (issue 11): the grid training targets with a box
+# (scene=grid_obstacle, grid_obstacle_large), see results/discussion/cylinder_obstacle.md.
+# The noisy samples follow the training seed.
 hydra:
   sweeper:
     params:
       seed: 0,1,2
+data:
+  seed: ${seed}
 eval:
   scenes: obstacle
