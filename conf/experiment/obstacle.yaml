@@ -12,5 +12,7 @@ hydra:
       seed: 0,1,2
 data:
   seed: ${seed}
+model:
+  prune_threshold: 0.9999   # chosen on grid_obstacle (training targets + box): 16/27 against 2/27 with 0.98
 eval:
   scenes: obstacle
