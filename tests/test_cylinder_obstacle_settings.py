@@ -196,3 +196,35 @@ def test_joint_features_sum_reduction_and_holdout_end_to_end(tmp_path):
     assert hist["settings"]["reduction"] == "sum" and res["training"]["demonstrations"] == 2
     method, ck = controller_from_checkpoint(tmp_path / "run", Robot.load())
     assert method.features.joints and method.pre.raw_names[-14:] == [f"q:{j}" for j in Robot.load().joint_names]
+
+
+# ------------------------------------------------------------------------------------ scene sets
+def test_grid_obstacle_sets_put_the_box_in_front_of_the_grid_targets():
+    import numpy as np
+
+    from tric.scenes import grid_points, load_scene_set
+
+    for name, size, side in (("grid_obstacle", 0.06, 0.06), ("grid_obstacle_large", 0.10, -0.11)):
+        scenes = load_scene_set(name)
+        assert len(scenes) == 27
+        targets = np.array([s.target.position for s in scenes])
+        assert np.allclose(targets, grid_points(np.array([0.35, -0.25, 0.15]), np.array([0.75, 0.25, 0.55])))
+        start = np.array([0.238, 0.0, 0.709])
+        for s, c in zip(scenes, targets):
+            (box,) = s.obstacles
+            assert np.allclose(box.to_dict()["size"], [size] * 3)
+            d = start - c
+            off = np.asarray(box.position) - (c + 0.45 * d)  # the side offset, horizontal and across d
+            assert abs(np.linalg.norm(off) - abs(side)) < 1e-9 and abs(off @ d) < 1e-9 and abs(off[2]) < 1e-12
+
+
+def test_cylinder_offset_moves_each_cylinder_5_to_10_cm_horizontally():
+    import numpy as np
+
+    from tric.scenes import load_scene_set
+
+    scenes = load_scene_set("cylinder_shifted")
+    p = np.array([s.target.position for s in scenes]) - np.array([0.55, 0.0, 0.30])
+    r = np.linalg.norm(p[:, :2], axis=1)
+    assert len(scenes) == 10 and (r >= 0.05 - 1e-12).all() and (r <= 0.10 + 1e-12).all() and np.allclose(p[:, 2], 0)
+    assert len({round(float(a), 6) for a in np.arctan2(p[:, 1], p[:, 0])}) == 10
