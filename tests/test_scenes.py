@@ -20,7 +20,10 @@ from tric.scenes import (BOX, CYLINDER, PAD, SPHERE, Scene, SceneError, Shape, b
 LOW = np.array([0.35, -0.25, 0.15])
 HIGH = np.array([0.75, 0.25, 0.55])
 SIZES = {"grid": 27, "validation": 15, "perturbed_0": 30, "perturbed_2": 30, "perturbed_4": 30,
-         "cylinder_train": 10, "cylinder_test": 10, "obstacle": 10}
+         "cylinder_train": 10, "cylinder_test": 10, "obstacle": 10,
+         # issue 11: development sets (training targets + box), second layouts, final sets
+         "grid_obstacle": 27, "grid_obstacle_large": 27, "obstacle_large": 10, "cylinder_shifted": 10,
+         "validation_final": 15, "cylinder_final": 10, "obstacle_final": 10}
 TRAINING = ("grid", "cylinder_train")
 
 
