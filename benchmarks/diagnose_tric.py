@@ -17,6 +17,9 @@ For a checkpoint and a scene set (the training rotations of a cylinder run, the 
    It stays when the teacher's grasp is a (local) minimum of f + C_prior; it leaves when f
    descends away from it (the cost is wrong there).
 
+5. (``--continued``) the learned controller run for one more rollout (200 cycles) from its own
+   final posture: f there and the grasp error (is it still descending, and to where?).
+
 Verdict per scene: ``cost wrong`` when f(learned end) < f(teacher end) and the controller leaves
 the teacher's grasp; ``local minimum`` when f(teacher end) <= f(learned end) (a lower basin the
 controller did not reach); ``ok`` when the learned controller grasps (error < 0.25).
@@ -25,10 +28,13 @@ controller did not reach); ``ok`` when the learned controller grasps (error < 0.
 from __future__ import annotations
 
 import argparse
-import json
 import re
+import sys
+from pathlib import Path
 
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere: tric from this checkout
 
 
 def feature_kinds(names) -> dict:
@@ -46,7 +52,7 @@ def feature_kinds(names) -> dict:
     return kinds
 
 
-def diagnose(run, scene: str) -> dict:
+def diagnose(run, scene: str, continued: bool = False) -> dict:
     from tric.checkpoint import controller_from_checkpoint
     from tric.control import ControllerConfig
     from tric.evaluation import run_method, score
@@ -80,6 +86,10 @@ def diagnose(run, scene: str) -> dict:
     ro_s, _ = run_method(method, scenes, world, ctrl, home=q_t)
     e_s = [r["grasp_error"] for r in score(ro_s, sb, world)]
     move = (ro_s.q[:, -1] - q_t).norm(dim=-1)
+    if continued:
+        ro_c, _ = run_method(method, scenes, world, ctrl, home=q_l)
+        f_c = method.value(ro_c.q[:, -1], sb.target_pose)
+        e_c = [r["grasp_error"] for r in score(ro_c, sb, world)]
     rows = []
     for i, name in enumerate(sb.names):
         if e_l[i] < 0.25:
@@ -92,6 +102,8 @@ def diagnose(run, scene: str) -> dict:
                      "err_learned": e_l[i], "err_teacher": e_t[i], "barrier": float(barrier[i]),
                      "min_clear_line_mm": 1000 * float(clear[i]), "err_from_teacher_end": e_s[i],
                      "moved_from_teacher_end_rad": float(move[i]), "verdict": verdict})
+        if continued:
+            rows[-1].update(f_continued_end=float(f_c[i]), err_continued=e_c[i])
     pre = method.pre
     return {"run": str(run), "scene": scene, "features": pre.names, "kinds": feature_kinds(pre.names),
             "dim": pre.dim, "rows": rows}
@@ -103,14 +115,15 @@ def main():
     ap.add_argument("--scene", default="cylinder_train")
     ap.add_argument("--json", default=None)
     ap.add_argument("--names", action="store_true", help="print the kept feature names")
+    ap.add_argument("--continued", action="store_true", help="also run the learned controller on from its end")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    out = diagnose(args.run, args.scene)
+    out = diagnose(args.run, args.scene, args.continued)
     print(f"{out['dim']} features kept: {out['kinds']}")
     if args.names:
         print(" ".join(out["features"]))
     hdr = ["scene", "f_learned_end", "f_teacher_end", "err_learned", "err_teacher", "barrier", "min_clear_line_mm",
-           "err_from_teacher_end", "verdict"]
+           "err_from_teacher_end"] + (["f_continued_end", "err_continued"] if args.continued else []) + ["verdict"]
     print("  ".join(f"{h:>14}" for h in hdr))
     for r in out["rows"]:
         print("  ".join(f"{r[h]:>14.3f}" if isinstance(r[h], float) else f"{str(r[h]):>14}" for h in hdr))
