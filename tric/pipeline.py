@@ -141,6 +141,14 @@ def eval_scenes(cfg, default=None, robot=None):
         scenes, source = load_scene_file(e.scenes_file), e.scenes_file
     elif default is not None:
         scenes, source = load_scene_set(default), f"scene set '{default.get('name', '?')}'"
+    elif str(e.scenes) == "heldout":  # the training scenes that data.holdout leaves out (a split of the training set)
+        try:
+            dcfg = DataConfig.from_dict(_plain(cfg.data))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"data: {exc}") from None
+        scenes, source = dcfg.split(training_scenes(cfg, dcfg)[1])[1], "the held-out training scenes"
+        if not scenes:
+            raise ConfigError("eval.scenes=heldout needs data.holdout >= 2 (the demonstrations left out of training)")
     else:
         scenes, source = load_scene_set(str(e.scenes)), f"scene set '{e.scenes}'"
     if robot is not None:
@@ -215,14 +223,17 @@ def _data_spec(cfg, robot):
         from tric.scenes import check_scenes_for_robot
 
         check_scenes_for_robot(scenes, robot, f"{dcfg.demonstrations}[scenes]")
-        used = scenes[: dcfg.N] if dcfg.N < len(scenes) else scenes
+        used = dcfg.split(scenes[: dcfg.N] if dcfg.N < len(scenes) else scenes)[0]
         key = {"demonstrations": hashlib.sha256(Path(dcfg.demonstrations).read_bytes()).hexdigest()}
         demos = (q, lengths)
     else:
         scenes, used = training_scenes(cfg, dcfg)
+        used = dcfg.split(used)[0]  # data.holdout: the left-out demonstrations are never trained on
         key = {"scenes": [s.to_dict() for s in scenes], "teacher": _plain(cfg.teacher), "control": _plain(cfg.control)}
     key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed, single_joint=dcfg.single_joint,
                collision=_plain(cfg.robot.get("collision", {})), source=_source_hash(), version=tric.__version__)
+    if dcfg.fingers_only > 0 and dcfg.fingers_steps > 0:  # only when on: the paper's data sets keep their keys
+        key.update(fingers_only=dcfg.fingers_only, fingers_steps=dcfg.fingers_steps)
     return dcfg, scenes, used, key, demos
 
 
@@ -344,7 +355,7 @@ def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int, callback=None):
             raise ConfigError(f"model.K={K} must be >= 0")
         steps = ds.steps(pre, dcfg.M, dtype=torch.float64)
         kw = dict(alpha_n=float(cfg.loss.alpha_n), alpha_g=float(cfg.loss.alpha_g), alpha_w=float(cfg.loss.alpha_w),
-                  iterations=int(cfg.train.iterations), seed=seed)
+                  iterations=int(cfg.train.iterations), seed=seed, reduction=str(cfg.loss.get("reduction", "mean")))
         rounds = int(cfg.train.get("offending_rounds", 0))
         cost, hist = train_cost(steps, K, callback=None if rounds else callback, **kw)  # retrained below: replayed
         if rounds:
@@ -359,7 +370,7 @@ def _fit_once(cfg, robot, world, ds, dcfg, pre, ctrl, seed: int, callback=None):
                 probe.normalize_()
                 states = rollout_states(CostController(robot, probe, pre, float(m.delta1), float(m.delta2)),
                                         scenes, world, ctrl, int(cfg.train.get("offending_states", 10)))
-                steps = augment(steps, ds, pre, states, TaskFeatures(robot))
+                steps = augment(steps, ds, pre, states, TaskFeatures(robot, joints=TaskFeatures.has_joints(ds.feature_names)))
                 cost, hist = train_cost(steps, K, **kw)
             hist["offending_rounds"] = rounds
             hist["samples_per_step"] = steps.M
@@ -398,6 +409,7 @@ def fit_cache_path(cfg, robot, dcfg, spec=None) -> Path:
         src.update(f.read_bytes())
     train_cfg = {k: v for k, v in _plain(cfg.train).items() if k != "cache"}
     parts = {"data": data_key, "used": [s.name for s in used], "M": dcfg.M, "model": _plain(cfg.model),
+             "features": _plain(cfg.get("features", {})),
              "loss": _plain(cfg.loss), "train": train_cfg, "control": _plain(cfg.control), "seed": int(cfg.seed),
              "source": src.hexdigest(), "torch": torch.__version__}
     return Path(dcfg.cache_dir) / f"fit-{cache_key(parts)}.pt"
@@ -441,6 +453,8 @@ def train(cfg, out_dir=None, progress=True) -> float:
     log.info("run directory: %s", out)
     ds_all, used, dcfg = dataset(cfg, robot, world, progress, spec)
     ds = ds_all.subset(used)
+    if bool(cfg.get("features", {}).get("joints", False)):  # features.joints: q appended (tric.features.TaskFeatures)
+        ds = ds.with_joints(robot.joint_names)
     logger = RunLogger(out, enabled=bool(cfg.logger.tensorboard))
     fit_lock = contextlib.ExitStack()
     try:

@@ -143,6 +143,7 @@ SCHEMA: dict[str, Key] = {
     "loss.alpha_n": _NONNEG,
     "loss.alpha_g": _NONNEG,
     "loss.alpha_w": _NONNEG,
+    "loss.reduction": Key("str", choices=("mean", "sum")),
     # training
     "train.iterations": _INT1,
     "train.restarts": _INT1,
@@ -159,6 +160,12 @@ SCHEMA: dict[str, Key] = {
     "data.max_rounds": _INT1,
     "data.cache_dir": Key("str"),
     "data.demonstrations": Key("str", null=True),
+    "data.fingers_only": Key("float", 0, 1),
+    "data.fingers_steps": _INT0,
+    "data.holdout": _INT0,
+    "data.holdout_fold": _INT0,
+    # features (tric.features.TaskFeatures)
+    "features.joints": Key("bool"),
     # controller core (tric.control.ControllerConfig)
     "control.steps": _INT1,
     "control.record_every": _INT1,
@@ -195,10 +202,10 @@ SCHEMA: dict[str, Key] = {
 """Every checked key: ``"group.key" -> Key``."""
 
 APP_ONLY = {"method": "evaluate", "checkpoint": "evaluate", "seed": "train", "model": "train", "loss": "train",
-            "train": "train", "data": "train"}
+            "train": "train", "data": "train", "features": "train"}
 """Top-level keys and groups that only one script reads."""
 
-CLOSED_GROUPS = ("model", "loss", "train", "data", "control", "teacher", "eval", "logger", "robot")
+CLOSED_GROUPS = ("model", "loss", "train", "data", "control", "teacher", "eval", "logger", "robot", "features")
 """Groups whose unknown keys are refused (``scene`` is checked by its reader for its kind)."""
 
 OPEN_TOP = ("hydra", "scene", "experiment")

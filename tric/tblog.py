@@ -39,6 +39,10 @@ HPARAMS = {  # HParams column -> config key (a swept or set key of conf/experime
     "range_floor": "model.range_floor", "iterations": "train.iterations", "restarts": "train.restarts",
     "seed": "seed", "data_seed": "data.seed", "scene": "scene.name", "eval_scenes": "eval.scenes",
     "eval_scenes_file": "eval.scenes_file", "demonstrations": "data.demonstrations",
+    "prune_threshold": "model.prune_threshold", "reduction": "loss.reduction", "joints": "features.joints",
+    "fingers_only": "data.fingers_only", "fingers_steps": "data.fingers_steps", "holdout": "data.holdout",
+    "holdout_fold": "data.holdout_fold", "physics": "eval.physics", "success": "eval.success",
+    "planner": "planner.name",
 }
 
 
