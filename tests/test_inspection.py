@@ -353,3 +353,20 @@ def test_obstacle_outline_is_a_box():
     assert segs.shape == (12, 2, 3)
     lengths = sorted(np.round(np.linalg.norm(segs[:, 1] - segs[:, 0], axis=-1), 6))
     assert lengths == [0.1] * 4 + [0.2] * 4 + [0.3] * 4
+
+
+def test_report_final_sets_have_their_own_section(tmp_path):
+    """Runs on the final sets (drawn once, scored once) are shown in their own section only."""
+    from tric.report import report
+
+    root = tmp_path / "rep"
+    for seed, (e, ef) in enumerate(((0.05, 0.07), (0.06, 0.09))):
+        _job(root / "validation", f"{seed}_v", ["experiment=validation", f"seed={seed}"], [e])
+        _job(root / "validation_final", f"{seed}_f", ["experiment=validation", f"seed={seed}",
+                                                     "eval.scenes=validation_final"], [ef])
+    text = report([root / "validation", root / "validation_final"], tmp_path / "out")
+    sec = {s.split("\n", 1)[0]: s for s in text.split("\n## ")[1:]}
+    val = next(v for k, v in sec.items() if k.startswith("Validation"))
+    final = next(v for k, v in sec.items() if k.startswith("Final test sets"))
+    assert "| defaults | 0.055 +- 0.005 |" in val and "validation_final" not in val
+    assert "| eval.scenes = validation_final | 0.080 +- 0.010 |" in final

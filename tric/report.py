@@ -98,6 +98,20 @@ class Section:
     paper: tuple = ()
     paper_text: str = ""
     pictures: tuple = field(default_factory=tuple)
+    scenes: tuple = ()
+
+    def variants(self, variants: dict) -> dict:
+        """The variants this section shows: those evaluated on :attr:`scenes` if given, else all but the
+        final sets (:data:`FINAL_SETS`, which only their own section shows)."""
+        def shows(variant):
+            sc = dict(variant).get("eval.scenes")
+            return sc in self.scenes if self.scenes else sc not in FINAL_SETS
+
+        return {v: r for v, r in variants.items() if shows(v)}
+
+
+FINAL_SETS = ("validation_final", "cylinder_final", "obstacle_final")
+"""Test sets drawn once with new seeds and scored once, after every choice was frozen (issue 11)."""
 
 
 SECTIONS: tuple[Section, ...] = (
@@ -129,7 +143,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("cylinder", "Cylinders (Sec. 4.2, third experiment)", ("cylinder",),
             intro="`python train.py -m experiment=cylinder`: 10 demonstrations on `cylinder_train`, tested on the "
                   "rotations of `cylinder_test`.",
-            teacher=("cylinder_test",),
+            teacher=("cylinder_test", "cylinder_shifted"),
             paper=(({"method": "teacher", "scene": "cylinder_test"}, "0.07 +- 0.01"),
                    ({"model.K": "30"}, "0.09 +- 0.02"), ({"model.K": "0"}, "0.19 +- 0.02")),
             pictures=(Picture("teacher_cylinder_test", "grasps_teacher.png", "teacher_cylinder_test.png",
@@ -137,7 +151,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("obstacle", "Obstacle (Fig. 8b)", ("obstacle", "obstacle_wide_noise"),
             intro="`python train.py -m experiment=obstacle` (trained without obstacles, tested with a box B in the "
                   "approach) and `experiment=obstacle_wide_noise` (the same with `tric_wide_noise`'s samples).",
-            teacher=("obstacle",),
+            teacher=("obstacle", "obstacle_large"),
             paper_text="\"TRIC is reasonably robust: the motion rate controller stays out of collisions ... the "
                        "grasping pose C ... can be found\" (a picture, no numbers).",
             pictures=(Picture("obstacle", "grasps_tric.png", "fig8b_tric_obstacle.png", "TRIC, seed 0, behind B"),
@@ -146,6 +160,10 @@ SECTIONS: tuple[Section, ...] = (
                       Picture("teacher_obstacle", "grasps_teacher.png", "fig8b_teacher_obstacle.png",
                               "the teacher behind B"))),
     Section("cylinder_obstacle", "Cylinders and the obstacle: diagnosis"),
+    Section("final", "Final test sets (drawn once, scored once)", ("validation", "cylinder", "obstacle"),
+            intro="`python train.py -m experiment=E eval.scenes=E_final` for E = validation, cylinder, obstacle "
+                  "(the same fits, `train.cache=true`), run after every default and setting was frozen.",
+            teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("features", "Feature selection (Sec. 4.3, Figs. 9 and 10)", ("features",),
             intro="`python train.py -m experiment=features`: the default model's feature scores.",
             paper_text="\"about 40 of 100\" features carry the cost; the fingertip-object features are the most "
@@ -474,7 +492,10 @@ def build(paths, out: Path, discussion_dir=None, link_prefix: str = "", sections
                 body += [f"**`experiment={exp}`**: no runs found.", ""]
                 continue
             shown.add(exp)
-            tl, rows = _table(sec, exp, groups[exp], csv_rows)
+            variants = sec.variants(groups[exp])
+            if not variants:
+                continue
+            tl, rows = _table(sec, exp, variants, csv_rows)
             body += tl
             for name in _figure(sec, exp, rows, teacher, out):
                 body += [f"![{sec.figure}]({link_prefix}{name}) ([PDF]({link_prefix}{Path(name).stem}.pdf); error "
