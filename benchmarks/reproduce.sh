@@ -30,5 +30,5 @@ done
 # RESULTS.md (with results/discussion/*.md merged), results/report.md, report.csv and the figures
 python -m tric.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
   "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise "$OUT"/cylinder_shifted "$OUT"/obstacle_large \
-  "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/obstacle_final "$OUT"/teacher_* --out results --results RESULTS.md > /dev/null
+  "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/obstacle_final "$OUT"/teacher_*/ --out results --results RESULTS.md > /dev/null
 echo "reproduction: $(( $(date +%s) - start )) s wall; RESULTS.md and results/report.csv from $OUT"

@@ -41,7 +41,9 @@ STORAGE_KEYS = ("train.cache", "data.cache_dir")
 DISCUSSION_DIR = Path("results") / "discussion"
 """Where the written discussion lives (relative to the current folder unless ``--discussion``)."""
 METRIC_NOTE = ("Grasp error: mean +- std over the training seeds of each run's mean over its scenes (the teacher: "
-               "mean +- std over the scenes); success: error < 0.25, collision-free and within the joint limits.")
+               "mean +- std over the scenes); success (`eval.success`, default `both`): error < 0.25, collision-free "
+               "with the pad allowance, within the joint limits and, for `both`, the grasp holds in the MuJoCo test "
+               "(the physics hold column); a run without the hold test counts the geometric part alone.")
 
 
 @dataclass(frozen=True)
