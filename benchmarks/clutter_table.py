@@ -20,7 +20,7 @@ from tric.evaluation import clearance_with_allowance
 
 
 def main(argv):
-    rows, reasons = [], []
+    reasons = []
     print("| run | scenes grasped | which (scene index) | grasp error mean | min clearance (mm) | paths | "
           "median planning CPU s (goals + path) |")
     print("|---|---:|---|---:|---:|---:|---:|")

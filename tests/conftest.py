@@ -105,3 +105,26 @@ def fk_counter(robot, monkeypatch):
 
     monkeypatch.setattr(robot, "expand", counted)
     return calls
+
+
+def write_tiny_checkpoint(path, robot):
+    """A small TRIC checkpoint (K = 3, features fitted on 30 random postures) written to ``path``."""
+    from tric.checkpoint import save_checkpoint
+    from tric.cost import Cost
+    from tric.features import FeaturePreprocessor, TaskFeatures
+
+    tf = TaskFeatures(robot)
+    g = torch.Generator().manual_seed(8)
+    q = robot.lower + (robot.upper - robot.lower) * torch.rand(30, robot.dof, generator=g, dtype=torch.float64)
+    obj = torch.eye(4, dtype=torch.float64).expand(30, 4, 4).clone()
+    obj[:, :3, 3] = torch.tensor([0.5, 0.0, 0.3], dtype=torch.float64)
+    pre = FeaturePreprocessor.fit(tf(q, obj), tf.names, threshold=0.98)
+    cost = Cost(pre.dim, 3, seed=1)
+    save_checkpoint(path, "tric", {"K": 3, "D": pre.dim, "delta1": 1e3, "delta2": 0.03}, cost.state_dict(), pre, robot, "")
+    return path
+
+
+@pytest.fixture(scope="session")
+def make_tiny_checkpoint():
+    """:func:`write_tiny_checkpoint` (``make_tiny_checkpoint(path, robot) -> path``)."""
+    return write_tiny_checkpoint

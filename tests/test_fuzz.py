@@ -11,8 +11,8 @@ the whole file runs in well under a minute on 2 cores.
 
 from __future__ import annotations
 
+
 import io
-import math
 import re
 from datetime import timedelta
 from pathlib import Path
@@ -146,22 +146,11 @@ def test_fuzz_demonstration_files(tmp_path, robot, demo_bytes, data):
 
 # ----------------------------------------------------------------------------- checkpoints
 @pytest.fixture(scope="module")
-def ckpt_setup(tmp_path_factory, robot):
-    from tric.checkpoint import save_checkpoint
-    from tric.cost import Cost
-    from tric.features import FeaturePreprocessor, TaskFeatures
+def ckpt_setup(tmp_path_factory, robot, make_tiny_checkpoint):
     from tric.scenes import parse_scenes
     from tric.world import World
 
-    tf = TaskFeatures(robot)
-    g = torch.Generator().manual_seed(8)
-    q = robot.lower + (robot.upper - robot.lower) * torch.rand(30, robot.dof, generator=g, dtype=torch.float64)
-    obj = torch.eye(4, dtype=torch.float64).expand(30, 4, 4).clone()
-    obj[:, :3, 3] = torch.tensor([0.5, 0.0, 0.3], dtype=torch.float64)
-    pre = FeaturePreprocessor.fit(tf(q, obj), tf.names, threshold=0.98)
-    cost = Cost(pre.dim, 3, seed=1)
-    path = tmp_path_factory.mktemp("ck") / "checkpoint.pt"
-    save_checkpoint(path, "tric", {"K": 3, "D": pre.dim, "delta1": 1e3, "delta2": 0.03}, cost.state_dict(), pre, robot, "")
+    path = make_tiny_checkpoint(tmp_path_factory.mktemp("ck") / "checkpoint.pt", robot)
     return path.read_bytes(), torch.load(path, weights_only=True), World(robot), parse_scenes(yaml.safe_load(GOOD_SCENE))[:1]
 
 

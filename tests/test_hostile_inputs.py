@@ -6,7 +6,6 @@ codes, two runs at once, SIGKILL) in ``tests/test_runs_reliability.py``."""
 from __future__ import annotations
 
 import io
-import math
 import os
 import zipfile
 from pathlib import Path
@@ -15,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from tric.checkpoint import CheckpointError, controller_from_checkpoint, save_checkpoint
+from tric.checkpoint import CheckpointError, controller_from_checkpoint
 from tric.data import DemonstrationError, load_demonstrations, save_demonstrations
 from tric.errors import RobotModelError
 from tric.robot import Robot
@@ -300,20 +299,8 @@ def test_npz_member_sizes_are_read_from_the_directory_first(tmp_path, demo_file,
 
 # ----------------------------------------------------------------------------- checkpoints
 @pytest.fixture(scope="module")
-def good_ckpt(tmp_path_factory, robot):
-    from tric.cost import Cost
-    from tric.features import FeaturePreprocessor, TaskFeatures
-
-    tf = TaskFeatures(robot)
-    g = torch.Generator().manual_seed(8)
-    q = robot.lower + (robot.upper - robot.lower) * torch.rand(30, robot.dof, generator=g, dtype=torch.float64)
-    obj = torch.eye(4, dtype=torch.float64).expand(30, 4, 4).clone()
-    obj[:, :3, 3] = torch.tensor([0.5, 0.0, 0.3], dtype=torch.float64)
-    pre = FeaturePreprocessor.fit(tf(q, obj), tf.names, threshold=0.98)
-    cost = Cost(pre.dim, 3, seed=1)
-    path = tmp_path_factory.mktemp("ck") / "checkpoint.pt"
-    save_checkpoint(path, "tric", {"K": 3, "D": pre.dim, "delta1": 1e3, "delta2": 0.03}, cost.state_dict(), pre, robot, "")
-    return path
+def good_ckpt(tmp_path_factory, robot, make_tiny_checkpoint):
+    return make_tiny_checkpoint(tmp_path_factory.mktemp("ck") / "checkpoint.pt", robot)
 
 
 def _mutated(good, tmp_path, change):

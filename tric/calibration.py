@@ -21,7 +21,6 @@ A spoiled grasp has no motion: its clearance is that of the final posture alone.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np

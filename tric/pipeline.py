@@ -25,11 +25,10 @@ from tric.evaluation import format_table, write_json
 from tric.features import FeaturePreprocessor, TaskFeatures
 from tric.fileio import file_lock
 from tric.robot import Robot
-from tric.scenes import SceneError, grid_subset, load_scene_file, load_scene_set
+from tric.scenes import grid_subset, load_scene_file, load_scene_set
 from tric.teacher import TeacherConfig, TeacherMethod
 from tric.world import World
 
-from tric import guard as _guard  # noqa: F401 - registers the ${unique_dir:...} resolver of conf/*.yaml
 from tric.schema import METHODS, MODEL_KEYS, ConfigError  # noqa: F401 - the config schema lives in tric.schema
 
 _SOURCES = ("control.py", "teacher.py", "geometry.py", "world.py", "features.py", "robot.py", "data.py", "scenes.py")
@@ -444,7 +443,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     robot, world = setup(cfg)
     ctrl = controller_config(cfg)
     scenes_eval = eval_scenes(cfg, robot=robot)  # fail early on a bad scene file
-    phys = physics_settings(cfg)    # and on a bad eval.physics / eval.success
+    physics_settings(cfg)  # and on a bad eval.physics / eval.success
     planner_config(cfg)  # and on a bad planner setting
     spec = _data_spec(cfg, robot)
     from tric.progress import set_enabled

@@ -562,26 +562,25 @@ def arm_palm_clearance(world, ro, sb, chunk: int = 4096) -> torch.Tensor:
     Robot vs. table, obstacles and itself, and palm and arm vs. the target: pairs the pad
     allowance never shifts (no allowance); negative is a penetration.
     """
-    B, T1, n = ro.q.shape
-    q = ro.q.reshape(-1, n)
-    idx = torch.arange(B).repeat_interleave(T1)
-    out = []
-    for s in range(0, q.shape[0], chunk):
-        d, _, kind = world.clearance(q[s:s + chunk], sb, idx[s:s + chunk], jacobian=False)
-        out.append(d[:, kind != CONTACT].amin(-1))
-    return torch.cat(out).reshape(B, T1).amin(-1)
+    return _motion_min(world, ro, sb, lambda d, kind: d[:, kind != CONTACT].amin(-1), chunk)
 
 
 def finger_penetration(world, ro, sb, chunk: int = 4096) -> torch.Tensor:
     """(B,) the deepest indentation (m, >= 0) of a finger capsule into the target, no allowance."""
+    return torch.relu(-_motion_min(world, ro, sb, lambda d, kind: (d[:, kind == CONTACT] - world.pad_allowance).amin(-1),
+                                   chunk))
+
+
+def _motion_min(world, ro, sb, pick, chunk: int) -> torch.Tensor:
+    """(B,) the minimum over a rollout's cycles of ``pick(d, kind) -> (rows,)`` of the world's pair distances."""
     B, T1, n = ro.q.shape
     q = ro.q.reshape(-1, n)
     idx = torch.arange(B).repeat_interleave(T1)
     out = []
-    for s in range(0, q.shape[0], chunk):
+    for s in range(0, q.shape[0], chunk):  # chunks of postures (memory), not a loop over scenes
         d, _, kind = world.clearance(q[s:s + chunk], sb, idx[s:s + chunk], jacobian=False)
-        out.append((d[:, kind == CONTACT] - world.pad_allowance).amin(-1))
-    return torch.relu(-torch.cat(out).reshape(B, T1).amin(-1))
+        out.append(pick(d, kind))
+    return torch.cat(out).reshape(B, T1).amin(-1)
 
 
 def evaluate_planned(method, scenes, world, ctrl: ControllerConfig, cfg: PlannerConfig, physics=None,
