@@ -24,15 +24,13 @@ from tric.evaluation import evaluate as run_evaluation
 from tric.evaluation import format_table, write_json
 from tric.features import FeaturePreprocessor, TaskFeatures
 from tric.fileio import file_lock
+from tric.provenance import DATASET_ROOTS, FIT_ROOTS, source_hash
 from tric.robot import Robot
 from tric.scenes import grid_subset, load_scene_file, load_scene_set
 from tric.teacher import TeacherConfig, TeacherMethod
 from tric.world import World
 
 from tric.schema import METHODS, MODEL_KEYS, ConfigError  # noqa: F401 - the config schema lives in tric.schema
-
-_SOURCES = ("control.py", "teacher.py", "geometry.py", "world.py", "features.py", "robot.py", "data.py", "scenes.py")
-
 
 log = logging.getLogger(__name__)
 """The run's story (Hydra writes it to ``<run dir>/train.log`` / ``evaluate.log`` and the console)."""
@@ -155,12 +153,6 @@ def eval_scenes(cfg, default=None, robot=None):
     return scenes
 
 
-def _source_hash() -> str:
-    h = hashlib.sha256()
-    root = Path(tric.__file__).parent
-    for name in _SOURCES:
-        h.update((root / name).read_bytes())
-    return h.hexdigest()[:16]
 
 
 def training_scenes(cfg, dcfg: DataConfig):
@@ -230,7 +222,7 @@ def _data_spec(cfg, robot):
         used = dcfg.split(used)[0]  # data.holdout: the left-out demonstrations are never trained on
         key = {"scenes": [s.to_dict() for s in scenes], "teacher": _plain(cfg.teacher), "control": _plain(cfg.control)}
     key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed, single_joint=dcfg.single_joint,
-               collision=_plain(cfg.robot.get("collision", {})), source=_source_hash(), version=tric.__version__)
+               collision=_plain(cfg.robot.get("collision", {})), source=source_hash(DATASET_ROOTS), version=tric.__version__)
     if dcfg.fingers_only > 0 and dcfg.fingers_steps > 0:  # only when on: the paper's data sets keep their keys
         key.update(fingers_only=dcfg.fingers_only, fingers_steps=dcfg.fingers_steps)
     return dcfg, scenes, used, key, demos
@@ -398,19 +390,16 @@ def fit_cache_path(cfg, robot, dcfg, spec=None) -> Path:
 
     The key hashes everything a fit depends on: the data set's cache key, the demonstrations
     used and ``data.M``, the ``model``, ``loss``, ``train`` and ``control`` settings, the seed,
-    every source file of the package and the torch version. Evaluation settings are not part
+    every source file the training can reach (:data:`tric.provenance.FIT_ROOTS`) and the torch version. Evaluation settings are not part
     of it: sweeps that train the same model and score it on different scenes (Fig. 7) train once.
     ``spec``: :func:`_data_spec` of ``cfg`` if the caller has it already.
     """
     _, _, used, data_key, _ = spec if spec is not None else _data_spec(cfg, robot)
-    src = hashlib.sha256()
-    for f in sorted(Path(tric.__file__).parent.glob("*.py")):
-        src.update(f.read_bytes())
     train_cfg = {k: v for k, v in _plain(cfg.train).items() if k != "cache"}
     parts = {"data": data_key, "used": [s.name for s in used], "M": dcfg.M, "model": _plain(cfg.model),
              "features": _plain(cfg.get("features", {})),
              "loss": _plain(cfg.loss), "train": train_cfg, "control": _plain(cfg.control), "seed": int(cfg.seed),
-             "source": src.hexdigest(), "torch": torch.__version__}
+             "source": source_hash(FIT_ROOTS), "torch": torch.__version__}
     return Path(dcfg.cache_dir) / f"fit-{cache_key(parts)}.pt"
 
 
