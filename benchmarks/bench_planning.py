@@ -27,13 +27,12 @@ def main():
     args = ap.parse_args()
 
     import torch
-    import yaml
 
     from tric.checkpoint import controller_from_checkpoint
     from tric.control import ControllerConfig
     from tric.planning import PlannerConfig, plan_scene
     from tric.robot import Robot
-    from tric.scenes import SCENE_CONF_DIR, load_scene_set
+    from tric.scenes import load_scene_set
     from tric.teacher import TeacherMethod, home_posture
     from tric.world import World
 
@@ -41,7 +40,7 @@ def main():
     robot = Robot.load()
     world = World(robot)
     ctrl = ControllerConfig()
-    cfg = PlannerConfig.from_dict(yaml.safe_load((SCENE_CONF_DIR.parent / "planner" / "ompl.yaml").read_text()))
+    cfg = PlannerConfig.shipped("ompl")
     method = TeacherMethod(robot) if args.checkpoint is None else controller_from_checkpoint(args.checkpoint, robot)[0]
     print(f"load average before: {os.getloadavg()[0]:.2f}; method {method.name}; {cfg.algorithm}, "
           f"time limit {cfg.time_limit} CPU s, {cfg.starts} starts", flush=True)

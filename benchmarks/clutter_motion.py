@@ -23,14 +23,13 @@ def main():
     args = ap.parse_args()
 
     import torch
-    import yaml
 
     from tric.checkpoint import controller_from_checkpoint
     from tric.control import ControllerConfig
     from tric.evaluation import run_method, score
     from tric.planning import PlannerConfig, run_planned
     from tric.robot import Robot
-    from tric.scenes import SCENE_CONF_DIR, load_scene_set
+    from tric.scenes import load_scene_set
     from tric.teacher import TeacherMethod
     from tric.viz import trajectory_figure
     from tric.world import World
@@ -39,7 +38,7 @@ def main():
     robot = Robot.load()
     world = World(robot)
     ctrl = ControllerConfig()
-    cfg = PlannerConfig.from_dict(yaml.safe_load((SCENE_CONF_DIR.parent / "planner" / "ompl.yaml").read_text()))
+    cfg = PlannerConfig.shipped("ompl")
     method = TeacherMethod(robot) if args.checkpoint is None else controller_from_checkpoint(args.checkpoint, robot)[0]
     scene = [s for s in load_scene_set(args.scenes) if s.name == args.scene]
     if not scene:

@@ -35,6 +35,8 @@ from typing import Callable, NamedTuple, Protocol, Sequence
 
 import torch
 
+from tric.progress import bar
+
 
 @dataclass
 class Task:
@@ -281,8 +283,6 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
     take_rows = getattr(robot, "take_rows", None)  # a Robot carries its FK memo over to the chosen rows
     kind = margin = None  # the pairs' kinds (fixed for a scene batch) and their margins
-    from tric.progress import bar
-
     cycles = bar(cfg.steps, f"rollout ({B} scenes)")
     for step in range(cfg.steps):
         cycles.update()

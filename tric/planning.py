@@ -72,6 +72,15 @@ class PlannerConfig:
     close_steps: int = 200         # cycles of the method's own controller after the switch
 
     @classmethod
+    def shipped(cls, name: str = "ompl") -> "PlannerConfig":
+        """The settings of ``conf/planner/<name>.yaml`` (a checkout's or the installed wheel's)."""
+        import yaml
+
+        from tric.paths import conf_dir
+
+        return cls.from_dict(yaml.safe_load((conf_dir() / "planner" / f"{name}.yaml").read_text()))
+
+    @classmethod
     def from_dict(cls, d) -> "PlannerConfig":
         from tric.settings import checked_fields
 
@@ -556,31 +565,28 @@ def run_planned(method, scenes, world, ctrl: ControllerConfig, cfg: PlannerConfi
     return ro, sb, plans
 
 
-def arm_palm_clearance(world, ro, sb, chunk: int = 4096) -> torch.Tensor:
-    """(B,) the smallest distance over the motion of every pair except the fingers vs. the target.
+def motion_clearances(world, ro, sb, chunk: int = 4096) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two figures of a whole motion with no pad allowance, from one pass of the world's distances.
 
-    Robot vs. table, obstacles and itself, and palm and arm vs. the target: pairs the pad
-    allowance never shifts (no allowance); negative is a penetration.
+    Returns
+    -------
+    arm_palm : (B,) tensor
+        The smallest distance over the motion of every pair except the fingers vs. the target
+        (robot vs. table, obstacles and itself, palm and arm vs. the target); negative is a
+        penetration.
+    fingers : (B,) tensor
+        The deepest indentation (m, >= 0) of a finger capsule into the target.
     """
-    return _motion_min(world, ro, sb, lambda d, kind: d[:, kind != CONTACT].amin(-1), chunk)
-
-
-def finger_penetration(world, ro, sb, chunk: int = 4096) -> torch.Tensor:
-    """(B,) the deepest indentation (m, >= 0) of a finger capsule into the target, no allowance."""
-    return torch.relu(-_motion_min(world, ro, sb, lambda d, kind: (d[:, kind == CONTACT] - world.pad_allowance).amin(-1),
-                                   chunk))
-
-
-def _motion_min(world, ro, sb, pick, chunk: int) -> torch.Tensor:
-    """(B,) the minimum over a rollout's cycles of ``pick(d, kind) -> (rows,)`` of the world's pair distances."""
     B, T1, n = ro.q.shape
     q = ro.q.reshape(-1, n)
     idx = torch.arange(B).repeat_interleave(T1)
-    out = []
+    arm, fing = [], []
     for s in range(0, q.shape[0], chunk):  # chunks of postures (memory), not a loop over scenes
         d, _, kind = world.clearance(q[s:s + chunk], sb, idx[s:s + chunk], jacobian=False)
-        out.append(pick(d, kind))
-    return torch.cat(out).reshape(B, T1).amin(-1)
+        arm.append(d[:, kind != CONTACT].amin(-1))
+        fing.append((d[:, kind == CONTACT] - world.pad_allowance).amin(-1))
+    return (torch.cat(arm).reshape(B, T1).amin(-1),
+            torch.relu(-torch.cat(fing).reshape(B, T1).amin(-1)))
 
 
 def evaluate_planned(method, scenes, world, ctrl: ControllerConfig, cfg: PlannerConfig, physics=None,
@@ -596,8 +602,7 @@ def evaluate_planned(method, scenes, world, ctrl: ControllerConfig, cfg: Planner
     t0 = time.perf_counter()
     ro, sb, plans = run_planned(method, scenes, world, ctrl, cfg)
     rows = score(ro, sb, world, physics, success_criterion)
-    arm = arm_palm_clearance(world, ro, sb)
-    fing = finger_penetration(world, ro, sb)
+    arm, fing = motion_clearances(world, ro, sb)
     for r, p, a, f in zip(rows, plans, arm.tolist(), fing.tolist()):
         r["arm_palm_clearance"] = a
         r["finger_penetration_m"] = f
