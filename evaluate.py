@@ -8,8 +8,8 @@
 import hydra
 from omegaconf import DictConfig
 
-from tric.guard import main_guard, run_app
-from tric.pipeline import evaluate
+from tric.runs.guard import main_guard, run_app
+from tric.runs.jobs import evaluate
 
 
 @hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
@@ -18,4 +18,4 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
-    run_app(main)  # Hydra's own refusals: one line, exit code 2 (tric.guard)
+    run_app(main)  # Hydra's own refusals: one line, exit code 2 (tric.runs.guard)

@@ -141,9 +141,9 @@ def main():
     import torch
 
     torch.set_num_threads(args.threads)
-    import tric.features as features
-    from tric.features import COMPILED_CHUNK, EAGER_CHUNK, TaskFeatures
-    from tric.robot import Robot
+    import tric.core.features as features
+    from tric.core.features import COMPILED_CHUNK, EAGER_CHUNK, TaskFeatures
+    from tric.core.robot import Robot
 
     robot = Robot.load()
     tf = TaskFeatures(robot)

@@ -28,13 +28,13 @@ def _median(fn, runs):
 
 
 def main(argv=None):
-    from tric.control import ControllerConfig
-    from tric.evaluation import motion_penetration, run_method
-    from tric.physics import PhysicsConfig, assess
-    from tric.robot import Robot
-    from tric.scenes import load_scene_set
-    from tric.teacher import TeacherMethod
-    from tric.world import World
+    from tric.core.control import ControllerConfig
+    from tric.runs.evaluation import motion_penetration, run_method
+    from tric.core.physics import PhysicsConfig, assess
+    from tric.core.robot import Robot
+    from tric.core.scenes import load_scene_set
+    from tric.methods.teacher.controller import TeacherMethod
+    from tric.core.world import World
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)

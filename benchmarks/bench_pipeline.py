@@ -48,17 +48,17 @@ def main():
     import torch
 
     torch.set_num_threads(args.threads)
-    from tric.control import ControllerConfig
-    from tric.data import DataConfig, build_dataset
-    from tric.evaluation import run_method
-    from tric.features import FeaturePreprocessor
-    from tric.learned import CostController
-    from tric.pipeline import teacher_demonstrations, valid_sample_fn
-    from tric.robot import Robot
-    from tric.scenes import batch, load_scene_set
-    from tric.teacher import TeacherConfig, TeacherMethod, home_posture
-    from tric.training import train_cost
-    from tric.world import World
+    from tric.core.control import ControllerConfig
+    from tric.runs.dataset import DataConfig, build_dataset
+    from tric.runs.evaluation import run_method
+    from tric.core.features import FeaturePreprocessor
+    from tric.methods.tric.controller import CostController
+    from tric.runs.jobs import teacher_demonstrations, valid_sample_fn
+    from tric.core.robot import Robot
+    from tric.core.scenes import batch, load_scene_set
+    from tric.methods.teacher.controller import TeacherConfig, TeacherMethod, home_posture
+    from tric.methods.tric.fit import train_cost
+    from tric.core.world import World
 
     robot = Robot.load()
     world = World(robot)
@@ -94,7 +94,7 @@ def main():
     one = ControllerConfig(steps=1)
     q0 = home_posture().unsqueeze(0)
     clearance = world.clearance_fn(sb)
-    from tric.control import rollout
+    from tric.core.control import rollout
 
     rollout(tasks, q0, robot, clearance, one, merit)  # warm up
 
@@ -147,14 +147,14 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
     and with its count of ATen calls (views included) from ``torch.profiler``.
 
     A cycle computes FK once, in the merit (8 candidates); the safety check's distances at the
-    chosen candidate take its rows (:meth:`tric.robot.Robot.take_rows`), and the next cycle's
+    chosen candidate take its rows (:meth:`tric.core.robot.Robot.take_rows`), and the next cycle's
     features and gradient reuse them in turn: the "FK memoised" rows are what the cycle runs.
     """
     import torch
     import torch.profiler as tp
 
-    from tric.control import ControllerConfig, prior_model, rollout, solve_step
-    from tric.teacher import home_posture
+    from tric.core.control import ControllerConfig, prior_model, rollout, solve_step
+    from tric.methods.teacher.controller import home_posture
 
     cfg = ControllerConfig()
     q0 = home_posture().unsqueeze(0)

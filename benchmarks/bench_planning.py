@@ -1,4 +1,4 @@
-"""Planning time of the global planner (tric.planning) per clutter scene, on one core.
+"""Planning time of the global planner (tric.runs.planning) per clutter scene, on one core.
 
     python benchmarks/bench_planning.py [--checkpoint RUN_DIR] [--scenes clutter] [--json out.json]
 
@@ -28,13 +28,13 @@ def main():
 
     import torch
 
-    from tric.checkpoint import controller_from_checkpoint
-    from tric.control import ControllerConfig
-    from tric.planning import PlannerConfig, plan_scene
-    from tric.robot import Robot
-    from tric.scenes import load_scene_set
-    from tric.teacher import TeacherMethod, home_posture
-    from tric.world import World
+    from tric.runs.checkpoint import controller_from_checkpoint
+    from tric.core.control import ControllerConfig
+    from tric.runs.planning import PlannerConfig, plan_scene
+    from tric.core.robot import Robot
+    from tric.core.scenes import load_scene_set
+    from tric.methods.teacher.controller import TeacherMethod, home_posture
+    from tric.core.world import World
 
     torch.set_num_threads(1)
     robot = Robot.load()

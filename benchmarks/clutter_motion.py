@@ -4,7 +4,7 @@
 
 Writes ``DIR/<method>_<scene>_local.png`` (the controller from home, as ``planner=none``) and
 ``DIR/<method>_<scene>_ompl.png`` (``planner=ompl``: the tracked path, then the method's own
-closing), each the ghosted postures with the palm-centre path (:func:`tric.viz.trajectory_figure`),
+closing), each the ghosted postures with the palm-centre path (:func:`tric.viz.render.trajectory_figure`),
 and prints the two grasp errors.
 """
 
@@ -24,15 +24,15 @@ def main():
 
     import torch
 
-    from tric.checkpoint import controller_from_checkpoint
-    from tric.control import ControllerConfig
-    from tric.evaluation import run_method, score
-    from tric.planning import PlannerConfig, run_planned
-    from tric.robot import Robot
-    from tric.scenes import load_scene_set
-    from tric.teacher import TeacherMethod
-    from tric.viz import trajectory_figure
-    from tric.world import World
+    from tric.runs.checkpoint import controller_from_checkpoint
+    from tric.core.control import ControllerConfig
+    from tric.runs.evaluation import run_method, score
+    from tric.runs.planning import PlannerConfig, run_planned
+    from tric.core.robot import Robot
+    from tric.core.scenes import load_scene_set
+    from tric.methods.teacher.controller import TeacherMethod
+    from tric.viz.render import trajectory_figure
+    from tric.core.world import World
 
     torch.set_num_threads(1)
     robot = Robot.load()

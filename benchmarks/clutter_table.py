@@ -16,7 +16,7 @@ import statistics
 import sys
 from pathlib import Path
 
-from tric.evaluation import clearance_with_allowance
+from tric.runs.evaluation import clearance_with_allowance
 
 
 def main(argv):

@@ -3,7 +3,7 @@
     python benchmarks/cost_at_grasps.py CHECKPOINT [--scene obstacle]
 
 Rolls the checkpoint's controller and the teacher out on a scene set with the one evaluator
-(:func:`tric.evaluation.run_method`) and prints, per scene, f o phi of the checkpoint's cost
+(:func:`tric.runs.evaluation.run_method`) and prints, per scene, f o phi of the checkpoint's cost
 (normalised, Sec. 4.1) at both final postures with both grasp errors. A cost lower at a bad final
 posture than at the teacher's grasp is wrong there; the controller only descends it.
 """
@@ -19,13 +19,13 @@ def main():
     ap.add_argument("--scene", default="obstacle")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    from tric.checkpoint import controller_from_checkpoint
-    from tric.control import ControllerConfig
-    from tric.evaluation import run_method, score
-    from tric.robot import Robot
-    from tric.scenes import load_scene_set
-    from tric.teacher import TeacherMethod
-    from tric.world import World
+    from tric.runs.checkpoint import controller_from_checkpoint
+    from tric.core.control import ControllerConfig
+    from tric.runs.evaluation import run_method, score
+    from tric.core.robot import Robot
+    from tric.core.scenes import load_scene_set
+    from tric.methods.teacher.controller import TeacherMethod
+    from tric.core.world import World
 
     robot = Robot.load()
     world = World(robot)

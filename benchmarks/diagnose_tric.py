@@ -3,7 +3,7 @@
     python benchmarks/diagnose_tric.py RUN_DIR [--scene cylinder_train] [--json out.json]
 
 For a checkpoint and a scene set (the training rotations of a cylinder run, the obstacle scenes,
-...), with the one evaluator (:func:`tric.evaluation.run_method`):
+...), with the one evaluator (:func:`tric.runs.evaluation.run_method`):
 
 1. the features that survive the run's preprocessing (names), counted by kind: object-frame
    coordinates ``x|y|z:a@object`` (the only pair features that see the object's orientation),
@@ -53,13 +53,13 @@ def feature_kinds(names) -> dict:
 
 
 def diagnose(run, scene: str, continued: bool = False) -> dict:
-    from tric.checkpoint import controller_from_checkpoint
-    from tric.control import ControllerConfig
-    from tric.evaluation import run_method, score
-    from tric.robot import Robot
-    from tric.scenes import batch, load_scene_set
-    from tric.teacher import TeacherMethod
-    from tric.world import World
+    from tric.runs.checkpoint import controller_from_checkpoint
+    from tric.core.control import ControllerConfig
+    from tric.runs.evaluation import run_method, score
+    from tric.core.robot import Robot
+    from tric.core.scenes import batch, load_scene_set
+    from tric.methods.teacher.controller import TeacherMethod
+    from tric.core.world import World
 
     robot = Robot.load()
     world = World(robot)
@@ -130,7 +130,7 @@ def main():
     v = [r["verdict"] for r in out["rows"]]
     print({k: v.count(k) for k in sorted(set(v))})
     if args.json:
-        from tric.evaluation import write_json
+        from tric.runs.evaluation import write_json
 
         write_json(out, args.json)
 

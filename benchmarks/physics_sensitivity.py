@@ -3,7 +3,7 @@
     python benchmarks/physics_sensitivity.py
 
 The teacher's final postures on validation, cylinder_test and obstacle, the hold test with one
-:class:`tric.physics.PhysicsConfig` field changed per row; prints holds / scenes and the largest
+:class:`tric.core.physics.PhysicsConfig` field changed per row; prints holds / scenes and the largest
 drift. The table is in results/discussion/physics.md.
 """
 
@@ -18,13 +18,13 @@ SETS = ("validation", "cylinder_test", "obstacle")
 
 
 def main():
-    from tric.control import ControllerConfig
-    from tric.evaluation import run_method
-    from tric.physics import PhysicsConfig, hold_test
-    from tric.robot import Robot
-    from tric.scenes import load_scene_set
-    from tric.teacher import TeacherMethod
-    from tric.world import World
+    from tric.core.control import ControllerConfig
+    from tric.runs.evaluation import run_method
+    from tric.core.physics import PhysicsConfig, hold_test
+    from tric.core.robot import Robot
+    from tric.core.scenes import load_scene_set
+    from tric.methods.teacher.controller import TeacherMethod
+    from tric.core.world import World
 
     torch.set_num_threads(1)
     robot = Robot.load()

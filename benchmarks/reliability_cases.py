@@ -2,7 +2,7 @@
 
     python benchmarks/reliability_cases.py [--jobs 2]
 
-Each case runs ``train.py`` / ``evaluate.py`` / ``python -m tric.report`` (or, for the Python
+Each case runs ``train.py`` / ``evaluate.py`` / ``python -m tric.reports.report`` (or, for the Python
 API case, a short ``python -c``) in a scratch folder beside an earlier run directory, and
 records the exit code, the number of stderr lines, whether a traceback appeared and the message.
 At the end the earlier run directory is compared byte for byte. Results go to
@@ -35,7 +35,7 @@ def make_inputs(d: Path) -> dict:
     sys.path.insert(0, str(ROOT))
     import torch
 
-    from tric.robot import default_urdf_path
+    from tric.core.robot import default_urdf_path
 
     urdf = default_urdf_path().read_text()
     i = urdf.index('type="revolute"')
@@ -70,9 +70,9 @@ def make_inputs(d: Path) -> dict:
         for k in range(200_000):
             f.write(f"  - name: s{k}\n    target: {{shape: sphere, radius: 0.05, position: [0.5, 0.0, 0.3]}}\n")
     # demonstrations
-    from tric.data import save_demonstrations
-    from tric.robot import Robot
-    from tric.scenes import parse_scenes
+    from tric.runs.dataset import save_demonstrations
+    from tric.core.robot import Robot
+    from tric.core.scenes import parse_scenes
     import yaml
 
     robot = Robot.load()
@@ -104,9 +104,9 @@ def make_inputs(d: Path) -> dict:
             for _ in range(32):
                 f.write(bytes(2**26))
     # checkpoints
-    from tric.checkpoint import save_checkpoint
-    from tric.cost import Cost
-    from tric.features import FeaturePreprocessor, TaskFeatures
+    from tric.runs.checkpoint import save_checkpoint
+    from tric.methods.tric.cost import Cost
+    from tric.core.features import FeaturePreprocessor, TaskFeatures
 
     tf = TaskFeatures(robot)
     g = torch.Generator().manual_seed(8)
@@ -164,9 +164,9 @@ def cases(p: dict, runs: Path) -> list:
           ["seed=abc", "model.K=abc", "model.K=1.5", "loss.alpha_n=-1", "loss.alpha_g=abc", "control.steps=0",
            "control.steps=abc", "train.iterations=0", "data.sigma=-1", "data.N=5", "+foo=1", "+train.bogus=1",
            "+eval.bogus=1", "foo=1", "model=nope", "model.K=(("]],
-        ("python -m tric.report /nonexistent", "-m tric.report", [str(runs.parent / "nonexistent")]),
+        ("python -m tric.reports.report /nonexistent", "-m tric.reports.report", [str(runs.parent / "nonexistent")]),
         ("API: FeaturePreprocessor.fit on 5 equal postures", "-c", [
-            "import torch\nfrom tric.robot import Robot\nfrom tric.features import TaskFeatures, FeaturePreprocessor\n"
+            "import torch\nfrom tric.core.robot import Robot\nfrom tric.core.features import TaskFeatures, FeaturePreprocessor\n"
             "r = Robot.load(); tf = TaskFeatures(r); o = torch.eye(4, dtype=torch.float64); o[:3, 3] = torch.tensor([0.5, 0, 0.3])\n"
             "FeaturePreprocessor.fit(tf(torch.zeros(5, 14, dtype=torch.float64), o), tf.names)"]),
     ]
@@ -174,8 +174,8 @@ def cases(p: dict, runs: Path) -> list:
 
 def run_case(case, tmp: Path, runs: Path, k: int):
     name, script, args = case
-    if script == "-m tric.report":
-        cmd = [sys.executable, "-m", "tric.report", *args]
+    if script == "-m tric.reports.report":
+        cmd = [sys.executable, "-m", "tric.reports.report", *args]
     elif script == "-c":
         cmd = [sys.executable, "-c", *args]
     else:

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The whole reproduction (paper Sec. 4): every experiment sweep (3 seeds) with the joblib launcher,
-# the teacher on the test sets, then RESULTS.md (python -m tric.report). Usage: bash benchmarks/reproduce.sh [OUT]
+# the teacher on the test sets, then RESULTS.md (python -m tric.reports.report). Usage: bash benchmarks/reproduce.sh [OUT]
 # Data sets and fits are cached in OUT/cache, empty at the start: every data set is built and
 # every distinct fit trained once during the run (train.cache=true: sweeps that score the same
-# model on other scenes, e.g. Fig. 7 and the obstacle, reuse the fit; tric.pipeline.fit_cache_path).
+# model on other scenes, e.g. Fig. 7 and the obstacle, reuse the fit; tric.runs.jobs.fit_cache_path).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-multirun/reproduce}
@@ -28,7 +28,7 @@ for s in validation grid cylinder_test obstacle cylinder_shifted obstacle_large 
   python evaluate.py method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
 # RESULTS.md (with results/discussion/*.md merged), results/report.md, report.csv and the figures
-python -m tric.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
+python -m tric.reports.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
   "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise "$OUT"/cylinder_shifted "$OUT"/obstacle_large \
   "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/obstacle_final "$OUT"/teacher_*/ --out results --results RESULTS.md > /dev/null
 echo "reproduction: $(( $(date +%s) - start )) s wall; RESULTS.md and results/report.csv from $OUT"

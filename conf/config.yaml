@@ -10,7 +10,7 @@ defaults:
   - control: default
   - teacher: default
   - eval: default
-  - planner: none       # planner=ompl: the global planner of tric.planning
+  - planner: none       # planner=ompl: the global planner of tric.runs.planning
   - logger: tensorboard
   - experiment: null
   - override hydra/launcher: joblib   # -m sweeps run locally in parallel; hydra/launcher=submitit_slurm on a cluster
@@ -20,8 +20,8 @@ seed: 0          # training seed (cost / policy initialisation)
 hydra:            # sweeps: joblib runs one job per core (hydra.launcher.n_jobs=N to change)
   job:
     name: train   # the log file is train.log, also under tric-train
-  run:            # named from the overrides (tric.paths.run_name: TensorBoard's run names); unique_dir: created
-                  # exclusively, _2, _3, ... when a run of the same second has it (tric.guard)
+  run:            # named from the overrides (tric.core.paths.run_name: TensorBoard's run names); unique_dir: created
+                  # exclusively, _2, _3, ... when a run of the same second has it (tric.runs.guard)
     dir: ${unique_dir:outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}${tric_name:${hydra.overrides.task},_}}
   sweep:
     dir: ${unique_dir:multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}}

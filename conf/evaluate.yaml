@@ -6,7 +6,7 @@ defaults:
   - control: default
   - teacher: default
   - eval: default
-  - planner: none       # planner=ompl: the global planner of tric.planning
+  - planner: none       # planner=ompl: the global planner of tric.runs.planning
   - logger: tensorboard
   - _self_
 
@@ -16,7 +16,7 @@ threads: 1
 hydra:
   job:
     name: evaluate   # the log file is evaluate.log, also under tric-evaluate
-  run:               # unique_dir: created exclusively, _2, _3, ... when a run of the same second has it (tric.guard)
+  run:               # unique_dir: created exclusively, _2, _3, ... when a run of the same second has it (tric.runs.guard)
     dir: ${unique_dir:outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}${tric_name:${hydra.overrides.task},_}}
   sweep:
     dir: ${unique_dir:multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}}

@@ -3,7 +3,7 @@ seeded reference configurations with their yourdfpy poses.
 
 The reference poses come from yourdfpy (its own URDF parser and its own NumPy forward
 kinematics, mimic joints included), so tests that compare against them check
-:class:`tric.robot.Robot` against code that shares nothing with pytorch-kinematics.
+:class:`tric.core.robot.Robot` against code that shares nothing with pytorch-kinematics.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from tric.robot import Robot, default_urdf_path
+from tric.core.robot import Robot, default_urdf_path
 
 REF_SEED = 20110628
 N_REF = 100
@@ -109,9 +109,9 @@ def fk_counter(robot, monkeypatch):
 
 def write_tiny_checkpoint(path, robot):
     """A small TRIC checkpoint (K = 3, features fitted on 30 random postures) written to ``path``."""
-    from tric.checkpoint import save_checkpoint
-    from tric.cost import Cost
-    from tric.features import FeaturePreprocessor, TaskFeatures
+    from tric.runs.checkpoint import save_checkpoint
+    from tric.methods.tric.cost import Cost
+    from tric.core.features import FeaturePreprocessor, TaskFeatures
 
     tf = TaskFeatures(robot)
     g = torch.Generator().manual_seed(8)

@@ -1,4 +1,4 @@
-"""Checkpoints (tric.checkpoint): plain-tensor files loadable with ``weights_only=True``, refused
+"""Checkpoints (tric.runs.checkpoint): plain-tensor files loadable with ``weights_only=True``, refused
 for another robot or a file that is not a checkpoint, and rebuilt into controllers that compute
 exactly what the saved ones computed."""
 
@@ -9,7 +9,7 @@ import pickle
 import pytest
 import torch
 
-from tric.checkpoint import (FORMAT, VERSION, CheckpointError, controller_from_checkpoint, load_checkpoint,
+from tric.runs.checkpoint import (FORMAT, VERSION, CheckpointError, controller_from_checkpoint, load_checkpoint,
                              resolve_path, save_checkpoint)
 
 f64 = torch.float64
@@ -18,8 +18,8 @@ f64 = torch.float64
 @pytest.fixture(scope="module")
 def fitted(robot):
     """A FeaturePreprocessor fitted on raw features of 60 random configurations, and test inputs."""
-    from tric.features import FeaturePreprocessor, TaskFeatures
-    from tric.scenes import Scene, Shape, batch
+    from tric.core.features import FeaturePreprocessor, TaskFeatures
+    from tric.core.scenes import Scene, Shape, batch
 
     tf = TaskFeatures(robot)
     g = torch.Generator().manual_seed(8)
@@ -32,7 +32,7 @@ def fitted(robot):
 
 
 def _tric_checkpoint(path, robot, pre, K=4):
-    from tric.cost import Cost
+    from tric.methods.tric.cost import Cost
 
     cost = Cost(pre.dim, K, seed=3)
     cost.normalize_()
@@ -42,7 +42,7 @@ def _tric_checkpoint(path, robot, pre, K=4):
 
 
 def _dpl_checkpoint(path, robot, pre, method="dpl_mse"):
-    from tric.dpl import Policy
+    from tric.methods.dpl.policy import Policy
 
     g = torch.Generator().manual_seed(4)
     policy = Policy(pre.dim, robot.dof, hidden=7, seed=5)
@@ -54,8 +54,8 @@ def _dpl_checkpoint(path, robot, pre, method="dpl_mse"):
 
 
 def test_tric_round_trip(tmp_path, robot, fitted):
-    from tric.features import FeaturePreprocessor
-    from tric.learned import CostController
+    from tric.core.features import FeaturePreprocessor
+    from tric.methods.tric.controller import CostController
 
     pre, q, obj = fitted
     path = tmp_path / "checkpoint.pt"
@@ -94,7 +94,7 @@ def test_tric_linear_cost_round_trip(tmp_path, robot, fitted):
 
 @pytest.mark.parametrize("name", ["dpl_mse", "dpl_howard"])
 def test_dpl_round_trip(tmp_path, robot, fitted, name):
-    from tric.dpl_control import PolicyController
+    from tric.methods.dpl.controller import PolicyController
 
     pre, q, obj = fitted
     path = tmp_path / "checkpoint.pt"
@@ -111,7 +111,7 @@ def test_dpl_round_trip(tmp_path, robot, fitted, name):
 
 
 def test_checkpoint_from_another_robot_is_refused(tmp_path, robot, urdf_text, fitted):
-    from tric.robot import Robot
+    from tric.core.robot import Robot
 
     pre, _, _ = fitted
     assert urdf_text.count('xyz="0 -0.408 0"') == 1

@@ -2,7 +2,7 @@
 
 import pytest
 
-from tric.compare import SETS, aggregate, markdown
+from tric.reports.compare import SETS, aggregate, markdown
 
 
 def _rows():

@@ -1,5 +1,5 @@
-"""The controller core (tric.control): the linearised step of Eq. (8) with C_prior, the step cap,
-and the hard guarantees of :func:`tric.control.rollout` (joint limits, clearance >= 0, backtracking,
+"""The controller core (tric.core.control): the linearised step of Eq. (8) with C_prior, the step cap,
+and the hard guarantees of :func:`tric.core.control.rollout` (joint limits, clearance >= 0, backtracking,
 merit).
 
 Closed forms are computed here independently (NumPy least squares, the pseudo-inverse step of
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 
-from tric.control import (SCENE, SELF, TARGET, ControllerConfig, Task, _backtrack, limit_margin, rollout,
+from tric.core.control import (SCENE, SELF, TARGET, ControllerConfig, Task, _backtrack, limit_margin, rollout,
                           solve_step)
 
 f64 = torch.float64
@@ -164,7 +164,7 @@ def test_prior_model_is_the_steps_quadratic_model():
     """The priors' part of the merit is the quadratic model the step minimised: with no method
     tasks, ``damping a^2 |dq|^2 + prior_model(a)`` is smallest at a = 1 (zero slope there) and
     decreases from a = 0; at a = 0 it is the priors' cost of standing still."""
-    from tric.control import margins, prior_model
+    from tric.core.control import margins, prior_model
 
     B, n, P = 2, 6, 4
     g = torch.Generator().manual_seed(22)
@@ -382,7 +382,7 @@ def test_rollout_merit_default_fractions_then_safety_check():
 # ------------------------------------------------------------------------------------ joint limits
 def test_rollout_never_exceeds_joint_limits(robot):
     """A task pulling every joint 1 rad beyond its upper limit, with 10x the limit prior's precision."""
-    from tric.teacher import home_posture
+    from tric.methods.teacher.controller import home_posture
 
     lower, upper = robot.lower, robot.upper
     cfg = ControllerConfig(steps=90)
@@ -464,9 +464,9 @@ WALL_CENTRE, WALL_SIZE = (0.48, 0.0, 0.5), (0.04, 0.4, 0.4)
 def push_rollouts(robot):
     """Rollouts pulling the palm 30 cm into the table (scene 0) and through a wall (scene 1), with the
     collision prior on (default) and off (only the backtracking safety check left)."""
-    from tric.scenes import Scene, Shape, batch
-    from tric.teacher import frame_jacobians, home_posture
-    from tric.world import World
+    from tric.core.scenes import Scene, Shape, batch
+    from tric.methods.teacher.controller import frame_jacobians, home_posture
+    from tric.core.world import World
 
     world = World(robot)
     scenes = [Scene("table", Shape.sphere(0.05, (-0.3, 0.5, 0.3))),
@@ -503,7 +503,7 @@ def test_rollout_clearance_never_below_zero(push_rollouts, mode):
 
 def test_rollout_push_reaches_obstacles_without_prior(push_rollouts):
     """Without the prior the pull really meets table and wall: the safety check had to cut steps."""
-    from tric.world import collision_scene
+    from tric.core.world import collision_scene
 
     world, sb, ros = push_rollouts
     ro = ros["no_prior"]
@@ -535,12 +535,12 @@ def test_rollout_urdf_primitives_stay_out_of_table_and_wall(push_rollouts, robot
 
 def test_rollout_safety_check_reuses_the_merits_fk(robot, fk_counter):
     """With a merit, the configuration a cycle takes is one of the candidates the merit evaluated:
-    :meth:`tric.robot.Robot.take_rows` hands their FK rows to the safety check's distances (and so
+    :meth:`tric.core.robot.Robot.take_rows` hands their FK rows to the safety check's distances (and so
     to the next cycle's tasks). The rollout is bit for bit the one with a robot that does not carry
     its FK memo over, with one FK computation per cycle instead of two."""
-    from tric.scenes import batch, load_scene_set
-    from tric.teacher import TeacherMethod, home_posture
-    from tric.world import World
+    from tric.core.scenes import batch, load_scene_set
+    from tric.methods.teacher.controller import TeacherMethod, home_posture
+    from tric.core.world import World
 
     world = World(robot)
     sb = batch(load_scene_set("validation")[:3])

@@ -7,8 +7,8 @@ import torch
 import torch.nn.functional as F
 from torch.autograd import gradcheck
 
-from tric.cost import Cost
-from tric.losses import Steps, l1_norm, loss_g, loss_n, sample_weights, tric_loss
+from tric.methods.tric.cost import Cost
+from tric.methods.tric.loss import Steps, l1_norm, loss_g, loss_n, sample_weights, tric_loss
 
 f64 = torch.float64
 

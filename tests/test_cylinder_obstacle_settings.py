@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from tric.data import DataConfig, DemoSet, draw_noisy_samples, hand_joints
-from tric.features import TaskFeatures
+from tric.runs.dataset import DataConfig, DemoSet, draw_noisy_samples, hand_joints
+from tric.core.features import TaskFeatures
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -144,8 +144,8 @@ def test_holdout_split_is_a_partition():
 
 # ------------------------------------------------------------------------------------ loss.reduction
 def test_sum_reduction_is_the_per_step_sum_of_eq11():
-    from tric.cost import Cost
-    from tric.losses import Steps, loss_g, loss_n, tric_loss
+    from tric.methods.tric.cost import Cost
+    from tric.methods.tric.loss import Steps, loss_g, loss_n, tric_loss
 
     g = torch.Generator().manual_seed(0)
     S, D, M, n = 7, 5, 4, 3
@@ -180,9 +180,9 @@ def test_joint_features_sum_reduction_and_holdout_end_to_end(tmp_path):
     """A small real run with every new setting on: trains, scores the held-out scenes, reloads."""
     import json
 
-    from tric.checkpoint import controller_from_checkpoint
-    from tric.pipeline import train
-    from tric.robot import Robot
+    from tric.runs.checkpoint import controller_from_checkpoint
+    from tric.runs.jobs import train
+    from tric.core.robot import Robot
 
     ov = ["scene=cylinder_train", "data.N=3", "data.holdout=3", "data.holdout_fold=2", "eval.scenes=heldout",
           "data.M_build=8", "data.M=8", "train.iterations=5", "train.restarts=1", "control.steps=60",
@@ -202,7 +202,7 @@ def test_joint_features_sum_reduction_and_holdout_end_to_end(tmp_path):
 def test_grid_obstacle_sets_put_the_box_in_front_of_the_grid_targets():
     import numpy as np
 
-    from tric.scenes import grid_points, load_scene_set
+    from tric.core.scenes import grid_points, load_scene_set
 
     for name, size, side in (("grid_obstacle", 0.06, 0.06), ("grid_obstacle_large", 0.10, -0.11)):
         scenes = load_scene_set(name)
@@ -221,7 +221,7 @@ def test_grid_obstacle_sets_put_the_box_in_front_of_the_grid_targets():
 def test_cylinder_offset_moves_each_cylinder_5_to_10_cm_horizontally():
     import numpy as np
 
-    from tric.scenes import load_scene_set
+    from tric.core.scenes import load_scene_set
 
     scenes = load_scene_set("cylinder_shifted")
     p = np.array([s.target.position for s in scenes]) - np.array([0.55, 0.0, 0.30])

@@ -1,4 +1,4 @@
-"""The demonstration data set (tric.data): noisy samples of Eq. (12), build_dataset against
+"""The demonstration data set (tric.runs.dataset): noisy samples of Eq. (12), build_dataset against
 features and weights recomputed independently, the cache, and users' demonstration files."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from tric.data import (DataConfig, DemonstrationError, DemoSet, build_dataset, cache_key, cached,
+from tric.runs.dataset import (DataConfig, DemonstrationError, DemoSet, build_dataset, cache_key, cached,
                        draw_noisy_samples, load_demonstrations, save_demonstrations)
 
 f64 = torch.float64
@@ -64,8 +64,8 @@ def test_noisy_samples_give_up_after_max_rounds():
 @pytest.fixture(scope="module")
 def tiny(robot):
     """2 demonstrations of 5 steps (the second 3 steps, then padded), M_build = 4."""
-    from tric.scenes import Scene, Shape
-    from tric.teacher import home_posture
+    from tric.core.scenes import Scene, Shape
+    from tric.methods.teacher.controller import home_posture
 
     scenes = [Scene("a", Shape.sphere(0.05, (0.5, 0.1, 0.3))), Scene("b", Shape.sphere(0.05, (0.45, -0.1, 0.4)))]
     g = torch.Generator().manual_seed(3)
@@ -95,7 +95,7 @@ def test_build_dataset_shapes(tiny):
 
 
 def test_build_dataset_features_recomputed(robot, tiny):
-    from tric.features import TaskFeatures
+    from tric.core.features import TaskFeatures
 
     scenes, q, lengths, cfg, ds, _ = tiny
     tf = TaskFeatures(robot)
@@ -109,7 +109,7 @@ def test_build_dataset_features_recomputed(robot, tiny):
 
 
 def test_build_dataset_noise_and_weights(tiny):
-    from tric.losses import sample_weights
+    from tric.methods.tric.loss import sample_weights
 
     scenes, q, lengths, cfg, ds, limit0 = tiny
     torch.testing.assert_close(ds.eps.to(f64), sample_weights(q, ds.q_noise, lengths), rtol=1e-6, atol=1e-7)
@@ -143,7 +143,7 @@ def test_build_dataset_reproducible_and_seeded(robot, tiny):
 
 
 def test_demoset_steps_and_state_dict(tiny):
-    from tric.features import FeaturePreprocessor
+    from tric.core.features import FeaturePreprocessor
 
     scenes, q, lengths, cfg, ds, _ = tiny
     pre = FeaturePreprocessor.fit(ds.raw_training_features(), ds.feature_names)
@@ -268,8 +268,8 @@ def test_cache_write_is_atomic(tmp_path, monkeypatch):
 # ------------------------------------------------------------------------------------ demonstration files
 @pytest.fixture
 def demo_arrays(robot):
-    from tric.scenes import Scene, Shape
-    from tric.teacher import home_posture
+    from tric.core.scenes import Scene, Shape
+    from tric.methods.teacher.controller import home_posture
 
     g = torch.Generator().manual_seed(17)
     q = home_posture().view(1, 1, 14) + 0.05 * torch.randn(2, 7, 14, generator=g, dtype=f64)

@@ -1,4 +1,4 @@
-"""Tests of tric.dpl: the DPL baselines of Sec. 2.1 (Eq. (1), Eq. (2)) and Sec. 4.2."""
+"""Tests of tric.methods.dpl.policy: the DPL baselines of Sec. 2.1 (Eq. (1), Eq. (2)) and Sec. 4.2."""
 
 import io
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from tric.dpl import (
+from tric.methods.dpl.policy import (
     Policy,
     fit_metrics,
     loss_howard,

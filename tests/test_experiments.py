@@ -1,6 +1,6 @@
 """The paper's experiments as Hydra sweeps: every config composes, runs as a reduced smoke sweep
 (joblib, the default launcher), the submitit path runs through ``submitit_local``, a failed job is
-reported without losing the others, and ``tric.report`` turns the sweeps into tables."""
+reported without losing the others, and ``tric.reports.report`` turns the sweeps into tables."""
 
 from __future__ import annotations
 
@@ -75,7 +75,7 @@ def test_experiment_smoke_sweep(name, tmp_path_factory):
 
 @pytest.mark.slow
 def test_submitit_local_sweep_and_report(tmp_path_factory):
-    from tric.report import report
+    from tric.reports.report import report
 
     tmp = tmp_path_factory.mktemp("submitit")
     cache = tmp_path_factory.getbasetemp() / "cache"
@@ -86,13 +86,13 @@ def test_submitit_local_sweep_and_report(tmp_path_factory):
         assert (_job(tmp / "sweep", job) / "results.json").is_file()
     text = report([tmp / "sweep"], tmp / "report")
     assert "M = 4" in text and text.count("| 2 |") == 1  # one variant, two seeds
-    assert "cache_dir" not in text  # where data is stored is no part of a variant (tric.report.STORAGE_KEYS)
+    assert "cache_dir" not in text  # where data is stored is no part of a variant (tric.reports.report.STORAGE_KEYS)
     assert (tmp / "report" / "report.md").is_file()
 
 
 @pytest.mark.slow
 def test_failed_job_is_reported_and_the_others_kept(tmp_path_factory):
-    from tric.report import report
+    from tric.reports.report import report
 
     tmp = tmp_path_factory.mktemp("failing")
     cache = tmp_path_factory.getbasetemp() / "cache"

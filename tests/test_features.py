@@ -1,4 +1,4 @@
-"""Correctness of the Eq. (18) task features, their Jacobians and the fitted preprocessing (tric/features.py).
+"""Correctness of the Eq. (18) task features, their Jacobians and the fitted preprocessing (tric/core/features.py).
 
 * Features against a plain NumPy re-implementation from yourdfpy poses (a loop over landmark pairs).
 * Analytic Jacobians against central finite differences and against ``torch.func.jacfwd``.
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from tric.features import COORDS, FeaturePreprocessor, TaskFeatures
-from tric.robot import LANDMARK_FRAMES, Robot
+from tric.core.features import COORDS, FeaturePreprocessor, TaskFeatures
+from tric.core.robot import LANDMARK_FRAMES, Robot
 
 LANDMARKS = ("object",) + LANDMARK_FRAMES
 N_PAIRS = 8 * 7
@@ -217,7 +217,7 @@ def test_prismatic_joint_refused(urdf_text, tmp_path):
     """The analytic Jacobians assume revolute joints: a prismatic joint is refused at load."""
     from lxml import etree
 
-    from tric.errors import RobotModelError
+    from tric.core.errors import RobotModelError
 
     root = etree.fromstring(urdf_text.encode())
     (j,) = root.xpath("/robot/joint[@name='sdh_finger_13_joint']")

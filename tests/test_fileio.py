@@ -1,4 +1,4 @@
-"""tric.fileio: atomic writes keep the old file on failure and leave no temporary files."""
+"""tric.core.fileio: atomic writes keep the old file on failure and leave no temporary files."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import stat
 
 import pytest
 
-from tric.fileio import atomic_write
+from tric.core.fileio import atomic_write
 
 
 def test_atomic_write_replaces_and_uses_normal_permissions(tmp_path):

@@ -2,7 +2,7 @@
 checkpoints, URDF edits and config overrides.
 
 Each example must end in success or in the reader's own error (an input error of
-:func:`tric.guard.input_errors`, whose message is one line): never another exception (a
+:func:`tric.runs.guard.input_errors`, whose message is one line): never another exception (a
 traceback of the scripts), never a hang past the per-example deadline, never a change to the
 file read. Inputs that load are used a little further (a controller step, a clearance, the
 config's dataclasses) so that "success" means usable. Seeded (``derandomize``) and bounded:
@@ -24,7 +24,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tric.guard import input_errors
+from tric.runs.guard import input_errors
 
 FUZZ = settings(max_examples=40, deadline=timedelta(seconds=20), derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
@@ -71,7 +71,7 @@ scene_like = st.fixed_dictionaries({"name": st.text(max_size=5) | json_like, "ta
 @FUZZ
 @given(data=st.data())
 def test_fuzz_scene_files(tmp_path, data):
-    from tric.scenes import load_scene_file
+    from tric.core.scenes import load_scene_file
 
     kind = data.draw(st.sampled_from(["bytes", "mutated", "structured", "random_yaml"]))
     if kind == "bytes":
@@ -87,7 +87,7 @@ def test_fuzz_scene_files(tmp_path, data):
     scenes = expect_ok_or_input_error(load_scene_file, p)
     assert p.read_bytes() == blob
     if scenes is not None:
-        from tric.scenes import batch
+        from tric.core.scenes import batch
 
         sb = batch(scenes)
         assert torch.isfinite(sb.target_pose).all() and torch.isfinite(sb.obstacle_size).all()
@@ -96,8 +96,8 @@ def test_fuzz_scene_files(tmp_path, data):
 # ----------------------------------------------------------------------------- demonstrations
 @pytest.fixture(scope="module")
 def demo_bytes(tmp_path_factory, robot):
-    from tric.data import save_demonstrations
-    from tric.scenes import parse_scenes
+    from tric.runs.dataset import save_demonstrations
+    from tric.core.scenes import parse_scenes
 
     path = tmp_path_factory.mktemp("fz") / "d.npz"
     q = torch.zeros(2, 4, robot.dof, dtype=torch.float64).clamp(robot.lower, robot.upper)
@@ -118,7 +118,7 @@ arrays = st.one_of(
 @FUZZ
 @given(data=st.data())
 def test_fuzz_demonstration_files(tmp_path, robot, demo_bytes, data):
-    from tric.data import load_demonstrations
+    from tric.runs.dataset import load_demonstrations
 
     kind = data.draw(st.sampled_from(["flip", "truncate", "members", "bytes"]))
     if kind == "flip":
@@ -147,8 +147,8 @@ def test_fuzz_demonstration_files(tmp_path, robot, demo_bytes, data):
 # ----------------------------------------------------------------------------- checkpoints
 @pytest.fixture(scope="module")
 def ckpt_setup(tmp_path_factory, robot, make_tiny_checkpoint):
-    from tric.scenes import parse_scenes
-    from tric.world import World
+    from tric.core.scenes import parse_scenes
+    from tric.core.world import World
 
     path = make_tiny_checkpoint(tmp_path_factory.mktemp("ck") / "checkpoint.pt", robot)
     return path.read_bytes(), torch.load(path, weights_only=True), World(robot), parse_scenes(yaml.safe_load(GOOD_SCENE))[:1]
@@ -172,9 +172,9 @@ odd_values = st.one_of(st.none(), st.integers(-3, 10**6), st.floats(allow_nan=Tr
 def test_fuzz_checkpoints(tmp_path, robot, ckpt_setup, data):
     import copy
 
-    from tric.checkpoint import controller_from_checkpoint
-    from tric.control import ControllerConfig
-    from tric.evaluation import evaluate
+    from tric.runs.checkpoint import controller_from_checkpoint
+    from tric.core.control import ControllerConfig
+    from tric.runs.evaluation import evaluate
 
     raw, good, world, scenes = ckpt_setup
     kind = data.draw(st.sampled_from(["edit", "edit", "flip", "bytes"]))
@@ -220,9 +220,9 @@ def urdf_numbers(urdf_text):
 @settings(FUZZ, max_examples=25)
 @given(data=st.data())
 def test_fuzz_urdf_edits(urdf_text, urdf_numbers, data):
-    from tric.robot import Robot
-    from tric.scenes import Scene, Shape, batch
-    from tric.world import World
+    from tric.core.robot import Robot
+    from tric.core.scenes import Scene, Shape, batch
+    from tric.core.world import World
 
     text = urdf_text
     for _ in range(data.draw(st.integers(1, 3))):
@@ -262,10 +262,10 @@ def base_cfgs():
 def test_fuzz_config_overrides(base_cfgs, data):
     from omegaconf import OmegaConf, open_dict
 
-    from tric.control import ControllerConfig
-    from tric.data import DataConfig
-    from tric.schema import full_schema, validate
-    from tric.teacher import TeacherConfig
+    from tric.core.control import ControllerConfig
+    from tric.runs.dataset import DataConfig
+    from tric.runs.schema import full_schema, validate
+    from tric.methods.teacher.controller import TeacherConfig
 
     app = data.draw(st.sampled_from(["train", "evaluate"]))
     cfg = (base_cfgs[0] if app == "train" else base_cfgs[1]).copy()

@@ -1,4 +1,4 @@
-"""Signed distances (tric.geometry) against independent references.
+"""Signed distances (tric.core.geometry) against independent references.
 
 * primitive SDFs against trimesh's mesh proximity queries (trimesh's sign is positive INSIDE),
   with tolerances derived from each mesh's resolution;
@@ -21,7 +21,7 @@ import trimesh
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from tric.geometry import (
+from tric.core.geometry import (
     BOX,
     CYLINDER,
     SPHERE,

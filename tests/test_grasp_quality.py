@@ -1,4 +1,4 @@
-"""The Ferrari-Canny epsilon (tric.grasp_quality) on grasps whose force closure is known by hand."""
+"""The Ferrari-Canny epsilon (tric.core.grasp_quality) on grasps whose force closure is known by hand."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from tric.grasp_quality import epsilon, epsilon_from_wrenches, object_scale, primitive_wrenches
-from tric.geometry import BOX, CYLINDER, SPHERE
+from tric.core.grasp_quality import epsilon, epsilon_from_wrenches, object_scale, primitive_wrenches
+from tric.core.geometry import BOX, CYLINDER, SPHERE
 
 R = 0.05
 C = np.array([0.3, -0.1, 0.4])

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import torch
 
-from tric.checkpoint import CheckpointError, controller_from_checkpoint
-from tric.data import DemonstrationError, load_demonstrations, save_demonstrations
-from tric.errors import RobotModelError
-from tric.robot import Robot
-from tric.scenes import Scene, SceneError, Shape, check_scenes_for_robot, load_scene_file
-from tric.schema import ConfigError, validate
+from tric.runs.checkpoint import CheckpointError, controller_from_checkpoint
+from tric.runs.dataset import DemonstrationError, load_demonstrations, save_demonstrations
+from tric.core.errors import RobotModelError
+from tric.core.robot import Robot
+from tric.core.scenes import Scene, SceneError, Shape, check_scenes_for_robot, load_scene_file
+from tric.runs.schema import ConfigError, validate
 
 CONF = Path(__file__).resolve().parent.parent / "conf"
 GOOD_SCENE = "scenes:\n  - name: a\n    target: {shape: sphere, radius: 0.05, position: [0.5, 0.0, 0.3]}\n"
@@ -79,12 +79,12 @@ def test_every_shipped_config_validates():
 
 def test_schema_has_an_entry_for_every_declared_key():
     """A key a config file declares but the schema does not check would pass unchecked: add it."""
-    from tric.schema import CLOSED_GROUPS, declared_keys, full_schema
+    from tric.runs.schema import CLOSED_GROUPS, declared_keys, full_schema
 
     schema = full_schema()
     missing = sorted(k for k in declared_keys() if "." in k and k.split(".")[0] in CLOSED_GROUPS and k not in schema
                      and not any(k.startswith(s + ".") for s, v in schema.items() if v.type == "any"))
-    assert not missing, f"add these keys to tric/schema.py SCHEMA: {missing}"
+    assert not missing, f"add these keys to tric/runs/schema.py SCHEMA: {missing}"
 
 
 # ----------------------------------------------------------------------------- URDFs
@@ -189,7 +189,7 @@ def test_scene_counts_and_file_size_are_bounded(tmp_path, monkeypatch):
 
 
 def test_bad_limit_setting_is_one_line(tmp_path, monkeypatch):
-    from tric.limits import LimitError
+    from tric.core.limits import LimitError
 
     monkeypatch.setenv("TRIC_MAX_SCENES", "lots")
     with pytest.raises(LimitError, match="TRIC_MAX_SCENES"):
@@ -212,7 +212,7 @@ def test_reach_is_a_true_bound(robot, random_q):
 
 
 def test_built_in_scene_sets_pass_the_robot_check(robot):
-    from tric.scenes import available_scene_sets, load_scene_set
+    from tric.core.scenes import available_scene_sets, load_scene_set
 
     for name in available_scene_sets():
         if name != "file":
@@ -222,7 +222,7 @@ def test_built_in_scene_sets_pass_the_robot_check(robot):
 # ----------------------------------------------------------------------------- demonstrations
 @pytest.fixture(scope="module")
 def demo_file(tmp_path_factory, robot):
-    from tric.scenes import parse_scenes
+    from tric.core.scenes import parse_scenes
     import yaml
 
     path = tmp_path_factory.mktemp("demo") / "demos.npz"
@@ -352,7 +352,7 @@ def test_pickled_payload_checkpoint_runs_no_code(tmp_path, robot):
 
 # ----------------------------------------------------------------------------- smaller cases
 def test_preprocessor_on_equal_postures_is_refused(robot):
-    from tric.features import FeaturePreprocessor, TaskFeatures
+    from tric.core.features import FeaturePreprocessor, TaskFeatures
 
     tf = TaskFeatures(robot)
     q = torch.zeros(5, 14, dtype=torch.float64)
@@ -363,7 +363,7 @@ def test_preprocessor_on_equal_postures_is_refused(robot):
 
 
 def test_report_on_a_missing_folder_exits_2(tmp_path, capsys):
-    from tric.report import main
+    from tric.reports.report import main
 
     for arg in (str(tmp_path / "nonexistent"), str(tmp_path)):
         with pytest.raises(SystemExit) as e:
@@ -381,8 +381,8 @@ def test_gitignore_ignores_no_tracked_file():
 
 
 def test_main_guard_writes_failed_and_exits_2(tmp_path, capsys):
-    from tric.guard import main_guard
-    from tric.pipeline import train
+    from tric.runs.guard import main_guard
+    from tric.runs.jobs import train
 
     cfg = compose(["model.K=1.5"])
     with pytest.raises(SystemExit) as e:
@@ -394,7 +394,7 @@ def test_main_guard_writes_failed_and_exits_2(tmp_path, capsys):
 
 
 def test_main_guard_reports_a_bug_in_one_line(tmp_path, capsys):
-    from tric.guard import main_guard
+    from tric.runs.guard import main_guard
 
     def broken(cfg):
         raise IndexError("index 5 is out of bounds")
@@ -411,7 +411,7 @@ def test_stale_temp_files_are_removed_live_ones_kept(tmp_path):
     import subprocess
     import sys
 
-    from tric.fileio import _HOST, TEMP_MARK, atomic_write
+    from tric.core.fileio import _HOST, TEMP_MARK, atomic_write
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
@@ -426,7 +426,7 @@ def test_stale_temp_files_are_removed_live_ones_kept(tmp_path):
 def _build_once(args):
     import time
 
-    from tric.data import cached
+    from tric.runs.dataset import cached
 
     cache_dir, counter = args
 
@@ -434,7 +434,7 @@ def _build_once(args):
         with open(counter, "a") as f:
             f.write("built\n")
         time.sleep(1.0)
-        from tric.data import DemoSet
+        from tric.runs.dataset import DemoSet
 
         z = torch.zeros
         return DemoSet(z(1, 2, 14), torch.ones(1, dtype=torch.long), z(1, 2, 3), z(1, 2, 3, 14), z(1, 1, 2, 14),
@@ -456,7 +456,7 @@ def test_concurrent_cache_builds_build_once(tmp_path):
 def test_cache_prune_keeps_the_most_recently_used(tmp_path):
     import time
 
-    from tric.cache import entries, main, prune
+    from tric.runs.cache import entries, main, prune
 
     for i, name in enumerate(["dataset-a.pt", "dataset-b.pt", "fit-c.pt"]):
         p = tmp_path / name

@@ -33,7 +33,7 @@ scenes:
 def _compose(name, overrides):
     from hydra import compose, initialize_config_dir
 
-    from tric.paths import conf_dir
+    from tric.core.paths import conf_dir
 
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         return compose(config_name=name, overrides=list(overrides))
@@ -48,7 +48,7 @@ def work(tmp_path_factory):
 
 # ------------------------------------------------------------------------------------ names, paths
 def test_run_name_from_overrides():
-    from tric.paths import run_name
+    from tric.core.paths import run_name
 
     ov = ["experiment=fig5_samples", "data.M=5", "model.K=0", "loss.alpha_g=0.4", "seed=1",
           "data.cache_dir=/tmp/x", "train.cache=true", "eval.scenes_file=/a/b/my scenes.yaml"]
@@ -60,8 +60,8 @@ def test_run_name_from_overrides():
 
 
 def test_conf_dir_holds_the_builtin_scene_sets():
-    from tric.paths import conf_dir
-    from tric.scenes import available_scene_sets, load_scene_set
+    from tric.core.paths import conf_dir
+    from tric.core.scenes import available_scene_sets, load_scene_set
 
     assert (conf_dir() / "config.yaml").is_file()
     assert {"validation", "grid", "obstacle", "cylinder_test"} <= set(available_scene_sets())
@@ -69,7 +69,7 @@ def test_conf_dir_holds_the_builtin_scene_sets():
 
 
 def test_progress_is_quiet_when_not_on_a_terminal():
-    from tric import progress
+    from tric.core import progress
 
     assert not progress.set_enabled(True)  # pytest captures stderr: no TTY
     b = progress.bar(10, "x")
@@ -79,7 +79,7 @@ def test_progress_is_quiet_when_not_on_a_terminal():
 
 
 def test_hparams_carry_every_swept_setting():
-    from tric.tblog import hparam_dict
+    from tric.runs.tblog import hparam_dict
 
     hp = hparam_dict(_compose("config", ["experiment=obstacle_wide_noise"]), "tric")
     for key in ("K", "M", "N", "alpha_g", "sigma", "single_joint", "range_floor", "iterations", "restarts", "seed",
@@ -94,7 +94,7 @@ def test_hparams_carry_every_swept_setting():
 @pytest.fixture(scope="module")
 def trained(work):
     """A small TRIC run with 2 restarts, written the way train.py writes it."""
-    from tric.pipeline import train
+    from tric.runs.jobs import train
 
     cfg = _compose("config", ["data.N=3", "data.M_build=8", "data.M=8", "train.iterations=4", "train.restarts=2",
                               "control.steps=30", "control.record_every=5", f"eval.scenes_file={work / 'scenes.yaml'}",
@@ -157,7 +157,7 @@ def test_tensorboard_run(trained):
 
 @pytest.mark.slow
 def test_rollout_npz_is_what_was_scored(trained, robot):
-    from tric.view import fingertip_traces, load_run
+    from tric.viz.viewer import fingertip_traces, load_run
 
     run = load_run(trained)
     res = json.loads((trained / "results.json").read_text())
@@ -171,7 +171,7 @@ def test_rollout_npz_is_what_was_scored(trained, robot):
     # fingertip traces against yourdfpy's forward kinematics (independent of pytorch-kinematics)
     import yourdfpy
 
-    from tric.robot import default_urdf_path
+    from tric.core.robot import default_urdf_path
 
     urdf = yourdfpy.URDF.load(str(default_urdf_path()))
     tr = fingertip_traces(robot, run.q)
@@ -194,7 +194,7 @@ def _free_port() -> int:
 @pytest.mark.slow
 def test_viewer_serves_the_page(trained):
     port = _free_port()
-    p = subprocess.Popen([sys.executable, "-m", "tric.view", str(trained), "--port", str(port)], cwd=ROOT,
+    p = subprocess.Popen([sys.executable, "-m", "tric.viz.viewer", str(trained), "--port", str(port)], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         deadline, page = time.time() + 90, None
@@ -213,11 +213,11 @@ def test_viewer_serves_the_page(trained):
 
 
 def test_viewer_refuses_a_folder_without_rollouts(tmp_path):
-    from tric.view import ViewerError, load_run
+    from tric.viz.viewer import ViewerError, load_run
 
     with pytest.raises(ViewerError, match="no rollout.npz"):
         load_run(tmp_path)
-    r = subprocess.run([sys.executable, "-m", "tric.view", str(tmp_path), "--port", "0"], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "tric.viz.viewer", str(tmp_path), "--port", "0"], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode != 0 and "no rollout.npz" in r.stderr and "Traceback" not in r.stderr
 
@@ -264,7 +264,7 @@ def sweeps(tmp_path):
 
 
 def test_report_sections_tables_csv_and_discussion(sweeps, tmp_path):
-    from tric.report import SECTIONS, report
+    from tric.reports.report import SECTIONS, report
 
     root, disc = sweeps
     out = tmp_path / "out"
@@ -304,8 +304,8 @@ def test_report_sections_tables_csv_and_discussion(sweeps, tmp_path):
 
 
 def test_report_figure_conventions(sweeps, tmp_path):
-    from tric import report as rp
-    from tric.plots import metric_vs_parameter_figure
+    from tric.reports import report as rp
+    from tric.viz.plots import metric_vs_parameter_figure
 
     root, disc = sweeps
     rp.report([root / "fig5_samples"], tmp_path / "o", discussion_dir=disc)
@@ -327,9 +327,9 @@ def test_report_figure_conventions(sweeps, tmp_path):
 
 
 def test_grasp_grid_marks_success_and_has_a_legend(robot):
-    from tric import viz
-    from tric.scenes import parse_scenes
-    from tric.teacher import home_posture
+    from tric.viz import render as viz
+    from tric.core.scenes import parse_scenes
+    from tric.methods.teacher.controller import home_posture
     import yaml
 
     scenes = parse_scenes(yaml.safe_load(SCENES_YAML))
@@ -346,7 +346,7 @@ def test_grasp_grid_marks_success_and_has_a_legend(robot):
 def test_obstacle_outline_is_a_box():
     import trimesh
 
-    from tric.viz import _outline_segments
+    from tric.viz.render import _outline_segments
 
     segs = _outline_segments(np.asarray(trimesh.creation.box(extents=(0.1, 0.2, 0.3)).triangles))
     assert segs.shape == (12, 2, 3)
@@ -356,7 +356,7 @@ def test_obstacle_outline_is_a_box():
 
 def test_report_final_sets_have_their_own_section(tmp_path):
     """Runs on the final sets (drawn once, scored once) are shown in their own section only."""
-    from tric.report import report
+    from tric.reports.report import report
 
     root = tmp_path / "rep"
     for seed, (e, ef) in enumerate(((0.05, 0.07), (0.06, 0.09))):

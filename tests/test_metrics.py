@@ -1,4 +1,4 @@
-"""The grasp error (tric.metrics): calibration, monotonicity and bounds on constructed fingertip
+"""The grasp error (tric.core.metrics): calibration, monotonicity and bounds on constructed fingertip
 geometry, and the robot version against fingertip poses from yourdfpy and a NumPy sphere SDF."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from tric.metrics import SIGMA, SUCCESS_THRESHOLD, TIPS, grasp_error, grasp_error_terms
+from tric.core.metrics import SIGMA, SUCCESS_THRESHOLD, TIPS, grasp_error, grasp_error_terms
 
 f64 = torch.float64
 
@@ -200,14 +200,14 @@ def test_error_bounded_in_unit_interval():
 
 # ------------------------------------------------------------------------------------ with the robot
 def _sphere_batch(centres, radius=0.05):
-    from tric.scenes import Scene, Shape, batch
+    from tric.core.scenes import Scene, Shape, batch
 
     return batch([Scene(f"s{i}", Shape.sphere(radius, tuple(float(v) for v in c))) for i, c in enumerate(centres)])
 
 
 def test_grasp_error_with_robot_against_yourdfpy(robot, yourdfpy_model, yourdfpy_poses, random_q):
     """Fingertip poses from yourdfpy and a NumPy sphere SDF give the same terms."""
-    from tric.world import World
+    from tric.core.world import World
 
     q = random_q(robot, 6, seed=31)
     g = np.random.default_rng(31)
@@ -229,8 +229,8 @@ def test_grasp_error_with_robot_against_yourdfpy(robot, yourdfpy_model, yourdfpy
 def test_open_hand_at_home_five_cm_from_a_sphere(robot):
     """A sphere placed in front of the open hand at home so that the nearest fingertip is exactly
     5 cm from its surface: error > 0.75."""
-    from tric.teacher import home_posture
-    from tric.world import World
+    from tric.methods.teacher.controller import home_posture
+    from tric.core.world import World
 
     q = home_posture().unsqueeze(0)
     T = robot.link_poses(q, ["palm_center"] + list(TIPS))[0].numpy()

@@ -1,13 +1,13 @@
-"""Offending samples (tric.offending): rollout states appended to every step as Eq. (14)-weighted samples."""
+"""Offending samples (tric.runs.offending): rollout states appended to every step as Eq. (14)-weighted samples."""
 
 import numpy as np
 import torch
 
-from tric.data import DemoSet
-from tric.features import FeaturePreprocessor, TaskFeatures
-from tric.losses import sample_weights
-from tric.offending import augment
-from tric.scenes import Scene, Shape
+from tric.runs.dataset import DemoSet
+from tric.core.features import FeaturePreprocessor, TaskFeatures
+from tric.methods.tric.loss import sample_weights
+from tric.runs.offending import augment
+from tric.core.scenes import Scene, Shape
 
 f64 = torch.float64
 

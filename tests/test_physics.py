@@ -1,4 +1,4 @@
-"""The MuJoCo hold test (tric.physics) and the evaluator's physical and honest figures."""
+"""The MuJoCo hold test (tric.core.physics) and the evaluator's physical and honest figures."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from tric.control import ControllerConfig, Task, rollout
-from tric.evaluation import evaluate, summarize
-from tric.physics import PhysicsConfig, PostureError, assess, check_postures, closing_directions, hold_test
-from tric.scenes import load_scene_set
-from tric.teacher import TeacherMethod
-from tric.world import World
+from tric.core.control import ControllerConfig, Task, rollout
+from tric.runs.evaluation import evaluate, summarize
+from tric.core.physics import PhysicsConfig, PostureError, assess, check_postures, closing_directions, hold_test
+from tric.core.scenes import load_scene_set
+from tric.methods.teacher.controller import TeacherMethod
+from tric.core.world import World
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +149,7 @@ def _eval_cfg(*overrides):
 
 
 def test_eval_physics_settings():
-    from tric.pipeline import ConfigError, physics_settings
+    from tric.runs.jobs import ConfigError, physics_settings
 
     assert physics_settings(_eval_cfg())["physics"] is not None  # the default: on
     assert physics_settings(_eval_cfg())["success_criterion"] == "both"
@@ -163,7 +163,7 @@ def test_eval_physics_settings():
 
 
 def test_filmstrip_of_a_recorded_test(robot, teacher_run, tmp_path):
-    from tric.physics_plots import filmstrip
+    from tric.reports.physics_plots import filmstrip
 
     _, ro, sb = teacher_run
     r = hold_test(robot, ro.q[:1, -1], sb[[0]], record=True)[0]
@@ -175,7 +175,7 @@ def test_filmstrip_of_a_recorded_test(robot, teacher_run, tmp_path):
 
 
 def test_calibration_tables_count_by_hand():
-    from tric.calibration import tables
+    from tric.reports.calibration import tables
 
     def row(src, g, p, e):
         return {"source": src, "set": "s", "geometric_success": g, "physics_success": p, "epsilon": e,

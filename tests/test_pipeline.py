@@ -1,4 +1,4 @@
-"""End to end: the Hydra configs, tric.pipeline.train / evaluate (the jobs behind train.py and
+"""End to end: the Hydra configs, tric.runs.jobs.train / evaluate (the jobs behind train.py and
 evaluate.py) and the two scripts themselves, on a small but real setting (N = 3 demonstrations of
 60 control cycles, 8 noisy samples, 5 L-BFGS iterations, 2 evaluation scenes).
 
@@ -120,7 +120,7 @@ def test_config_defaults_compose():
 # ------------------------------------------------------------------------------------ training run
 @pytest.fixture(scope="module")
 def tric_run(work):
-    from tric.pipeline import train
+    from tric.runs.jobs import train
 
     cfg = _compose("config", _train_overrides(work))
     out = work / "run"
@@ -175,7 +175,7 @@ def test_train_writes_run_directory(work, tric_run):
 @pytest.mark.slow
 def test_evaluate_checkpoint_reproduces_training_evaluation(work, tric_run):
     """evaluate.py's job on the run directory: the same controller, scenes and numbers."""
-    from tric.pipeline import evaluate
+    from tric.runs.jobs import evaluate
 
     out, _ = tric_run
     cfg = _compose("evaluate", [f"checkpoint={out}", f"eval.scenes_file={work / 'scenes.yaml'}", "control.steps=60",
@@ -199,7 +199,7 @@ def test_evaluate_checkpoint_reproduces_training_evaluation(work, tric_run):
 
 @pytest.fixture(scope="module")
 def robot_world():
-    from tric.pipeline import setup
+    from tric.runs.jobs import setup
 
     return setup(_compose("evaluate", []))
 
@@ -207,11 +207,11 @@ def robot_world():
 @pytest.mark.slow
 def test_evaluate_teacher_matches_the_evaluator(work, robot_world):
     """method=teacher through the config equals the evaluator called directly with the same settings."""
-    from tric.control import ControllerConfig
-    from tric.evaluation import evaluate as run_evaluation
-    from tric.pipeline import evaluate
-    from tric.scenes import load_scene_file
-    from tric.teacher import TeacherConfig, TeacherMethod
+    from tric.core.control import ControllerConfig
+    from tric.runs.evaluation import evaluate as run_evaluation
+    from tric.runs.jobs import evaluate
+    from tric.core.scenes import load_scene_file
+    from tric.methods.teacher.controller import TeacherConfig, TeacherMethod
 
     cfg = _compose("evaluate", ["method=teacher", f"eval.scenes_file={work / 'scenes.yaml'}", "control.steps=20",
                                 "teacher.gain=0.15", "logger.tensorboard=false", "eval.pictures=false"])
@@ -230,7 +230,7 @@ def test_evaluate_teacher_matches_the_evaluator(work, robot_world):
 # ------------------------------------------------------------------------------------ bad input
 @pytest.mark.slow
 def test_negative_K_is_a_config_error(work, tric_run):
-    from tric.pipeline import ConfigError, train
+    from tric.runs.jobs import ConfigError, train
 
     cfg = _compose("config", _train_overrides(work, "model.K=-1", "logger.tensorboard=false"))
     out = work / "run_bad_K"
@@ -242,7 +242,7 @@ def test_negative_K_is_a_config_error(work, tric_run):
 @pytest.mark.slow
 def test_unknown_model_key_is_refused(work, tric_run, robot_world):
     """``+model.KK=3`` composes (Hydra appends it) but must not be silently ignored."""
-    from tric.pipeline import ConfigError, dataset, fit_method
+    from tric.runs.jobs import ConfigError, dataset, fit_method
 
     cfg = _compose("config", _train_overrides(work, "+model.KK=3"))
     robot, world = robot_world
@@ -253,7 +253,7 @@ def test_unknown_model_key_is_refused(work, tric_run, robot_world):
 
 # the unknown-key check of the other groups (for contrast: these are refused)
 def test_unknown_control_key_is_refused(work):
-    from tric.pipeline import ConfigError, controller_config
+    from tric.runs.jobs import ConfigError, controller_config
 
     with pytest.raises(ConfigError, match="stepz"):
         controller_config(_compose("config", ["+control.stepz=3"]))
@@ -261,8 +261,8 @@ def test_unknown_control_key_is_refused(work):
 
 @pytest.mark.slow
 def test_bad_scenes_file_leaves_results_untouched(work, tric_run):
-    from tric.pipeline import evaluate
-    from tric.scenes import SceneError
+    from tric.runs.jobs import evaluate
+    from tric.core.scenes import SceneError
 
     out, _ = tric_run
     before = (out / "results.json").read_bytes()
@@ -281,10 +281,10 @@ def test_bad_scenes_file_leaves_results_untouched(work, tric_run):
 
 @pytest.mark.slow
 def test_train_dpl_mse_end_to_end(work, tric_run):
-    from tric.checkpoint import controller_from_checkpoint
-    from tric.dpl_control import PolicyController
-    from tric.pipeline import train
-    from tric.robot import Robot
+    from tric.runs.checkpoint import controller_from_checkpoint
+    from tric.methods.dpl.controller import PolicyController
+    from tric.runs.jobs import train
+    from tric.core.robot import Robot
 
     cfg = _compose("config", _train_overrides(work, "model=dpl_mse", "eval.pictures=true", "logger.tensorboard=false"))
     out = work / "run_dpl"
@@ -301,9 +301,9 @@ def test_train_dpl_mse_end_to_end(work, tric_run):
 @pytest.mark.slow
 def test_train_on_users_demonstration_file(work, tric_run):
     """data.demonstrations: two of the teacher's demonstrations written with save_demonstrations."""
-    from tric.data import DemoSet, save_demonstrations
-    from tric.pipeline import train
-    from tric.scenes import parse_scenes
+    from tric.runs.dataset import DemoSet, save_demonstrations
+    from tric.runs.jobs import train
+    from tric.core.scenes import parse_scenes
 
     (cache_file,) = (work / "cache").glob("dataset-*.pt")
     ds = DemoSet.from_state_dict(torch.load(cache_file, weights_only=True))
@@ -330,8 +330,8 @@ def _run(script, args, cwd):
 
 @pytest.mark.slow
 def test_non_finite_training_names_the_restart_and_writes_nothing(work, tric_run):
-    from tric.pipeline import train
-    from tric.training import TrainingError
+    from tric.runs.jobs import train
+    from tric.methods.tric.fit import TrainingError
 
     out = work / "run_overflow"
     cfg = _compose("config", _train_overrides(work, "loss.alpha_w=1e308", "logger.tensorboard=false"))
@@ -346,7 +346,7 @@ def test_fit_cache_reuses_an_identical_fit_only(work, tric_run, tmp_path):
     """train.cache=true: the second run with the same training settings loads the fit (other
     evaluation settings allowed) and gives the same numbers; another loss weight, or a broken
     cache entry, trains again."""
-    from tric.pipeline import fit_cache_path, setup, train
+    from tric.runs.jobs import fit_cache_path, setup, train
 
     cache = tmp_path / "cache"
     shutil.copytree(work / "cache", cache)  # the data set only: the first run must train
@@ -356,7 +356,7 @@ def test_fit_cache_reuses_an_identical_fit_only(work, tric_run, tmp_path):
     a = _results(tmp_path / "a")
     fits = list(cache.glob("fit-*.pt"))
     robot, _ = setup(ov())
-    from tric.data import DataConfig
+    from tric.runs.dataset import DataConfig
 
     assert fits == [fit_cache_path(ov(), robot, DataConfig.from_dict(dict(ov().data)))]
     assert not a["training"]["from_cache"]

@@ -1,4 +1,4 @@
-"""The global planner (tric.planning): validity checks, OMPL paths, failures with reasons, planner=none."""
+"""The global planner (tric.runs.planning): validity checks, OMPL paths, failures with reasons, planner=none."""
 
 import json
 import math
@@ -6,13 +6,13 @@ import math
 import pytest
 import torch
 
-from tric.control import ControllerConfig
-from tric.evaluation import evaluate
-from tric.planning import (JointPlanner, PlannerConfig, StateChecker, densify, evaluate_planned, goal_postures,
+from tric.core.control import ControllerConfig
+from tric.runs.evaluation import evaluate
+from tric.runs.planning import (JointPlanner, PlannerConfig, StateChecker, densify, evaluate_planned, goal_postures,
                            interpolate, plan_scene)
-from tric.scenes import Scene, Shape, batch, load_scene_set, parse_scenes
-from tric.teacher import TeacherMethod, home_posture
-from tric.world import World
+from tric.core.scenes import Scene, Shape, batch, load_scene_set, parse_scenes
+from tric.methods.teacher.controller import TeacherMethod, home_posture
+from tric.core.world import World
 
 CTRL = ControllerConfig()
 LID = parse_scenes({"scenes": [  # the issue's case: a plate 12 cm above the target
@@ -151,7 +151,7 @@ def test_goal_postures_are_collision_free_and_ranked(robot, world):
 def test_planner_none_reproduces_todays_rollout(robot, world):
     from omegaconf import OmegaConf
 
-    from tric.pipeline import ConfigError, evaluate_method, planner_config
+    from tric.runs.jobs import ConfigError, evaluate_method, planner_config
 
     scenes = load_scene_set("validation")[:2]
     ctrl = ControllerConfig(steps=15)
@@ -170,7 +170,7 @@ def test_planner_none_reproduces_todays_rollout(robot, world):
 def test_evaluate_config_defaults_to_no_planner():
     from hydra import compose, initialize_config_dir
 
-    from tric.scenes import SCENE_CONF_DIR
+    from tric.core.scenes import SCENE_CONF_DIR
 
     with initialize_config_dir(str(SCENE_CONF_DIR.parent), version_base="1.3"):
         cfg = compose("evaluate")

@@ -1,4 +1,4 @@
-"""Cache keys from the import graph (tric.provenance): every reachable source file is in them."""
+"""Cache keys from the import graph (tric.runs.provenance): every reachable source file is in them."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import shutil
 
 import pytest
 
-from tric.provenance import DATASET_ROOTS, FIT_ROOTS, PACKAGE_DIR, source_closure, source_hash
+from tric.runs.provenance import DATASET_ROOTS, FIT_ROOTS, PACKAGE_DIR, source_closure, source_hash
 
 
 def test_closures_follow_the_imports():
@@ -39,7 +39,7 @@ def test_a_new_import_joins_the_key(tmp_path):
     shutil.copytree(PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__", "conf", "_urdf"))
     assert "plots.py" not in {f.name for f in source_closure(DATASET_ROOTS, pkg)}
     data = pkg / "data.py"
-    data.write_text(data.read_text() + "\n\ndef _f():\n    from tric.plots import metric_vs_parameter_figure  # noqa\n")
+    data.write_text(data.read_text() + "\n\ndef _f():\n    from tric.viz.plots import metric_vs_parameter_figure  # noqa\n")
     assert "plots.py" in {f.name for f in source_closure(DATASET_ROOTS, pkg)}
 
 

@@ -1,9 +1,9 @@
-"""Correctness of the robot model (tric/robot.py) and of the bundled URDF.
+"""Correctness of the robot model (tric/core/robot.py) and of the bundled URDF.
 
 Forward kinematics is checked against yourdfpy (independent parser and NumPy FK, mimic joints
 included) and, for the coupled knuckle, against poses written out by hand from the URDF numbers.
 Broken URDFs are generated from the bundled text with lxml edits and must each be refused with
-a :class:`tric.errors.RobotModelError` naming the file and the problem.
+a :class:`tric.core.errors.RobotModelError` naming the file and the problem.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import pytest
 import torch
 from lxml import etree
 
-from tric.errors import RobotModelError
-from tric.robot import LANDMARK_FRAMES, Robot
+from tric.core.errors import RobotModelError
+from tric.core.robot import LANDMARK_FRAMES, Robot
 
 POS_TOL64 = 1e-9  # m, the brief's bound on float64 FK
 ROT_TOL64 = 1e-9  # rad

@@ -13,8 +13,8 @@ from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 from scipy.stats import kstest
 
-from tric import scenes as S
-from tric.scenes import (BOX, CYLINDER, PAD, SPHERE, Scene, SceneError, Shape, batch, grid_subset, load_scene_file,
+from tric.core import scenes as S
+from tric.core.scenes import (BOX, CYLINDER, PAD, SPHERE, Scene, SceneError, Shape, batch, grid_subset, load_scene_file,
                          load_scene_set, save_scene_file, shapes_overlap)
 
 LOW = np.array([0.35, -0.25, 0.15])
@@ -186,7 +186,7 @@ def test_lowest_point_of_boxes_matches_vertices():
 
 
 def test_targets_are_roughly_reachable(sets):
-    from tric.robot import Robot
+    from tric.core.robot import Robot
 
     robot = Robot.load()
     T = robot.link_poses(torch.zeros(1, 14, dtype=torch.float64), ["arm_2_link", "arm_5_link"])[0, :, :3, 3].numpy()

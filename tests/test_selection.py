@@ -1,17 +1,17 @@
-"""Restart selection (tric.selection): the task-space imitation error and the restart seeds."""
+"""Restart selection (tric.runs.selection): the task-space imitation error and the restart seeds."""
 
 import numpy as np
 import pytest
 import torch
 
-from tric.control import ControllerConfig
-from tric.data import DemoSet
-from tric.features import FeaturePreprocessor, TaskFeatures
-from tric.losses import sample_weights
-from tric.scenes import Scene, Shape
-from tric.selection import final_features, imitation_error, restart_seeds
-from tric.teacher import home_posture
-from tric.world import World
+from tric.core.control import ControllerConfig
+from tric.runs.dataset import DemoSet
+from tric.core.features import FeaturePreprocessor, TaskFeatures
+from tric.methods.tric.loss import sample_weights
+from tric.core.scenes import Scene, Shape
+from tric.runs.selection import final_features, imitation_error, restart_seeds
+from tric.methods.teacher.controller import home_posture
+from tric.core.world import World
 
 f64 = torch.float64
 

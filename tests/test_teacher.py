@@ -1,5 +1,5 @@
-"""The teacher (tric.teacher): its potential, its frame Jacobians and task linearisations against
-finite differences, and a batched teacher rollout that grasps (through tric.evaluation.evaluate).
+"""The teacher (tric.methods.teacher.controller): its potential, its frame Jacobians and task linearisations against
+finite differences, and a batched teacher rollout that grasps (through tric.runs.evaluation.evaluate).
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from tric.teacher import (DIGITS, TIPS, Teacher, TeacherConfig, TeacherMethod, axis_jacobian, frame_jacobians,
+from tric.methods.teacher.controller import (DIGITS, TIPS, Teacher, TeacherConfig, TeacherMethod, axis_jacobian, frame_jacobians,
                           home_posture, potential)
 
 f64 = torch.float64
@@ -116,7 +116,7 @@ def _central_differences(value, q, h=1e-6):
 
 @pytest.fixture(scope="module")
 def one_scene():
-    from tric.scenes import Scene, Shape, batch
+    from tric.core.scenes import Scene, Shape, batch
 
     return batch([Scene("s", Shape.sphere(0.05, (0.45, 0.05, 0.35))), Scene("c", Shape.cylinder(
         0.05, 0.3, (0.5, -0.05, 0.3), (0.0, 0.7, 0.0)))])
@@ -126,7 +126,7 @@ def test_teacher_task_linearisations(robot, one_scene):
     """Zero-level, opposition and tip-alignment tasks: A = d(value)/dq by finite differences (the
     alignment's surface normal moves with the fingertip), r = gain (target - value); the precisions
     of the task table."""
-    from tric.world import World
+    from tric.core.world import World
 
     cfg = TeacherConfig()
     sdf_fn = World.target_sdf(one_scene)
@@ -183,7 +183,7 @@ def test_teacher_cylinder_tasks(robot, one_scene):
     """Cylinders: <axis, palm z> and <axis, palm x> -> 0, and the palm's coordinate along the axis
     -> 0 (the middle of its length); A by finite differences; both off for spheres, and no
     centring task without the centres."""
-    from tric.world import World
+    from tric.core.world import World
 
     cfg = TeacherConfig()
     axis = one_scene.target_pose[:, :3, 2] * torch.tensor([[0.0], [1.0]], dtype=f64)  # sphere: none
@@ -220,10 +220,10 @@ def test_teacher_config_refuses_unknown_keys():
 @pytest.fixture(scope="module")
 def teacher_run(robot):
     """The teacher on the N = 3 grid subset, one batch, default controller (200 cycles)."""
-    from tric.control import ControllerConfig
-    from tric.evaluation import evaluate
-    from tric.scenes import grid_subset, load_scene_set
-    from tric.world import World
+    from tric.core.control import ControllerConfig
+    from tric.runs.evaluation import evaluate
+    from tric.core.scenes import grid_subset, load_scene_set
+    from tric.core.world import World
 
     world = World(robot)
     scenes = grid_subset(load_scene_set("grid"), 3)
@@ -257,7 +257,7 @@ def test_teacher_grasps_grid_subset(robot, teacher_run):
 @pytest.mark.slow
 def test_grasp_error_final_versus_home(robot, teacher_run):
     """The metric separates the teacher's final grasp (< 0.25) from the open hand at home (> 0.75)."""
-    from tric.metrics import grasp_error
+    from tric.core.metrics import grasp_error
 
     world, scenes, results, ro, sb = teacher_run
     sdf = world.target_sdf(sb)
@@ -271,11 +271,11 @@ def test_grasp_error_final_versus_home(robot, teacher_run):
 def test_teacher_goes_around_the_obstacle(robot):
     """Without B the teacher's motion runs through it (B is in the direct path); with B it grasps
     collision-free."""
-    from tric.control import SCENE, ControllerConfig
-    from tric.evaluation import evaluate, run_method
-    from tric.scenes import Scene, batch, load_scene_set
-    from tric.teacher import TeacherMethod
-    from tric.world import World
+    from tric.core.control import SCENE, ControllerConfig
+    from tric.runs.evaluation import evaluate, run_method
+    from tric.core.scenes import Scene, batch, load_scene_set
+    from tric.methods.teacher.controller import TeacherMethod
+    from tric.core.world import World
 
     world = World(robot)
     scenes = load_scene_set("obstacle")[:3]
@@ -295,11 +295,11 @@ def test_teacher_goes_around_the_obstacle(robot):
 @pytest.mark.slow
 def test_teacher_grasps_rotated_cylinders(robot):
     """The parallel grasp on cylinders across the rotation range (error < 0.25 on most)."""
-    from tric.control import ControllerConfig
-    from tric.evaluation import evaluate
-    from tric.scenes import load_scene_set
-    from tric.teacher import TeacherMethod
-    from tric.world import World
+    from tric.core.control import ControllerConfig
+    from tric.runs.evaluation import evaluate
+    from tric.core.scenes import load_scene_set
+    from tric.methods.teacher.controller import TeacherMethod
+    from tric.core.world import World
 
     res, _, _ = evaluate(TeacherMethod(robot), load_scene_set("cylinder_test"), World(robot), ControllerConfig())
     errs = [r["grasp_error"] for r in res["scenes"]]
@@ -320,7 +320,7 @@ def test_teacher_settles_without_chattering(robot, teacher_run):
 def test_teacher_merit_matches_its_tasks(robot, one_scene):
     """The line search's objective: at q it is sum_k w_k ||r_k||^2, and its slope along a step dq
     is the linear model's, -2 sum_k w_k r_k . (A_k dq), by finite differences."""
-    from tric.world import World
+    from tric.core.world import World
 
     axis = one_scene.target_pose[:, :3, 2] * torch.tensor([[0.0], [1.0]], dtype=f64)
     teacher = Teacher(robot, World.target_sdf(one_scene), TeacherConfig(), posture_target=home_posture().expand(2, -1),

@@ -1,4 +1,4 @@
-"""Training the cost with L-BFGS (tric.training) on synthetic problems with a known cost."""
+"""Training the cost with L-BFGS (tric.methods.tric.fit) on synthetic problems with a known cost."""
 
 import json
 import math
@@ -6,10 +6,10 @@ import math
 import pytest
 import torch
 
-import tric.losses
-from tric.cost import Cost
-from tric.losses import Steps, loss_g, sample_weights, tric_loss
-from tric.training import TrainingError, active_features, train_cost
+import tric.methods.tric.loss
+from tric.methods.tric.cost import Cost
+from tric.methods.tric.loss import Steps, loss_g, sample_weights, tric_loss
+from tric.methods.tric.fit import TrainingError, active_features, train_cost
 
 f64 = torch.float64
 
@@ -146,14 +146,14 @@ def test_non_finite_value_mid_training_keeps_last_iterate(wide, monkeypatch):
     clean5, h5 = train_cost(steps, 2, 2.0, 0.4, 0.001, iterations=5)
     _, h10 = train_cost(steps, 2, 2.0, 0.4, 0.001, iterations=10)
     fail_at = h10["func_evals"][5] + 1  # the first evaluation made in iteration 6
-    real, calls = tric.losses.loss_g, [0]
+    real, calls = tric.methods.tric.loss.loss_g, [0]
 
     def flaky(cost, y, J, dq):
         calls[0] += 1
         out = real(cost, y, J, dq)
         return out * float("nan") if calls[0] >= fail_at else out
 
-    monkeypatch.setattr(tric.losses, "loss_g", flaky)
+    monkeypatch.setattr(tric.methods.tric.loss, "loss_g", flaky)
     with pytest.raises(TrainingError, match=r"L-BFGS iteration 6: the value of L_g is not finite") as err:
         train_cost(steps, 2, 2.0, 0.4, 0.001, iterations=10)
     e = err.value
@@ -165,14 +165,14 @@ def test_non_finite_value_mid_training_keeps_last_iterate(wide, monkeypatch):
 
 def test_non_finite_gradient_is_named(wide, monkeypatch):
     steps, _ = wide
-    real = tric.losses.loss_g
+    real = tric.methods.tric.loss.loss_g
 
     def nan_grad(cost, y, J, dq):
         # finite value, NaN weight gradient (sqrt of a negative number in the unused branch)
         hidden = torch.sqrt(-1.0 - (cost.W3 ** 2).sum())
         return real(cost, y, J, dq) + torch.where(torch.tensor(True), torch.zeros((), dtype=y.dtype), hidden)
 
-    monkeypatch.setattr(tric.losses, "loss_g", nan_grad)
+    monkeypatch.setattr(tric.methods.tric.loss, "loss_g", nan_grad)
     with pytest.raises(TrainingError, match="at the initial point: the gradient of L_g is not finite") as err:
         train_cost(steps, 0, 2.0, 0.4, 0.001)
     assert err.value.iteration == 0 and err.value.term == "L_g"

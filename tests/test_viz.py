@@ -1,4 +1,4 @@
-"""Pictures: robot renderings (tric.viz) and the paper's plots (tric.plots).
+"""Pictures: robot renderings (tric.viz.render) and the paper's plots (tric.viz.plots).
 
 Each figure is saved as a PNG and read back: its size must be sane and its content more than
 one colour. Geometric content is checked against independent numbers: the robot's world
@@ -14,10 +14,12 @@ import numpy as np
 import pytest
 import torch
 
-from tric import plots, viz
-from tric.features import COORDS, TaskFeatures
-from tric.scenes import Scene, Shape, batch
-from tric.teacher import home_posture
+from tric.viz import plots
+
+from tric.viz import render as viz
+from tric.core.features import COORDS, TaskFeatures
+from tric.core.scenes import Scene, Shape, batch
+from tric.methods.teacher.controller import home_posture
 
 SPHERE_CENTRE = (0.5, 0.0, 0.3)
 
@@ -291,7 +293,7 @@ def test_pair_maps_reject_bad_names():
 
 
 def test_mass_count_matches_training_rule():
-    from tric.training import active_features
+    from tric.methods.tric.fit import active_features
 
     rng = np.random.default_rng(5)
     for trial in range(20):

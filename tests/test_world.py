@@ -1,8 +1,8 @@
-"""The world's clearance (tric.world): the collision model's distances with the controller's
+"""The world's clearance (tric.core.world): the collision model's distances with the controller's
 conventions, from a scene batch laid out once.
 
-Checked against :meth:`tric.geometry.RobotCollisionModel.evaluate` on the batch's own
-:class:`tric.geometry.CollisionScene`: padded obstacle slots read ``+inf``, the finger pairs
+Checked against :meth:`tric.core.geometry.RobotCollisionModel.evaluate` on the batch's own
+:class:`tric.core.geometry.CollisionScene`: padded obstacle slots read ``+inf``, the finger pairs
 (contact) are shifted by the pad allowance, every other pair is the model's distance itself.
 """
 
@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import torch
 
-from tric.control import CONTACT, SCENE, SELF, TARGET
-from tric.scenes import Scene, Shape, batch
-from tric.teacher import home_posture
-from tric.world import World, collision_scene
+from tric.core.control import CONTACT, SCENE, SELF, TARGET
+from tric.core.scenes import Scene, Shape, batch
+from tric.methods.teacher.controller import home_posture
+from tric.core.world import World, collision_scene
 
 F64 = torch.float64
 

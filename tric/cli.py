@@ -2,9 +2,9 @@
 
     tric-train [overrides]          # = python train.py   (Hydra, configs in the package)
     tric-evaluate [overrides]       # = python evaluate.py
-    tric-report SWEEP... [--out D]  # = python -m tric.report
+    tric-report SWEEP... [--out D]  # = python -m tric.reports.report
 
-The Hydra mains read the configs from :func:`tric.paths.conf_dir` (``tric/conf`` of a wheel,
+The Hydra mains read the configs from :func:`tric.core.paths.conf_dir` (``tric/conf`` of a wheel,
 ``conf/`` of a checkout), so they work from any folder; run and sweep directories are made
 below the current folder, as with the scripts.
 """
@@ -14,8 +14,8 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from tric.paths import conf_dir
-from tric.pipeline import evaluate, main_guard, train
+from tric.core.paths import conf_dir
+from tric.runs.jobs import evaluate, main_guard, train
 
 _CONF = str(conf_dir())
 
@@ -33,7 +33,7 @@ def evaluate_main(cfg: DictConfig) -> float:
 
 
 def report_main(argv=None) -> None:
-    """``tric-report``: RESULTS.md-style tables and figures from sweep folders (:mod:`tric.report`)."""
-    from tric.report import main
+    """``tric-report``: RESULTS.md-style tables and figures from sweep folders (:mod:`tric.reports.report`)."""
+    from tric.reports.report import main
 
     main(argv)

@@ -1,4 +1,4 @@
-# Controller core (tric.control.ControllerConfig), shared by every method
+# Controller core (tric.core.control.ControllerConfig), shared by every method
 steps: 200
 record_every: 5
 damping: 0.2

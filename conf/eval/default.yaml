@@ -1,6 +1,6 @@
 scenes: validation     # the scene set a training run is evaluated on
-scenes_file: null      # or a scene file (tric.scenes format); overrides `scenes`
+scenes_file: null      # or a scene file (tric.core.scenes format); overrides `scenes`
 pictures: true         # grasp pictures (PNG, TensorBoard) and the 3D scene of the final grasps (.glb)
-physics: true          # the MuJoCo hold test per scene (tric.physics): about 0.1 s a scene, ~1.5 s for 15
+physics: true          # the MuJoCo hold test per scene (tric.core.physics): about 0.1 s a scene, ~1.5 s for 15
 success: both          # what `success` means: geometric (grasp error < 0.25, collision-free with the pad allowance, in limits),
                        # physics (the hold test, in limits) or both (results/discussion/physics.md: geometric alone passes fingers 5-30 mm inside the object)

@@ -4,4 +4,4 @@ K: 30              # sigmoid units; 0 is the linear model
 delta1: 1000.0     # Eq. (8) precision
 delta2: 0.03       # Eq. (8) decrease of f per control cycle
 prune_threshold: 0.98   # correlation above which a feature is redundant (Sec. 4.1)
-range_floor: 0.3       # m: features with a smaller range are divided by 0.3 m, not stretched to [0, 1] (tric.features.FeaturePreprocessor)
+range_floor: 0.3       # m: features with a smaller range are divided by 0.3 m, not stretched to [0, 1] (tric.core.features.FeaturePreprocessor)

@@ -1,4 +1,4 @@
-# The global planner of tric.planning (planner=ompl): goal postures by batched descent of the method's cost
+# The global planner of tric.runs.planning (planner=ompl): goal postures by batched descent of the method's cost
 # from random collision-free starts, an OMPL joint-space path home -> pre-grasp, then the method closes the grasp.
 name: ompl
 algorithm: RRTConnect    # an OMPL geometric planner: RRTConnect, RRT, BITstar, RRTstar, InformedRRTstar, PRM, KPIECE1, ...

@@ -1,6 +1,6 @@
-# Clutter (tric.planning, planner=ompl): 10 spheres under lids or shelf boards, beside walls, among boxes.
+# Clutter (tric.runs.planning, planner=ompl): 10 spheres under lids or shelf boards, beside walls, among boxes.
 # Each admits a grasp: the planner with the teacher's cost finds one (results/discussion/clutter.md);
-# the local controllers stop at the clutter in most. Scene-file format (tric.scenes), written out inline.
+# the local controllers stop at the clutter in most. Scene-file format (tric.core.scenes), written out inline.
 name: clutter
 kind: list
 scenes:

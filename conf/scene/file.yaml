@@ -1,4 +1,4 @@
-# Scenes from a scene file (format: the docstring of tric.scenes): scene=file scene.path=PATH
+# Scenes from a scene file (format: the docstring of tric.core.scenes): scene=file scene.path=PATH
 name: file
 kind: file
 path: ???

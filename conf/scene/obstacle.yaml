@@ -11,6 +11,6 @@ count: 10
 seed: 2001
 obstacle:
   size: [0.06, 0.06, 0.06]          # box B edges (m)
-  approach_from: [0.238, 0.0, 0.709]  # palm centre at the home posture (tric.teacher.home_posture)
+  approach_from: [0.238, 0.0, 0.709]  # palm centre at the home posture (tric.methods.teacher.controller.home_posture)
   fraction: 0.45                    # B's centre: this fraction of the way from the target to approach_from
   side: 0.06                        # and this far to the side (m)

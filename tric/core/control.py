@@ -1,0 +1,362 @@
+"""The motion-rate controller core: one batched, linearised step of Eq. (8) with C_prior.
+
+Every method (the teacher, TRIC's learned cost, the DPL policies) drives the robot through
+:func:`rollout`. A method contributes weighted task terms; each step solves
+
+    min_dq  dq' H0 dq + sum_k || sqrt(w_k) (A_k dq - r_k) ||^2 + C_prior(q + dq)
+
+where ``A_k`` is a task Jacobian (B, m, 14), ``r_k`` the change of the task value wanted in
+this step and ``w_k`` its precision. With one scalar task ``A = J = d(f o phi)/dq``,
+``r = -delta_2`` and ``w = delta_1`` this is the linearisation of Eq. (8); without priors its
+solution is the pseudo-inverse step of Eq. (9).
+
+C_prior (linearised the same way, active only inside their margins):
+
+* joint limits: for a joint closer than ``limit_margin`` to a limit, a task pushing it back
+  to the margin;
+* collisions: for every robot-vs-scene and robot-vs-robot distance below
+  ``collision_margin``, a task raising it to the margin.
+
+Hard guarantees, independent of the weights: the step is scaled to at most ``max_step`` rad
+per joint (velocity limit), the result is clamped into the joint limits, and a batched
+backtracking over ``backtrack`` step fractions keeps the largest fraction whose minimum
+clearance is not below zero (or, if a start is already in contact, not below its current
+value). Fraction 0 is always admissible, so joint limits are never exceeded and a
+collision-free start stays collision-free. When no fraction of the step is admissible (a
+method pushing through a margin harder than the prior pushes back), the cycle takes the
+priors' own step instead, if that is admissible (``recover``), so the robot backs off rather
+than freezing in place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple, Protocol, Sequence
+
+import torch
+
+from tric.core.progress import bar
+
+
+@dataclass
+class Task:
+    """One weighted task term of the linearised Eq. (8).
+
+    Attributes
+    ----------
+    A : (B, m, n) tensor
+        Jacobian of the task variable with respect to q.
+    r : (B, m) tensor
+        Change of the task variable wanted in this step.
+    w : (B, m) or (B, 1) tensor
+        Precision (non-negative).
+    """
+
+    A: torch.Tensor
+    r: torch.Tensor
+    w: torch.Tensor
+
+
+class Clearance(Protocol):
+    """Signed distances used by C_prior and the safety check (see :meth:`tric.core.world.World.clearance_fn`)."""
+
+    def __call__(self, q: torch.Tensor, index: torch.Tensor | None = None, jacobian: bool = True):
+        """Distances for configurations ``q`` (B', n) of scenes ``index`` (B',) (None: row i is scene i).
+
+        Returns
+        -------
+        d : (B', P) tensor
+            Signed distances (m); ``+inf`` for padded slots.
+        J : (B', P, n) tensor or None
+            ``dd/dq`` when ``jacobian``.
+        kind : (P,) long tensor
+            :data:`SCENE`, :data:`TARGET` or :data:`SELF` for each pair (selects its margin).
+        """
+
+
+SCENE, TARGET, SELF, CONTACT = 0, 1, 2, 3
+"""Kinds of distance pairs: robot vs. table and obstacles, palm/arm vs. target, robot vs. itself,
+fingers vs. target (contact allowed up to the world's pad allowance)."""
+
+
+@dataclass
+class ControllerConfig:
+    """Numbers of the controller core (``conf/control/default.yaml``)."""
+
+    steps: int = 200                 # control cycles in the 5 s horizon (25 ms each)
+    record_every: int = 5            # 200 / 5 = 40 recorded samples, every 125 ms
+    damping: float = 0.2             # H0 = damping * I: the step-length term of Eq. (8)
+    max_step: float = 0.05           # rad per joint and cycle (2 rad/s velocity limit x 25 ms)
+    limit_margin: float = 0.1        # rad
+    limit_precision: float = 1e3
+    collision_margin: float = 0.03   # m, robot vs. table and obstacles
+    target_margin: float = 0.01      # m, palm and arm vs. the target (the fingers may touch it)
+    self_margin: float = 0.01        # m, robot vs. itself
+    contact_margin: float = 0.005    # m, fingers vs. the target (beyond the pad allowance)
+    collision_precision: float = 1e4
+    prior_gain: float = 0.5          # fraction of a prior violation removed per step
+    backtrack: Sequence[float] = field(default_factory=lambda: (1.0, 0.5, 0.25, 0.1))
+    merit_fractions: Sequence[float] = field(default_factory=lambda: (1.0, 0.5, 0.25, 0.1, 0.03, 0.01, 0.003))
+    recover: bool = True             # a step cut to 0 by the safety check is replaced by the priors' own step
+
+    @classmethod
+    def from_dict(cls, d) -> "ControllerConfig":
+        from tric.core.settings import checked_fields
+
+        d = checked_fields(cls, d, "controller", tuples=("backtrack", "merit_fractions"))
+        return cls(**d)
+
+
+@dataclass
+class Rollout:
+    """Result of :func:`rollout`.
+
+    Attributes
+    ----------
+    q : (B, steps + 1, n) tensor
+        Every control cycle's configuration, the start included.
+    min_clearance : (B, steps + 1) tensor
+        Smallest signed distance (m) at each cycle.
+    limit_margin : (B, steps + 1) tensor
+        Smallest distance (rad) of any joint to its limit at each cycle.
+    step_fraction : (B, steps) tensor
+        The backtracking fraction taken at each cycle.
+    safety : (B, steps) bool tensor or None
+        Cycles where the hard safety layer acted: the step was clamped into the joint limits,
+        or cut by the backtracking (or replaced by the priors' own step) because the full step
+        would have lowered the clearance. None where a caller built a Rollout without it.
+    """
+
+    q: torch.Tensor
+    min_clearance: torch.Tensor
+    limit_margin: torch.Tensor
+    step_fraction: torch.Tensor
+    safety: torch.Tensor | None = None
+
+    def recorded(self, every: int) -> torch.Tensor:
+        """(B, steps // every + 1, n): the samples a demonstration keeps (t = 0 included)."""
+        return self.q[:, ::every]
+
+
+def limit_margin(q: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
+    """(B,) smallest distance of any joint to its limits (negative if outside)."""
+    return torch.minimum(q - lower, upper - q).amin(-1)
+
+
+def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=None, cfg=ControllerConfig()):
+    """The joint step minimising the linearised Eq. (8) with C_prior.
+
+    Parameters
+    ----------
+    q : (B, n) tensor
+    tasks : list of Task
+    lower, upper : (n,) tensors
+    clearance : tuple (d (B, P), J (B, P, n), kind (P,)) or None
+    cfg : ControllerConfig
+
+    Returns
+    -------
+    (B, n) tensor
+    """
+    return _step(q, tasks, _prior_terms(q, lower, upper, clearance, cfg), cfg)
+
+
+def _step(q: torch.Tensor, tasks: Sequence[Task], pr: "_PriorTerms", cfg: ControllerConfig) -> torch.Tensor:
+    """:func:`solve_step` from the prior terms :func:`_prior_terms` at ``q``."""
+    B, n = q.shape
+    H = torch.diag_embed(q.new_full((B, n), cfg.damping))  # H0 = damping * I
+    g = None
+    for t in tasks:
+        Aw = t.A * t.w.expand_as(t.r).unsqueeze(-1)
+        AwT = Aw.transpose(1, 2)
+        H = H + torch.bmm(AwT, t.A)
+        gt = torch.bmm(AwT, t.r.unsqueeze(-1)).squeeze(-1)
+        g = gt if g is None else g + gt
+    # joint limits: diagonal tasks pushing joints back inside the margin (H is a fresh tensor here)
+    H.diagonal(dim1=1, dim2=2).add_(cfg.limit_precision * pr.active)
+    gl = cfg.limit_precision * cfg.prior_gain * pr.limit_gap
+    g = gl if g is None else g + gl
+    if pr.Jd is not None:
+        JwT = (pr.Jd * pr.w.unsqueeze(-1)).transpose(1, 2)
+        H = H + torch.bmm(JwT, pr.Jd)
+        g = g + torch.bmm(JwT, (cfg.prior_gain * pr.gap).unsqueeze(-1)).squeeze(-1)
+    L, info = torch.linalg.cholesky_ex(H)
+    dq = torch.cholesky_solve(g.unsqueeze(-1), L).squeeze(-1)
+    if bool(info.any()):  # H is damping * I + PSD terms: only non-finite input gets here
+        raise FloatingPointError("controller step: the normal equations are not positive definite (non-finite task?)")
+    scale = (dq.abs().amax(-1, keepdim=True) / cfg.max_step).clamp_min(1.0)
+    return dq / scale
+
+
+class _PriorTerms(NamedTuple):
+    """C_prior's linearised terms at ``q``: the joint-limit rows (diagonal) and the collision rows."""
+
+    active: torch.Tensor       # (B, n) 1 where a joint is inside its limit margin
+    limit_gap: torch.Tensor    # (B, n) distance into the margin (+ lower side, - upper side)
+    Jd: torch.Tensor | None    # (B, P, n) distance Jacobians (None without clearance)
+    w: torch.Tensor | None     # (B, P) collision precision where a pair is inside its margin, else 0
+    gap: torch.Tensor | None   # (B, P) distance into the margin
+
+
+def _prior_terms(q, lower, upper, clearance, cfg: ControllerConfig, margin=None) -> _PriorTerms:
+    """The terms at ``q``; ``margin`` is :func:`margins` of the clearance's kinds if the caller has it."""
+    lo_gap = torch.relu(cfg.limit_margin - (q - lower))
+    hi_gap = torch.relu(cfg.limit_margin - (upper - q))
+    active = ((lo_gap > 0) | (hi_gap > 0)).to(q.dtype)
+    if clearance is None:
+        return _PriorTerms(active, lo_gap - hi_gap, None, None, None)
+    d, Jd, kind = clearance
+    gap = torch.relu((margins(kind, cfg, d) if margin is None else margin) - d)
+    return _PriorTerms(active, lo_gap - hi_gap, Jd, cfg.collision_precision * (gap > 0).to(q.dtype), gap)
+
+
+def prior_model(fr: torch.Tensor, dq: torch.Tensor, q: torch.Tensor, lower, upper, clearance, cfg: ControllerConfig):
+    """(A, B) the C_prior terms of :func:`solve_step`'s quadratic model at step fractions ``fr`` (A,).
+
+    Added to a method's merit, so the fraction search weighs the priors' requests as the step
+    did: without them a step that leaves a margin (raising the method's own cost) would be cut
+    to 0 and the robot would stay stuck inside the margin.
+    """
+    return _prior_cost(fr, dq, _prior_terms(q, lower, upper, clearance, cfg), cfg)
+
+
+def _prior_cost(fr: torch.Tensor, dq: torch.Tensor, pr: _PriorTerms, cfg: ControllerConfig) -> torch.Tensor:
+    """:func:`prior_model` from the prior terms :func:`_prior_terms` at ``q``."""
+    r = fr.view(-1, 1, 1) * dq.unsqueeze(0) - cfg.prior_gain * pr.limit_gap.unsqueeze(0)
+    cost = cfg.limit_precision * (pr.active.unsqueeze(0) * r * r).sum(-1)
+    if pr.Jd is not None:
+        Jdq = torch.bmm(pr.Jd, dq.unsqueeze(-1)).squeeze(-1)  # (B, P)
+        rc = fr.view(-1, 1, 1) * Jdq.unsqueeze(0) - cfg.prior_gain * pr.gap.unsqueeze(0)
+        cost = cost + (pr.w.unsqueeze(0) * rc * rc).sum(-1)
+    return cost
+
+
+def margins(kind: torch.Tensor, cfg: ControllerConfig, like: torch.Tensor) -> torch.Tensor:
+    """(P,) the margin of each distance pair from its kind."""
+    m = torch.tensor([cfg.collision_margin, cfg.target_margin, cfg.self_margin, cfg.contact_margin],
+                     dtype=like.dtype, device=like.device)
+    return m[kind]
+
+
+def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | None = None,
+            cfg: ControllerConfig = ControllerConfig(), merit: Callable | None = None) -> Rollout:
+    """Run the controller for ``cfg.steps`` cycles on a batch of scenes.
+
+    Each cycle: task terms at ``q``, the step of :func:`solve_step`, then the safety check.
+    The full step is tried first (its distances, with Jacobian, are reused by the next cycle);
+    only the scenes where it would bring the clearance below zero (or below its current value,
+    if already in contact) try the smaller fractions of ``cfg.backtrack``, then 0.
+
+    Parameters
+    ----------
+    tasks_fn : callable ``(q (B, n), step) -> list[Task]``
+        The method: the teacher's task set, the learned cost's Eq. (8) term, a policy's step.
+    q0 : (B, n) tensor
+        Start configurations (the home posture, repeated).
+    robot : Robot
+        For the joint limits. A :class:`tric.core.robot.Robot` also hands the merit's FK of the
+        candidate each cycle takes to the safety check (:meth:`tric.core.robot.Robot.take_rows`), so
+        that a cycle computes FK once; any object with ``lower`` and ``upper`` will do.
+    clearance : Clearance or None
+        Bound to the batch of scenes.
+    cfg : ControllerConfig
+    merit : callable ``(q_cand (A, B, n), q (B, n)) -> (A, B)`` or None
+        The method's own objective (e.g. Eq. (8) evaluated exactly, not linearised). When
+        given, each cycle first takes the step fraction among ``cfg.merit_fractions`` and 0 with
+        the lowest merit plus :func:`prior_model` (the priors' part of the step's quadratic
+        model), then applies the safety check to it.
+
+    Returns
+    -------
+    Rollout
+    """
+    lower, upper = robot.lower.to(q0), robot.upper.to(q0)
+    q = q0.clone()
+    B = q.shape[0]
+    rows = torch.arange(B, device=q.device)
+    inf = torch.full((B,), float("inf"), dtype=q.dtype, device=q.device)
+    cl = clearance(q, None, True) if clearance is not None else None
+    d_now = cl[0].amin(-1) if cl is not None else inf
+    ones = torch.ones(B, dtype=q.dtype, device=q.device)  # the step fraction where the full step is admissible
+    qs, dmins, lms, fracs, acted = [q], [d_now], [limit_margin(q, lower, upper)], [], []
+    alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
+    fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
+    take_rows = getattr(robot, "take_rows", None)  # a Robot carries its FK memo over to the chosen rows
+    kind = margin = None  # the pairs' kinds (fixed for a scene batch) and their margins
+    cycles = bar(cfg.steps, f"rollout ({B} scenes)")
+    for step in range(cfg.steps):
+        cycles.update()
+        tasks = tasks_fn(q, step)
+        if cl is not None and cl[2] is not kind:
+            kind, margin = cl[2], margins(cl[2], cfg, q)
+        pr = _prior_terms(q, lower, upper, cl, cfg, margin)  # shared by the step and the priors' part of the merit
+        dq = _step(q, tasks, pr, cfg)
+        if merit is not None:
+            trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
+            best = (merit(trial, q) + _prior_cost(fr, dq, pr, cfg)).argmin(0)
+            dq = dq * fr.index_select(0, best).unsqueeze(-1)
+            # clamp(q + dq): the chosen candidates themselves, so that the FK the merit computed
+            # for them serves the safety check's distances
+            pick = best * B + rows
+            flat = trial.reshape(-1, q.shape[1])
+            cand = take_rows(flat, pick) if take_rows is not None else flat.index_select(0, pick)
+        else:
+            cand = torch.clamp(q + dq, lower, upper)
+        raw = q + dq
+        clamped = ((raw < lower) | (raw > upper)).any(-1)  # the safety layer's clamp acts on these rows
+        frac = ones
+        if clearance is None:
+            q = cand
+        else:
+            floor = d_now.clamp(max=0.0)
+            cl_new = clearance(cand, None, True)
+            d_new = cl_new[0].amin(-1)
+            bad = d_new < floor
+            clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step
+            if bool(bad.any()):
+                idx = rows[bad]
+                q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper)
+                stuck = f_fix == 0
+                if cfg.recover and cl is not None and bool(stuck.any()):
+                    # no fraction of the method's step is admissible: take the priors' own step
+                    # (out of the margins that the method's step pushed through), if that is
+                    j = idx[stuck]
+                    dq_p = solve_step(q[j], [], lower, upper, (cl[0][j], cl[1][j], cl[2]), cfg)
+                    q_rec, _ = _backtrack(q[j], dq_p, j, floor[j], [1.0] + alphas, clearance, lower, upper)
+                    q_fix = q_fix.clone()
+                    q_fix[stuck] = q_rec
+                cand = cand.clone()
+                frac = frac.clone()
+                cand[idx], frac[idx] = q_fix, f_fix
+                sub = clearance(q_fix, idx, True)
+                d_all, J_all = cl_new[0].clone(), cl_new[1].clone()
+                d_all[idx], J_all[idx] = sub[0], sub[1]
+                cl_new = (d_all, J_all, cl_new[2])
+                d_new = d_all.amin(-1)
+            q, cl, d_now = cand, cl_new, d_new
+        qs.append(q)
+        dmins.append(d_now)
+        lms.append(limit_margin(q, lower, upper))
+        fracs.append(frac)
+        acted.append(clamped)
+    cycles.close()
+    return Rollout(torch.stack(qs, 1), torch.stack(dmins, 1), torch.stack(lms, 1), torch.stack(fracs, 1),
+                   torch.stack(acted, 1))
+
+
+def _backtrack(q, dq, idx, floor, alphas, clearance, lower, upper):
+    """Largest admissible fraction among ``alphas`` (else 0) for the rows ``idx``."""
+    n_b = q.shape[0]
+    alphas = sorted(alphas, reverse=True)  # the first admissible is the largest
+    if not alphas:
+        return q, torch.zeros(n_b, dtype=q.dtype, device=q.device)
+    a = torch.tensor(alphas, dtype=q.dtype, device=q.device)
+    A = a.numel()
+    cand = torch.clamp(q.unsqueeze(0) + a.view(A, 1, 1) * dq.unsqueeze(0), lower, upper)  # (A, b, n)
+    d, _, _ = clearance(cand.reshape(A * n_b, -1), idx.repeat(A), False)
+    ok = d.min(-1).values.reshape(A, n_b) >= floor.unsqueeze(0)
+    first = ok.to(torch.int64).argmax(0)
+    take = ok.any(0)
+    r = torch.arange(n_b, device=q.device)
+    q_new = torch.where(take.unsqueeze(-1), cand[first, r], q)
+    return q_new, torch.where(take, a[first], torch.zeros_like(a[first]))

@@ -1,0 +1,433 @@
+"""Task-space features of Eq. (18), their Jacobians, and the fitted preprocessing (Sec. 4.1).
+
+Landmarks (Sec. 4.1): a1 = the target object, a2..a4 = fingertips ``tip_1..3``, a5..a7 = lower
+digits ``digit_1..3``, a8 = ``palm_center``. For every ordered pair (a, b), a != b, the features
+hold ``x_a^b = R_b^T (p_a - p_b)`` (landmark a's origin in landmark b's frame) and its norm:
+8 x 7 x 4 = 224 numbers.
+
+Layout of the 224-vector (and :attr:`TaskFeatures.names`): coordinate-major. Index
+``c * 56 + k`` with ``c`` in (x, y, z, n) and ``k`` the pair index, pairs enumerated with b
+(the reference frame) outer and a inner, both in landmark order, skipping a == b. The first
+name is ``"x:tip_1@object"``; each block of 56 reshapes to the 8 x 8 landmark-pair map of
+Fig. 10 (rows b, columns a, diagonal empty).
+
+The Jacobian d(phi)/dq is analytic: with v_a the velocity of landmark a's origin and w_b the
+angular velocity of frame b for a unit rate of one joint,
+``d x_a^b = R_b^T (v_a - v_b - w_b x (p_a - p_b))`` and ``d n = x . dx / n``, mapped from the
+chain's joints to the 14 actuated ones through the knuckle coupling. For a revolute joint j
+with world axis z_j through o_j, ``v_a = m_aj z_j x (p_a - o_j)`` and ``w_b = m_bj z_j`` (m_aj = 1
+where j moves landmark a, 0 for the object), so the bracket is
+``(m_aj - m_bj) z_j x (p_a - o_j)``: one cross product per landmark, not per pair.
+
+Large batches (e.g. the 27 x 40 x 60 noisy samples) go through
+:meth:`TaskFeatures.features_batched`: the same arithmetic in fixed-size chunks without
+autograd, optionally ``torch.compile``-d into one fused CPU kernel (see ``BENCHMARKS.md``).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+
+from tric.core.fileio import atomic_torch_save
+from tric.core.robot import LANDMARK_FRAMES, CompiledKernel, Robot, chain_fk, compile_requested
+
+COORDS = ("x", "y", "z", "n")
+
+EAGER_CHUNK = 4096
+"""Default chunk of :meth:`TaskFeatures.features_batched` when eager (fastest of 2k..16k here)."""
+COMPILED_CHUNK = 2048
+"""Default chunk when compiled (buffers stay in cache, few parallel regions; best of 512..16k)."""
+SMALL_EAGER = 64
+"""Batches and last partial chunks of at most this many configurations run eagerly even when
+compiling is asked for: a small call never waits for a compilation or pays for padding."""
+
+
+def _pair_vectors(p: torch.Tensor, R: torch.Tensor, pair_index: torch.Tensor) -> torch.Tensor:
+    """x_a^b = R_b^T (p_a - p_b) of Eq. (18) for the ordered pairs ``pair_index = b * L + a``.
+
+    All L x L differences are rotated with one (L x 3) @ (3 x 3) product per reference frame b
+    (not one 3 x 3 product per pair: on a CPU the count of small products sets the time).
+
+    Parameters
+    ----------
+    p : (B, L, 3) tensor, R : (B, L, 3, 3) tensor
+        Landmark positions and orientations.
+    pair_index : (P,) long tensor
+
+    Returns
+    -------
+    (B, P, 3) tensor
+    """
+    B, L = p.shape[:2]
+    d = p.unsqueeze(1) - p.unsqueeze(2)  # (B, L_b, L_a, 3): p_a - p_b
+    return (d @ R).reshape(B, L * L, 3).index_select(1, pair_index)  # rows (R_b^T (p_a - p_b))^T
+
+
+def _stack_norms(x: torch.Tensor) -> torch.Tensor:
+    """(B, P, 3) pair vectors -> (B, 4 P) features, coordinate-major (x, y, z, norm)."""
+    n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)
+    return torch.cat([x, n], dim=-1).transpose(1, 2).reshape(x.shape[0], -1)
+
+
+def _features_kernel(q, object_pose, frames, pair_index, *fk_inputs):
+    """FK and Eq. (18) features as one pure tensor function (what gets compiled).
+
+    Parameters
+    ----------
+    q : (B, dof) tensor
+    object_pose : (B, 4, 4) or (1, 4, 4) tensor
+    frames : (L-1,) long tensor, FK indices of the robot landmarks
+    pair_index : (P,) long tensor, the pair enumeration of :class:`TaskFeatures`
+    *fk_inputs
+        :meth:`tric.core.robot.Robot.fk_inputs`.
+
+    Returns
+    -------
+    (B, 4 P) tensor
+    """
+    T = chain_fk(q, *fk_inputs)
+    B = q.shape[0]
+    Tl = torch.cat([object_pose.expand(B, 4, 4).unsqueeze(1), T[frames].transpose(0, 1)], dim=1)  # (B, L, 4, 4)
+    return _stack_norms(_pair_vectors(Tl[..., :3, 3], Tl[..., :3, :3], pair_index))
+
+
+_COMPILED_FEATURES = CompiledKernel(_features_kernel)
+"""Shared by every :class:`TaskFeatures` (shapes, not values, select the specialisation)."""
+
+
+class TaskFeatures:
+    """Raw pairwise landmark features phi(q) of Eq. (18) and their Jacobians.
+
+    Parameters
+    ----------
+    robot : Robot
+    landmarks : sequence of str
+        The robot landmark frames; the object is prepended as landmark ``"object"``.
+    joints : bool
+        Append the robot's joint angles q (14 more features named ``"q:<joint>"``, Jacobian the
+        identity), as the lab's code did (``features.joints``; ``GetFeatures`` in
+        cambyse/PO-LGP ``usr/NJ/10-nik-graspdata/EnergyRoutines.h``). Off: Eq. (18) alone.
+    """
+
+    JOINT_PREFIX = "q:"
+
+    def __init__(self, robot: Robot, landmarks: Sequence[str] = LANDMARK_FRAMES, joints: bool = False):
+        self.robot = robot
+        self.landmarks = ("object",) + tuple(landmarks)
+        self._frames = robot.frame_indices(landmarks)
+        self._frames_t = torch.tensor(self._frames, dtype=torch.long)
+        self._signs: dict = {}
+        self._on_device: dict = {}  # device -> (frames, pair index) there
+        L = len(self.landmarks)
+        pairs = [(b, a) for b in range(L) for a in range(L) if a != b]
+        self._pb = torch.tensor([b for b, _ in pairs])
+        self._pa = torch.tensor([a for _, a in pairs])
+        self._pidx = self._pb * L + self._pa  # index into the L x L pair grid
+        self.n_pairs = len(pairs)
+        self.names = [f"{c}:{self.landmarks[a]}@{self.landmarks[b]}" for c in COORDS for b, a in pairs]
+        self.joints = bool(joints)
+        if self.joints:
+            self.names += [self.JOINT_PREFIX + j for j in robot.joint_names]
+        self.dim = len(self.names)
+
+    @classmethod
+    def has_joints(cls, names: Sequence[str]) -> bool:
+        """Whether a feature-name list (e.g. a preprocessor's ``raw_names``) holds the joint angles."""
+        return any(str(n).startswith(cls.JOINT_PREFIX) for n in names)
+
+    def _append_q(self, y: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """(B, 224) pair features -> (B, dim): q appended when :attr:`joints`."""
+        return torch.cat([y, q.to(y)], dim=-1) if self.joints else y
+
+    # ------------------------------------------------------------------ helpers
+    def _indices(self, device):
+        """The landmarks' FK indices and the pair index (:attr:`_pidx`) on ``device`` (cached)."""
+        device = torch.device(device)
+        if device not in self._on_device:
+            with torch.inference_mode(False):  # normal tensors even when first built in inference mode
+                self._on_device[device] = (self._frames_t.to(device), self._pidx.to(device))
+        return self._on_device[device]
+
+    def _landmark_poses(self, T: torch.Tensor, object_pose: torch.Tensor):
+        """Stack object + robot landmark poses: returns p (B, L, 3), R (B, L, 3, 3)."""
+        B = T.shape[1]
+        obj = self._object_pose(object_pose, B, T)
+        frames = self._indices(T.device)[0]
+        Tl = torch.cat([obj.unsqueeze(1), T.index_select(0, frames).transpose(0, 1)], dim=1)  # (B, L, 4, 4)
+        return Tl[..., :3, 3], Tl[..., :3, :3]
+
+    @staticmethod
+    def _object_pose(object_pose, B, like):
+        if not isinstance(object_pose, torch.Tensor):
+            raise TypeError(f"object_pose must be a torch.Tensor, got {type(object_pose).__name__}")
+        if object_pose.shape == (4, 4):
+            object_pose = object_pose.expand(B, 4, 4)
+        if object_pose.shape != (B, 4, 4):
+            raise ValueError(f"object_pose must have shape (4, 4) or ({B}, 4, 4), got {tuple(object_pose.shape)}")
+        if object_pose.dtype != like.dtype or object_pose.device != like.device:
+            raise TypeError(f"object_pose is {object_pose.dtype} on {object_pose.device}, "
+                            f"q is {like.dtype} on {like.device}: pass both alike")
+        return object_pose
+
+    @staticmethod
+    def _stack(x: torch.Tensor) -> torch.Tensor:
+        return _stack_norms(x)
+
+    # ------------------------------------------------------------------ public API
+    def __call__(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
+        """Raw features, Eq. (18).
+
+        Parameters
+        ----------
+        q : (B, 14) tensor
+        object_pose : (B, 4, 4) or (4, 4) tensor
+            World pose of the target object (landmark a1), same dtype/device as ``q``.
+
+        Returns
+        -------
+        (B, 224) tensor
+        """
+        T = self.robot.forward_kinematics(q)
+        p, R = self._landmark_poses(T, object_pose)
+        return self._append_q(_stack_norms(_pair_vectors(p, R, self._indices(T.device)[1])), q)
+
+    def features_batched(self, q: torch.Tensor, object_pose: torch.Tensor, chunk: int | None = None,
+                         compile: bool | None = None) -> torch.Tensor:
+        """Raw features, Eq. (18), for large batches: chunked, no autograd, optionally compiled.
+
+        The same numbers as :meth:`__call__` (eager: identical; compiled: equal up to rounding,
+        about 1e-15 in float64 and 1e-6 in float32), computed ``chunk`` configurations at a time
+        under ``torch.no_grad`` so intermediates stay small, in ``q``'s dtype. Use
+        :meth:`__call__` or :meth:`features_and_jacobian` where derivatives are needed.
+
+        With ``compile``, FK and features run as one ``torch.compile``-d kernel
+        (:class:`tric.core.robot.CompiledKernel`; 4-6x faster than eager on the benchmark CPU). The
+        first call per (dtype, chunk, object-pose form) compiles, which takes seconds to tens of
+        seconds; it pays for repeated large batches, not for a single one (``BENCHMARKS.md``).
+        The last partial chunk is padded to ``chunk`` rows (copies of its last row) so one
+        specialisation serves every batch size; batches and last chunks of at most
+        :data:`SMALL_EAGER` (64) configurations run eagerly. Without a C++ compiler (or if
+        compilation fails otherwise) it warns once and runs eagerly.
+
+        Parameters
+        ----------
+        q : (B, 14) tensor
+        object_pose : (B, 4, 4) or (4, 4) tensor
+            Same dtype/device as ``q``; a (4, 4) pose is shared by every configuration.
+        chunk : int, optional
+            Configurations per kernel call; default :data:`COMPILED_CHUNK` (2048) compiled,
+            :data:`EAGER_CHUNK` (4096) eager.
+        compile : bool, optional
+            Default: the ``TRIC_COMPILE`` environment variable (``"1"``: compile), else eager.
+
+        Returns
+        -------
+        (B, 224) tensor
+        """
+        q = self.robot.check_q(q)
+        B = q.shape[0]
+        shared = isinstance(object_pose, torch.Tensor) and object_pose.shape == (4, 4)
+        obj = self._object_pose(object_pose, B, q)  # validates shape, dtype, device
+        obj = object_pose.reshape(1, 4, 4) if shared else obj
+        use_compile = compile_requested(compile) and _COMPILED_FEATURES.error is None
+        C = int(chunk) if chunk is not None else (COMPILED_CHUNK if use_compile else EAGER_CHUNK)
+        if C < 1:
+            raise ValueError(f"chunk must be a positive integer, got {chunk}")
+        q, obj = q.contiguous(), obj.contiguous()
+        dev = q.device
+        args = self._indices(dev) + tuple(self.robot.fk_inputs(q.dtype, dev))
+        out = torch.empty(B, 4 * self.n_pairs, dtype=q.dtype, device=dev)
+        with torch.no_grad():
+            for s in range(0, B, C):
+                qc = q[s:s + C]
+                oc = obj if shared else obj[s:s + C]
+                n = qc.shape[0]
+                if not use_compile or n <= SMALL_EAGER:
+                    out[s:s + n] = _features_kernel(qc, oc, *args)
+                    continue
+                if n < C:  # pad: one compiled specialisation per chunk size
+                    qc = torch.cat([qc, qc[-1:].expand(C - n, -1)])
+                    oc = oc if shared else torch.cat([oc, oc[-1:].expand(C - n, 4, 4)])
+                out[s:s + n] = _COMPILED_FEATURES(qc, oc, *args)[:n]
+        return self._append_q(out, q)
+
+    def jacobian(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
+        """Feature Jacobian d(phi)/dq.
+
+        Returns
+        -------
+        (B, 224, 14) tensor
+        """
+        return self.features_and_jacobian(q, object_pose)[1]
+
+    def features_and_jacobian(self, q: torch.Tensor, object_pose: torch.Tensor):
+        """Features and Jacobian from one FK pass.
+
+        Parameters
+        ----------
+        q : (B, 14) tensor
+        object_pose : (B, 4, 4) or (4, 4) tensor
+
+        Returns
+        -------
+        y : (B, 224) tensor
+        J : (B, 224, 14) tensor
+        """
+        robot = self.robot
+        T = robot.forward_kinematics(q)
+        B = T.shape[1]
+        p, R = self._landmark_poses(T, object_pose)
+        L = p.shape[1]
+        pidx = self._indices(T.device)[1]
+        x = _pair_vectors(p, R, pidx)
+        z, o = robot.joint_axes_world(T)  # (n_chain, B, 3)
+        nj = z.shape[0]
+        # d(p_a - p_b)/dth_j + (p_a - p_b) x w_b = (m_aj - m_bj) z_j x (p_a - o_j): one lever per landmark
+        lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3), the object included
+        u = torch.linalg.cross(z.transpose(0, 1).unsqueeze(1), lever)  # (B, L, nj, 3)
+        u = (u.reshape(B, 1, L * nj, 3) @ R).reshape(B, L * L, nj, 3)  # rows (R_b^T u_aj)^T, pair grid b * L + a
+        dx = u.index_select(1, pidx) * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
+        P = dx.shape[1]
+        # to the actuated joints: one (B P 3, nj) @ (nj, 14) product
+        dx = torch.mm(dx.transpose(2, 3).reshape(-1, nj), robot.coupling(T.dtype, T.device)).view(B * P, 3, -1)
+        n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
+        # d n = (x / n) . d x, per pair: one batch of (1 x 3) @ (3 x 14) products
+        dn = torch.bmm((x / n.clamp_min(1e-12)).reshape(B * P, 1, 3), dx)  # (B P, 1, 14)
+        J = torch.cat([dx.view(B, P, 3, -1).transpose(1, 2), dn.view(B, 1, P, -1)], dim=1).reshape(B, 4 * P, -1)
+        y = torch.cat([x, n], dim=-1).transpose(1, 2).reshape(B, -1)
+        if self.joints:  # d q / d q = I
+            J = torch.cat([J, torch.eye(J.shape[-1], dtype=J.dtype, device=J.device).expand(B, -1, -1)], dim=1)
+            y = self._append_q(y, q)
+        return y, J
+
+    def _pair_signs(self, dtype, device) -> torch.Tensor:
+        """(P, n_chain, 1) tensor m_aj - m_bj, with m the ancestor mask (joint j moves landmark
+        a; 0 for the object), for the pair enumeration; cached per dtype/device."""
+        key = (dtype, torch.device(device))
+        if key not in self._signs:
+            with torch.inference_mode(False):  # a normal tensor even when first built in inference mode
+                mask = self.robot.ancestor_mask(torch.float64, "cpu")[:, self._frames].T  # (L-1, n_chain)
+                m = torch.cat([torch.zeros_like(mask[:1]), mask])  # (L, n_chain)
+                s = (m[self._pa] - m[self._pb]).unsqueeze(-1)
+                self._signs[key] = s.to(dtype=dtype, device=key[1])
+        return self._signs[key]
+
+
+class FeaturePreprocessor:
+    """Rescaling to [0, 1] and correlation pruning of the raw features (Sec. 4.1).
+
+    Fitted on training data only. ``transform`` maps raw (..., 224) features to the pruned,
+    rescaled (..., D); ``transform_jacobian`` applies the same map's derivative to (..., 224, 14)
+    Jacobians, so training and control use exactly the same feature map.
+
+    Parameters
+    ----------
+    names : list of str
+        Raw feature names.
+    lo, scale : (224,) tensors
+        ``y01 = (y - lo) * scale``.
+    keep : (D,) long tensor
+        Indices of the raw features that survive pruning.
+    """
+
+    def __init__(self, names, lo, scale, keep, threshold: float | None = None):
+        self.raw_names = list(names)
+        self.lo = lo.to(torch.float64)
+        self.scale = scale.to(torch.float64)
+        self.keep = keep.to(torch.long)
+        self.threshold = threshold
+        self.names = [self.raw_names[i] for i in self.keep.tolist()]
+        self._kept_cache: dict = {}  # (dtype, device) -> keep, lo[keep], scale[keep] there (fixed once fitted)
+
+    @property
+    def dim(self) -> int:
+        return int(self.keep.numel())
+
+    @classmethod
+    def fit(cls, y: torch.Tensor, names: Sequence[str], threshold: float = 0.98, min_range: float = 1e-6,
+            range_floor: float = 0.0):
+        """Fit on raw features.
+
+        Parameters
+        ----------
+        y : (S, 224) tensor
+            Raw features of the training set (demonstration states and noisy samples).
+        names : sequence of str
+        threshold : float
+            A feature is dropped when its absolute Pearson correlation with an already kept
+            feature exceeds this (greedy, in feature order).
+        min_range : float
+            Features whose range over the data is below this (metres) are constant and dropped.
+        range_floor : float
+            Divide by ``max(range, range_floor)`` (metres): a feature with a smaller range maps
+            into a sub-interval of [0, 1] instead of being stretched to it (0: plain [0, 1]).
+        """
+        if y.dim() != 2 or y.shape[1] != len(names):
+            raise ValueError(f"y must have shape (S, {len(names)}), got {tuple(y.shape)}")
+        if not torch.isfinite(y).all():
+            raise ValueError("features to fit contain NaN or inf")
+        y = y.to(torch.float64)
+        lo, hi = y.min(0).values, y.max(0).values
+        rng = hi - lo
+        varying = rng > min_range
+        scale = torch.where(varying, 1.0 / rng.clamp_min(max(min_range, range_floor)), torch.zeros_like(rng))
+        y01 = (y - lo) * scale
+        idx = torch.nonzero(varying).squeeze(1)
+        if idx.numel() == 0:
+            raise ValueError(f"no feature varies by more than min_range={min_range:g} over the {y.shape[0]} fitting "
+                             "rows (equal postures?): fit the preprocessing on varied data (demonstrations and "
+                             "noisy samples)")
+        yc = y01[:, idx] - y01[:, idx].mean(0)
+        yc = yc / torch.linalg.vector_norm(yc, dim=0).clamp_min(1e-300)
+        C = (yc.T @ yc).abs()
+        kept: list[int] = []
+        for k in range(idx.numel()):
+            if not kept or bool((C[k, kept] <= threshold).all()):
+                kept.append(k)
+        keep = idx[torch.tensor(kept, dtype=torch.long)]
+        return cls(names, lo, scale, keep, threshold)
+
+    def transform(self, y: torch.Tensor) -> torch.Tensor:
+        """(..., 224) raw features -> (..., D) pruned features in [0, 1] on the fitted data."""
+        k, lo, scale = self._kept(y)
+        return (y.index_select(-1, k) - lo) * scale
+
+    def transform_jacobian(self, J: torch.Tensor) -> torch.Tensor:
+        """(..., 224, 14) raw Jacobian -> (..., D, 14), the chain rule through ``transform``."""
+        k, _, scale = self._kept(J)
+        return J.index_select(-2, k) * scale.unsqueeze(-1)
+
+    def _kept(self, like: torch.Tensor):
+        """``keep``, ``lo[keep]`` and ``scale[keep]`` in ``like``'s dtype and device (cached)."""
+        key = (like.dtype, like.device)
+        if key not in self._kept_cache:
+            with torch.inference_mode(False):  # normal tensors even when first built in inference mode
+                k = self.keep.to(like.device)
+                self._kept_cache[key] = (k, self.lo.to(like)[k], self.scale.to(like)[k])
+        return self._kept_cache[key]
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict:
+        """Plain tensors and strings (loadable with ``torch.load(weights_only=True)``)."""
+        return {"raw_names": list(self.raw_names), "lo": self.lo.clone(), "scale": self.scale.clone(),
+                "keep": self.keep.clone(), "threshold": self.threshold}
+
+    @classmethod
+    def from_state_dict(cls, sd: dict) -> "FeaturePreprocessor":
+        missing = {"raw_names", "lo", "scale", "keep"} - set(sd)
+        if missing:
+            raise ValueError(f"feature preprocessing state lacks {sorted(missing)}")
+        n = len(sd["raw_names"])
+        if sd["lo"].shape != (n,) or sd["scale"].shape != (n,):
+            raise ValueError("feature preprocessing state: lo/scale do not match the feature names")
+        return cls(sd["raw_names"], sd["lo"], sd["scale"], sd["keep"], sd.get("threshold"))
+
+    def save(self, path) -> None:
+        """Write atomically (a temporary file renamed into place)."""
+        atomic_torch_save(self.state_dict(), path)
+
+    @classmethod
+    def load(cls, path) -> "FeaturePreprocessor":
+        return cls.from_state_dict(torch.load(path, weights_only=True))

@@ -1,0 +1,1 @@
+"""Direct policy learning baselines (Eq. 1 and 2)."""

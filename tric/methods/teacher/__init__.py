@@ -1,0 +1,1 @@
+"""The hand-designed implicit-surface grasp controller that makes the demonstrations."""

@@ -1,0 +1,318 @@
+"""The teacher: an implicit-surface grasp controller after Dragiev et al. (2011).
+
+The target's signed distance ``sdf(x)`` (> 0 outside) defines the potential
+
+    d = s * sdf(x),   phi(x) = 1 - e^(1/2) * exp(-(d + 1)^2 / 2)        (s = 10 / m)
+
+which is 0 on the surface, tends to 1 far away and is negative inside; ``grad phi`` points
+along the outward surface normal. With ``n(x) = grad phi / |grad phi|`` and phi_palm, phi_tip,
+phi_fing the potential at the palm centre and its means over the fingertips and the lower
+digits, the task variables (target; precision) recomputed every control cycle are
+
+=================  =========================================  ======  ===========================================
+task               value y                                    target  precision
+=================  =========================================  ======  ===========================================
+palm position      palm-centre position                       y - 0.05 n      1e3 * max(phi_palm, 0)
+opposition         z_tip1 + z_tip2 + z_tip3 (3)               0       10
+zero level         phi at each fingertip (3)                  0       2e3 * (1 - max(phi_tip, 0))
+tip alignment      <n, z_tip> per fingertip                   -1      1e3 * (1 - max(phi_tip, 0))
+digit alignment    <n, z_digit> per lower digit               -1      max(3e2 * sin(pi * phi_fing), 0)
+posture            q                                          home    0.1
+=================  =========================================  ======  ===========================================
+
+Deviations from the lab's numbers and formulation, each found on this hand model and each a
+setting of ``conf/teacher/default.yaml``:
+
+* Zero-level precision 2e3 (lab: 4e2), digit alignment 3e2 (lab: 1e3): with the lab's numbers
+  the lower digits' alignment held the fingertips 2 cm off the surface.
+* Opposition is the 3-vector ``sum z_tip -> 0`` (cost ``10 ||sum z||^2``), not the scalar
+  ``||sum z||^2 -> 0``: the scalar's gradient vanishes where the fingers oppose as well as they
+  can, and its linearisation then asks for a step that overshoots; the knuckle flipped by the
+  full velocity limit every cycle.
+* The alignment Jacobians include the change of the surface normal along the surface (its
+  curvature), so the linearised step follows the object's shape.
+* Line search: each cycle takes the step fraction (of ``control.merit_fractions``) that
+  minimises the cycle's objective evaluated exactly, ``step_cost ||dq||^2 + sum_k w_k
+  ||y_k(q + dq) - target_k||^2`` (:meth:`Teacher.merit`; ``line_search: false`` switches it off).
+  Without it the linearised step overshoots nonlinear tasks and the grasp chatters.
+* The knuckle's posture target depends on the object: 60 degrees (centric grasp) for spheres,
+  0 (parallel grasp, two fingers against the thumb) for cylinders and boxes.
+* Cylinders get two tasks: ``axis_alignment`` turns the palm's approach (z) and closing (x)
+  directions across the cylinder's axis, so that the hand grasps its side rather than its end,
+  and ``axis_centering`` moves the palm to the middle of its length (without it the lower digits
+  caught the rim of an end cap on half of the rotations).
+
+Each task moves ``gain`` = 0.1 of the way to its target per cycle; collisions and joint limits
+are the controller core's C_prior (:mod:`tric.core.control`). All of it runs on
+:func:`tric.core.control.rollout`, one batch for many scenes, from the home posture, which is the same
+for every scene.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+
+from tric.core.control import Task
+from tric.core.robot import axis_jacobian, frame_jacobians
+
+HOME_ARM = (0.0, 0.52, 0.0, -1.06, 0.0, -1.57, 0.0)
+"""Arm part of the home posture: the hand 0.7 m up, in front of the shoulder, palm forward-down."""
+HOME_HAND = (math.pi / 3, -0.35, 0.35, -0.35, 0.35, -0.35, 0.35)
+"""Hand part: knuckle at 60 degrees (fingers 120 degrees apart), fingers opened."""
+
+
+def home_posture(dtype=torch.float64, device="cpu") -> torch.Tensor:
+    """(14,) the fixed start posture of every method."""
+    return torch.tensor(HOME_ARM + HOME_HAND, dtype=dtype, device=device)
+
+
+@dataclass
+class TeacherConfig:
+    """Task precisions of the teacher (``conf/teacher/default.yaml``)."""
+
+    scale: float = 10.0          # s, 1/m
+    gain: float = 0.1            # fraction of the way to the target per cycle
+    palm_offset: float = 0.05    # m: palm target moves along -n by this
+    palm: float = 1e3
+    opposition: float = 10.0
+    zero_level: float = 2e3      # lab: 4e2 (see module docstring)
+    tip_alignment: float = 1e3
+    digit_alignment: float = 3e2  # lab: 1e3
+    posture: float = 0.1
+    home: tuple = field(default_factory=lambda: HOME_ARM + HOME_HAND)
+    knuckle_sphere: float = math.pi / 3   # posture target of the knuckle: centric grasp for spheres
+    knuckle_elongated: float = 0.0        # parallel grasp (two fingers against the thumb) for cylinders, boxes
+    axis_alignment: float = 100.0         # cylinders: palm z and palm x across the cylinder's axis
+    axis_centering: float = 1000.0        # cylinders: the palm at the middle of the cylinder's length
+    knuckle_precision: float = 0.1        # posture precision of the knuckle (the grasp's pre-shape)
+    line_search: bool = True              # step fraction by the cycle's exact objective (Teacher.merit)
+    step_cost: float = 0.2                # weight of ||dq||^2 in that objective (the core's damping)
+
+    @classmethod
+    def from_dict(cls, d) -> "TeacherConfig":
+        from tric.core.settings import checked_fields
+
+        return cls(**checked_fields(cls, d, "teacher", tuples=("home",)))
+
+
+def potential(sdf: torch.Tensor, scale: float = 10.0):
+    """phi of the signed distance and d(phi)/d(sdf).
+
+    Parameters
+    ----------
+    sdf : (...) tensor, metres
+
+    Returns
+    -------
+    phi, dphi : (...) tensors
+    """
+    d = scale * sdf
+    e = math.exp(0.5) * torch.exp(-0.5 * (d + 1.0) ** 2)
+    return 1.0 - e, e * (d + 1.0) * scale
+
+
+def knuckle_index(robot) -> int | None:
+    """Index in q of the SDH knuckle (the fingers' spread), None for a hand without one."""
+    names = robot.joint_names
+    return names.index("sdh_knuckle_joint") if "sdh_knuckle_joint" in names else None
+
+
+TIPS = ("tip_1", "tip_2", "tip_3")
+DIGITS = ("digit_1", "digit_2", "digit_3")
+
+
+class Teacher:
+    """The hand-designed grasp controller: task terms for :func:`tric.core.control.rollout`.
+
+    Parameters
+    ----------
+    robot : Robot
+    target_sdf : callable ``(points (B, k, 3)) -> (sdf (B, k), grad (B, k, 3))``
+        Signed distance of the batch's target objects and its spatial gradient.
+    cfg : TeacherConfig
+    """
+
+    def __init__(self, robot, target_sdf, cfg: TeacherConfig = TeacherConfig(), posture_target=None,
+                 target_axis=None, target_center=None):
+        self.robot = robot
+        self.target_sdf = target_sdf
+        self.cfg = cfg
+        self.posture_target = posture_target  # (B, 14) or None: cfg.home
+        self.target_axis = target_axis        # (B, 3) unit axes of elongated targets (zeros: none) or None
+        self.target_center = target_center    # (B, 3) their centres (needed with target_axis)
+        self._names = ("palm_center",) + TIPS + DIGITS
+        self._frames = robot.frame_indices(self._names)
+        self._batch = None if posture_target is None else posture_target.shape[0]
+        self._last = None
+        self._knuckle = knuckle_index(robot)
+
+    def _target_sdf(self, p: torch.Tensor):
+        """The batch's target SDF at points ``p`` (A * B, k, 3) of A stacked copies of the batch."""
+        B = self._batch
+        if B is None or p.shape[0] == B:
+            return self.target_sdf(p)
+        A, k = p.shape[0] // B, p.shape[1]
+        pb = p.reshape(A, B, k, 3).transpose(0, 1).reshape(B, A * k, 3)
+        sdf, grad = self.target_sdf(pb)
+        return sdf.reshape(B, A, k).transpose(0, 1).reshape(A * B, k), \
+            grad.reshape(B, A, k, 3).transpose(0, 1).reshape(A * B, k, 3)
+
+    def _normal_jacobian(self, p: torch.Tensor, h: float = 1e-5) -> torch.Tensor:
+        """(B, k, 3, 3) d n / d p of the target's unit normal at points ``p`` (B, k, 3).
+
+        Central differences of the primitives' analytic normals (the surface curvature: zero on
+        flat faces, ``(I - n n^T) / r`` on a sphere of radius r).
+        """
+        B, k, _ = p.shape
+        e = h * torch.eye(3, dtype=p.dtype, device=p.device)
+        pts = torch.cat([p.unsqueeze(2) + e, p.unsqueeze(2) - e], 2).reshape(B, k * 6, 3)
+        _, g = self._target_sdf(pts)
+        n = g / torch.linalg.vector_norm(g, dim=-1, keepdim=True).clamp_min(1e-12)
+        n = n.reshape(B, k, 2, 3, 3)  # (B, k, +/-, d, c)
+        return ((n[:, :, 0] - n[:, :, 1]) / (2.0 * h)).transpose(-1, -2)  # (B, k, c, d)
+
+    def _per_row(self, x, rows: int):
+        """A (B, ...) scene quantity repeated for ``rows`` = A * B stacked configurations."""
+        return x if x.shape[0] == rows else x.repeat(rows // x.shape[0], *([1] * (x.ndim - 1)))
+
+    def terms(self, q: torch.Tensor, jacobian: bool = True):
+        """The task variables at ``q`` (B, 14): a list of ``(y, A, target, w)``.
+
+        ``y`` (B, m) value, ``A`` (B, m, 14) its Jacobian (None unless ``jacobian``),
+        ``target`` (B, m) the value this cycle moves to (``gain`` of the way to the task's
+        goal), ``w`` (B, m) or (B, 1) precision.
+        """
+        c = self.cfg
+        T = self.robot.forward_kinematics(q)
+        if jacobian:
+            p, R, Jv, Jw = frame_jacobians(self.robot, T, self._names)
+        else:
+            Tl = T[self._frames].transpose(0, 1)
+            p, R, Jv, Jw = Tl[..., :3, 3], Tl[..., :3, :3], None, None
+        sdf, grad = self._target_sdf(p)
+        phi, dphi = potential(sdf, c.scale)
+        gphi = dphi.unsqueeze(-1) * grad  # (B, 7, 3)
+        normal = grad / torch.linalg.vector_norm(grad, dim=-1, keepdim=True).clamp_min(1e-12)
+        phi_palm, phi_tip, phi_fing = phi[:, 0], phi[:, 1:4].mean(-1), phi[:, 4:7].mean(-1)
+        out = []
+
+        def add(y, A, goal, w):
+            out.append((y, A if jacobian else None, y + c.gain * (goal - y), w))
+
+        # palm position: target y - 0.05 n, precision 1e3 max(phi_palm, 0)
+        y_palm = p[:, 0]
+        add(y_palm, Jv[:, 0] if jacobian else None, y_palm - c.palm_offset * normal[:, 0],
+            (c.palm * phi_palm.clamp_min(0)).unsqueeze(-1))
+        # opposition: the sum of the fingertip z axes -> 0 (cost: its squared norm)
+        zt = R[:, 1:4, :, 2]  # (B, 3, 3)
+        dz = axis_jacobian(Jw[:, 1:4], zt) if jacobian else None  # (B, 3, 3, n)
+        s = zt.sum(1)
+        add(s, dz.sum(1) if jacobian else None, torch.zeros_like(s), torch.full_like(s, c.opposition))
+        # zero level: phi at the fingertips -> 0
+        near = 1.0 - phi_tip.clamp_min(0)
+        A_zero = torch.einsum("bkc,bkcn->bkn", gphi[:, 1:4], Jv[:, 1:4]) if jacobian else None
+        add(phi[:, 1:4], A_zero, torch.zeros_like(phi[:, 1:4]), (c.zero_level * near).unsqueeze(-1))
+        if jacobian:  # the normal's change along the surface: d n / dq = (d n / d p) Jv
+            dn = torch.einsum("bkcd,bkdn->bkcn", self._normal_jacobian(p), Jv)
+        # tip alignment: <n, z_tip> -> -1
+        y_al = (normal[:, 1:4] * zt).sum(-1)
+        A_al = (torch.einsum("bkc,bkcn->bkn", normal[:, 1:4], dz)
+                + torch.einsum("bkc,bkcn->bkn", zt, dn[:, 1:4])) if jacobian else None
+        add(y_al, A_al, torch.full_like(y_al, -1.0), (c.tip_alignment * near).unsqueeze(-1))
+        # digit alignment: <n, z_digit> -> -1
+        zd = R[:, 4:7, :, 2]
+        y_dg = (normal[:, 4:7] * zd).sum(-1)
+        A_dg = (torch.einsum("bkc,bkcn->bkn", normal[:, 4:7], axis_jacobian(Jw[:, 4:7], zd))
+                + torch.einsum("bkc,bkcn->bkn", zd, dn[:, 4:7])) if jacobian else None
+        w_dg = (c.digit_alignment * torch.sin(math.pi * phi_fing)).clamp_min(0).unsqueeze(-1)
+        add(y_dg, A_dg, torch.full_like(y_dg, -1.0), w_dg)
+        # axis alignment (cylinders): the palm's z (approach) and x (closing) directions across the axis
+        if self.target_axis is not None:
+            ax = self._per_row(self.target_axis.to(q), q.shape[0])
+            on = (ax.abs().sum(-1, keepdim=True) > 0).to(q.dtype)
+            Rp = R[:, 0]
+            y_ax = torch.stack([(ax * Rp[..., k]).sum(-1) for k in (2, 0)], 1)
+            A_ax = torch.stack([torch.einsum("bc,bcn->bn", ax, axis_jacobian(Jw[:, 0], Rp[..., k])) for k in (2, 0)],
+                               1) if jacobian else None
+            add(y_ax, A_ax, torch.zeros_like(y_ax), c.axis_alignment * on.expand_as(y_ax))
+        if self.target_axis is not None and self.target_center is not None:
+            # axis centring (cylinders): the palm at the middle of the cylinder's length
+            ctr = self._per_row(self.target_center.to(q), q.shape[0])
+            y_c = (ax * (p[:, 0] - ctr)).sum(-1, keepdim=True)
+            A_c = torch.einsum("bc,bcn->bn", ax, Jv[:, 0]).unsqueeze(1) if jacobian else None
+            add(y_c, A_c, torch.zeros_like(y_c), c.axis_centering * on)
+        # posture: q -> home
+        home = torch.tensor(c.home, dtype=q.dtype, device=q.device) if self.posture_target is None \
+            else self._per_row(self.posture_target.to(q), q.shape[0])
+        eye = torch.eye(q.shape[1], dtype=q.dtype, device=q.device).expand(q.shape[0], -1, -1)
+        w_post = torch.full(q.shape, c.posture, dtype=q.dtype, device=q.device)
+        if self._knuckle is not None:  # the grasp's pre-shape: the knuckle is held firmly
+            w_post[:, self._knuckle] = c.knuckle_precision
+        add(q, eye, home.expand_as(q), w_post)
+        return out
+
+    def tasks(self, q: torch.Tensor, step: int = 0) -> list[Task]:
+        """The teacher's task terms at ``q`` (B, 14)."""
+        if self._batch is None:
+            self._batch = q.shape[0]
+        terms = self.terms(q)
+        self._last = (q, q._version, [(tgt, w) for _, _, tgt, w in terms])
+        return [Task(A, tgt - y, w) for y, A, tgt, w in terms]
+
+    def merit(self, q_cand: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """The cycle's objective evaluated exactly at candidates ``q_cand`` (A, B, 14).
+
+        ``step_cost ||dq||^2 + sum_k w_k ||y_k(q_cand) - target_k||^2`` with the targets and
+        precisions of the cycle at ``q`` (:meth:`terms`); the controller core keeps the step
+        fraction with the lowest value, so a linearised step cannot overshoot a task whose
+        value is nonlinear in q (the cause of chattering). Returns (A, B).
+        """
+        if self._last is None or self._last[0] is not q or self._last[1] != q._version:
+            self.tasks(q)
+        fixed = self._last[2]
+        A, B, n = q_cand.shape
+        vals = self.terms(q_cand.reshape(A * B, n), jacobian=False)
+        m = self.cfg.step_cost * ((q_cand - q.unsqueeze(0)) ** 2).sum(-1)
+        for (y, _, _, _), (tgt, w) in zip(vals, fixed):
+            r = y.reshape(A, B, -1) - tgt.unsqueeze(0)
+            m = m + (w.unsqueeze(0) * r * r).sum(-1)
+        return m
+
+
+class TeacherMethod:
+    """The teacher as a method for :func:`tric.runs.evaluation.run_method`."""
+
+    name = "teacher"
+
+    def __init__(self, robot, cfg: TeacherConfig = TeacherConfig()):
+        self.robot, self.cfg = robot, cfg
+        self._cache = None
+
+    def teacher_for(self, sb, world) -> Teacher:
+        """The :class:`Teacher` of a scene batch (one per batch: its tasks and merit share state)."""
+        if self._cache is not None and self._cache[0] is sb:
+            return self._cache[1]
+        from tric.core.scenes import CYLINDER, SPHERE
+
+        c = self.cfg
+        target = torch.tensor(c.home, dtype=torch.float64).repeat(len(sb), 1)
+        k = knuckle_index(self.robot)
+        if k is not None:
+            sphere = sb.target_code == SPHERE
+            target[:, k] = torch.where(sphere, torch.tensor(c.knuckle_sphere, dtype=torch.float64),
+                                       torch.tensor(c.knuckle_elongated, dtype=torch.float64))
+        axis = sb.target_pose[:, :3, 2] * (sb.target_code == CYLINDER).to(torch.float64).unsqueeze(-1)
+        teacher = Teacher(self.robot, world.target_sdf(sb), c, posture_target=target, target_axis=axis,
+                          target_center=sb.target_pose[:, :3, 3])
+        self._cache = (sb, teacher)
+        return teacher
+
+    def tasks_for(self, sb, world):
+        return self.teacher_for(sb, world).tasks
+
+    def merit_for(self, sb, world):
+        """The line search of :meth:`Teacher.merit` (None when ``cfg.line_search`` is off)."""
+        return self.teacher_for(sb, world).merit if self.cfg.line_search else None

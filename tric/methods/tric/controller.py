@@ -1,0 +1,107 @@
+"""TRIC's learned controller: motion-rate control on f o phi, Eqs. (8)-(10).
+
+Each control cycle asks f o phi to decrease by ``delta_2`` with precision ``delta_1``
+
+    C(q) = ||q - q_t||^2 + delta_1 || f(phi(q)) - f(phi(q_t)) + delta_2 ||^2 + C_prior(q)     (8)
+
+linearised with the gradient J = (df/dy)(dphi/dq) of Eq. (10), through the same controller
+core, C_prior and home posture as the teacher (:mod:`tric.core.control`). Without C_prior the step
+is Eq. (9)'s pseudo-inverse step ``-delta_2 J / ||J||^2`` (damped by the step-length term).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from tric.core.control import Task
+from tric.core.features import TaskFeatures
+
+
+class CostController:
+    """A trained cost and its feature map as a method for :func:`tric.runs.evaluation.run_method`.
+
+    Parameters
+    ----------
+    robot : Robot
+    cost : tric.methods.tric.cost.Cost
+        Normalised (Sec. 4.1: W2, W3 divided by |W2| + |W3|).
+    pre : tric.core.features.FeaturePreprocessor
+    delta1, delta2 : float
+        Precision and per-cycle decrease of Eq. (8) (the paper: 1000 and 0.03).
+    name : str
+    """
+
+    def __init__(self, robot, cost, pre, delta1: float = 1000.0, delta2: float = 0.03, name: str = "tric"):
+        self.robot, self.cost, self.pre = robot, cost, pre
+        self.delta1, self.delta2, self.name = float(delta1), float(delta2), name
+        self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints
+        self._last = None  # (q, version, f(q)) of the last task evaluation
+
+    def gradient(self, q: torch.Tensor, object_pose: torch.Tensor):
+        """f o phi and its gradient J of Eq. (10).
+
+        Parameters
+        ----------
+        q : (B, 14) tensor
+        object_pose : (B, 4, 4) tensor
+
+        Returns
+        -------
+        f : (B,) tensor, J : (B, 14) tensor
+        """
+        y, Jy = self.features.features_and_jacobian(q, object_pose.to(q))
+        dt = next(self.cost.parameters()).dtype
+        yp = self.pre.transform(y).to(dt)
+        Jp = self.pre.transform_jacobian(Jy).to(dt)
+        with torch.no_grad():
+            f = self.cost(yp)
+            J = self.cost.grad_q(yp, Jp)
+        return f.to(q), J.to(q)
+
+    def tasks_for(self, sb, world):
+        """Task function of Eq. (8) for a scene batch."""
+        obj = sb.target_pose
+        rw: dict = {}  # (B, dtype, device) -> the task's r and w (constants)
+
+        def tasks(q, step):
+            f, J = self.gradient(q, obj)
+            self._last = (q, q._version, f)  # the merit of this cycle reuses f(q_t)
+            key = (q.shape[0], q.dtype, q.device)
+            if key not in rw:
+                rw[key] = (torch.full((q.shape[0], 1), -self.delta2, dtype=q.dtype, device=q.device),
+                           torch.full((q.shape[0], 1), self.delta1, dtype=q.dtype, device=q.device))
+            return [Task(J.unsqueeze(1), *rw[key])]
+
+        return tasks
+
+    def merit_for(self, sb, world):
+        """Eq. (8) without C_prior, evaluated exactly at candidate configurations.
+
+        ``C(q) = ||q - q_t||^2 + delta_1 (f(phi(q)) - f(phi(q_t)) + delta_2)^2``; the controller
+        core takes the candidate step fraction with the lowest C (0 included), which stops the
+        linearised step from chattering across a sharp minimum of f.
+        """
+        obj = sb.target_pose
+        stacked: dict = {}  # (A, dtype, device) -> the object poses of A stacked copies of the batch
+
+        def merit(q_cand, q):
+            A, B, n = q_cand.shape
+            last = self._last
+            cached = last is not None and last[0] is q and last[1] == q._version
+            f0 = last[2] if cached else self.value(q, obj)
+            key = (A, q.dtype, q.device)
+            if key not in stacked:
+                stacked[key] = obj.to(q).repeat(A, 1, 1)
+            f = self.value(q_cand.reshape(-1, n), stacked[key]).reshape(A, B)
+            dq = q_cand - q.unsqueeze(0)
+            e = f - f0.unsqueeze(0) + self.delta2
+            return (dq * dq).sum(-1) + self.delta1 * (e * e)
+
+        return merit
+
+    def value(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
+        """(B,) f o phi at ``q`` (B, 14)."""
+        yp = self.pre.transform(self.features(q, object_pose.to(q)))
+        dt = next(self.cost.parameters()).dtype
+        with torch.no_grad():
+            return self.cost(yp.to(dt)).to(q)

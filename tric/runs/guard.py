@@ -1,0 +1,212 @@
+"""The entry points' guard: one line and exit code 2 for bad input, no traceback, nothing lost.
+
+``train.py`` and ``evaluate.py`` run as ``run_app(main)`` with ``main`` a Hydra app whose task
+function is ``main_guard(fn, cfg)``:
+
+* :func:`run_app` turns Hydra's own refusals (an override that does not parse, a key that is
+  not in the config, an unknown config choice) into ``error: <one line>`` and exit code 2;
+* :func:`main_guard` validates the composed config (:func:`tric.runs.schema.validate`) before any
+  work, removes the temporary files of killed writes (:func:`tric.core.fileio.clean_stale_temps`),
+  runs the job and turns every error into ``error: <one line>`` on stderr and exit code 2 (bad
+  input: the project's errors name the file or key and the problem) or 1 (anything else: a
+  bug, reported as ``internal error``). A failed run writes ``FAILED`` (the message) into its
+  run directory; nothing written earlier is touched.
+
+``TRIC_DEBUG=1`` in the environment shows the traceback instead.
+
+Run directories never collide: ``hydra.run.dir`` and ``hydra.sweep.dir`` go through the
+``unique_dir`` resolver (:func:`unique_dir`), which creates the directory exclusively and
+appends ``_2``, ``_3``, ... when a run started in the same second has it already.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+DEBUG_ENV = "TRIC_DEBUG"
+
+_UNIQUE: dict = {}
+
+
+def debug() -> bool:
+    """Whether ``TRIC_DEBUG`` asks for tracebacks."""
+    return os.environ.get(DEBUG_ENV, "").strip() not in ("", "0", "false", "no")
+
+
+def one_line(exc: BaseException, limit: int = 600) -> str:
+    """The exception's message on one line (whitespace collapsed, at most ``limit`` characters)."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def unique_dir(base: str) -> str:
+    """Create ``base`` (or ``base_2``, ``base_3``, ...: the first that does not exist) and return it.
+
+    ``os.mkdir`` is atomic: two processes asking for the same ``base`` in the same second get
+    two directories. Within one process the same ``base`` always gives the same answer (Hydra
+    resolves the interpolation more than once).
+    """
+    if base in _UNIQUE:
+        return _UNIQUE[base]
+    p = Path(base)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10_000):
+        cand = p if k == 1 else p.with_name(f"{p.name}_{k}")
+        try:
+            os.mkdir(cand)
+        except FileExistsError:
+            continue
+        _UNIQUE[base] = str(cand)
+        return str(cand)
+    raise RuntimeError(f"{base}: no free run directory name")  # pragma: no cover
+
+
+def register_resolvers() -> None:
+    """Register ``${unique_dir:...}`` with OmegaConf (cached: one answer per config)."""
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("unique_dir"):
+        OmegaConf.register_new_resolver("unique_dir", unique_dir, use_cache=True)
+
+
+register_resolvers()
+
+
+def input_errors() -> tuple:
+    """The exception types that mean bad input (each names its file or key)."""
+    from tric.runs.checkpoint import CheckpointError
+    from tric.runs.dataset import DemonstrationError
+    from tric.core.errors import RobotModelError
+    from tric.core.limits import LimitError
+    from tric.core.scenes import SceneError
+    from tric.runs.schema import ConfigError
+    from tric.methods.tric.fit import TrainingError
+
+    return (ConfigError, SceneError, RobotModelError, CheckpointError, DemonstrationError, TrainingError, LimitError)
+
+
+def _run_dir(out_dir=None) -> Path | None:
+    if out_dir is not None:
+        return Path(out_dir)
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except Exception:  # noqa: BLE001 - outside a Hydra app
+        return None
+
+
+def mark_failed(out: Path | None, message: str) -> None:
+    """Write ``FAILED`` (the message) into the run directory ``out``, if there is one."""
+    if out is None or not out.is_dir():
+        return
+    try:
+        from tric.core.fileio import atomic_write
+
+        atomic_write(out / "FAILED", lambda tmp: Path(tmp).write_text(message + "\n"))
+    except OSError:
+        pass
+
+
+def clean_for(cfg, out: Path | None) -> None:
+    """Remove temporary files of killed writes: in the data cache and the runs beside ``out``."""
+    from tric.core.fileio import clean_stale_temps
+
+    try:
+        cache = cfg.get("data", {}).get("cache_dir") if hasattr(cfg, "get") else None
+    except Exception:  # noqa: BLE001
+        cache = None
+    if cache:
+        clean_stale_temps(cache)
+    if out is not None:
+        clean_stale_temps(out.parent.parent if len(out.parts) > 2 else out.parent, depth=3)
+
+
+def main_guard(fn, cfg, app: str | None = None, out_dir=None):
+    """Validate ``cfg``, run ``fn(cfg)``, and turn any error into one line and an exit code.
+
+    Parameters
+    ----------
+    fn : callable
+        :func:`tric.runs.jobs.train` or :func:`tric.runs.jobs.evaluate`.
+    cfg : DictConfig
+    app : str, optional
+        ``"train"`` or ``"evaluate"`` (default: from ``fn``'s name) for :func:`tric.runs.schema.validate`.
+
+    Returns
+    -------
+    What ``fn`` returns. Exits with code 2 on bad input, 1 on an internal error, 130 when
+    interrupted; the run directory then holds ``FAILED``.
+    """
+    from tric.runs.schema import validate
+
+    app = app or ("evaluate" if getattr(fn, "__name__", "") == "evaluate" else "train")
+    out = _run_dir(out_dir)
+    try:
+        validate(cfg, app)
+        clean_for(cfg, out)
+        return fn(cfg)
+    except KeyboardInterrupt:
+        mark_failed(out, "interrupted")
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except MemoryError:
+        mark_failed(out, "out of memory")
+        print("error: out of memory (the inputs are too large for this machine)", file=sys.stderr)
+        sys.exit(2)
+    except Exception as exc:  # noqa: BLE001 - every error ends as one line
+        if debug():
+            raise
+        bad_input = isinstance(exc, input_errors())
+        msg = one_line(exc) if bad_input else f"internal error: {type(exc).__name__}: {one_line(exc)}"
+        mark_failed(out, msg)
+        print(f"error: {msg}" + ("" if bad_input else f" (set {DEBUG_ENV}=1 for the traceback)"), file=sys.stderr)
+        sys.exit(2 if bad_input else 1)
+
+
+def run_app(main) -> None:
+    """Call a ``@hydra.main`` function, turning Hydra's refusals into one line and exit code 2."""
+    os.environ.setdefault("HYDRA_FULL_ERROR", "1")  # Hydra raises instead of printing its own report
+    try:
+        main()
+    except SystemExit:
+        raise
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except Exception as exc:  # noqa: BLE001 - Hydra's errors: bad overrides, unknown keys or choices
+        if debug():
+            raise
+        from hydra.errors import HydraException
+        from omegaconf.errors import OmegaConfBaseException
+
+        if isinstance(exc, (HydraException, OmegaConfBaseException, ValueError)):
+            msg = _bad_override(exc) or one_line(exc)
+            if isinstance(exc.__cause__, OmegaConfBaseException):
+                msg += " (" + one_line(exc.__cause__).split(" full_key:")[0] + ")"
+            print(f"error: {msg}", file=sys.stderr)
+            sys.exit(2)
+        print(f"error: internal error: {type(exc).__name__}: {one_line(exc)} (set {DEBUG_ENV}=1 for the traceback)",
+              file=sys.stderr)
+        sys.exit(1)
+
+
+def _bad_override(exc) -> str | None:
+    """For an override that does not parse: the message naming it (Hydra's names no override)."""
+    from hydra.errors import OverrideParseException
+
+    if not isinstance(exc, OverrideParseException):
+        return None
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    for arg in sys.argv[1:]:
+        if arg.startswith("-"):
+            continue
+        try:
+            parser.parse_overrides([arg])
+        except OverrideParseException as e:
+            return f"override {arg!r} does not parse: {one_line(e).split(' See https')[0]}"
+    return None

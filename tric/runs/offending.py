@@ -1,0 +1,62 @@
+"""Offending samples: the learned controller's own rollouts as extra negatives (optional).
+
+Sec. 3.3 notes that discriminative training would ideally compare each demonstration state
+with the *most offending* answer, Eq. (6), the configuration the current cost wrongly prefers,
+and that finding it needs calls to the robot simulator; TRIC replaces it by the noisy samples
+of Eq. (12). With ``train.offending_rounds = R > 0`` tric does both: after training on the
+noisy samples it rolls the learned controller out on the training scenes from the home
+posture, adds ``offending_states`` of each rollout's recorded states to every step of that
+scene's demonstration as extra samples, weighted by Eq. (14) like the noisy ones (distance to
+the demonstration ahead in time: a rollout state on the demonstrated path costs little, a
+spurious resting place far from it a lot), and trains again; R times. With R = 0 (the
+default) training is the paper's.
+
+Measured (validation, seeds 0-2, defaults otherwise): one round with 10 states makes TRIC fail
+(grasp error 0.98, 1.00, 0.97 against 0.144, 0.072, 0.049 without): rollout states far from the
+demonstrations get Eq. (14) weights several times those of the noisy samples and dominate L_n.
+An experiment, not a recommended setting.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from tric.core.control import ControllerConfig
+from tric.methods.tric.loss import Steps, sample_weights
+
+
+def rollout_states(method, scenes, world, ctrl: ControllerConfig, count: int) -> torch.Tensor:
+    """(N, count, 14) states of the method's rollouts on the scenes, evenly spread in time (end included)."""
+    from tric.runs.evaluation import run_method
+
+    ro, _ = run_method(method, scenes, world, ctrl)
+    rec = ro.recorded(ctrl.record_every)  # (N, T+1, 14)
+    idx = torch.linspace(1, rec.shape[1] - 1, count).round().long().unique()
+    return rec[:, idx]
+
+
+def augment(steps: Steps, ds, pre, states: torch.Tensor, features) -> Steps:
+    """``steps`` with ``states`` (N, K, 14) of demonstration i's scene added to each of its steps.
+
+    Parameters
+    ----------
+    steps : Steps
+        Built by :meth:`tric.runs.dataset.DemoSet.steps` from ``ds`` (steps of demonstration ``i`` carry
+        ``demo == i``).
+    ds : DemoSet
+    pre : FeaturePreprocessor
+    states : (N, K, 14) tensor
+    features : TaskFeatures
+    """
+    N, K, n = states.shape
+    from tric.core.scenes import batch, parse_scenes
+
+    obj = batch(parse_scenes({"scenes": ds.scenes}), dtype=states.dtype).target_pose  # (N, 4, 4)
+    y = features.features_batched(states.reshape(-1, n), obj.repeat_interleave(K, 0)).reshape(N, K, -1)
+    y = pre.transform(y).to(steps.y_noise.dtype)
+    T = ds.q.shape[1] - 1
+    q_extra = states.unsqueeze(1).expand(N, T, K, n).to(ds.q.dtype)
+    eps = sample_weights(ds.q, q_extra, ds.lengths).to(steps.eps.dtype)  # (N, T, K)
+    return Steps(steps.y, steps.J, steps.dq, torch.cat([steps.y_noise, y[steps.demo]], 1),
+                 torch.cat([steps.eps, eps[steps.demo, steps.t - 1]], 1), steps.demo, steps.t)
+

@@ -1,0 +1,625 @@
+"""A global planner around a grasp cost: goal postures by batched descent, an OMPL path, then closing.
+
+The paper's obstacle experiment ends (Sec. 4.2): "In more complex cluttered scenes the costs f
+might be used in a global planner to avoid local minima." This module is that planner:
+
+1. **Goal postures** (:func:`goal_postures`). A pool of random joint configurations (the arm's
+   joints uniform within their limits, the hand at its home pre-shape) is screened for
+   collisions (one batched clearance call) and ranked by the method's cost; from the
+   ``starts`` best, the method's own controller (:func:`tric.core.control.rollout`: the linearised
+   Eq. (8), i.e. descent of f o phi with C_prior, and the core's safety check) runs on all of
+   them at once, as one batch of copies of the scene. The final postures are ranked by the
+   cost again (f o phi for TRIC, Eq. (19); the teacher's task objective for the teacher) and the
+   lowest-cost ones kept. The descent's own trajectory gives each goal a **pre-grasp** posture
+   short of it: the last cycle at which the palm centre is still ``pre_distance`` from the
+   target surface. From there the method's controller reproduces the rest of the descent, so
+   the grasp is closed by the method itself, "as today".
+2. **A joint-space path** (:class:`JointPlanner`) from the home posture to a pre-grasp with
+   OMPL (RRT-Connect by default, any geometric planner by name), the project's collision model
+   (:class:`tric.core.world.World`) as the state-validity checker and a batched motion checker (all
+   states interpolated along a motion at ``resolution`` rad in one clearance call), then OMPL's
+   path simplification.
+3. **Execution** (:class:`PlannedMethod`): one rollout of the controller core per scene batch.
+   Until a scene's switch cycle the controller tracks the path (a joint-space task towards a
+   reference that moves along the densely interpolated path at ``track_speed`` rad per cycle);
+   from then on the method's own task terms drive it (f o phi for TRIC, the teacher's tasks).
+   C_prior and the safety check stay on throughout, as for every method.
+
+A state is valid when every distance pair is at least ``margin_fraction`` times the
+controller's margin of its kind (:func:`tric.core.control.margins`): a path at the full margins
+never wakes C_prior, one at half of them wakes it gently. A scene with no path within
+``time_limit`` CPU seconds (this process, one core: the figure that other processes' load on a
+shared machine changes least) fails with the planner's reason (``planning.reason`` in ``results.json``); the
+robot then stays at home.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from tric.core.control import CONTACT, ControllerConfig, Task, margins, rollout
+from tric.core.scenes import batch
+
+PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM", "KPIECE1", "LBKPIECE1", "BKPIECE1")
+
+
+@dataclass
+class PlannerConfig:
+    """Settings of the global planner (``conf/planner/{none,ompl}.yaml``)."""
+
+    name: str = "none"             # none: today's local controller; ompl: this module
+    algorithm: str = "RRTConnect"  # an OMPL geometric planner (PLANNERS)
+    time_limit: float = 5.0        # CPU s (one core) of OMPL search per scene, all goals together
+    seed: int = 0                  # the random starts (per scene), OMPL's RNG (effective once per process)
+    pool: int = 20000              # random configurations screened for starts
+    starts: int = 96               # descents run at once (one batch)
+    descent_steps: int = 80        # control cycles of each descent
+    goals: int = 4                 # lowest-cost goals kept (straight lines tried best first, then one search to all)
+    pre_distance: float = 0.08     # m: pre-grasp = last descent cycle with the palm this far from the target
+    start_radius: float = 0.25     # m: random starts have the palm centre between pre_distance and this from the target
+    margin_fraction: float = 0.5   # valid state: every pair >= this x the controller's margin of its kind
+    resolution: float = 0.03       # rad: max joint change between checked states along a motion
+    simplify: float = 0.5          # s of path simplification (0: none)
+    track_speed: float = 0.04      # rad per cycle of the reference along the path (max_step is 0.05)
+    track_precision: float = 1e3
+    settle: int = 20               # cycles holding the pre-grasp before the method takes over
+    close_steps: int = 200         # cycles of the method's own controller after the switch
+
+    @classmethod
+    def shipped(cls, name: str = "ompl") -> "PlannerConfig":
+        """The settings of ``conf/planner/<name>.yaml`` (a checkout's or the installed wheel's)."""
+        import yaml
+
+        from tric.core.paths import conf_dir
+
+        return cls.from_dict(yaml.safe_load((conf_dir() / "planner" / f"{name}.yaml").read_text()))
+
+    @classmethod
+    def from_dict(cls, d) -> "PlannerConfig":
+        from tric.core.settings import checked_fields
+
+        cfg = cls(**checked_fields(cls, dict(d), "planner"))
+        if cfg.name not in ("none", "ompl"):
+            raise ValueError(f"planner.name={cfg.name!r}: expected 'none' or 'ompl'")
+        if cfg.algorithm not in PLANNERS:
+            raise ValueError(f"planner.algorithm={cfg.algorithm!r}: expected one of {', '.join(PLANNERS)}")
+        for k in ("time_limit", "resolution", "track_speed", "pre_distance"):
+            if not getattr(cfg, k) > 0:
+                raise ValueError(f"planner.{k}={getattr(cfg, k)} must be > 0")
+        for k in ("pool", "starts", "goals", "descent_steps"):
+            if int(getattr(cfg, k)) < 1:
+                raise ValueError(f"planner.{k}={getattr(cfg, k)} must be >= 1")
+        if cfg.starts > cfg.pool:
+            raise ValueError(f"planner.starts={cfg.starts} exceeds planner.pool={cfg.pool}")
+        return cfg
+
+
+# ------------------------------------------------------------------------------ the costs
+def method_cost(method, sb, world):
+    """``q (B, 14) -> (B,)``: the cost a method descends, for ranking starts and goals.
+
+    TRIC and other learned costs: f o phi (:meth:`tric.methods.tric.controller.CostController.value`). The
+    teacher: its grasp tasks' squared residuals with their configured (constant) precisions,
+    ``opposition ||sum z_tip||^2 + zero_level sum phi_tip^2 + tip_alignment sum (1 + <n, z_tip>)^2
+    + digit_alignment sum (1 + <n, z_digit>)^2`` (the terms 1-4 of
+    :meth:`tric.methods.teacher.controller.Teacher.terms`, whose targets are ``gain`` of the way to these goals).
+    Its palm and posture tasks are left out: the palm's asks for a constant 5 cm step along
+    the normal everywhere, so it ranks nothing. Zero at a perfect grasp, about
+    ``3 zero_level`` far from the target.
+    """
+    if hasattr(method, "value"):
+        obj = sb.target_pose
+        return lambda q: method.value(q, obj.expand(q.shape[0], 4, 4) if obj.shape[0] == 1 else obj)
+    if hasattr(method, "teacher_for"):
+        teacher = method.teacher_for(sb, world)
+        tc = teacher.cfg
+        weights = (tc.opposition, tc.zero_level, tc.tip_alignment, tc.digit_alignment)
+
+        def cost(q):
+            c = q.new_zeros(q.shape[0])
+            terms = teacher.terms(q, jacobian=False)
+            for (y, _, tgt, _), w in zip(terms[1:5], weights):
+                r = (tgt - y) / tc.gain  # goal - y
+                c = c + w * (r * r).sum(-1)
+            return c
+
+        return cost
+    raise TypeError(f"method {getattr(method, 'name', method)!r} has no cost to plan with")
+
+
+# ------------------------------------------------------------------------------ validity
+class StateChecker:
+    """Batched validity of joint configurations in one scene: every pair >= its margin.
+
+    Parameters
+    ----------
+    world : tric.core.world.World
+    scene : tric.core.scenes.Scene
+    ctrl : ControllerConfig
+        For the margins of the pair kinds.
+    margin_fraction : float
+    """
+
+    def __init__(self, world, scene, ctrl: ControllerConfig, margin_fraction: float, dtype=torch.float64):
+        self.world, self.scene, self.dtype = world, scene, dtype
+        self.ctrl, self.fraction = ctrl, float(margin_fraction)
+        self.lower, self.upper = world.robot.lower.to(torch.float64), world.robot.upper.to(torch.float64)
+        self._fns: dict = {}   # batch size -> the world's clearance bound to that many copies of the scene
+        self.calls = 0         # clearance calls
+        self.states = 0        # states checked
+
+    def clearance(self, q: torch.Tensor, jacobian: bool = False):
+        """``(d (B, P), kind (P,))`` of configurations ``q`` (B, 14) in the scene."""
+        B = q.shape[0]
+        if B not in self._fns:
+            self._fns[B] = self.world.clearance_fn(batch([self.scene] * B, dtype=self.dtype))
+        d, _, kind = self._fns[B](q.to(self.dtype), None, jacobian)
+        self.calls += 1
+        self.states += B
+        return d, kind
+
+    def slack(self, q: torch.Tensor) -> torch.Tensor:
+        """(B,) the smallest ``d - margin_fraction * margin(kind)`` over pairs (>= 0: valid)."""
+        d, kind = self.clearance(q)
+        m = self.fraction * margins(kind, self.ctrl, d)
+        return (d - m).amin(-1)
+
+    def valid(self, q: torch.Tensor) -> torch.Tensor:
+        """(B,) bool: within the joint limits and every pair at least its (fractional) margin."""
+        q = q.to(torch.float64)
+        inside = ((q >= self.lower - 1e-12) & (q <= self.upper + 1e-12)).all(-1)
+        return inside & (self.slack(q) >= 0.0)
+
+
+def interpolate(q0: torch.Tensor, q1: torch.Tensor, resolution: float, include_start: bool = True) -> torch.Tensor:
+    """(m, n) states from ``q0`` to ``q1`` (n,), no joint changing more than ``resolution`` between two."""
+    k = max(1, int(math.ceil(float((q1 - q0).abs().max()) / resolution)))
+    t = torch.linspace(0.0, 1.0, k + 1, dtype=q0.dtype)
+    if not include_start:
+        t = t[1:]
+    return q0 + t.unsqueeze(-1) * (q1 - q0)
+
+
+def densify(path: torch.Tensor, resolution: float) -> torch.Tensor:
+    """(m', n) a waypoint path (m, n) with every segment interpolated at ``resolution``."""
+    parts = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        parts.append(interpolate(a, b, resolution, include_start=False))
+    return torch.cat(parts, 0)
+
+
+# ------------------------------------------------------------------------------ goals
+@dataclass
+class GoalSet:
+    """The kept goals of :func:`goal_postures`, best (lowest cost) first.
+
+    Attributes
+    ----------
+    q_goal, q_pre : (k, n) tensors
+        Final descent postures and their pre-grasp postures.
+    cost : (k,) tensor
+        The method's cost at ``q_goal``.
+    pre_index : (k,) long tensor
+        Descent cycle of each pre-grasp.
+    starts : int
+        Collision-free random starts the descents ran from.
+    seconds, cpu_seconds : float
+        Wall clock and CPU time of this process.
+    """
+
+    q_goal: torch.Tensor
+    q_pre: torch.Tensor
+    cost: torch.Tensor
+    pre_index: torch.Tensor
+    starts: int
+    seconds: float
+    cpu_seconds: float = math.nan
+
+
+def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: PlannerConfig, generator: torch.Generator):
+    """(s, n) the ``cfg.starts`` lowest-cost collision-free configurations of a random pool.
+
+    The arm's joints are uniform within their limits shrunk by 0.1 rad, the hand's are the home
+    pre-shape; kept are the valid ones (:meth:`StateChecker.valid`) whose palm centre is between
+    ``pre_distance`` and ``start_radius`` from the target surface (``target_sdf``: points (1, k, 3)
+    -> (sdf (1, k), normal)). Fewer than ``cfg.starts`` when fewer of the pool qualify.
+    """
+    from tric.methods.teacher.controller import home_posture
+
+    dt = torch.float64
+    lo, hi = robot.lower.to(dt), robot.upper.to(dt)
+    home = home_posture(dt)
+    arm = 7 if robot.dof >= 7 else robot.dof
+    u = torch.rand(cfg.pool, robot.dof, generator=generator, dtype=dt)
+    q = home.expand(cfg.pool, -1).clone()
+    q[:, :arm] = (lo[:arm] + 0.1) + u[:, :arm] * (hi[:arm] - lo[:arm] - 0.2)
+    palm = robot.link_poses(q, ["palm_center"])[:, 0, :3, 3]
+    sdf, _ = target_sdf(palm.unsqueeze(0))
+    near = (sdf[0] >= cfg.pre_distance) & (sdf[0] <= cfg.start_radius)
+    q = q[near]
+    q = q[checker.valid(q)]
+    if q.shape[0] == 0:
+        return q
+    c = cost_fn(q)
+    order = torch.argsort(c)[: cfg.starts]
+    return q[order]
+
+
+def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConfig, checker: StateChecker | None = None,
+                  generator: torch.Generator | None = None) -> GoalSet:
+    """Goal and pre-grasp postures of a method in one scene (module docstring, step 1).
+
+    Returns
+    -------
+    GoalSet
+        Possibly empty (k = 0) when no random start was collision-free or no descent ended
+        collision-free with a valid pre-grasp.
+    """
+    t0, c0 = time.perf_counter(), time.process_time()
+    robot = world.robot
+    checker = checker or StateChecker(world, scene, ctrl, cfg.margin_fraction)
+    if generator is None:
+        generator = torch.Generator().manual_seed(int(cfg.seed))
+    dt = torch.float64  # the descents run in the evaluation's precision
+    sb1 = batch([scene], dtype=dt)
+    q0 = random_starts(robot, checker, method_cost(method, sb1, world), world.target_sdf(sb1), cfg, generator)
+    n = robot.dof
+    empty = torch.zeros(0, n, dtype=dt)
+    if q0.shape[0] == 0:
+        return GoalSet(empty, empty, torch.zeros(0, dtype=dt), torch.zeros(0, dtype=torch.long), 0,
+                       time.perf_counter() - t0, time.process_time() - c0)
+    S = q0.shape[0]
+    sb = batch([scene] * S, dtype=dt)
+    dctrl = dataclasses.replace(ctrl, steps=int(cfg.descent_steps))
+    merit = method.merit_for(sb, world) if hasattr(method, "merit_for") else None
+    ro = rollout(method.tasks_for(sb, world), q0, robot, world.clearance_fn(sb), dctrl, merit)
+    qT = ro.q[:, -1]
+    cost = method_cost(method, sb, world)(qT)
+    free = ro.min_clearance.amin(-1) >= 0.0
+    cost = torch.where(free, cost, torch.full_like(cost, float("inf")))
+    # pre-grasp: the last cycle with the palm centre at least pre_distance from the target surface
+    T1 = ro.q.shape[1]
+    palm = robot.link_poses(ro.q.reshape(-1, n), ["palm_center"])[:, 0, :3, 3].reshape(S, T1, 1, 3)
+    sdf, _ = world.target_sdf(sb)(palm.reshape(S, T1, 3))
+    far = sdf >= cfg.pre_distance
+    t_idx = torch.arange(T1).expand(S, -1)
+    pre = torch.where(far, t_idx, torch.zeros_like(t_idx)).amax(-1)  # 0 (the start) when never far
+    q_pre = ro.q[torch.arange(S), pre]
+    reached = sdf[:, -1] < cfg.pre_distance  # a goal has the palm nearer than its pre-grasp
+    pre_ok = checker.valid(q_pre) & reached
+    cost = torch.where(pre_ok, cost, torch.full_like(cost, float("inf")))
+    order = torch.argsort(cost)
+    keep = order[torch.isfinite(cost[order])][: cfg.goals]
+    return GoalSet(qT[keep], q_pre[keep], cost[keep], pre[keep], S, time.perf_counter() - t0,
+                   time.process_time() - c0)
+
+
+# ------------------------------------------------------------------------------ OMPL
+@dataclass
+class PlanResult:
+    """One scene's plan: ``path`` (m, n) waypoints home -> pre-grasp, or None with ``reason``."""
+
+    path: torch.Tensor | None
+    goal: int | None             # index into the GoalSet reached (None: no path)
+    reason: str
+    planning_seconds: float      # OMPL solve + simplification (wall clock)
+    goal_seconds: float          # goal postures (descents, wall clock)
+    goal_cost: float | None
+    checks: int                  # states checked by the validity and motion checkers
+    cpu_seconds: float = math.nan  # this process's CPU time for the whole scene (goals + path): one core
+    goal_cpu_seconds: float = math.nan  # of which the goal postures
+
+def _ompl():
+    try:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+    except ImportError as exc:  # pragma: no cover - ompl is a main dependency
+        raise ImportError("planner=ompl needs the 'ompl' package (pip install ompl)") from exc
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    return ob, og, ou
+
+
+class JointPlanner:
+    """OMPL in the robot's joint space with the project's collision model.
+
+    Parameters
+    ----------
+    checker : StateChecker
+        State validity; the motion checker interpolates at ``cfg.resolution`` and checks all
+        states of a motion in one batched call.
+    cfg : PlannerConfig
+    """
+
+    def __init__(self, checker: StateChecker, cfg: PlannerConfig):
+        ob, og, ou = _ompl()
+        self.ob, self.og, self.ou = ob, og, ou
+        self.checker, self.cfg = checker, cfg
+        self.motions = 0  # motion checks
+        n = checker.lower.numel()
+        self.n = n
+        self.space = ob.RealVectorStateSpace(n)
+        b = ob.RealVectorBounds(n)
+        for i in range(n):
+            b.setLow(i, float(checker.lower[i]))
+            b.setHigh(i, float(checker.upper[i]))
+        self.space.setBounds(b)
+        self.ss = og.SimpleSetup(self.space)
+        self.ss.setStateValidityChecker(self._valid)
+        self.si = self.ss.getSpaceInformation()
+        self._mv = _motion_validator(ob, self)
+        self.si.setMotionValidator(self._mv)
+
+    def _tensor(self, s) -> torch.Tensor:
+        return torch.tensor([s[i] for i in range(self.n)], dtype=torch.float64)
+
+    def _valid(self, s) -> bool:
+        return bool(self.checker.valid(self._tensor(s).unsqueeze(0))[0])
+
+    def motion_valid(self, q0: torch.Tensor, q1: torch.Tensor) -> bool:
+        """Every state interpolated from ``q0`` to ``q1`` (the end included, the start not) valid.
+
+        Checked in two batched calls: every fourth state first (a motion through an obstacle
+        is usually refused there), then the others.
+        """
+        self.motions += 1
+        qs = interpolate(q0, q1, self.cfg.resolution, include_start=False)
+        if qs.shape[0] <= 4:
+            return bool(self.checker.valid(qs).all())
+        coarse = torch.zeros(qs.shape[0], dtype=torch.bool)
+        coarse[3::4] = True
+        coarse[-1] = True
+        if not bool(self.checker.valid(qs[coarse]).all()):
+            return False
+        return bool(self.checker.valid(qs[~coarse]).all())
+
+    def _state(self, q: torch.Tensor):
+        s = self.space.allocState()
+        for i, v in enumerate(q.tolist()):
+            s[i] = float(v)
+        return s
+
+    def plan(self, q_start: torch.Tensor, q_goal: torch.Tensor, time_limit: float):
+        """A simplified path from ``q_start`` (n,) to one of the goals ``q_goal`` ((n,) or (k, n), best first).
+
+        The straight line to each goal is tried first, in order; then one search with all valid
+        goals as OMPL ``GoalStates`` (RRT-Connect grows a goal tree from each), stopped after
+        ``time_limit`` CPU seconds of this process.
+
+        Returns
+        -------
+        path : (m, n) tensor or None
+        reason : str
+            Why there is no path, or how it was found.
+        seconds : float
+            Wall clock.
+        """
+        t0 = time.perf_counter()
+        goals = q_goal.reshape(-1, self.n).to(torch.float64)
+        if not bool(self.checker.valid(q_start.unsqueeze(0))[0]):
+            return None, "start posture in collision (or within the planning margin)", 0.0
+        ok = self.checker.valid(goals)
+        if not bool(ok.any()):
+            return None, "pre-grasp posture in collision (or within the planning margin)", 0.0
+        goals = goals[ok]
+        for g in goals:
+            if self.motion_valid(q_start, g):  # the straight line is free: no search needed
+                return torch.stack([q_start, g]), "exact solution (straight line)", time.perf_counter() - t0
+        self.ss.clear()
+        self.ss.setStartState(self._state(q_start))
+        gs = self.ob.GoalStates(self.si)
+        for g in goals:
+            gs.addState(self._state(g))
+        self.ss.setGoal(gs)
+        self.ss.setPlanner(getattr(self.og, self.cfg.algorithm)(self.si))
+        c0 = time.process_time()  # the limit is CPU time of this process (one core), not the wall clock under load
+        status = self.ss.solve(self.ob.PlannerTerminationCondition(lambda: time.process_time() - c0 > time_limit))
+        if not self.ss.haveExactSolutionPath():
+            return None, f"no path within {time_limit:.2f} CPU s ({status.asString()})", time.perf_counter() - t0
+        if self.cfg.simplify > 0:
+            self.ss.simplifySolution(float(self.cfg.simplify))
+        p = self.ss.getSolutionPath()
+        path = torch.stack([self._tensor(p.getState(k)) for k in range(p.getStateCount())])
+        return path, "exact solution", time.perf_counter() - t0
+
+
+def _motion_validator(ob, planner: "JointPlanner"):
+    """An ``ob.MotionValidator`` calling :meth:`JointPlanner.motion_valid` (batched)."""
+
+    class _MV(ob.MotionValidator):
+        def __init__(self, si):
+            super().__init__(si)
+
+        def checkMotion(self, s1, s2):  # noqa: N802 - OMPL's name
+            return bool(planner.motion_valid(planner._tensor(s1), planner._tensor(s2)))
+
+    return _MV(planner.si)
+
+
+def plan_scene(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConfig, q_start: torch.Tensor) -> PlanResult:
+    """Goals by descent, then OMPL to one of their pre-grasps within ``cfg.time_limit`` CPU seconds."""
+    c0 = time.process_time()
+    res, gs = _plan_scene(method, scene, world, ctrl, cfg, q_start)
+    res.cpu_seconds = time.process_time() - c0
+    res.goal_cpu_seconds = gs.cpu_seconds
+    return res
+
+
+def _plan_scene(method, scene, world, ctrl, cfg, q_start):
+    _, _, ou = _ompl()
+    ou.RNG.setSeed(int(cfg.seed) + 1)  # OMPL's seed must be positive
+    # float32 distances for the planner's checks: ~1e-7 m rounding, far below any margin
+    checker = StateChecker(world, scene, ctrl, cfg.margin_fraction, dtype=torch.float32)
+    gs = goal_postures(method, scene, world, ctrl, cfg, checker)
+    if gs.q_goal.shape[0] == 0:
+        why = "no collision-free random start near the target" if gs.starts == 0 else \
+            f"no descent ended collision-free with the palm within {cfg.pre_distance} m of the target and a valid pre-grasp"
+        return PlanResult(None, None, why, 0.0, gs.seconds, None, checker.states), gs
+    jp = JointPlanner(checker, cfg)
+    t0 = time.perf_counter()
+    path, reason, _ = jp.plan(q_start.to(torch.float64), gs.q_pre, cfg.time_limit)
+    if path is None:
+        return PlanResult(None, None, reason, time.perf_counter() - t0, gs.seconds, None, checker.states), gs
+    k = int((gs.q_pre - path[-1]).abs().amax(-1).argmin())  # the goal the path ends at
+    return PlanResult(path, k, reason, time.perf_counter() - t0, gs.seconds, float(gs.cost[k]), checker.states), gs
+
+
+# ------------------------------------------------------------------------------ execution
+class PlannedMethod:
+    """A method driven along planned paths, then by its own controller (module docstring, step 3).
+
+    Parameters
+    ----------
+    method : object with ``tasks_for`` (and optionally ``merit_for``)
+    refs : (B, R, n) tensor
+        Per scene, the reference posture of each tracking cycle (padded with its last state).
+    switch : (B,) long tensor
+        The cycle at which each scene's method takes over (a huge number: never).
+    cfg : PlannerConfig
+    damping : float
+        The core's step-length weight (in the tracking merit).
+    """
+
+    def __init__(self, method, refs: torch.Tensor, switch: torch.Tensor, cfg: PlannerConfig, damping: float):
+        self.method, self.refs, self.switch, self.cfg = method, refs, switch, cfg
+        self.name = getattr(method, "name", "method")
+        self.damping = float(damping)
+        self._step = 0
+
+    def _ref(self, step: int, like):
+        return self.refs[:, min(step, self.refs.shape[1] - 1)].to(like)
+
+    def tasks_for(self, sb, world):
+        inner = self.method.tasks_for(sb, world)
+
+        def tasks(q, step):
+            self._step = step
+            track = (step < self.switch).to(q.dtype).unsqueeze(-1)  # (B, 1)
+            out = []
+            for t in inner(q, step):
+                out.append(Task(t.A, t.r, t.w.expand_as(t.r) * (1.0 - track)))
+            B, n = q.shape
+            eye = torch.eye(n, dtype=q.dtype).expand(B, n, n)
+            out.append(Task(eye, self._ref(step, q) - q, track * self.cfg.track_precision))
+            return out
+
+        return tasks
+
+    def merit_for(self, sb, world):
+        inner = self.method.merit_for(sb, world) if hasattr(self.method, "merit_for") else None
+
+        def merit(q_cand, q):
+            ref = self._ref(self._step, q)
+            e = q_cand - ref.unsqueeze(0)
+            dq = q_cand - q.unsqueeze(0)
+            m_track = self.cfg.track_precision * (e * e).sum(-1) + self.damping * (dq * dq).sum(-1)
+            if inner is None:
+                m_inner = self.damping * (dq * dq).sum(-1)
+            else:
+                m_inner = inner(q_cand, q)
+            track = (self._step < self.switch).unsqueeze(0)
+            return torch.where(track, m_track, m_inner)
+
+        return merit
+
+
+def reference(path: torch.Tensor, speed: float) -> torch.Tensor:
+    """(R, n) the tracking reference: ``path`` (m, n) interpolated at ``speed`` rad per cycle."""
+    return densify(path, speed)
+
+
+def run_planned(method, scenes, world, ctrl: ControllerConfig, cfg: PlannerConfig, dtype=torch.float64, home=None):
+    """Plan every scene, then roll the planned method out on all scenes in one batch.
+
+    Returns
+    -------
+    Rollout, SceneBatch, list of PlanResult
+    """
+    from tric.methods.teacher.controller import home_posture
+
+    q_home = (home_posture(dtype) if home is None else home.to(dtype))
+    plans = [plan_scene(method, s, world, ctrl, cfg, q_home) for s in scenes]
+    refs = [reference(p.path, cfg.track_speed) if p.path is not None else q_home.unsqueeze(0) for p in plans]
+    R = max(r.shape[0] for r in refs) + cfg.settle
+    B, n = len(scenes), q_home.numel()
+    ref = torch.empty(B, R, n, dtype=dtype)
+    never = 10 ** 9
+    switch = torch.full((B,), never, dtype=torch.long)
+    for i, (r, p) in enumerate(zip(refs, plans)):
+        ref[i, : r.shape[0]] = r
+        ref[i, r.shape[0]:] = r[-1]
+        if p.path is not None:
+            switch[i] = r.shape[0] + cfg.settle
+    sb = batch(scenes, dtype=dtype)
+    pm = PlannedMethod(method, ref, switch, cfg, ctrl.damping)
+    steps = (int(switch[switch < never].max()) if bool((switch < never).any()) else R) + int(cfg.close_steps)
+    rctrl = dataclasses.replace(ctrl, steps=steps)
+    q0 = q_home.expand(B, -1).clone()
+    ro = rollout(pm.tasks_for(sb, world), q0, world.robot, world.clearance_fn(sb), rctrl, pm.merit_for(sb, world))
+    return ro, sb, plans
+
+
+def motion_clearances(world, ro, sb, chunk: int = 4096) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two figures of a whole motion with no pad allowance, from one pass of the world's distances.
+
+    Returns
+    -------
+    arm_palm : (B,) tensor
+        The smallest distance over the motion of every pair except the fingers vs. the target
+        (robot vs. table, obstacles and itself, palm and arm vs. the target); negative is a
+        penetration.
+    fingers : (B,) tensor
+        The deepest indentation (m, >= 0) of a finger capsule into the target.
+    """
+    B, T1, n = ro.q.shape
+    q = ro.q.reshape(-1, n)
+    idx = torch.arange(B).repeat_interleave(T1)
+    arm, fing = [], []
+    for s in range(0, q.shape[0], chunk):  # chunks of postures (memory), not a loop over scenes
+        d, _, kind = world.clearance(q[s:s + chunk], sb, idx[s:s + chunk], jacobian=False)
+        arm.append(d[:, kind != CONTACT].amin(-1))
+        fing.append((d[:, kind == CONTACT] - world.pad_allowance).amin(-1))
+    return (torch.cat(arm).reshape(B, T1).amin(-1),
+            torch.relu(-torch.cat(fing).reshape(B, T1).amin(-1)))
+
+
+def evaluate_planned(method, scenes, world, ctrl: ControllerConfig, cfg: PlannerConfig, physics=None,
+                     success_criterion: str = "geometric"):
+    """:func:`tric.runs.evaluation.evaluate` with the planner: the same scores plus ``planning`` per scene.
+
+    ``physics``, ``success_criterion``: as for :func:`tric.runs.evaluation.score`.
+
+    A scene without a path fails (``success`` false) with the planner's reason.
+    """
+    from tric.runs.evaluation import score, summarize
+
+    t0 = time.perf_counter()
+    ro, sb, plans = run_planned(method, scenes, world, ctrl, cfg)
+    rows = score(ro, sb, world, physics, success_criterion)
+    arm, fing = motion_clearances(world, ro, sb)
+    for r, p, a, f in zip(rows, plans, arm.tolist(), fing.tolist()):
+        r["arm_palm_clearance"] = a
+        r["finger_penetration_m"] = f
+        r["planning"] = {"found": p.path is not None, "reason": p.reason, "goal": p.goal, "goal_cost": p.goal_cost,
+                         "planning_seconds": p.planning_seconds, "goal_seconds": p.goal_seconds,
+                         "cpu_seconds": p.cpu_seconds, "goal_cpu_seconds": p.goal_cpu_seconds, "waypoints": 0 if p.path is None else int(p.path.shape[0]),
+                         "states_checked": p.checks}
+        if p.path is None:
+            r["success"] = False
+        r["success"] = bool(r["success"] and a >= 0.0)
+    summary = summarize(getattr(method, "name", "method"), rows)
+    times = sorted(p.planning_seconds + p.goal_seconds for p in plans)
+    summary["planner"] = {"algorithm": cfg.algorithm, "time_limit": cfg.time_limit, "seed": cfg.seed,
+                          "paths_found": sum(p.path is not None for p in plans),
+                          "median_seconds": float(np.median(times)) if times else math.nan,
+                          "median_cpu_seconds": float(np.median([p.cpu_seconds for p in plans])),
+                          "median_planning_seconds": float(np.median([p.planning_seconds for p in plans])),
+                          "median_goal_seconds": float(np.median([p.goal_seconds for p in plans]))}
+    summary["seconds"] = time.perf_counter() - t0
+    return {"summary": summary, "scenes": rows}, ro, sb

@@ -1,0 +1,1 @@
+"""Pictures: matplotlib figures, glTF scenes, the browser viewer."""
