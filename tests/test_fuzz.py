@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from tric.runs.guard import input_errors
@@ -261,6 +261,7 @@ def base_cfgs():
 @given(data=st.data())
 def test_fuzz_config_overrides(base_cfgs, data):
     from omegaconf import OmegaConf, open_dict
+    from omegaconf.errors import OmegaConfBaseException
 
     from tric.core.control import ControllerConfig
     from tric.runs.dataset import DataConfig
@@ -274,8 +275,11 @@ def test_fuzz_config_overrides(base_cfgs, data):
         key = data.draw(st.sampled_from(keys))
         value = data.draw(st.one_of(st.none(), st.booleans(), st.integers(-5, 100), st.floats(allow_nan=True),
                                     st.text(max_size=4), st.lists(st.floats(-1, 2), max_size=3), st.just("???")))
-        with open_dict(cfg):
-            OmegaConf.update(cfg, key, value, force_add=True)
+        try:
+            with open_dict(cfg):
+                OmegaConf.update(cfg, key, value, force_add=True)
+        except OmegaConfBaseException:  # OmegaConf cannot even hold it (a list over a group): Hydra refuses it first
+            assume(False)
     if _validated(validate, cfg, app):  # passed: the readers of the config accept it too
         plain = OmegaConf.to_container(cfg, resolve=True)
         ControllerConfig.from_dict(plain["control"])
