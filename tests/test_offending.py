@@ -1,4 +1,4 @@
-"""Offending samples (tric.runs.offending): rollout states appended to every step as Eq. (14)-weighted samples."""
+"""Offending samples (tric.methods.tric.offending): rollout states appended to every step as Eq. (14)-weighted samples."""
 
 import numpy as np
 import torch
@@ -6,7 +6,7 @@ import torch
 from tric.runs.dataset import DemoSet
 from tric.core.features import FeaturePreprocessor, TaskFeatures
 from tric.methods.tric.loss import sample_weights
-from tric.runs.offending import augment
+from tric.methods.tric.offending import augment
 from tric.core.scenes import Scene, Shape
 
 f64 = torch.float64

@@ -20,7 +20,8 @@ def test_closures_follow_the_imports():
     assert {"runs/dataset.py", "methods/tric/loss.py", "methods/teacher/controller.py", "core/control.py",
             "core/geometry/collision_model.py", "core/geometry/__init__.py", "core/features.py"} <= data
     assert {"__init__.py", "core/__init__.py", "methods/__init__.py"} <= data  # parents run on import
-    assert data <= fit and {"methods/tric/fit.py", "runs/selection.py", "methods/tric/cost.py", "runs/jobs.py"} <= fit
+    assert data <= fit and {"methods/tric/fit.py", "runs/selection.py", "methods/tric/cost.py", "runs/fitting.py",
+                         "methods/tric/method.py", "methods/dpl/method.py"} <= fit
     # a picture or the report never refits or rebuilds anything
     assert not {"viz/plots.py", "viz/render.py", "reports/report.py", "runs/tblog.py", "viz/viewer.py"} & fit
 

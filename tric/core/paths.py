@@ -1,4 +1,4 @@
-"""Where the package's data lives, from a checkout and from an installed wheel.
+"""Where the package's data lives, from a checkout and from an installed wheel; the run directories' resolvers.
 
 A wheel carries the Hydra configs as ``tric/conf`` and the URDF as ``tric/_urdf`` (see
 ``pyproject.toml``, ``[tool.hatch.build.targets.wheel.force-include]``); a source checkout has
@@ -8,6 +8,7 @@ first, then in the checkout.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parent.parent  # tric/
@@ -64,9 +65,37 @@ def run_name(overrides, sep: str = "") -> str:
     return f"{sep}{name}" if name else ""
 
 
+_UNIQUE: dict = {}
+
+
+def unique_dir(base: str) -> str:
+    """Create ``base`` (or ``base_2``, ``base_3``, ...: the first that does not exist) and return it.
+
+    ``os.mkdir`` is atomic: two processes asking for the same ``base`` in the same second get
+    two directories. Within one process the same ``base`` always gives the same answer (Hydra
+    resolves the interpolation more than once).
+    """
+    if base in _UNIQUE:
+        return _UNIQUE[base]
+    p = Path(base)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10_000):
+        cand = p if k == 1 else p.with_name(f"{p.name}_{k}")
+        try:
+            os.mkdir(cand)
+        except FileExistsError:
+            continue
+        _UNIQUE[base] = str(cand)
+        return str(cand)
+    raise RuntimeError(f"{base}: no free run directory name")  # pragma: no cover
+
+
 def register_resolvers() -> None:
-    """Register ``${tric_name:overrides[,sep]}`` with OmegaConf (once)."""
+    """Register ``${tric_name:overrides[,sep]}`` and ``${unique_dir:...}`` with OmegaConf (once; ``unique_dir``
+    cached: one answer per config)."""
     from omegaconf import OmegaConf
 
     if not OmegaConf.has_resolver("tric_name"):
         OmegaConf.register_new_resolver("tric_name", lambda ov, sep="": run_name(list(ov), str(sep)))
+    if not OmegaConf.has_resolver("unique_dir"):
+        OmegaConf.register_new_resolver("unique_dir", unique_dir, use_cache=True)

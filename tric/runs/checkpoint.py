@@ -4,8 +4,9 @@ A checkpoint (``checkpoint.pt`` in a training run directory) holds everything ne
 rebuild the controller without the training code's objects:
 
 * ``format``: ``"tric-checkpoint"`` and ``version``;
-* ``method``: ``"tric"``, ``"dpl_mse"`` or ``"dpl_howard"``; ``model``: its hyper-parameters
-  (K, D, hidden units, controller numbers);
+* ``method``: the registered name of the method (:mod:`tric.methods.registry`: ``"tric"``,
+  ``"dpl_mse"``, ``"dpl_howard"``, ...); ``model``: its hyper-parameters (K, D, hidden units,
+  controller numbers), which the method's ``rebuild`` reads back;
 * ``state_dict``: the cost's or policy's parameters and buffers;
 * ``preprocessing``: the fitted :class:`tric.core.features.FeaturePreprocessor` state;
 * ``robot``: name, URDF fingerprint, joint names and the raw feature names: a checkpoint from
@@ -154,7 +155,7 @@ def controller_from_checkpoint(path, robot):
 
     Returns
     -------
-    method : CostController or PolicyController
+    method : the controller of the registered method ``ckpt["method"]`` (its ``rebuild``)
     ckpt : dict
     """
     ckpt = load_checkpoint(path, robot)
@@ -174,25 +175,16 @@ def _rebuild(path, ckpt, robot):
     if keep.dtype not in (torch.int64, torch.int32) or keep.dim() != 1 or (keep.numel() and (keep.min() < 0 or keep.max() >= n)):
         raise CheckpointError(resolve_path(path), f"entry 'preprocessing.keep' is not a list of feature indices below {n}")
     pre = FeaturePreprocessor.from_state_dict(pre_sd)
-    m = ckpt["model"]
-    if ckpt["method"] == "tric":
-        from tric.methods.tric.cost import Cost
-        from tric.methods.tric.controller import CostController
+    from tric.methods import registry
 
-        try:
-            cost = Cost.from_state_dict(ckpt["state_dict"], K=int(m["K"]), D=int(m["D"]))
-        except (KeyError, ValueError) as exc:
-            raise CheckpointError(resolve_path(path), f"cost parameters do not match the model settings: {exc}") from None
-        if cost.D != pre.dim:
-            raise CheckpointError(resolve_path(path), f"cost has {cost.D} inputs, preprocessing gives {pre.dim}")
-        return CostController(robot, cost, pre, float(m["delta1"]), float(m["delta2"]))
-    if ckpt["method"] in ("dpl_mse", "dpl_howard"):
-        from tric.methods.dpl.policy import Policy
-        from tric.methods.dpl.controller import PolicyController
-
-        try:
-            policy = Policy.from_state_dict(ckpt["state_dict"])
-        except (KeyError, ValueError) as exc:
-            raise CheckpointError(resolve_path(path), f"policy parameters do not match: {exc}") from None
-        return PolicyController(robot, policy, pre, float(m["precision"]), int(m["record_every"]), name=ckpt["method"])
-    raise CheckpointError(resolve_path(path), f"unknown method {ckpt['method']!r}")
+    name = ckpt["method"]
+    try:
+        method = registry.get(name)
+    except KeyError:
+        method = None
+    if method is None or method.rebuild is None:
+        raise CheckpointError(resolve_path(path), f"unknown method {name!r} (trained methods: {', '.join(registry.names(trained=True))})")
+    try:
+        return method.rebuild(robot, dict(ckpt["model"]), ckpt["state_dict"], pre)
+    except (KeyError, ValueError) as exc:
+        raise CheckpointError(resolve_path(path), f"{name} parameters do not match the model settings: {exc}") from None

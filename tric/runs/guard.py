@@ -15,7 +15,7 @@ function is ``main_guard(fn, cfg)``:
 ``TRIC_DEBUG=1`` in the environment shows the traceback instead.
 
 Run directories never collide: ``hydra.run.dir`` and ``hydra.sweep.dir`` go through the
-``unique_dir`` resolver (:func:`unique_dir`), which creates the directory exclusively and
+``unique_dir`` resolver (:func:`tric.core.paths.unique_dir`), which creates the directory exclusively and
 appends ``_2``, ``_3``, ... when a run started in the same second has it already.
 """
 
@@ -25,9 +25,9 @@ import os
 import sys
 from pathlib import Path
 
-DEBUG_ENV = "TRIC_DEBUG"
+from tric.core.paths import register_resolvers  # the run directories' resolvers (${unique_dir:...})
 
-_UNIQUE: dict = {}
+DEBUG_ENV = "TRIC_DEBUG"
 
 
 def debug() -> bool:
@@ -41,37 +41,7 @@ def one_line(exc: BaseException, limit: int = 600) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def unique_dir(base: str) -> str:
-    """Create ``base`` (or ``base_2``, ``base_3``, ...: the first that does not exist) and return it.
-
-    ``os.mkdir`` is atomic: two processes asking for the same ``base`` in the same second get
-    two directories. Within one process the same ``base`` always gives the same answer (Hydra
-    resolves the interpolation more than once).
-    """
-    if base in _UNIQUE:
-        return _UNIQUE[base]
-    p = Path(base)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    for k in range(1, 10_000):
-        cand = p if k == 1 else p.with_name(f"{p.name}_{k}")
-        try:
-            os.mkdir(cand)
-        except FileExistsError:
-            continue
-        _UNIQUE[base] = str(cand)
-        return str(cand)
-    raise RuntimeError(f"{base}: no free run directory name")  # pragma: no cover
-
-
-def register_resolvers() -> None:
-    """Register ``${unique_dir:...}`` with OmegaConf (cached: one answer per config)."""
-    from omegaconf import OmegaConf
-
-    if not OmegaConf.has_resolver("unique_dir"):
-        OmegaConf.register_new_resolver("unique_dir", unique_dir, use_cache=True)
-
-
-register_resolvers()
+register_resolvers()  # ${unique_dir:...} and ${tric_name:...} (tric.core.paths)
 
 
 def input_errors() -> tuple:

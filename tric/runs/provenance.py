@@ -17,12 +17,23 @@ from pathlib import Path
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
 """The installed ``tric`` package (its ``*.py`` files are what the keys hash)."""
 
-DATASET_ROOTS = ("tric.runs.dataset", "tric.methods.teacher.controller", "tric.core.world", "tric.core.scenes", "tric.core.robot")
-"""The modules whose code builds a data set (teacher rollouts, features, noisy samples, Eq. (14) weights)."""
+DATASET_ROOTS = ("tric.runs.dataset", "tric.runs.training_data:data_spec", "tric.methods.teacher.method",
+                 "tric.methods.teacher.controller", "tric.core.world", "tric.core.scenes", "tric.core.robot")
+"""The modules whose code builds a data set (teacher rollouts, features, noisy samples, Eq. (14) weights);
+``tric.runs.training_data`` (which also imports the run's settings) by its own file only."""
 
-FIT_ROOTS = DATASET_ROOTS + ("tric.runs.jobs:_fit_once", "tric.methods.tric.fit", "tric.runs.selection", "tric.methods.tric.controller",
+
+def _method_modules() -> tuple[str, ...]:
+    from tric.methods.registry import builtin_modules  # the registry imports them by name, not by an import statement
+
+    return tuple(builtin_modules())
+
+
+FIT_ROOTS = DATASET_ROOTS + ("tric.runs.fitting:fit_method", "tric.methods.registry", *_method_modules(),
+                             "tric.methods.tric.fit", "tric.runs.selection", "tric.methods.tric.controller",
                              "tric.methods.dpl.policy", "tric.methods.dpl.controller", "tric.runs.checkpoint")
-"""The modules whose code trains and selects a fit (``tric.runs.jobs`` itself by its own file only)."""
+"""The modules whose code trains and selects a fit: every registered method folder's ``method`` module
+and what it imports (``tric.runs.fitting`` itself by its own file only: it also reads the run's settings)."""
 
 
 def _module_file(name: str, root: Path) -> Path | None:
@@ -59,8 +70,8 @@ def source_closure(roots, package_dir: Path | None = None) -> list[Path]:
     Parameters
     ----------
     roots : sequence of str
-        Module names (``"tric.runs.dataset"``). ``"tric.runs.jobs:_fit_once"`` adds that module's own
-        file without following its imports (a hub that imports everything).
+        Module names (``"tric.runs.dataset"``). ``"tric.runs.fitting:fit_method"`` adds that module's own
+        file without following its imports (a module that also imports the run's settings and the evaluator).
     package_dir : Path, optional
         Where the package's files are (default: this package).
     """

@@ -37,11 +37,22 @@ from tric.core.paths import conf_dir
 CONF_DIR = conf_dir()
 """The shipped config folder (the keys it declares are known): a checkout's or the wheel's (tric.core.paths)."""
 
-METHODS = ("tric", "dpl_mse", "dpl_howard")
-MODEL_KEYS = {"tric": {"name", "K", "delta1", "delta2", "prune_threshold", "range_floor"},
-              "dpl_mse": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"},
-              "dpl_howard": {"name", "loss", "hidden", "precision", "prune_threshold", "range_floor"}}
-"""The ``model.*`` keys each method reads."""
+
+
+def model_keys() -> dict:
+    """The ``model.*`` keys each trained method reads (``name`` included): the registry's
+    (:mod:`tric.methods.registry`, the fields of each method's settings dataclass)."""
+    from tric.methods import registry
+
+    return {n: set(registry.get(n).keys) for n in registry.names(trained=True)}
+
+
+def _method_keys() -> dict:
+    """``model.name`` and ``evaluate.py``'s ``method``: the registered names (read at each call)."""
+    from tric.methods import registry
+
+    return {"method": Key("str", choices=registry.names(trained=False), null=True),   # evaluate.py
+            "model.name": Key("str", choices=registry.names(trained=True))}
 
 
 class ConfigError(ValueError):
@@ -127,10 +138,8 @@ SCHEMA: dict[str, Key] = {
     # top level
     "seed": _INT0,
     "threads": _INT1,
-    "method": Key("str", choices=("teacher",), null=True),   # evaluate.py
     "checkpoint": Key("str", null=True),                     # evaluate.py
-    # model (conf/model/*.yaml); which keys each method reads: MODEL_KEYS
-    "model.name": Key("str", choices=METHODS),
+    # model (conf/model/*.yaml); model.name and which keys each method reads: the registry (model_keys)
     "model.K": _INT0,
     "model.delta1": _POS,
     "model.delta2": _NONNEG,
@@ -234,9 +243,14 @@ def _key_from_annotation(tp) -> Key:
     return Key("any", null=null)
 
 
-@lru_cache(maxsize=None)
 def full_schema() -> dict:
-    """:data:`SCHEMA` plus the dataclass fields of ``control``, ``teacher`` and ``data`` without an entry."""
+    """:data:`SCHEMA`, the registered methods' names (``model.name``, ``method``) and the dataclass
+    fields of ``control``, ``teacher`` and ``data`` without an entry."""
+    return {**_static_schema(), **_method_keys()}
+
+
+@lru_cache(maxsize=None)
+def _static_schema() -> dict:
     import importlib
 
     out = dict(SCHEMA)
@@ -337,6 +351,9 @@ def validate(cfg, app: str = "train") -> None:
                 continue
             raise ConfigError(f"{key}: unknown key (known top-level keys and groups: "
                               f"{', '.join(sorted(set(CLOSED_GROUPS) | {k for k in schema if '.' not in k}))})")
+        if top == "model" and key.count(".") == 1 and key.split(".")[1] in model_keys().get(
+                (plain.get("model") or {}).get("name"), ()):
+            continue  # a registered method's own key (typed by its settings dataclass, tric.runs.settings)
         if top in CLOSED_GROUPS and key not in declared:
             known = sorted(k.split(".", 1)[1] for k in schema if k.startswith(top + "."))
             raise ConfigError(f"{key}: unknown key (known {top} keys: {', '.join(known)})")
@@ -346,11 +363,12 @@ def validate(cfg, app: str = "train") -> None:
 def _cross_checks(c: dict, app: str) -> None:
     """Rules between keys."""
     model = c.get("model")
-    if isinstance(model, dict) and model.get("name") in MODEL_KEYS:
-        extra = sorted(set(model) - MODEL_KEYS[model["name"]])
+    keys = model_keys()
+    if isinstance(model, dict) and model.get("name") in keys:
+        extra = sorted(set(model) - keys[model["name"]])
         if extra:
             raise ConfigError(f"model.{extra[0]}: not a setting of model {model['name']} "
-                              f"(its keys: {', '.join(sorted(MODEL_KEYS[model['name']]))})")
+                              f"(its keys: {', '.join(sorted(keys[model['name']]))})")
     data = c.get("data")
     if isinstance(data, dict):
         if isinstance(data.get("M"), int) and isinstance(data.get("M_build"), int) and data["M"] > data["M_build"]:
@@ -362,6 +380,10 @@ def _cross_checks(c: dict, app: str) -> None:
     if app == "evaluate":
         if c.get("checkpoint") and c.get("method"):
             raise ConfigError(f"checkpoint={c['checkpoint']!r} and method={c['method']!r}: give one of them, not both")
-        if not c.get("checkpoint") and c.get("method") != "teacher":
-            raise ConfigError(f"method={c.get('method')!r}: evaluate.py needs checkpoint=RUN_DIR or method=teacher")
+        from tric.methods import registry
+
+        untrained = registry.names(trained=False)
+        if not c.get("checkpoint") and c.get("method") not in untrained:
+            raise ConfigError(f"method={c.get('method')!r}: evaluate.py needs checkpoint=RUN_DIR or "
+                              f"method={'|'.join(untrained)}")
 

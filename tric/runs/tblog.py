@@ -221,8 +221,8 @@ class RunLogger:
     def log_run(self, cfg, method, parts, results, ro, sb, robot, scenes, pictures: bool = True) -> None:
         """Everything after training: weights, feature figures, grasps, eval metrics, hparams."""
         metrics = self._eval_scalars(results)
-        if parts["method"] == "tric":
-            cost = method.cost
+        cost = getattr(method, "cost", None)  # a learned cost (TRIC): its weights and feature scores
+        if cost is not None and hasattr(cost, "scores"):
             if self.writer is not None:
                 for pname, p in cost.named_parameters():
                     self.writer.add_histogram(f"weights/{pname}", p.detach().cpu(), 0)
@@ -269,14 +269,29 @@ class _NullWriter:
 
 
 def hparam_dict(cfg, method_name: str) -> dict:
-    """The run's HParams: ``method`` and every :data:`HPARAMS` key the config has (scalars only)."""
-    from omegaconf import OmegaConf
+    """The run's HParams: ``method`` and every :data:`HPARAMS` key the config has (scalars only).
 
+    ``cfg``: the composed config or its plain dict. A ``model.*`` key is left out for a method
+    that does not read it (its registered keys, :mod:`tric.methods.registry`).
+    """
+    from omegaconf import DictConfig, OmegaConf
+
+    from tric.methods import registry
+
+    try:
+        model_keys = registry.get(str(method_name)).keys
+    except KeyError:
+        model_keys = frozenset()
     hp = {"method": str(method_name)}
     for col, key in HPARAMS.items():
-        if key == "model.K" and method_name not in ("tric",):
-            continue  # K is TRIC's; a DPL run has none
-        v = OmegaConf.select(cfg, key, default=None) if not isinstance(cfg, dict) else None
+        if key.startswith("model.") and key.split(".", 1)[1] not in model_keys:
+            continue  # e.g. K is TRIC's; a DPL run has none
+        if isinstance(cfg, DictConfig):
+            v = OmegaConf.select(cfg, key, default=None)
+        else:
+            v = cfg
+            for part in key.split("."):
+                v = v.get(part) if isinstance(v, dict) else None
         if v is None:
             continue
         if isinstance(v, (bool, int, float, str)):

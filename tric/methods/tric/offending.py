@@ -21,16 +21,12 @@ from __future__ import annotations
 
 import torch
 
-from tric.core.control import ControllerConfig
 from tric.methods.tric.loss import Steps, sample_weights
 
 
-def rollout_states(method, scenes, world, ctrl: ControllerConfig, count: int) -> torch.Tensor:
-    """(N, count, 14) states of the method's rollouts on the scenes, evenly spread in time (end included)."""
-    from tric.runs.evaluation import run_method
-
-    ro, _ = run_method(method, scenes, world, ctrl)
-    rec = ro.recorded(ctrl.record_every)  # (N, T+1, 14)
+def recorded_states(ro, record_every: int, count: int) -> torch.Tensor:
+    """(N, count, 14) states of a rollout ``ro`` (its recorded states every ``record_every`` cycles), evenly spread in time (end included)."""
+    rec = ro.recorded(record_every)  # (N, T+1, 14)
     idx = torch.linspace(1, rec.shape[1] - 1, count).round().long().unique()
     return rec[:, idx]
 

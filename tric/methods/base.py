@@ -1,0 +1,191 @@
+"""The method protocol: what the runs need of a method, as one :class:`Method` record per method.
+
+A method is a folder under ``tric/methods/`` whose ``method.py`` registers one or more
+:class:`Method` records with :func:`tric.methods.registry.register`, plus (for a trained method)
+one ``conf/model/NAME.yaml`` whose ``name:`` is the registered name. The runs
+(:mod:`tric.runs`) never compare method names: they look the record up
+(:func:`tric.methods.registry.get`) and call it.
+
+* :attr:`Method.settings`: the dataclass of its config group (``model.*`` for a trained method,
+  ``teacher.*`` for the teacher), parsed once at the entry point (:meth:`Method.parse`);
+* :attr:`Method.fit`: how to train it on the data set (``None``: nothing to train, e.g. the teacher);
+* :attr:`Method.build`: how to make its controller from its settings alone (untrained methods);
+* :attr:`Method.rebuild`: how to make its controller from a checkpoint's ``model`` hyper-parameters,
+  ``state_dict`` and feature preprocessing (trained methods; the checkpoint's ``method`` entry is
+  the registered name).
+
+A controller is any object with ``name``, ``tasks_for(sb, world)`` and optionally
+``merit_for(sb, world)`` (:func:`tric.runs.evaluation.run_method`); a trained one also has ``pre``
+(its :class:`tric.core.features.FeaturePreprocessor`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    """The ``model.*`` keys every trained method reads: the feature preprocessing (Sec. 4.1).
+
+    A method's own settings dataclass derives from this one and adds its keys.
+    """
+
+    prune_threshold: float = 0.98   # correlation above which a feature is redundant (Sec. 4.1)
+    range_floor: float = 0.0        # m: features with a smaller range are divided by it (FeaturePreprocessor)
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """``conf/loss/default.yaml``: the weights of Eq. (11) and how the terms are averaged."""
+
+    alpha_n: float = 2.0     # Eq. (11): weight of L_n (Eq. 13)
+    alpha_g: float = 0.4     # Eq. (11): weight of L_g (Eq. 16)
+    alpha_w: float = 0.001   # Eq. (11): weight of the L1 term
+    reduction: str = "mean"  # mean or sum over the samples
+
+    @classmethod
+    def from_dict(cls, d) -> "LossConfig":
+        from tric.core.settings import checked_fields
+
+        return cls(**checked_fields(cls, d, "loss"))
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """``conf/train/default.yaml``: the training loop around a method's fit."""
+
+    iterations: int = 100        # optimiser iterations (TRIC: L-BFGS, the paper's 100)
+    restarts: int = 1            # initialisations trained; the best imitation is kept (tric.runs.selection)
+    offending_rounds: int = 0    # TRIC: retrain with the controller's rollouts as extra samples
+    offending_states: int = 10   # rollout states per scene added in each round
+    cache: bool = False          # reuse an identical earlier fit (tric.runs.fitting.fit_cache_path)
+
+    @classmethod
+    def from_dict(cls, d) -> "TrainConfig":
+        from tric.core.settings import checked_fields
+
+        out = cls(**checked_fields(cls, d, "train"))
+        if out.restarts < 1:
+            raise ValueError(f"train.restarts={out.restarts} must be >= 1")
+        return out
+
+
+@dataclass(frozen=True)
+class FitContext:
+    """Everything one training of a method sees (built by :func:`tric.runs.fitting.fit_method`).
+
+    Attributes
+    ----------
+    robot, world :
+        :class:`tric.core.robot.Robot`, :class:`tric.core.world.World`.
+    ds :
+        The demonstrations trained on (:class:`tric.runs.dataset.DemoSet`).
+    pre :
+        The fitted :class:`tric.core.features.FeaturePreprocessor`.
+    M : int
+        Noisy samples per step used (``data.M``).
+    settings :
+        The method's settings (an instance of :attr:`Method.settings`).
+    loss, train : LossConfig, TrainConfig
+    ctrl :
+        The run's :class:`tric.core.control.ControllerConfig`.
+    seed : int
+        This restart's initialisation seed.
+    callback : callable or None
+        Per-iteration progress callback (``callback(iteration, history, seconds, evaluations)``).
+    rollout : callable
+        ``rollout(controller) -> Rollout``: the controller rolled out on the training scenes from
+        the home posture with ``ctrl`` (for methods that train on their own rollouts).
+    """
+
+    robot: Any
+    world: Any
+    ds: Any
+    pre: Any
+    M: int
+    settings: Any
+    loss: LossConfig
+    train: TrainConfig
+    ctrl: Any
+    seed: int
+    callback: Callable | None = None
+    rollout: Callable | None = None
+
+
+@dataclass
+class Fit:
+    """What one training returns: the controller and what its checkpoint holds.
+
+    ``hparams`` (plain numbers) and ``state_dict`` (tensors) are what :attr:`Method.rebuild`
+    gets back from the checkpoint; ``history`` has ``"total"`` (a list, last = final loss) or
+    ``"final_loss"``.
+    """
+
+    controller: Any
+    hparams: dict
+    state_dict: dict
+    history: dict
+
+
+@dataclass(frozen=True)
+class Method:
+    """One registered method (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+        The registered name: ``model.name`` in ``conf/model/*.yaml`` (trained methods), ``method=``
+        of ``evaluate.py`` (untrained ones), the checkpoint's ``method`` entry, ``method.name`` of
+        the controller and the results.
+    settings : dataclass type
+        The settings of its config group; its fields are the keys the group accepts.
+    group : str
+        The config group the settings come from: ``"model"`` or (the teacher) ``"teacher"``.
+    fit : callable, optional
+        ``fit(ctx: FitContext) -> Fit``. None: nothing to train.
+    rebuild : callable, optional
+        ``rebuild(robot, hparams: dict, state_dict: dict, pre) -> controller``; raises ValueError
+        or KeyError when the entries do not fit together.
+    build : callable, optional
+        ``build(robot, settings) -> controller`` for an untrained method.
+    iterations : callable, optional
+        ``iterations(settings, train: TrainConfig) -> int``: the progress bar's length per restart
+        (a method whose fit calls ``ctx.callback`` once per iteration).
+    validate : callable, optional
+        ``validate(settings) -> None``: cross-field checks, raising ValueError naming the key.
+    """
+
+    name: str
+    settings: type
+    group: str = "model"
+    fit: Callable | None = None
+    rebuild: Callable | None = None
+    build: Callable | None = None
+    iterations: Callable | None = None
+    validate: Callable | None = None
+
+    @property
+    def trained(self) -> bool:
+        """Whether it is trained on the demonstrations (``train.py model=NAME``)."""
+        return self.fit is not None
+
+    @property
+    def keys(self) -> frozenset:
+        """The keys its config group accepts (``name`` included for ``model``)."""
+        fields = {f.name for f in dataclasses.fields(self.settings)}
+        return frozenset(fields | ({"name"} if self.group == "model" else set()))
+
+    def parse(self, d: Mapping | None):
+        """Its settings from the plain config group ``d`` (``name`` dropped); ValueError naming the key."""
+        d = {k: v for k, v in dict(d or {}).items() if k != "name" or self.group != "model"}
+        unknown = set(d) - set(self.keys)
+        if unknown:
+            raise ValueError(f"unknown setting(s) {sorted(unknown)} for {self.name}; known: {sorted(self.keys)}")
+        from_dict = getattr(self.settings, "from_dict", None)
+        out = from_dict(d) if from_dict is not None else self.settings(**d)
+        if self.validate is not None:
+            self.validate(out)
+        return out

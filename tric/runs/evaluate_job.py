@@ -1,0 +1,61 @@
+"""``python evaluate.py``: score an untrained method (the teacher) or a checkpoint on a scene set."""
+
+from __future__ import annotations
+
+from tric.runs.evaluation import evaluate as run_evaluation
+from tric.runs.evaluation import format_table, write_json
+from tric.runs.scenesets import eval_scenes
+from tric.runs.settings import as_settings, eval_settings, planner_config
+from tric.runs.setup import log, output_dir, say, setup
+
+
+def evaluate_method(s, method, scenes, world, ctrl):
+    """The one evaluator, through the global planner when ``planner=ompl`` (:mod:`tric.runs.planning`).
+
+    ``s``: :class:`tric.runs.settings.RunSettings`, or a raw config (its ``planner`` and ``eval`` groups).
+    """
+    from tric.runs.settings import RunSettings
+
+    if isinstance(s, RunSettings):
+        pcfg, ev = s.planner, s.eval
+    else:
+        pcfg, ev = planner_config(s.get("planner")), eval_settings(s.get("eval") or {})
+    if pcfg.name == "none":
+        return run_evaluation(method, scenes, world, ctrl, **ev.physics_kwargs())
+    from tric.runs.planning import evaluate_planned
+
+    return evaluate_planned(method, scenes, world, ctrl, pcfg, **ev.physics_kwargs())
+
+
+def evaluate(cfg, out_dir=None, progress=True) -> float:
+    """``python evaluate.py``: score ``method=NAME`` (an untrained registered method) or ``checkpoint=RUN``
+    on ``scene`` / ``eval.scenes_file``. Returns the mean grasp error."""
+    from tric.core.progress import set_enabled
+    from tric.runs.checkpoint import controller_from_checkpoint
+    from tric.runs.tblog import RunLogger
+    from tric.runs.artifacts import write_rollout
+
+    out = output_dir(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    set_enabled(progress)
+    log.info("run directory: %s", out)
+    s = as_settings(cfg, "evaluate")
+    robot, world = setup(s)
+    if s.checkpoint:
+        method, _ = controller_from_checkpoint(s.checkpoint, robot)
+    else:
+        method = s.method.build(robot, s.method.parse(s.raw.get(s.method.group)))
+    scenes = eval_scenes(s, default=s.scene, robot=robot)
+    log.info("evaluating %s on %d scenes (%d control cycles)", method.name, len(scenes), s.control.steps)
+    results, ro, sb = evaluate_method(s, method, scenes, world, s.control)
+    write_json(results, out / "results.json")
+    logger = RunLogger(out, enabled=s.tensorboard)
+    try:
+        logger.log_config(s.config_yaml)
+        write_rollout(method, results, ro, sb, world, scenes, out, logger)
+        logger.log_evaluation(method, results, ro, sb, robot, scenes, pictures=s.eval.pictures, cfg=s.raw)
+    finally:
+        logger.close()
+    say(format_table(results))
+    say(f"run directory: {out}")
+    return float(results["summary"]["grasp_error_mean"])

@@ -1,0 +1,203 @@
+"""The run's settings: the composed Hydra config parsed once, at the entry point, into typed objects.
+
+:func:`parse` turns the config of ``train.py`` or ``evaluate.py`` into one frozen
+:class:`RunSettings` (each group into its dataclass: :class:`tric.core.control.ControllerConfig`,
+:class:`tric.methods.teacher.controller.TeacherConfig`, :class:`tric.runs.dataset.DataConfig`,
+the method's own settings from the registry, ...). :func:`tric.runs.train_job.train` and
+:func:`tric.runs.evaluate_job.evaluate` parse it once and pass it down; nothing below them reads
+the config again. A bad value is one :class:`tric.runs.schema.ConfigError` naming the group.
+
+The helpers of the jobs (``dataset``, ``fit_method``, ...) also accept a raw config (tests, the
+Fig. 7 comparison): :func:`as_settings` parses it there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from tric.core.control import ControllerConfig
+from tric.methods.base import LossConfig, Method, TrainConfig
+from tric.methods.teacher.controller import TeacherConfig
+from tric.runs.dataset import DataConfig
+from tric.runs.schema import ConfigError
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    """``conf/robot/NAME.yaml`` as :func:`tric.runs.setup.setup` reads it."""
+
+    name: str
+    urdf: str | None
+    dof: int
+    landmarks: tuple
+    collision: dict = field(default_factory=dict)   # keyword arguments of tric.core.world.World
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """``conf/eval/default.yaml``."""
+
+    scenes: str = "validation"
+    scenes_file: str | None = None
+    pictures: bool = True
+    physics: Any = None                  # tric.core.physics.PhysicsConfig when eval.physics=true, else None
+    success_criterion: str = "geometric"
+
+    def physics_kwargs(self) -> dict:
+        """``physics`` and ``success_criterion`` for :func:`tric.runs.evaluation.evaluate`."""
+        return {"physics": self.physics, "success_criterion": self.success_criterion}
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Everything a run reads, typed (see the module docstring).
+
+    ``raw`` is the resolved config as plain data (cache keys hash it; ``config_yaml`` is written
+    into checkpoints and TensorBoard).  ``method`` is the registered method of ``model.name``
+    (train) or ``method=`` (evaluate of an untrained method); ``model`` its settings.
+    """
+
+    app: str
+    raw: dict
+    config_yaml: str
+    threads: int
+    robot: RobotSettings
+    control: ControllerConfig
+    teacher: TeacherConfig
+    eval: EvalSettings
+    planner: Any
+    tensorboard: bool
+    scene: dict
+    seed: int = 0
+    data: DataConfig | None = None
+    method: Method | None = None
+    model: Any = None
+    loss: LossConfig | None = None
+    train: TrainConfig | None = None
+    feature_joints: bool = False
+    checkpoint: str | None = None
+
+
+def plain(cfg) -> dict:
+    """A DictConfig (resolved) or a mapping as plain dicts and lists."""
+    from omegaconf import DictConfig, OmegaConf
+
+    if isinstance(cfg, DictConfig):
+        return OmegaConf.to_container(cfg, resolve=True)
+    return dict(cfg) if cfg is not None else {}
+
+
+def _group(what: str, fn, *args):
+    try:
+        return fn(*args)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{what}: {exc}") from None
+
+
+def controller_config(group) -> ControllerConfig:
+    """The ``control`` group as :class:`ControllerConfig`."""
+    return _group("control", ControllerConfig.from_dict, plain(group))
+
+
+def teacher_config(group) -> TeacherConfig:
+    return _group("teacher", TeacherConfig.from_dict, plain(group))
+
+
+def data_config(group) -> DataConfig:
+    return _group("data", DataConfig.from_dict, plain(group))
+
+
+def planner_config(group):
+    """The ``planner`` group (:class:`tric.runs.planning.PlannerConfig`); ``planner: none`` when absent."""
+    from tric.runs.planning import PlannerConfig
+
+    return _group("planner", PlannerConfig.from_dict, plain(group) if group is not None else {"name": "none"})
+
+
+def eval_settings(group) -> EvalSettings:
+    """``eval.*``, with ``eval.physics`` and ``eval.success`` checked together."""
+    from tric.core.physics import PhysicsConfig
+    from tric.runs.evaluation import SUCCESS_CRITERIA
+
+    e = plain(group)
+    physics = e.get("physics", False)
+    if not isinstance(physics, bool):
+        raise ConfigError(f"eval.physics must be true or false, got {physics!r}")
+    crit = e.get("success", "geometric")
+    if crit not in SUCCESS_CRITERIA:
+        raise ConfigError(f"eval.success must be one of {list(SUCCESS_CRITERIA)}, got {crit!r}")
+    if crit != "geometric" and not physics:
+        raise ConfigError(f"eval.success={crit} needs the physics hold test: set eval.physics=true, "
+                          f"or eval.success=geometric to score without it")
+    return EvalSettings(scenes=str(e.get("scenes", "validation")), scenes_file=e.get("scenes_file") or None,
+                        pictures=bool(e.get("pictures", True)), physics=PhysicsConfig() if physics else None,
+                        success_criterion=crit)
+
+
+def method_and_model(model_group) -> tuple[Method, Any]:
+    """The registered method of ``model.name`` and its settings parsed from ``model.*``."""
+    from tric.methods import registry
+
+    m = plain(model_group)
+    name = m.get("name")
+    trained = registry.names(trained=True)
+    if not isinstance(name, str) or name not in trained:
+        raise ConfigError(f"model.name={name!r}: unknown method (expected one of {trained})")
+    method = registry.get(name)
+    unknown = set(m) - method.keys
+    if unknown:
+        raise ConfigError(f"model: unknown setting(s) {sorted(unknown)} for {name}; known: {sorted(method.keys)}")
+    return method, _group("model", method.parse, m)
+
+
+def robot_settings(group) -> RobotSettings:
+    r = plain(group)
+    try:
+        return RobotSettings(name=str(r.get("name", "")), urdf=r.get("urdf") or None, dof=int(r["dof"]),
+                             landmarks=tuple(r["landmarks"]), collision=dict(r.get("collision") or {}))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"robot: {exc}") from None
+
+
+def parse(cfg, app: str | None = None) -> RunSettings:
+    """The typed settings of a composed config (``app``: ``"train"`` or ``"evaluate"``; default: guessed
+    from the config: ``model`` present means train)."""
+    from omegaconf import OmegaConf
+
+    raw = plain(cfg)
+    raw = {k: v for k, v in raw.items() if k != "hydra"}
+    app = app or ("train" if "model" in raw else "evaluate")
+    common = dict(app=app, raw=raw, config_yaml=OmegaConf.to_yaml(cfg, resolve=True) if not isinstance(cfg, dict)
+                  else OmegaConf.to_yaml(OmegaConf.create(raw)),
+                  threads=int(raw.get("threads", 1)), robot=robot_settings(raw.get("robot", {})),
+                  control=controller_config(raw.get("control")), teacher=teacher_config(raw.get("teacher")),
+                  eval=eval_settings(raw.get("eval") or {}), planner=planner_config(raw.get("planner")),
+                  tensorboard=bool((raw.get("logger") or {}).get("tensorboard", False)), scene=dict(raw.get("scene") or {}))
+    if app == "train":
+        method, model = method_and_model(raw.get("model"))
+        return RunSettings(**common, seed=int(raw.get("seed", 0)), data=data_config(raw.get("data")),
+                           method=method, model=model, loss=_group("loss", LossConfig.from_dict, raw.get("loss")),
+                           train=_group("train", TrainConfig.from_dict, raw.get("train")),
+                           feature_joints=bool((raw.get("features") or {}).get("joints", False)))
+    return RunSettings(**common, checkpoint=raw.get("checkpoint") or None, method=_untrained(raw))
+
+
+def _untrained(raw: dict) -> Method | None:
+    """``method=NAME`` of ``evaluate.py``: a registered untrained method (or None with a checkpoint)."""
+    from tric.methods import registry
+
+    name, ckpt = raw.get("method"), raw.get("checkpoint")
+    if ckpt and name:
+        raise ConfigError(f"checkpoint={ckpt!r} and method={name!r}: give one of them, not both")
+    if ckpt:
+        return None
+    untrained = registry.names(trained=False)
+    if name not in untrained:
+        raise ConfigError(f"evaluate.py needs checkpoint=RUN_DIR or method={'|'.join(untrained)} (got method={name!r})")
+    return registry.get(name)
+
+
+def as_settings(cfg, app: str | None = None) -> RunSettings:
+    """``cfg`` if it is parsed already, else :func:`parse` ``(cfg, app)``."""
+    return cfg if isinstance(cfg, RunSettings) else parse(cfg, app)

@@ -1,0 +1,47 @@
+"""What every job starts with: threads, the robot and its world, the run directory, the run's story."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import torch
+
+from tric.core.robot import Robot
+from tric.core.world import World
+
+log = logging.getLogger("tric.runs.jobs")
+"""The run's story (Hydra writes it to ``<run dir>/train.log`` / ``evaluate.log`` and the console)."""
+
+
+def say(text: str) -> None:
+    """Log ``text``; print it too when no logging handler is set up (outside a Hydra app)."""
+    log.info(text)
+    if not logging.getLogger().handlers:
+        print(text, flush=True)
+
+
+def output_dir(out_dir=None) -> Path:
+    """``out_dir``, else Hydra's run directory, else the current folder."""
+    if out_dir is not None:
+        return Path(out_dir)
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except Exception:  # noqa: BLE001 - outside a Hydra app
+        return Path.cwd()
+
+
+def setup(s):
+    """Threads, robot and world of :class:`tric.runs.settings.RunSettings` ``s`` (or a raw config)."""
+    from tric.runs.settings import RunSettings, plain, robot_settings
+
+    if isinstance(s, RunSettings):
+        threads, rs = s.threads, s.robot
+    else:
+        threads, rs = int(plain(s).get("threads", 1)), robot_settings(s.robot if hasattr(s, "robot") else s["robot"])
+    torch.set_num_threads(threads)
+    robot = Robot.load(rs.urdf or None, landmarks=list(rs.landmarks), dof=int(rs.dof))
+    world = World(robot, **rs.collision)
+    return robot, world
