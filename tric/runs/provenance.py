@@ -46,14 +46,22 @@ def _module_file(name: str, root: Path) -> Path | None:
     return None
 
 
+PACKAGE = __name__.split(".")[0]
+"""The package's import name (``tric``)."""
+
+
+def _in_package(module: str) -> bool:
+    return module.split(".")[0] == PACKAGE
+
+
 def _imports(path: Path) -> set[str]:
     """The ``tric.*`` modules that ``path`` imports anywhere in its body."""
     out = set()
     for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
         if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names if a.name == "tric" or a.name.startswith("tric."))
+            out.update(a.name for a in node.names if _in_package(a.name))
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            if node.module == "tric" or node.module.startswith("tric."):
+            if _in_package(node.module):
                 out.add(node.module)
                 out.update(f"{node.module}.{a.name}" for a in node.names)  # from tric.core import physics
     parents = set()
