@@ -3,7 +3,7 @@
 # the teacher on the test sets, then RESULTS.md (python -m tric.reports.report). Usage: bash benchmarks/reproduce.sh [OUT]
 # Data sets and fits are cached in OUT/cache, empty at the start: every data set is built and
 # every distinct fit trained once during the run (train.cache=true: sweeps that score the same
-# model on other scenes, e.g. Fig. 7 and the obstacle, reuse the fit; tric.runs.jobs.fit_cache_path).
+# model on other scenes, e.g. Fig. 7 and the obstacle, reuse the fit; tric.runs.fitting.fit_cache_path).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-multirun/reproduce}

@@ -17,7 +17,7 @@ and keeps the one with the lowest mean ``e_i`` over the training scenes.
 
 Only the demonstrations enter: no evaluation scene, no grasp metric, no teacher task variable.
 The selection applies to every method (TRIC and the DPL baselines alike, through
-:func:`tric.runs.jobs.fit_method`).
+:func:`tric.runs.fitting.fit_method`).
 """
 
 from __future__ import annotations

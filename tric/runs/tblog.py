@@ -154,7 +154,7 @@ class RunLogger:
     def log_restarts(self, hist: dict) -> None:
         """The kept training's per-iteration scalars and every restart's selection numbers.
 
-        ``hist`` is :func:`tric.runs.jobs.fit_method`'s history. Unless the kept training already
+        ``hist`` is :func:`tric.runs.fitting.fit_method`'s history. Unless the kept training already
         wrote its curves live into the run (one restart), a TRIC history's iterations are
         replayed through :meth:`training_callback` (the same tags); ``select/imitation_error``
         and ``select/final_loss`` get one point per restart (step = restart index),

@@ -8,7 +8,7 @@ button steps through it); the panel shows the scene's grasp error, success, and 
 cycle the learned cost f, the fingertip distance to the target and the clearance.
 
 It reads ``rollout.npz`` of the run directory, which ``train.py`` and ``evaluate.py`` write
-after their evaluation (:func:`tric.runs.jobs._after_evaluation`): ``q`` (B, T+1, 14) every
+after their evaluation (:func:`tric.runs.artifacts.write_rollout`): ``q`` (B, T+1, 14) every
 control cycle of every scene in ``joint_names`` order, ``names``, ``scenes`` (scene-file
 format), ``grasp_error``, ``success`` and the ``curve_*`` arrays (B, T+1).
 """
