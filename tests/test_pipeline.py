@@ -244,9 +244,13 @@ def test_unknown_model_key_is_refused(work, tric_run, robot_world):
     """``+model.KK=3`` composes (Hydra appends it) but must not be silently ignored."""
     from tric.runs.jobs import ConfigError, dataset, fit_method
 
+    from tric.runs.settings import parse
+
     cfg = _compose("config", _train_overrides(work, "+model.KK=3"))
+    with pytest.raises(ConfigError, match="KK"):  # refused where the config is parsed, before any work
+        parse(cfg)
     robot, world = robot_world
-    ds, used, dcfg = dataset(cfg, robot, world, progress=False)  # cached by tric_run
+    ds, used, dcfg = dataset(_compose("config", _train_overrides(work)), robot, world, progress=False)  # cached by tric_run
     with pytest.raises(ConfigError, match="KK"):
         fit_method(cfg, robot, world, ds.subset(used), dcfg)
 
