@@ -89,10 +89,12 @@ def plain(cfg) -> dict:
 
 
 def _group(what: str, fn, *args):
+    """``fn(*args)``; its TypeError / ValueError as a ConfigError naming the group (unless it names a key of it)."""
     try:
         return fn(*args)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{what}: {exc}") from None
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(f"{what}.") else f"{what}: {msg}") from None
 
 
 def controller_config(group) -> ControllerConfig:
