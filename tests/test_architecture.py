@@ -158,7 +158,7 @@ class HomeSettings:
 
     prune_threshold: float = 0.98
     range_floor: float = 0.0
-    precision: float = 10.0   # of its one task: stay where you are
+    stay_precision: float = 10.0   # of its one task: stay where you are (a key no shipped method has)
 
 
 class HomeController:
@@ -187,7 +187,7 @@ def _home_method():
     from tric.methods.base import Fit, Method
 
     def fit(ctx):
-        hp = {"precision": float(ctx.settings.precision), "D": ctx.pre.dim}
+        hp = {"precision": float(ctx.settings.stay_precision), "D": ctx.pre.dim}
         return Fit(HomeController(ctx.robot, ctx.pre, hp["precision"]), hp, {"seed": torch.tensor([ctx.seed])},
                    {"final_loss": 0.0})
 
@@ -241,7 +241,7 @@ def test_a_registered_toy_method_trains_and_evaluates_through_the_jobs(tmp_path,
     cfg = _compose("config", ["scene=file", f"scene.path={tmp_path / 'scenes.yaml'}", "data.N=2", "data.M_build=4",
                               "data.M=4", "train.restarts=2", f"data.cache_dir={tmp_path / 'cache'}", *common])
     with open_dict(cfg):
-        cfg.model = {"name": "home", "precision": 3.0, "prune_threshold": 0.98, "range_floor": 0.3}
+        cfg.model = {"name": "home", "stay_precision": 3.0, "prune_threshold": 0.98, "range_floor": 0.3}
     validate(cfg, "train")  # the schema knows the registered method and its keys
     with open_dict(cfg):
         cfg.model.bogus = 1
@@ -249,6 +249,11 @@ def test_a_registered_toy_method_trains_and_evaluates_through_the_jobs(tmp_path,
         validate(cfg, "train")
     with open_dict(cfg):
         del cfg.model["bogus"]
+        cfg.model.stay_precision = "high"
+    with pytest.raises(ConfigError, match="model.stay_precision='high': expected a finite number"):
+        validate(cfg, "train")  # typed from the toy's settings dataclass
+    with open_dict(cfg):
+        cfg.model.stay_precision = 3.0
 
     run = tmp_path / "run"
     err = train(cfg, out_dir=run, progress=False)

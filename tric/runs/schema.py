@@ -47,6 +47,15 @@ def model_keys() -> dict:
     return {n: set(registry.get(n).keys) for n in registry.names(trained=True)}
 
 
+def _method_field(method: str, key: str):
+    """The :class:`Key` of field ``key`` of registered method ``method``'s settings (from its annotation), or None."""
+    from tric.methods import registry
+
+    if method not in registry.names(trained=True) or key not in registry.get(method).keys or key == "name":
+        return None
+    return _key_from_annotation(typing.get_type_hints(registry.get(method).settings).get(key))
+
+
 def _method_keys() -> dict:
     """``model.name`` and ``evaluate.py``'s ``method``: the registered names (read at each call)."""
     from tric.methods import registry
@@ -351,9 +360,12 @@ def validate(cfg, app: str = "train") -> None:
                 continue
             raise ConfigError(f"{key}: unknown key (known top-level keys and groups: "
                               f"{', '.join(sorted(set(CLOSED_GROUPS) | {k for k in schema if '.' not in k}))})")
-        if top == "model" and key.count(".") == 1 and key.split(".")[1] in model_keys().get(
-                (plain.get("model") or {}).get("name"), ()):
-            continue  # a registered method's own key (typed by its settings dataclass, tric.runs.settings)
+        if top == "model" and key.count(".") == 1:
+            own = _method_field(str((plain.get("model") or {}).get("name")), key.split(".")[1])
+            if own is not None:  # a registered method's own key, typed from its settings dataclass
+                if not own.check(value):
+                    raise ConfigError(f"{key}={value!r}: expected {own.expects()}")
+                continue
         if top in CLOSED_GROUPS and key not in declared:
             known = sorted(k.split(".", 1)[1] for k in schema if k.startswith(top + "."))
             raise ConfigError(f"{key}: unknown key (known {top} keys: {', '.join(known)})")
