@@ -35,6 +35,7 @@ from typing import Callable, NamedTuple, Protocol, Sequence
 
 import torch
 
+from tric.core.kinematics import Clearance, Kinematics
 from tric.core.progress import bar
 
 
@@ -57,21 +58,45 @@ class Task:
     w: torch.Tensor
 
 
-class Clearance(Protocol):
+class ClearanceFn(Protocol):
     """Signed distances used by C_prior and the safety check (see :meth:`tric.core.world.World.clearance_fn`)."""
 
-    def __call__(self, q: torch.Tensor, index: torch.Tensor | None = None, jacobian: bool = True):
-        """Distances for configurations ``q`` (B', n) of scenes ``index`` (B',) (None: row i is scene i).
+    def __call__(self, kin: Kinematics, index: torch.Tensor | None = None, jacobian: bool = True) -> Clearance:
+        """Distances at the configurations of ``kin`` (B' rows) of scenes ``index`` (B',) (None: row i is scene i).
+
+        ``kin`` has the joint axes where ``jacobian`` (:meth:`tric.core.robot.Robot.kinematics`).
 
         Returns
         -------
-        d : (B', P) tensor
-            Signed distances (m); ``+inf`` for padded slots.
-        J : (B', P, n) tensor or None
-            ``dd/dq`` when ``jacobian``.
-        kind : (P,) long tensor
-            :data:`SCENE`, :data:`TARGET` or :data:`SELF` for each pair (selects its margin).
+        Clearance
+            ``d`` (B', P) signed distances (m; ``+inf`` for padded slots); ``J`` (B', P, n) ``dd/dq``
+            when ``jacobian``, else None; ``kind`` (P,) :data:`SCENE`, :data:`TARGET`, :data:`SELF`
+            or :data:`CONTACT` for each pair (selects its margin).
         """
+
+
+class Plan(NamedTuple):
+    """What a method's task function returns for one cycle: its task terms, and what its merit
+    needs of this cycle (e.g. f o phi at q_t, the task targets), handed back to the merit."""
+
+    tasks: Sequence[Task]
+    state: object = None
+
+
+class JointSpace:
+    """A system without frames (joint limits only): :func:`rollout` for methods and clearances that
+    work on ``q`` alone (``Kinematics.T`` is None).
+
+    Parameters
+    ----------
+    lower, upper : (n,) tensors
+    """
+
+    def __init__(self, lower: torch.Tensor, upper: torch.Tensor):
+        self.lower, self.upper = lower, upper
+
+    def kinematics(self, q: torch.Tensor, T=None, axes: bool = True) -> Kinematics:
+        return Kinematics(q)
 
 
 SCENE, TARGET, SELF, CONTACT = 0, 1, 2, 3
@@ -151,7 +176,7 @@ def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=N
     q : (B, n) tensor
     tasks : list of Task
     lower, upper : (n,) tensors
-    clearance : tuple (d (B, P), J (B, P, n), kind (P,)) or None
+    clearance : Clearance or tuple (d (B, P), J (B, P, n), kind (P,)) or None
     cfg : ControllerConfig
 
     Returns
@@ -238,33 +263,38 @@ def margins(kind: torch.Tensor, cfg: ControllerConfig, like: torch.Tensor) -> to
     return m[kind]
 
 
-def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | None = None,
+def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: ClearanceFn | None = None,
             cfg: ControllerConfig = ControllerConfig(), merit: Callable | None = None) -> Rollout:
     """Run the controller for ``cfg.steps`` cycles on a batch of scenes.
 
-    Each cycle: task terms at ``q``, the step of :func:`solve_step`, then the safety check.
-    The full step is tried first (its distances, with Jacobian, are reused by the next cycle);
-    only the scenes where it would bring the clearance below zero (or below its current value,
-    if already in contact) try the smaller fractions of ``cfg.backtrack``, then 0.
+    Each cycle starts from one :class:`tric.core.kinematics.Kinematics` result at ``q`` (FK, joint
+    axes and the distances with their Jacobians), which the method's tasks, its merit and the
+    priors share: task terms, the step of :func:`solve_step`, then the safety check. With a
+    merit, the FK of the candidate step fractions is computed once and handed to the merit; the
+    candidate the cycle takes keeps its rows, so the safety check's distances and the next
+    cycle's tasks compute no FK of their own. The full (or merit-chosen) step is tried first; only
+    the scenes where it would bring the clearance below zero (or below its current value, if
+    already in contact) try the smaller fractions of ``cfg.backtrack``, then 0.
 
     Parameters
     ----------
-    tasks_fn : callable ``(q (B, n), step) -> list[Task]``
+    tasks_fn : callable ``(kin: Kinematics, step) -> list[Task] | Plan``
         The method: the teacher's task set, the learned cost's Eq. (8) term, a policy's step.
     q0 : (B, n) tensor
         Start configurations (the home posture, repeated).
-    robot : Robot
-        For the joint limits. A :class:`tric.core.robot.Robot` also hands the merit's FK of the
-        candidate each cycle takes to the safety check (:meth:`tric.core.robot.Robot.take_rows`), so
-        that a cycle computes FK once; any object with ``lower`` and ``upper`` will do.
-    clearance : Clearance or None
+    robot : Robot or JointSpace
+        The joint limits and ``kinematics(q, T=None, axes=True)`` (:meth:`tric.core.robot.Robot.kinematics`).
+    clearance : ClearanceFn or None
         Bound to the batch of scenes.
     cfg : ControllerConfig
-    merit : callable ``(q_cand (A, B, n), q (B, n)) -> (A, B)`` or None
-        The method's own objective (e.g. Eq. (8) evaluated exactly, not linearised). When
-        given, each cycle first takes the step fraction among ``cfg.merit_fractions`` and 0 with
-        the lowest merit plus :func:`prior_model` (the priors' part of the step's quadratic
-        model), then applies the safety check to it.
+    merit : callable ``(cand: Kinematics, kin: Kinematics, state) -> (A, B)`` or None
+        The method's own objective (e.g. Eq. (8) evaluated exactly, not linearised) at the
+        candidates ``cand`` (A * B rows, fraction-major: row ``a * B + b`` is fraction a of scene
+        b; ``cand.q.view(A, B, n)``; no joint axes), given the cycle's kinematics ``kin`` and the
+        ``state`` of the cycle's :class:`Plan` (None for a plain task list). When given, each
+        cycle first takes the step fraction among ``cfg.merit_fractions`` and 0 with the lowest
+        merit plus :func:`prior_model` (the priors' part of the step's quadratic model), then
+        applies the safety check to it.
 
     Returns
     -------
@@ -272,68 +302,65 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
     """
     lower, upper = robot.lower.to(q0), robot.upper.to(q0)
     q = q0.clone()
-    B = q.shape[0]
+    B, n = q.shape
     rows = torch.arange(B, device=q.device)
     inf = torch.full((B,), float("inf"), dtype=q.dtype, device=q.device)
-    cl = clearance(q, None, True) if clearance is not None else None
-    d_now = cl[0].amin(-1) if cl is not None else inf
+    kin = robot.kinematics(q)
+    if clearance is not None:
+        kin = kin.with_clearance(clearance(kin, None, True))
+    d_now = kin.clearance.d.amin(-1) if clearance is not None else inf
+    margin = margins(kin.clearance.kind, cfg, q) if clearance is not None else None  # fixed for a scene batch
     ones = torch.ones(B, dtype=q.dtype, device=q.device)  # the step fraction where the full step is admissible
     qs, dmins, lms, fracs, acted = [q], [d_now], [limit_margin(q, lower, upper)], [], []
     alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
-    take_rows = getattr(robot, "take_rows", None)  # a Robot carries its FK memo over to the chosen rows
-    kind = margin = None  # the pairs' kinds (fixed for a scene batch) and their margins
     cycles = bar(cfg.steps, f"rollout ({B} scenes)")
     for step in range(cfg.steps):
         cycles.update()
-        tasks = tasks_fn(q, step)
-        if cl is not None and cl[2] is not kind:
-            kind, margin = cl[2], margins(cl[2], cfg, q)
-        pr = _prior_terms(q, lower, upper, cl, cfg, margin)  # shared by the step and the priors' part of the merit
+        plan = tasks_fn(kin, step)
+        tasks, state = (plan.tasks, plan.state) if isinstance(plan, Plan) else (plan, None)
+        pr = _prior_terms(q, lower, upper, kin.clearance, cfg, margin)  # shared by the step and the priors' part of the merit
         dq = _step(q, tasks, pr, cfg)
         if merit is not None:
             trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
-            best = (merit(trial, q) + _prior_cost(fr, dq, pr, cfg)).argmin(0)
+            cand_all = robot.kinematics(trial.reshape(-1, n), axes=False)
+            best = (merit(cand_all, kin, state) + _prior_cost(fr, dq, pr, cfg)).argmin(0)
             dq = dq * fr.index_select(0, best).unsqueeze(-1)
-            # clamp(q + dq): the chosen candidates themselves, so that the FK the merit computed
-            # for them serves the safety check's distances
+            # clamp(q + dq): the chosen candidates themselves, with the FK the merit had
             pick = best * B + rows
-            flat = trial.reshape(-1, q.shape[1])
-            cand = take_rows(flat, pick) if take_rows is not None else flat.index_select(0, pick)
+            cq = cand_all.q.index_select(0, pick)
+            new = robot.kinematics(cq, None if cand_all.T is None else cand_all.T.index_select(1, pick))
         else:
-            cand = torch.clamp(q + dq, lower, upper)
+            new = robot.kinematics(torch.clamp(q + dq, lower, upper))
         raw = q + dq
         clamped = ((raw < lower) | (raw > upper)).any(-1)  # the safety layer's clamp acts on these rows
         frac = ones
-        if clearance is None:
-            q = cand
-        else:
+        if clearance is not None:
             floor = d_now.clamp(max=0.0)
-            cl_new = clearance(cand, None, True)
-            d_new = cl_new[0].amin(-1)
+            new = new.with_clearance(clearance(new, None, True))
+            d_new = new.clearance.d.amin(-1)
             bad = d_new < floor
             clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step
             if bool(bad.any()):
                 idx = rows[bad]
-                q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper)
+                q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper, robot)
                 stuck = f_fix == 0
-                if cfg.recover and cl is not None and bool(stuck.any()):
+                if cfg.recover and bool(stuck.any()):
                     # no fraction of the method's step is admissible: take the priors' own step
                     # (out of the margins that the method's step pushed through), if that is
                     j = idx[stuck]
-                    dq_p = solve_step(q[j], [], lower, upper, (cl[0][j], cl[1][j], cl[2]), cfg)
-                    q_rec, _ = _backtrack(q[j], dq_p, j, floor[j], [1.0] + alphas, clearance, lower, upper)
+                    cl = kin.clearance
+                    dq_p = solve_step(q[j], [], lower, upper, (cl.d[j], cl.J[j], cl.kind), cfg)
+                    q_rec, _ = _backtrack(q[j], dq_p, j, floor[j], [1.0] + alphas, clearance, lower, upper, robot)
                     q_fix = q_fix.clone()
                     q_fix[stuck] = q_rec
-                cand = cand.clone()
                 frac = frac.clone()
-                cand[idx], frac[idx] = q_fix, f_fix
-                sub = clearance(q_fix, idx, True)
-                d_all, J_all = cl_new[0].clone(), cl_new[1].clone()
-                d_all[idx], J_all[idx] = sub[0], sub[1]
-                cl_new = (d_all, J_all, cl_new[2])
-                d_new = d_all.amin(-1)
-            q, cl, d_now = cand, cl_new, d_new
+                frac[idx] = f_fix
+                fix = robot.kinematics(q_fix)
+                new = new.replace_rows(idx, fix.with_clearance(clearance(fix, idx, True)))
+                d_new = new.clearance.d.amin(-1)
+            d_now = d_new
+        kin, q = new, new.q
         qs.append(q)
         dmins.append(d_now)
         lms.append(limit_margin(q, lower, upper))
@@ -344,7 +371,7 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: Clearance | 
                    torch.stack(acted, 1))
 
 
-def _backtrack(q, dq, idx, floor, alphas, clearance, lower, upper):
+def _backtrack(q, dq, idx, floor, alphas, clearance, lower, upper, robot):
     """Largest admissible fraction among ``alphas`` (else 0) for the rows ``idx``."""
     n_b = q.shape[0]
     alphas = sorted(alphas, reverse=True)  # the first admissible is the largest
@@ -353,7 +380,7 @@ def _backtrack(q, dq, idx, floor, alphas, clearance, lower, upper):
     a = torch.tensor(alphas, dtype=q.dtype, device=q.device)
     A = a.numel()
     cand = torch.clamp(q.unsqueeze(0) + a.view(A, 1, 1) * dq.unsqueeze(0), lower, upper)  # (A, b, n)
-    d, _, _ = clearance(cand.reshape(A * n_b, -1), idx.repeat(A), False)
+    d = clearance(robot.kinematics(cand.reshape(A * n_b, -1), axes=False), idx.repeat(A), False).d
     ok = d.min(-1).values.reshape(A, n_b) >= floor.unsqueeze(0)
     first = ok.to(torch.int64).argmax(0)
     take = ok.any(0)

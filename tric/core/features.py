@@ -31,6 +31,7 @@ from typing import Sequence
 import torch
 
 from tric.core.fileio import atomic_torch_save
+from tric.core.kinematics import Kinematics
 from tric.core.robot import LANDMARK_FRAMES, CompiledKernel, Robot, chain_fk, compile_requested
 
 COORDS = ("x", "y", "z", "n")
@@ -176,7 +177,7 @@ class TaskFeatures:
         return _stack_norms(x)
 
     # ------------------------------------------------------------------ public API
-    def __call__(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
+    def __call__(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None = None) -> torch.Tensor:
         """Raw features, Eq. (18).
 
         Parameters
@@ -184,12 +185,14 @@ class TaskFeatures:
         q : (B, 14) tensor
         object_pose : (B, 4, 4) or (4, 4) tensor
             World pose of the target object (landmark a1), same dtype/device as ``q``.
+        kin : Kinematics or None
+            The kinematics of ``q`` if already computed (the control cycle's).
 
         Returns
         -------
         (B, 224) tensor
         """
-        T = self.robot.forward_kinematics(q)
+        T = self.robot.forward_kinematics(q) if kin is None else kin.T
         p, R = self._landmark_poses(T, object_pose)
         return self._append_q(_stack_norms(_pair_vectors(p, R, self._indices(T.device)[1])), q)
 
@@ -262,13 +265,15 @@ class TaskFeatures:
         """
         return self.features_and_jacobian(q, object_pose)[1]
 
-    def features_and_jacobian(self, q: torch.Tensor, object_pose: torch.Tensor):
+    def features_and_jacobian(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None = None):
         """Features and Jacobian from one FK pass.
 
         Parameters
         ----------
         q : (B, 14) tensor
         object_pose : (B, 4, 4) or (4, 4) tensor
+        kin : Kinematics or None
+            The kinematics of ``q`` with the joint axes, if already computed (the control cycle's).
 
         Returns
         -------
@@ -276,13 +281,17 @@ class TaskFeatures:
         J : (B, 224, 14) tensor
         """
         robot = self.robot
-        T = robot.forward_kinematics(q)
+        if kin is None:
+            kin = robot.kinematics(q)
+        elif not kin.has_axes:
+            raise ValueError("features_and_jacobian needs kinematics with the joint axes (robot.kinematics(q, axes=True))")
+        T = kin.T
         B = T.shape[1]
         p, R = self._landmark_poses(T, object_pose)
         L = p.shape[1]
         pidx = self._indices(T.device)[1]
         x = _pair_vectors(p, R, pidx)
-        z, o = robot.joint_axes_world(T)  # (n_chain, B, 3)
+        z, o = kin.z, kin.o  # (n_chain, B, 3)
         nj = z.shape[0]
         # d(p_a - p_b)/dth_j + (p_a - p_b) x w_b = (m_aj - m_bj) z_j x (p_a - o_j): one lever per landmark
         lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3), the object included

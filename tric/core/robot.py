@@ -9,9 +9,9 @@ the library does not do are done here:
 * Chains are built in float32; ``.to(float64)`` keeps float32-rounded offsets. The float64
   chain here gets its static offsets and axes rebuilt from the URDF numbers in float64.
 
-:meth:`Robot.forward_kinematics` memoises its last result (same tensor or an identical view of
-it, unmodified) and :meth:`Robot.take_rows` carries the memo over to selected rows: the controller
-evaluates FK once per cycle (see :func:`tric.core.control.rollout`).
+:meth:`Robot.kinematics` is the control cycle's one kinematics result
+(:class:`tric.core.kinematics.Kinematics`: FK and the joint axes, computed once per cycle and
+passed explicitly; see :func:`tric.core.control.rollout`). Nothing is memoised.
 
 For large batches, :func:`chain_fk` is the same FK as a pure tensor function (explicit tensor
 arguments from :meth:`Robot.fk_inputs`), and :class:`CompiledKernel` wraps such a function in
@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from tric.core.errors import RobotModelError
+from tric.core.kinematics import Kinematics
 
 LANDMARK_FRAMES = ("tip_1", "tip_2", "tip_3", "digit_1", "digit_2", "digit_3", "palm_center")
 """The paper's robot landmarks a2..a8 (Sec. 4.1); a1 is the target object."""
@@ -269,8 +270,6 @@ class Robot:
         chain.axes = axes
         self._chain64 = chain
         self._chains = {(torch.float64, torch.device("cpu")): chain}
-        self._fk_last = None  # (q, q._version, T) of the last call (see forward_kinematics)
-        self._axes_last = None  # (T, T._version, z, o) of the last joint_axes_world call
         self._fk_inputs: dict = {}
         self.frame_to_idx = dict(chain.frame_to_idx)
 
@@ -388,50 +387,26 @@ class Robot:
         Returns
         -------
         (F, B, 4, 4) tensor
-            Indexed by :attr:`frame_to_idx`. Do not modify it in place: a second call with the
-            same, unmodified ``q`` tensor (no autograd), or with an identical view of the same
-            tensor (``x.reshape(...)`` twice), returns the same result tensor. See also
-            :meth:`take_rows`.
+            Indexed by :attr:`frame_to_idx`.
         """
-        T = self._memoised_fk(q)
-        if T is not None:
-            return T  # the controller asks for the same q twice per cycle (clearance, then the method)
         q2 = self.check_q(q)
-        T = self.chain_for(q2.dtype, q2.device).forward_kinematics_tensor(self.expand(q2))
-        self._fk_last = None if (q.requires_grad or T.requires_grad or q.is_inference()) else (q, q._version, T)
-        return T
+        return self.chain_for(q2.dtype, q2.device).forward_kinematics_tensor(self.expand(q2))
 
-    def _memoised_fk(self, q: torch.Tensor) -> torch.Tensor | None:
-        """The memoised FK result of ``q`` (see :meth:`forward_kinematics`), or None."""
-        last = self._fk_last
-        if (last is not None and isinstance(q, torch.Tensor) and not q.requires_grad and _same_elements(q, last[0])
-                and q._version == last[1]):
-            return last[2]
-        return None
-
-    def take_rows(self, q: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-        """``q[index]`` (B', dof) for ``q`` (B, dof), carrying the FK memo over.
-
-        When the memo of :meth:`forward_kinematics` holds ``q`` (the same tensor or an identical
-        view), it then holds the result with the same rows of the FK result, so that a
-        :meth:`forward_kinematics` call on the returned tensor computes nothing: the controller
-        core picks its step among candidates whose FK the method's merit has computed. The rows
-        are the same numbers a fresh FK gives (FK is row by row).
+    def kinematics(self, q: torch.Tensor, T: torch.Tensor | None = None, axes: bool = True) -> Kinematics:
+        """The :class:`tric.core.kinematics.Kinematics` of ``q`` (B, dof): FK and the joint axes.
 
         Parameters
         ----------
         q : (B, dof) tensor
-        index : (B',) long tensor
-
-        Returns
-        -------
-        (B', dof) tensor
+        T : (F, B, 4, 4) tensor, optional
+            :meth:`forward_kinematics` of ``q`` if already computed (e.g. rows of a larger batch).
+        axes : bool
+            Also the world joint axes and origins (:meth:`joint_axes_world`), for Jacobians.
         """
-        T = self._memoised_fk(q)
-        out = q.index_select(0, index)
-        if T is not None and not out.is_inference():
-            self._fk_last = (out, out._version, T.index_select(1, index))
-        return out
+        q = self.check_q(q)
+        T = self.forward_kinematics(q) if T is None else T
+        z, o = self.joint_axes_world(T) if axes else (None, None)
+        return Kinematics(q, T, z, o)
 
     def frame_indices(self, names: Sequence[str]) -> list[int]:
         missing = [n for n in names if n not in self.frame_to_idx]
@@ -458,10 +433,6 @@ class Robot:
     def joint_axes_world(self, T: torch.Tensor):
         """World axis and origin of every chain joint from an FK result.
 
-        The result for the last ``T`` is memoised (same tensor, unmodified, no autograd): the
-        controller asks for it twice per FK result (distance Jacobian, then feature Jacobian).
-        Do not modify the returned tensors in place.
-
         Parameters
         ----------
         T : (F, B, 4, 4) tensor from :meth:`forward_kinematics`
@@ -470,14 +441,10 @@ class Robot:
         -------
         z : (n_chain, B, 3) tensor, o : (n_chain, B, 3) tensor
         """
-        last = self._axes_last
-        if last is not None and last[0] is T and last[1] == T._version:
-            return last[2], last[3]
         ch = self.chain_for(T.dtype, T.device)
         Tj = T.index_select(0, ch._dof_frame_indices)
         z = (Tj[..., :3, :3] @ ch.axes.unsqueeze(1).unsqueeze(-1)).squeeze(-1)
         o = Tj[..., :3, 3]
-        self._axes_last = None if (T.requires_grad or T.is_inference()) else (T, T._version, z, o)
         return z, o
 
     def fk_inputs(self, dtype: torch.dtype, device="cpu") -> tuple:
@@ -522,18 +489,8 @@ class Robot:
         return ((q >= self.lower.to(q) - tol) & (q <= self.upper.to(q) + tol)).all(-1)
 
 
-def _same_elements(a: torch.Tensor, b: torch.Tensor) -> bool:
-    """``a`` is ``b``, or both are identical views of one base tensor (the same elements in
-    memory; views share their base's version counter, so equal versions mean equal values)."""
-    if a is b:
-        return True
-    base = a._base
-    return (base is not None and base is b._base and a.dtype == b.dtype and a.shape == b.shape
-            and a.stride() == b.stride() and a.storage_offset() == b.storage_offset())
-
-
 # ---------------------------------------------------------------------- frame Jacobians
-def frame_jacobians(robot, T: torch.Tensor, names):
+def frame_jacobians(robot, T: torch.Tensor, names, axes=None):
     """Positions, rotations and their Jacobians for named frames.
 
     Parameters
@@ -541,6 +498,8 @@ def frame_jacobians(robot, T: torch.Tensor, names):
     robot : Robot
     T : (F, B, 4, 4) tensor, from ``robot.forward_kinematics(q)``
     names : sequence of str
+    axes : (z, o) tensors or None
+        ``robot.joint_axes_world(T)`` if already computed (a :class:`tric.core.kinematics.Kinematics` has them).
 
     Returns
     -------
@@ -554,7 +513,7 @@ def frame_jacobians(robot, T: torch.Tensor, names):
     idx = robot.frame_indices(names)
     Tl = T[idx].transpose(0, 1)
     p, R = Tl[..., :3, 3], Tl[..., :3, :3]
-    z, o = robot.joint_axes_world(T)  # (nj, B, 3)
+    z, o = robot.joint_axes_world(T) if axes is None else axes  # (nj, B, 3)
     mask = robot.ancestor_mask(T.dtype, T.device)[:, idx].T  # (L, nj)
     zb = z.transpose(0, 1).unsqueeze(1)  # (B, 1, nj, 3)
     lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3)

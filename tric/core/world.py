@@ -3,8 +3,8 @@
 :class:`World` holds the robot, its capsule collision model and the feature map, and turns a
 :class:`tric.core.scenes.SceneBatch` into
 
-* a clearance function ``(q, index, jacobian) -> (d, J, kind)`` for the controller core's C_prior
-  and safety check: robot vs. table, obstacles and itself; palm and arm vs. the target; and the
+* a clearance function ``(kinematics, index, jacobian) -> (d, J, kind)`` for the controller
+  core's C_prior and safety check (from the cycle's :class:`tric.core.kinematics.Kinematics`): robot vs. table, obstacles and itself; palm and arm vs. the target; and the
   finger capsules vs. the target (*contact* pairs), shifted by ``pad_allowance``: the capsules
   reach 6-7 mm beyond the finger pads and 17 mm beyond the finger ends, so a pad on the surface
   indents them; up to ``pad_allowance`` (default 3 cm) of indentation counts as contact, more
@@ -20,6 +20,7 @@ from typing import NamedTuple
 import torch
 
 from tric.core.control import CONTACT, SCENE, SELF, TARGET
+from tric.core.kinematics import Clearance, Kinematics
 from tric.core.geometry import CollisionScene, PreparedScene, Primitives, RobotCollisionModel, sdf_primitive
 from tric.core.scenes import SceneBatch
 
@@ -94,7 +95,7 @@ class World:
         """
         if index is not None:
             sb = sb[index]
-        return self._distances(q, self._prepare(sb, q), jacobian)
+        return self._distances(self.robot.kinematics(q, axes=jacobian), self._prepare(sb, q), jacobian)
 
     def _prepare(self, sb: SceneBatch, like: torch.Tensor) -> "_WorldScene":
         """The scene batch laid out for :meth:`_distances` in ``like``'s dtype and device."""
@@ -113,11 +114,13 @@ class World:
         shift[groups["contact"]] = self.pad_allowance
         return _WorldScene(prep, shift.masked_fill(~prep.valid, float("inf")), self._kinds[key])
 
-    def _distances(self, q: torch.Tensor, ws: "_WorldScene", jacobian: bool):
-        if ws.scene.batch != q.shape[0]:
-            raise ValueError(f"{q.shape[0]} configurations for {ws.scene.batch} scenes")
-        r = self.collision.evaluate(q, ws.scene, jacobian=jacobian)
-        return r.d + ws.shift, r.J, ws.kind
+    def _distances(self, kin: Kinematics, ws: "_WorldScene", jacobian: bool) -> Clearance:
+        if ws.scene.batch != kin.batch:
+            raise ValueError(f"{kin.batch} configurations for {ws.scene.batch} scenes")
+        if jacobian and not kin.has_axes:
+            raise ValueError("distance Jacobians need kinematics with the joint axes (robot.kinematics(q, axes=True))")
+        r = self.collision.evaluate(kin.q, ws.scene, kin.T, jacobian, (kin.z, kin.o) if jacobian else None)
+        return Clearance(r.d + ws.shift, r.J, ws.kind)
 
     def penetration(self, q: torch.Tensor, sb: SceneBatch, index: torch.Tensor | None = None) -> dict:
         """Deepest penetration of any robot capsule, with no pad allowance.
@@ -148,16 +151,19 @@ class World:
         return out
 
     def clearance_fn(self, sb: SceneBatch):
-        """:meth:`clearance` bound to a scene batch: the controller core's :class:`tric.core.control.Clearance`."""
+        """The distances of a scene batch from a cycle's kinematics: the controller core's
+        :class:`tric.core.control.ClearanceFn` ``(kin, index=None, jacobian=True) -> Clearance``
+        (``index``: the scene of each row of ``kin``; None: row i is scene i)."""
         whole: dict = {}  # (dtype, device) -> the batch laid out for the distances, built once
 
-        def clearance(q, index=None, jacobian=True):
+        def clearance(kin: Kinematics, index=None, jacobian=True) -> Clearance:
+            q = kin.q
             if index is not None:
-                return self.clearance(q, sb, index, jacobian)
+                return self._distances(kin, self._prepare(sb[index], q), jacobian)
             key = (q.dtype, q.device)
             if key not in whole:
                 whole[key] = self._prepare(sb, q)
-            return self._distances(q, whole[key], jacobian)
+            return self._distances(kin, whole[key], jacobian)
 
         return clearance
 

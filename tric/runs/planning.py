@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from tric.core.control import CONTACT, ControllerConfig, Task, margins, rollout
+from tric.core.control import CONTACT, ControllerConfig, Plan, Task, margins, rollout
 from tric.core.scenes import batch
 
 PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM", "KPIECE1", "LBKPIECE1", "BKPIECE1")
@@ -159,7 +159,8 @@ class StateChecker:
         B = q.shape[0]
         if B not in self._fns:
             self._fns[B] = self.world.clearance_fn(batch([self.scene] * B, dtype=self.dtype))
-        d, _, kind = self._fns[B](q.to(self.dtype), None, jacobian)
+        q = q.to(self.dtype)
+        d, _, kind = self._fns[B](self.world.robot.kinematics(q, axes=jacobian), None, jacobian)
         self.calls += 1
         self.states += B
         return d, kind
@@ -490,7 +491,6 @@ class PlannedMethod:
         self.method, self.refs, self.switch, self.cfg = method, refs, switch, cfg
         self.name = getattr(method, "name", "method")
         self.damping = float(damping)
-        self._step = 0
 
     def _ref(self, step: int, like):
         return self.refs[:, min(step, self.refs.shape[1] - 1)].to(like)
@@ -498,32 +498,37 @@ class PlannedMethod:
     def tasks_for(self, sb, world):
         inner = self.method.tasks_for(sb, world)
 
-        def tasks(q, step):
-            self._step = step
+        def tasks(kin, step):
+            q = kin.q
             track = (step < self.switch).to(q.dtype).unsqueeze(-1)  # (B, 1)
+            plan = inner(kin, step)
+            inner_tasks, state = (plan.tasks, plan.state) if isinstance(plan, Plan) else (plan, None)
             out = []
-            for t in inner(q, step):
+            for t in inner_tasks:
                 out.append(Task(t.A, t.r, t.w.expand_as(t.r) * (1.0 - track)))
             B, n = q.shape
             eye = torch.eye(n, dtype=q.dtype).expand(B, n, n)
             out.append(Task(eye, self._ref(step, q) - q, track * self.cfg.track_precision))
-            return out
+            return Plan(out, (step, state))
 
         return tasks
 
     def merit_for(self, sb, world):
         inner = self.method.merit_for(sb, world) if hasattr(self.method, "merit_for") else None
 
-        def merit(q_cand, q):
-            ref = self._ref(self._step, q)
+        def merit(cand, kin, state):
+            step, inner_state = state  # the cycle's step and the inner method's plan state
+            q = kin.q
+            q_cand = cand.q.view(-1, *q.shape)
+            ref = self._ref(step, q)
             e = q_cand - ref.unsqueeze(0)
             dq = q_cand - q.unsqueeze(0)
             m_track = self.cfg.track_precision * (e * e).sum(-1) + self.damping * (dq * dq).sum(-1)
             if inner is None:
                 m_inner = self.damping * (dq * dq).sum(-1)
             else:
-                m_inner = inner(q_cand, q)
-            track = (self._step < self.switch).unsqueeze(0)
+                m_inner = inner(cand, kin, inner_state)
+            track = (step < self.switch).unsqueeze(0)
             return torch.where(track, m_track, m_inner)
 
         return merit

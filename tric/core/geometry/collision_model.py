@@ -549,7 +549,7 @@ class RobotCollisionModel:
         return PreparedScene(scene, B, dtype, device, lay, shapes, R, tr, h, prim_valid, valid, bool(valid.all()))
 
     def evaluate(self, q: torch.Tensor, scene: CollisionScene | PreparedScene | None = None,
-                 T: torch.Tensor | None = None, jacobian: bool = True) -> CollisionDistances:
+                 T: torch.Tensor | None = None, jacobian: bool = True, axes=None) -> CollisionDistances:
         """All signed distances robot-vs-scene and self, flattened to ``P`` pairs, with ``d/dq``.
 
         Parameters
@@ -563,15 +563,18 @@ class RobotCollisionModel:
             ``robot.forward_kinematics(q)`` if already computed.
         jacobian : bool
             Compute the analytic Jacobian.
+        axes : (z, o) tensors or None
+            ``robot.joint_axes_world(T)`` if already computed (a :class:`tric.core.kinematics.Kinematics`
+            has them).
 
         Returns
         -------
         CollisionDistances
             ``d`` is differentiable by autograd as well (through FK).
         """
-        if T is None:
-            T = self.robot.forward_kinematics(q)  # before any reshape: FK memoises on the tensor itself
         q = self.robot.check_q(q)
+        if T is None:
+            T = self.robot.forward_kinematics(q)
         B = q.shape[0]
         prep = scene if isinstance(scene, PreparedScene) else self.prepare(scene, B, T.dtype, T.device)
         if prep.batch != B or prep.dtype != T.dtype or prep.device != T.device:
@@ -616,15 +619,15 @@ class RobotCollisionModel:
             s = n = T.new_zeros(3, 0, B)
         J = None
         if jacobian:
-            J = self._jacobian(T, s, n, lay["jmask"], k)                          # (B, P, 14)
+            J = self._jacobian(T, s, n, lay["jmask"], k, axes)                    # (B, P, 14)
             if not prep.all_valid:
                 J = J * prep.valid.unsqueeze(-1)
         return CollisionDistances(d.T.contiguous(), J, prep.valid, lay["groups"], lay["capsule"],
                                   lay["other"], s.permute(2, 1, 0), n.permute(2, 1, 0))
 
-    def _jacobian(self, T, s, n, jmask, k):
+    def _jacobian(self, T, s, n, jmask, k, axes=None):
         """(B, P, 14) from witness points ``s`` and normals ``n`` ((3, P, B) tensors)."""
-        z, o = self.robot.joint_axes_world(T)                                     # (n_chain, B, 3)
+        z, o = self.robot.joint_axes_world(T) if axes is None else axes           # (n_chain, B, 3)
         twist = torch.cat([z, torch.linalg.cross(o, z)], -1)  # revolute joints (Robot.load refuses prismatic ones)
         s, n = s.detach(), n.detach()
         wrench = torch.cat([_cross(s, n), n], 0).permute(2, 1, 0)                 # (B, P, 6)

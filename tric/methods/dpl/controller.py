@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 
 from tric.core.control import Task
+from tric.core.kinematics import Kinematics
 from tric.methods.dpl.policy import policy_step
 from tric.core.features import TaskFeatures
 
@@ -23,16 +24,17 @@ class PolicyController:
         self.precision, self.record_every, self.name = float(precision), int(record_every), name
         self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints
 
-    def step(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
-        """(B, 14) the policy's step per recorded sample at ``q`` (B, 14)."""
-        y = self.pre.transform(self.features(q, object_pose.to(q)))
+    def step(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None = None) -> torch.Tensor:
+        """(B, 14) the policy's step per recorded sample at ``q`` (B, 14); ``kin``: its kinematics, if computed."""
+        y = self.pre.transform(self.features(q, object_pose.to(q), kin=kin))
         return policy_step(self.policy, y)
 
     def tasks_for(self, sb, world):
         obj = sb.target_pose
 
-        def tasks(q, step):
-            u = self.step(q, obj) / self.record_every
+        def tasks(kin: Kinematics, step):
+            q = kin.q
+            u = self.step(q, obj, kin) / self.record_every
             B, n = q.shape
             eye = torch.eye(n, dtype=q.dtype, device=q.device).expand(B, n, n)
             return [Task(eye, u, torch.full((B, 1), self.precision, dtype=q.dtype, device=q.device))]

@@ -55,7 +55,8 @@ from dataclasses import dataclass, field
 
 import torch
 
-from tric.core.control import Task
+from tric.core.control import Plan, Task
+from tric.core.kinematics import Kinematics
 from tric.core.robot import axis_jacobian, frame_jacobians
 
 HOME_ARM = (0.0, 0.52, 0.0, -1.06, 0.0, -1.57, 0.0)
@@ -145,14 +146,12 @@ class Teacher:
         self.target_center = target_center    # (B, 3) their centres (needed with target_axis)
         self._names = ("palm_center",) + TIPS + DIGITS
         self._frames = robot.frame_indices(self._names)
-        self._batch = None if posture_target is None else posture_target.shape[0]
-        self._last = None
+        self._scenes = None if posture_target is None else posture_target.shape[0]  # the batch's scenes, if known
         self._knuckle = knuckle_index(robot)
 
-    def _target_sdf(self, p: torch.Tensor):
-        """The batch's target SDF at points ``p`` (A * B, k, 3) of A stacked copies of the batch."""
-        B = self._batch
-        if B is None or p.shape[0] == B:
+    def _target_sdf(self, p: torch.Tensor, B: int):
+        """The batch's target SDF at points ``p`` (A * B, k, 3) of A stacked copies of the batch of B scenes."""
+        if p.shape[0] == B:
             return self.target_sdf(p)
         A, k = p.shape[0] // B, p.shape[1]
         pb = p.reshape(A, B, k, 3).transpose(0, 1).reshape(B, A * k, 3)
@@ -160,7 +159,7 @@ class Teacher:
         return sdf.reshape(B, A, k).transpose(0, 1).reshape(A * B, k), \
             grad.reshape(B, A, k, 3).transpose(0, 1).reshape(A * B, k, 3)
 
-    def _normal_jacobian(self, p: torch.Tensor, h: float = 1e-5) -> torch.Tensor:
+    def _normal_jacobian(self, p: torch.Tensor, h: float = 1e-5, scenes: int | None = None) -> torch.Tensor:
         """(B, k, 3, 3) d n / d p of the target's unit normal at points ``p`` (B, k, 3).
 
         Central differences of the primitives' analytic normals (the surface curvature: zero on
@@ -169,7 +168,7 @@ class Teacher:
         B, k, _ = p.shape
         e = h * torch.eye(3, dtype=p.dtype, device=p.device)
         pts = torch.cat([p.unsqueeze(2) + e, p.unsqueeze(2) - e], 2).reshape(B, k * 6, 3)
-        _, g = self._target_sdf(pts)
+        _, g = self._target_sdf(pts, B if scenes is None else scenes)
         n = g / torch.linalg.vector_norm(g, dim=-1, keepdim=True).clamp_min(1e-12)
         n = n.reshape(B, k, 2, 3, 3)  # (B, k, +/-, d, c)
         return ((n[:, :, 0] - n[:, :, 1]) / (2.0 * h)).transpose(-1, -2)  # (B, k, c, d)
@@ -178,21 +177,27 @@ class Teacher:
         """A (B, ...) scene quantity repeated for ``rows`` = A * B stacked configurations."""
         return x if x.shape[0] == rows else x.repeat(rows // x.shape[0], *([1] * (x.ndim - 1)))
 
-    def terms(self, q: torch.Tensor, jacobian: bool = True):
+    def terms(self, q: torch.Tensor, jacobian: bool = True, kin: Kinematics | None = None, scenes: int | None = None):
         """The task variables at ``q`` (B, 14): a list of ``(y, A, target, w)``.
 
         ``y`` (B, m) value, ``A`` (B, m, 14) its Jacobian (None unless ``jacobian``),
         ``target`` (B, m) the value this cycle moves to (``gain`` of the way to the task's
-        goal), ``w`` (B, m) or (B, 1) precision.
+        goal), ``w`` (B, m) or (B, 1) precision. ``kin``: the kinematics of ``q`` if computed
+        (with the joint axes where ``jacobian``). ``scenes``: the rows of ``q`` are stacked copies
+        of a batch of this many scenes (None: that of ``posture_target`` if given, else row i is scene i).
         """
+        if scenes is None:
+            scenes = q.shape[0] if self._scenes is None else self._scenes
         c = self.cfg
-        T = self.robot.forward_kinematics(q)
+        if kin is None:
+            kin = self.robot.kinematics(q, axes=jacobian)
+        T = kin.T
         if jacobian:
-            p, R, Jv, Jw = frame_jacobians(self.robot, T, self._names)
+            p, R, Jv, Jw = frame_jacobians(self.robot, T, self._names, (kin.z, kin.o))
         else:
             Tl = T[self._frames].transpose(0, 1)
             p, R, Jv, Jw = Tl[..., :3, 3], Tl[..., :3, :3], None, None
-        sdf, grad = self._target_sdf(p)
+        sdf, grad = self._target_sdf(p, scenes)
         phi, dphi = potential(sdf, c.scale)
         gphi = dphi.unsqueeze(-1) * grad  # (B, 7, 3)
         normal = grad / torch.linalg.vector_norm(grad, dim=-1, keepdim=True).clamp_min(1e-12)
@@ -216,7 +221,7 @@ class Teacher:
         A_zero = torch.einsum("bkc,bkcn->bkn", gphi[:, 1:4], Jv[:, 1:4]) if jacobian else None
         add(phi[:, 1:4], A_zero, torch.zeros_like(phi[:, 1:4]), (c.zero_level * near).unsqueeze(-1))
         if jacobian:  # the normal's change along the surface: d n / dq = (d n / d p) Jv
-            dn = torch.einsum("bkcd,bkdn->bkcn", self._normal_jacobian(p), Jv)
+            dn = torch.einsum("bkcd,bkdn->bkcn", self._normal_jacobian(p, scenes=scenes), Jv)
         # tip alignment: <n, z_tip> -> -1
         y_al = (normal[:, 1:4] * zt).sum(-1)
         A_al = (torch.einsum("bkc,bkcn->bkn", normal[:, 1:4], dz)
@@ -254,27 +259,26 @@ class Teacher:
         add(q, eye, home.expand_as(q), w_post)
         return out
 
-    def tasks(self, q: torch.Tensor, step: int = 0) -> list[Task]:
-        """The teacher's task terms at ``q`` (B, 14)."""
-        if self._batch is None:
-            self._batch = q.shape[0]
-        terms = self.terms(q)
-        self._last = (q, q._version, [(tgt, w) for _, _, tgt, w in terms])
-        return [Task(A, tgt - y, w) for y, A, tgt, w in terms]
+    def tasks(self, kin: Kinematics, step: int = 0) -> Plan:
+        """The teacher's task terms at the cycle's kinematics; the plan's state is each term's
+        ``(target, w)``, which :meth:`merit` holds fixed."""
+        terms = self.terms(kin.q, kin=kin)
+        return Plan([Task(A, tgt - y, w) for y, A, tgt, w in terms], [(tgt, w) for _, _, tgt, w in terms])
 
-    def merit(self, q_cand: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        """The cycle's objective evaluated exactly at candidates ``q_cand`` (A, B, 14).
+    def merit(self, cand: Kinematics, kin: Kinematics, fixed) -> torch.Tensor:
+        """The cycle's objective evaluated exactly at candidates ``cand`` (A * B rows, fraction-major).
 
         ``step_cost ||dq||^2 + sum_k w_k ||y_k(q_cand) - target_k||^2`` with the targets and
-        precisions of the cycle at ``q`` (:meth:`terms`); the controller core keeps the step
-        fraction with the lowest value, so a linearised step cannot overshoot a task whose
-        value is nonlinear in q (the cause of chattering). Returns (A, B).
+        precisions ``fixed`` of the cycle at ``kin`` (the state of :meth:`tasks`' plan); the
+        controller core keeps the step fraction with the lowest value, so a linearised step
+        cannot overshoot a task whose value is nonlinear in q (the cause of chattering).
+        Returns (A, B).
         """
-        if self._last is None or self._last[0] is not q or self._last[1] != q._version:
-            self.tasks(q)
-        fixed = self._last[2]
-        A, B, n = q_cand.shape
-        vals = self.terms(q_cand.reshape(A * B, n), jacobian=False)
+        q = kin.q
+        B, n = q.shape
+        A = cand.batch // B
+        vals = self.terms(cand.q, jacobian=False, kin=cand, scenes=B)
+        q_cand = cand.q.view(A, B, n)
         m = self.cfg.step_cost * ((q_cand - q.unsqueeze(0)) ** 2).sum(-1)
         for (y, _, _, _), (tgt, w) in zip(vals, fixed):
             r = y.reshape(A, B, -1) - tgt.unsqueeze(0)
@@ -289,12 +293,9 @@ class TeacherMethod:
 
     def __init__(self, robot, cfg: TeacherConfig = TeacherConfig()):
         self.robot, self.cfg = robot, cfg
-        self._cache = None
 
     def teacher_for(self, sb, world) -> Teacher:
-        """The :class:`Teacher` of a scene batch (one per batch: its tasks and merit share state)."""
-        if self._cache is not None and self._cache[0] is sb:
-            return self._cache[1]
+        """The :class:`Teacher` of a scene batch."""
         from tric.core.scenes import CYLINDER, SPHERE
 
         c = self.cfg
@@ -307,7 +308,6 @@ class TeacherMethod:
         axis = sb.target_pose[:, :3, 2] * (sb.target_code == CYLINDER).to(torch.float64).unsqueeze(-1)
         teacher = Teacher(self.robot, world.target_sdf(sb), c, posture_target=target, target_axis=axis,
                           target_center=sb.target_pose[:, :3, 3])
-        self._cache = (sb, teacher)
         return teacher
 
     def tasks_for(self, sb, world):

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import torch
 
-from tric.core.control import Task
+from tric.core.control import Plan, Task
+from tric.core.kinematics import Kinematics
 from tric.core.features import TaskFeatures
 
 
@@ -35,21 +36,21 @@ class CostController:
         self.robot, self.cost, self.pre = robot, cost, pre
         self.delta1, self.delta2, self.name = float(delta1), float(delta2), name
         self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints
-        self._last = None  # (q, version, f(q)) of the last task evaluation
 
-    def gradient(self, q: torch.Tensor, object_pose: torch.Tensor):
+    def gradient(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None = None):
         """f o phi and its gradient J of Eq. (10).
 
         Parameters
         ----------
         q : (B, 14) tensor
         object_pose : (B, 4, 4) tensor
+        kin : Kinematics of ``q`` (with the joint axes), if computed
 
         Returns
         -------
         f : (B,) tensor, J : (B, 14) tensor
         """
-        y, Jy = self.features.features_and_jacobian(q, object_pose.to(q))
+        y, Jy = self.features.features_and_jacobian(q, object_pose.to(q), kin=kin)
         dt = next(self.cost.parameters()).dtype
         yp = self.pre.transform(y).to(dt)
         Jp = self.pre.transform_jacobian(Jy).to(dt)
@@ -59,18 +60,18 @@ class CostController:
         return f.to(q), J.to(q)
 
     def tasks_for(self, sb, world):
-        """Task function of Eq. (8) for a scene batch."""
+        """Task function of Eq. (8) for a scene batch; the plan's state is f(phi(q_t)) for the merit."""
         obj = sb.target_pose
         rw: dict = {}  # (B, dtype, device) -> the task's r and w (constants)
 
-        def tasks(q, step):
-            f, J = self.gradient(q, obj)
-            self._last = (q, q._version, f)  # the merit of this cycle reuses f(q_t)
+        def tasks(kin: Kinematics, step) -> Plan:
+            q = kin.q
+            f, J = self.gradient(q, obj, kin)
             key = (q.shape[0], q.dtype, q.device)
             if key not in rw:
                 rw[key] = (torch.full((q.shape[0], 1), -self.delta2, dtype=q.dtype, device=q.device),
                            torch.full((q.shape[0], 1), self.delta1, dtype=q.dtype, device=q.device))
-            return [Task(J.unsqueeze(1), *rw[key])]
+            return Plan([Task(J.unsqueeze(1), *rw[key])], f)
 
         return tasks
 
@@ -79,29 +80,29 @@ class CostController:
 
         ``C(q) = ||q - q_t||^2 + delta_1 (f(phi(q)) - f(phi(q_t)) + delta_2)^2``; the controller
         core takes the candidate step fraction with the lowest C (0 included), which stops the
-        linearised step from chattering across a sharp minimum of f.
+        linearised step from chattering across a sharp minimum of f. ``f0`` is f(phi(q_t)), the
+        state of the cycle's plan.
         """
         obj = sb.target_pose
         stacked: dict = {}  # (A, dtype, device) -> the object poses of A stacked copies of the batch
 
-        def merit(q_cand, q):
-            A, B, n = q_cand.shape
-            last = self._last
-            cached = last is not None and last[0] is q and last[1] == q._version
-            f0 = last[2] if cached else self.value(q, obj)
+        def merit(cand: Kinematics, kin: Kinematics, f0) -> torch.Tensor:
+            q = kin.q
+            B, n = q.shape
+            A = cand.batch // B
             key = (A, q.dtype, q.device)
             if key not in stacked:
                 stacked[key] = obj.to(q).repeat(A, 1, 1)
-            f = self.value(q_cand.reshape(-1, n), stacked[key]).reshape(A, B)
-            dq = q_cand - q.unsqueeze(0)
+            f = self.value(cand.q, stacked[key], cand).reshape(A, B)
+            dq = cand.q.view(A, B, n) - q.unsqueeze(0)
             e = f - f0.unsqueeze(0) + self.delta2
             return (dq * dq).sum(-1) + self.delta1 * (e * e)
 
         return merit
 
-    def value(self, q: torch.Tensor, object_pose: torch.Tensor) -> torch.Tensor:
-        """(B,) f o phi at ``q`` (B, 14)."""
-        yp = self.pre.transform(self.features(q, object_pose.to(q)))
+    def value(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None = None) -> torch.Tensor:
+        """(B,) f o phi at ``q`` (B, 14); ``kin``: its kinematics, if computed."""
+        yp = self.pre.transform(self.features(q, object_pose.to(q), kin=kin))
         dt = next(self.cost.parameters()).dtype
         with torch.no_grad():
             return self.cost(yp.to(dt)).to(q)
