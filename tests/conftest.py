@@ -95,7 +95,7 @@ def _one_thread():
 
 @pytest.fixture
 def fk_counter(robot, monkeypatch):
-    """Records the batch size of every FK computation of ``robot`` (memo hits do not compute)."""
+    """Records the batch size of every FK computation of ``robot``."""
     calls = []
     inner = robot.expand  # the coupling, applied once per computation
 

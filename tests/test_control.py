@@ -11,14 +11,12 @@ against the capsule model the controller uses.
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 import torch
 
-from tric.core.control import (SCENE, SELF, TARGET, ControllerConfig, Task, _backtrack, limit_margin, rollout,
-                          solve_step)
+from tric.core.control import (SCENE, SELF, TARGET, ControllerConfig, JointSpace, Task, _backtrack, limit_margin,
+                               rollout, solve_step)
 
 f64 = torch.float64
 
@@ -203,7 +201,8 @@ def test_solve_step_refuses_non_finite_tasks():
 def _line_clearance(c):
     """Synthetic clearance with one SCENE pair ``d = c[scene] - q[:, 0]`` (dd/dq = -e_0)."""
 
-    def clearance(q, index=None, jacobian=True):
+    def clearance(kin, index=None, jacobian=True):
+        q = kin.q
         idx = torch.arange(q.shape[0]) if index is None else index
         d = (c[idx] - q[:, 0]).unsqueeze(-1)
         J = None
@@ -222,11 +221,11 @@ def test_stuck_step_recovers_with_the_priors_step(recover):
     moves away from the wall by ``prior_gain * gap`` (damped); without it the robot stays put."""
     n = 2
     lower, upper = _wide_limits(n)
-    robot = SimpleNamespace(lower=lower, upper=upper)
+    robot = JointSpace(lower, upper)
     c = torch.tensor([0.001], dtype=f64)
     cfg = ControllerConfig(steps=1, max_step=10.0, recover=recover)
 
-    def tasks(q, step):  # wants q_0 += 1 with a precision far above the collision prior's
+    def tasks(kin, step):  # wants q_0 += 1 with a precision far above the collision prior's
         return [Task(torch.eye(n, dtype=f64)[:1].expand(1, 1, n), torch.ones(1, 1, dtype=f64),
                      torch.full((1, 1), 1e9, dtype=f64))]
 
@@ -251,7 +250,7 @@ def test_backtrack_picks_largest_admissible_fraction():
     dq[:, 0] = 1.0
     dq[:, 1] = 0.5
     idx = torch.arange(5)
-    q_new, frac = _backtrack(q, dq, idx, torch.zeros(5, dtype=f64), [0.5, 0.25, 0.1], _line_clearance(c), lower, upper)
+    q_new, frac = _backtrack(q, dq, idx, torch.zeros(5, dtype=f64), [0.5, 0.25, 0.1], _line_clearance(c), lower, upper, JointSpace(lower, upper))
     expected = torch.tensor([0.25, 0.5, 0.0, 0.1, 0.5], dtype=f64)
     torch.testing.assert_close(frac, expected, rtol=0, atol=0)
     torch.testing.assert_close(q_new, q + expected.unsqueeze(-1) * dq, rtol=0, atol=1e-15)
@@ -268,7 +267,7 @@ def test_backtrack_uses_the_scene_index_and_floor():
     dq = torch.zeros(3, n, dtype=f64)
     dq[:, 0] = torch.tensor([1.0, 1.0, -0.4])   # row 2 moves out of contact
     floor = torch.tensor([0.0, 0.0, -0.1], dtype=f64)
-    _, frac = _backtrack(q, dq, idx, floor, [0.5, 0.25, 0.1], _line_clearance(c), lower, upper)
+    _, frac = _backtrack(q, dq, idx, floor, [0.5, 0.25, 0.1], _line_clearance(c), lower, upper, JointSpace(lower, upper))
     # scene 1: c = 0.3 -> 0.25; scene 3: c = 0.05 -> 0; scene 2: moving away is fine -> 0.5
     torch.testing.assert_close(frac, torch.tensor([0.25, 0.0, 0.5], dtype=f64), rtol=0, atol=0)
 
@@ -279,7 +278,7 @@ def test_backtrack_largest_fraction_whatever_the_order():
     c = torch.tensor([0.6], dtype=f64)
     dq = torch.tensor([[1.0, 0.0]], dtype=f64)
     _, frac = _backtrack(torch.zeros(1, n, dtype=f64), dq, torch.arange(1), torch.zeros(1, dtype=f64),
-                         [0.1, 0.5, 0.25], _line_clearance(c), lower, upper)
+                         [0.1, 0.5, 0.25], _line_clearance(c), lower, upper, JointSpace(lower, upper))
     assert float(frac[0]) == 0.5
 
 
@@ -288,12 +287,13 @@ def test_rollout_backtracking_sequence_matches_simulation():
     (1, 0.5, 0.25, 0.1, 0) that keeps ``d = c - q_0 >= min(d_now, 0)``; simulated here step by step."""
     n = 3
     lower, upper = _wide_limits(n)
-    robot = SimpleNamespace(lower=lower, upper=upper)
+    robot = JointSpace(lower, upper)
     c = torch.tensor([0.12, 0.2013, 0.031, -0.01], dtype=f64)
     B = len(c)
     cfg = ControllerConfig(steps=8, collision_precision=0.0, max_step=0.05)
 
-    def tasks(q, step):
+    def tasks(kin, step):
+        q = kin.q
         r = torch.zeros_like(q)
         r[:, 0] = 1.0 - q[:, 0]
         return [Task(torch.eye(n, dtype=f64).expand(B, n, n), r, torch.full((B, 1), 1e3, dtype=f64))]
@@ -322,7 +322,7 @@ def test_rollout_backtracking_sequence_matches_simulation():
 def test_rollout_merit_picks_the_minimiser_among_fractions():
     n = 3
     lower, upper = _wide_limits(n)
-    robot = SimpleNamespace(lower=lower, upper=upper)
+    robot = JointSpace(lower, upper)
     B = 4
     r = torch.tensor([0.04, 0.02, -0.01], dtype=f64)
     w, cfg = 1000.0, ControllerConfig(steps=1, max_step=0.05, merit_fractions=(1.0, 0.5, 0.25, 0.1))
@@ -331,10 +331,11 @@ def test_rollout_merit_picks_the_minimiser_among_fractions():
     q_star = target_frac.view(B, 1) * dq             # each row's merit is smallest at its own point
     seen = {}
 
-    def tasks(q, step):
+    def tasks(kin, step):
         return [Task(torch.eye(n, dtype=f64).expand(B, n, n), r.expand(B, n), torch.full((B, 1), w, dtype=f64))]
 
-    def merit(q_cand, q):
+    def merit(cand, kin, state):
+        q_cand = cand.q.view(-1, B, n)
         seen["shape"] = tuple(q_cand.shape)
         seen["cand"] = q_cand.clone()
         return ((q_cand - q_star.unsqueeze(0)) ** 2).sum(-1)
@@ -353,7 +354,7 @@ def test_rollout_merit_default_fractions_then_safety_check():
     check then cuts the merit's step further where it would cross the wall ``d = c - q_0``."""
     n = 2
     lower, upper = _wide_limits(n)
-    robot = SimpleNamespace(lower=lower, upper=upper)
+    robot = JointSpace(lower, upper)
     B = 3
     cfg = ControllerConfig(steps=1, max_step=0.05, collision_precision=0.0)
     r = torch.tensor([0.04, 0.0], dtype=f64)
@@ -362,10 +363,11 @@ def test_rollout_merit_default_fractions_then_safety_check():
     target_frac = torch.tensor([0.025, 0.6, 1.0], dtype=f64)
     c = torch.tensor([1.0, 1.0, 0.6 * float(dq[0])], dtype=f64)  # row 2: only 60 % of the step is free
 
-    def tasks(q, step):
+    def tasks(kin, step):
         return [Task(torch.eye(n, dtype=f64).expand(B, n, n), r.expand(B, n), torch.full((B, 1), w, dtype=f64))]
 
-    def merit(q_cand, q):
+    def merit(cand, kin, state):
+        q_cand = cand.q.view(-1, B, n)
         return ((q_cand - target_frac.view(1, B, 1) * dq) ** 2).sum(-1)
 
     ro = rollout(tasks, torch.zeros(B, n, dtype=f64), robot, _line_clearance(c), cfg, merit=merit)
@@ -391,8 +393,8 @@ def test_rollout_never_exceeds_joint_limits(robot):
     q0[1] = 0.5 * (lower + upper)
     n = robot.dof
 
-    def tasks(q, step):
-        return [Task(torch.eye(n, dtype=f64).expand(B, n, n), (upper + 1.0) - q, torch.full((B, 1), 1e4, dtype=f64))]
+    def tasks(kin, step):
+        return [Task(torch.eye(n, dtype=f64).expand(B, n, n), (upper + 1.0) - kin.q, torch.full((B, 1), 1e4, dtype=f64))]
 
     ro = rollout(tasks, q0, robot, None, cfg)
     assert bool((ro.q <= upper).all()) and bool((ro.q >= lower).all())
@@ -474,10 +476,9 @@ def push_rollouts(robot):
     sb = batch(scenes)
     goal = torch.tensor([[0.45, 0.0, -0.3], [0.75, 0.0, 0.5]], dtype=f64)
 
-    def tasks(q, step):
-        T = robot.forward_kinematics(q)
-        p, _, Jv, _ = frame_jacobians(robot, T, ["palm_center"])
-        return [Task(Jv[:, 0], 0.2 * (goal - p[:, 0]), torch.full((q.shape[0], 1), 1e3, dtype=q.dtype))]
+    def tasks(kin, step):
+        p, _, Jv, _ = frame_jacobians(robot, kin.T, ["palm_center"], (kin.z, kin.o))
+        return [Task(Jv[:, 0], 0.2 * (goal - p[:, 0]), torch.full((kin.batch, 1), 1e3, dtype=kin.q.dtype))]
 
     q0 = home_posture().expand(2, -1).clone()
     out = {}
@@ -533,11 +534,11 @@ def test_rollout_urdf_primitives_stay_out_of_table_and_wall(push_rollouts, robot
                 assert not inside.any(), (link, mode)
 
 
-def test_rollout_safety_check_reuses_the_merits_fk(robot, fk_counter):
+def test_rollout_computes_fk_once_per_cycle(robot, fk_counter):
     """With a merit, the configuration a cycle takes is one of the candidates the merit evaluated:
-    :meth:`tric.core.robot.Robot.take_rows` hands their FK rows to the safety check's distances (and so
-    to the next cycle's tasks). The rollout is bit for bit the one with a robot that does not carry
-    its FK memo over, with one FK computation per cycle instead of two."""
+    the rollout hands their FK rows (in the cycle's :class:`tric.core.kinematics.Kinematics`) to
+    the safety check's distances and the next cycle's tasks, so each cycle computes FK once, for
+    the merit's candidates, and the result equals the one of fresh FK at every configuration."""
     from tric.core.scenes import batch, load_scene_set
     from tric.methods.teacher.controller import TeacherMethod, home_posture
     from tric.core.world import World
@@ -545,20 +546,14 @@ def test_rollout_safety_check_reuses_the_merits_fk(robot, fk_counter):
     world = World(robot)
     sb = batch(load_scene_set("validation")[:3])
     cfg = ControllerConfig(steps=6)
-
-    def run(rob):
-        method = TeacherMethod(robot)
-        q0 = home_posture().expand(len(sb), -1).clone()
-        fk_counter.clear()
-        ro = rollout(method.tasks_for(sb, world), q0, rob, world.clearance_fn(sb), cfg, method.merit_for(sb, world))
-        return ro, list(fk_counter)
-
-    shared, fk_shared = run(robot)
-    plain, fk_plain = run(SimpleNamespace(lower=robot.lower, upper=robot.upper))  # no take_rows
-    for a, b in ((shared.q, plain.q), (shared.min_clearance, plain.min_clearance),
-                 (shared.step_fraction, plain.step_fraction)):
-        assert torch.equal(a, b)
-    assert bool((shared.step_fraction == 1).all())  # no backtracking: the counts below are exact
+    method = TeacherMethod(robot)
+    q0 = home_posture().expand(len(sb), -1).clone()
+    fk_counter.clear()
+    ro = rollout(method.tasks_for(sb, world), q0, robot, world.clearance_fn(sb), cfg, method.merit_for(sb, world))
+    assert bool((ro.step_fraction == 1).all())  # no backtracking: the counts below are exact
     A = len(cfg.merit_fractions) + 1
-    assert fk_shared == [3] + [A * 3] * cfg.steps  # the start's distances, then the merit's candidates
-    assert fk_plain == [3] + [A * 3, 3] * cfg.steps  # ... and the safety check's own FK
+    assert list(fk_counter) == [3] + [A * 3] * cfg.steps  # the start's kinematics, then the merit's candidates
+    # the distances from the handed-over FK rows are those of a fresh FK at each configuration
+    B, T1, n = ro.q.shape
+    d, _, _ = world.clearance(ro.q.reshape(-1, n), sb, torch.arange(B).repeat_interleave(T1), jacobian=False)
+    torch.testing.assert_close(d.amin(-1).reshape(B, T1), ro.min_clearance, rtol=0, atol=1e-12)

@@ -119,7 +119,8 @@ def test_safety_counter_counts_clamped_cycles(robot):
     q0 = torch.zeros(1, n, dtype=torch.float64)
     q0[0, 0] = float(robot.upper[0]) - 0.12
 
-    def tasks(q, step):
+    def tasks(kin, step):
+        q = kin.q
         A = torch.eye(n, dtype=q.dtype).unsqueeze(0)
         r = torch.zeros(1, n, dtype=q.dtype)
         r[0, 0] = 1.0

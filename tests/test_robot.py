@@ -458,72 +458,49 @@ def test_non_utf8_file_refused(urdf_text, tmp_path):
     _check_error(excinfo, path, ["UTF-8"])
 
 
-def test_forward_kinematics_memo_follows_the_tensor(robot):
-    """A repeated call with the same unmodified tensor returns the same result; a modified or new
-    tensor is recomputed (checked against a fresh FK of a copy)."""
+def test_forward_kinematics_is_not_memoised(robot, fk_counter):
+    """Every call computes (state is passed, not cached): an in-place change of ``q`` is seen."""
     q = torch.zeros(2, robot.dof, dtype=torch.float64)
     T1 = robot.forward_kinematics(q)
-    assert robot.forward_kinematics(q) is T1
-    q[0, 0] = 0.7  # in place: the version counter changes
+    T1b = robot.forward_kinematics(q)
+    assert len(fk_counter) == 2 and T1b is not T1
+    q[0, 0] = 0.7
     T2 = robot.forward_kinematics(q)
-    assert T2 is not T1
     torch.testing.assert_close(T2, robot.forward_kinematics(q.clone()), rtol=0, atol=0)
     assert not torch.equal(T2[:, 0], T1[:, 0])
-    qg = q.clone().requires_grad_(True)  # autograd: never memoised
-    assert robot.forward_kinematics(qg) is not robot.forward_kinematics(qg)
 
 
-def test_forward_kinematics_memo_accepts_identical_views(robot, fk_counter):
-    """Two identical views of one tensor (``x.reshape`` twice) share the memo; other views of it
-    and views of a modified base do not."""
-    g = torch.Generator().manual_seed(3)
-    base = robot.clamp(torch.randn(2, 3, robot.dof, generator=g, dtype=torch.float64))
-    T = robot.forward_kinematics(base.reshape(6, robot.dof))
-    assert robot.forward_kinematics(base.reshape(6, robot.dof)) is T
-    assert len(fk_counter) == 1
-    flat = base.view(6, robot.dof)
-    T_a = robot.forward_kinematics(flat[1:])       # another view of the same base: recomputed
-    assert len(fk_counter) == 2
-    torch.testing.assert_close(T_a, T[:, 1:], rtol=0, atol=0)
-    assert robot.forward_kinematics(flat[:-1]) is not T_a
-    base[0, 0, 0] += 0.1  # in place: the version of the base and of all its views changes
-    T_b = robot.forward_kinematics(base.view(6, robot.dof)[:-1])  # the view just memoised: recomputed
-    assert len(fk_counter) == 4
-    assert not torch.equal(T_b[:, 0], T[:, 0])
-    torch.testing.assert_close(T_b, robot.forward_kinematics(base.view(6, robot.dof)[:-1].clone()), rtol=0, atol=0)
-
-
-def test_take_rows_carries_the_fk_memo(robot, fk_counter):
-    """``take_rows`` gives ``q[index]`` and, when the memo holds ``q`` (or an identical view), the
-    same rows of its FK: the FK of the result is then not recomputed and equals a fresh FK bit for
-    bit. Without the memo it only selects the rows."""
+def test_kinematics_rows_equal_a_fresh_computation(robot, fk_counter):
+    """:class:`tric.core.kinematics.Kinematics`: rows of a batch's result (what the rollout hands
+    from the merit's candidates to the safety check) equal the kinematics computed for those rows
+    alone, bit for bit, and ``replace_rows`` puts another result's rows in place."""
     g = torch.Generator().manual_seed(4)
-    trial = robot.clamp(torch.randn(8, 3, robot.dof, generator=g, dtype=torch.float64))
-    T = robot.forward_kinematics(trial.reshape(-1, robot.dof))  # what a merit computes
+    trial = robot.clamp(torch.randn(24, robot.dof, generator=g, dtype=torch.float64))
+    kin = robot.kinematics(trial)
+    assert len(fk_counter) == 1
     index = torch.tensor([5, 9, 23])
-    rows = robot.take_rows(trial.reshape(-1, robot.dof), index)  # a new view of the same candidates
-    assert torch.equal(rows, trial.reshape(-1, robot.dof)[index])
-    n = len(fk_counter)
-    T_rows = robot.forward_kinematics(rows)
-    assert len(fk_counter) == n  # served by the memo
-    torch.testing.assert_close(T_rows, T[:, index], rtol=0, atol=0)
-    torch.testing.assert_close(T_rows, robot.forward_kinematics(rows.clone()), rtol=0, atol=0)  # a fresh FK
-    assert len(fk_counter) == n + 1
-    # the memo now holds another tensor: no carrying over, just the rows
-    other = robot.take_rows(trial.reshape(-1, robot.dof), index)
-    assert torch.equal(other, rows)
-    robot.forward_kinematics(other)
-    assert len(fk_counter) == n + 2
+    rows = kin.rows(index)
+    fresh = robot.kinematics(trial[index])
+    for a, b in ((rows.q, fresh.q), (rows.T, fresh.T), (rows.z, fresh.z), (rows.o, fresh.o)):
+        assert torch.equal(a, b)
+    given = robot.kinematics(trial[index], kin.T.index_select(1, index))  # FK given: only the axes computed
+    assert len(fk_counter) == 2 and torch.equal(given.z, fresh.z)
+    other = robot.kinematics(robot.clamp(trial[index] + 0.1))
+    merged = kin.replace_rows(index, other)
+    assert torch.equal(merged.T[:, index], other.T) and torch.equal(merged.q[index], other.q)
+    keep = torch.tensor([i for i in range(24) if i not in (5, 9, 23)])
+    assert torch.equal(merged.z[:, keep], kin.z[:, keep])
+    assert torch.equal(kin.q, trial)  # kin itself is unchanged
+    with pytest.raises(ValueError, match="lack"):
+        kin.replace_rows(index, robot.kinematics(trial[index], axes=False))
 
 
-def test_joint_axes_memo_follows_the_fk_result(robot):
-    """The joint axes of the last FK result are memoised; an in-place change of it recomputes them."""
+def test_joint_axes_follow_the_fk_result(robot):
+    """The joint axes from an FK result: moving every frame of configuration 0 moves its origins."""
     q = torch.zeros(2, robot.dof, dtype=torch.float64)
     T = robot.forward_kinematics(q).clone()
     z, o = robot.joint_axes_world(T)
-    assert robot.joint_axes_world(T)[0] is z
     T2 = T.clone()
-    torch.testing.assert_close(robot.joint_axes_world(T2)[0], z, rtol=0, atol=0)
     T2[:, 0, :3, 3] += 1.0  # moves every origin of configuration 0
     z2, o2 = robot.joint_axes_world(T2)
     torch.testing.assert_close(o2[:, 0], o[:, 0] + 1.0, rtol=0, atol=1e-15)

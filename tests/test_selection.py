@@ -25,7 +25,7 @@ class _Hold:
         self.features, self.pre = TaskFeatures(robot), pre
 
     def tasks_for(self, sb, world):
-        return lambda q, step: []
+        return lambda kin, step: []
 
 
 def _demos(robot):

@@ -134,7 +134,7 @@ def test_teacher_task_linearisations(robot, one_scene):
     g = torch.Generator().manual_seed(7)
     q = home_posture().expand(2, -1) + 0.2 * torch.randn(2, robot.dof, generator=g, dtype=f64)
     q = robot.clamp(q)
-    tasks = teacher.tasks(q)
+    tasks = teacher.tasks(robot.kinematics(q)).tasks
     assert len(tasks) == 6
 
     def tips(qq):
@@ -189,11 +189,11 @@ def test_teacher_cylinder_tasks(robot, one_scene):
     axis = one_scene.target_pose[:, :3, 2] * torch.tensor([[0.0], [1.0]], dtype=f64)  # sphere: none
     centre = one_scene.target_pose[:, :3, 3]
     no_centre = Teacher(robot, World.target_sdf(one_scene), cfg, target_axis=axis)
-    assert len(no_centre.tasks(home_posture().expand(2, -1))) == 7
+    assert len(no_centre.tasks(robot.kinematics(home_posture().expand(2, -1))).tasks) == 7
     teacher = Teacher(robot, World.target_sdf(one_scene), cfg, target_axis=axis, target_center=centre)
     g = torch.Generator().manual_seed(8)
     q = robot.clamp(home_posture().expand(2, -1) + 0.2 * torch.randn(2, robot.dof, generator=g, dtype=f64))
-    tasks = teacher.tasks(q)
+    tasks = teacher.tasks(robot.kinematics(q)).tasks
     assert len(tasks) == 8
 
     def alignment(qq):
@@ -328,10 +328,13 @@ def test_teacher_merit_matches_its_tasks(robot, one_scene):
     g = torch.Generator().manual_seed(10)
     q = robot.clamp(home_posture().expand(2, -1) + 0.2 * torch.randn(2, robot.dof, generator=g, dtype=f64))
     dq = 0.01 * torch.randn(2, robot.dof, generator=g, dtype=f64)
-    tasks = teacher.tasks(q)
+    kin = robot.kinematics(q)
+    plan = teacher.tasks(kin)
+    tasks = plan.tasks
     at_q = sum((t.w.expand_as(t.r) * t.r * t.r).sum(-1) for t in tasks)
     slope = -2.0 * sum((t.w.expand_as(t.r) * t.r * (t.A @ dq.unsqueeze(-1)).squeeze(-1)).sum(-1) for t in tasks)
     h = 1e-5
-    m = teacher.merit(torch.stack([q, q + h * dq, q - h * dq]), q)  # (3, 2)
+    cand = torch.cat([q, q + h * dq, q - h * dq])  # fraction-major: (3 * 2, 14)
+    m = teacher.merit(robot.kinematics(cand, axes=False), kin, plan.state)  # (3, 2)
     torch.testing.assert_close(m[0], at_q, rtol=1e-12, atol=0)
     torch.testing.assert_close((m[1] - m[2]) / (2 * h), slope, rtol=1e-5, atol=1e-9)

@@ -29,7 +29,7 @@ def test_clearance_matches_the_collision_model(robot):
     expected = r.d.masked_fill(~r.valid, float("inf"))
     expected[:, r.groups["contact"]] += world.pad_allowance
     clearance = world.clearance_fn(sb)
-    for d, J, kind in (clearance(q), clearance(q.clone()), world.clearance(q, sb)):
+    for d, J, kind in (clearance(robot.kinematics(q)), clearance(robot.kinematics(q.clone())), world.clearance(q, sb)):
         assert torch.equal(d, expected)
         assert torch.equal(J, r.J)
         assert bool(torch.isinf(d[1, r.groups["obstacles"]]).any()) and bool(torch.isfinite(d[0]).all())
@@ -38,7 +38,7 @@ def test_clearance_matches_the_collision_model(robot):
             assert bool((kind[r.groups[group]] == k).all()), group
     # rows of other scenes (the safety check's backtracking)
     index = torch.tensor([1, 1, 0])
-    d, J, _ = clearance(q[index], index)
+    d, J, _ = clearance(robot.kinematics(q[index]), index)
     assert torch.equal(d, expected[index]) and torch.equal(J, r.J[index])
-    d, J, _ = clearance(q, None, False)
+    d, J, _ = clearance(robot.kinematics(q, axes=False), None, False)
     assert J is None and torch.equal(d, expected)

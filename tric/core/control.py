@@ -380,7 +380,7 @@ def _backtrack(q, dq, idx, floor, alphas, clearance, lower, upper, robot):
     a = torch.tensor(alphas, dtype=q.dtype, device=q.device)
     A = a.numel()
     cand = torch.clamp(q.unsqueeze(0) + a.view(A, 1, 1) * dq.unsqueeze(0), lower, upper)  # (A, b, n)
-    d = clearance(robot.kinematics(cand.reshape(A * n_b, -1), axes=False), idx.repeat(A), False).d
+    d = Clearance(*clearance(robot.kinematics(cand.reshape(A * n_b, -1), axes=False), idx.repeat(A), False)).d
     ok = d.min(-1).values.reshape(A, n_b) >= floor.unsqueeze(0)
     first = ok.to(torch.int64).argmax(0)
     take = ok.any(0)
