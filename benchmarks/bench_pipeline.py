@@ -1,6 +1,7 @@
 """Speed of the pipeline: teacher rollouts, the data set, training, one controller step.
 
-    python benchmarks/bench_pipeline.py [--runs 5] [--threads 2] [--end-to-end] [--cycle-breakdown] [--json out.json]
+    python benchmarks/bench_pipeline.py [--runs 5] [--threads 2] [--end-to-end] [--cycle-breakdown] [--cycle-only]
+                                        [--json out.json]
 
 Prints, as the median of ``--runs`` runs (a fresh cache directory for the data set each run):
 
@@ -9,8 +10,17 @@ Prints, as the median of ``--runs`` runs (a fresh cache directory for the data s
 * TRIC training, K = 30, N = 27, M = 60, 100 L-BFGS iterations              (target <= 15 s)
 * TRIC training, K = 0                                                       (target <= 3 s)
 * one learned-controller cycle for one scene                                 (target <= 3 ms, goal 1 ms)
+* the same for a batch of the 15 validation scenes (goal 2 ms) and the teacher's cycle for one scene
+* pinocchio FK + the 7 landmark Jacobians of one configuration, in the same process (the reference)
 * ``python train.py`` from an empty cache to the printed table (``--end-to-end``) (target <= 90 s)
 * with ``--cycle-breakdown``: the controller cycle's pieces, each timed alone, with their ATen call counts
+* with ``--cycle-only``: only the cycle rows, with the trained checkpoint ``tests/data/cycle_tric.pt``
+  (the default TRIC model) instead of a cost trained in the run
+
+``--json OUT`` writes the rows and, at the top level, ``cycle_s`` (median seconds of one
+learned-controller cycle, one scene), ``cycle_batch15_s``, ``teacher_cycle_s`` and
+``pin_fk_jac_s`` (pinocchio FK plus the 7 landmark Jacobians of one configuration; null without
+pinocchio).
 
 The reference measured in the same run is the paper's own number where it gives one (30 min
 for K = 30 training, "less than a minute" for K = 0) and, for the controller cycle, the 1 ms of
@@ -22,8 +32,12 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import tempfile
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere: tric from this checkout
 
 
 def median_time(fn, runs: int):
@@ -43,6 +57,7 @@ def main():
     ap.add_argument("--json", default=None)
     ap.add_argument("--end-to-end", action="store_true", help="also time `python train.py` (empty cache)")
     ap.add_argument("--cycle-breakdown", action="store_true", help="also time the controller cycle's pieces")
+    ap.add_argument("--cycle-only", action="store_true", help="only the cycle rows (a stored trained checkpoint)")
     args = ap.parse_args()
 
     import torch
@@ -66,53 +81,68 @@ def main():
     rows = []
 
     val = load_scene_set("validation")
-    t, ts, _ = median_time(lambda: run_method(TeacherMethod(robot), val, world, ctrl), args.runs)
-    rows.append(("15 teacher rollouts (200 cycles, batched)", t, ts, 10.0, None))
+    if args.cycle_only:
+        from tric.runs.checkpoint import controller_from_checkpoint
 
-    grid = load_scene_set("grid")
-    dcfg = DataConfig()
+        method = controller_from_checkpoint(Path(__file__).resolve().parents[1] / "tests/data/cycle_tric.pt", robot)[0]
+    else:
+        t, ts, _ = median_time(lambda: run_method(TeacherMethod(robot), val, world, ctrl), args.runs)
+        rows.append(("15 teacher rollouts (200 cycles, batched)", t, ts, 10.0, None))
 
-    def build():
-        q, lengths, _ = teacher_demonstrations(robot, world, grid, TeacherConfig(), ctrl)
-        return build_dataset(robot, grid, q, lengths, valid_sample_fn(robot, world, grid), dcfg, progress=False)
+        grid = load_scene_set("grid")
+        dcfg = DataConfig()
 
-    t, ts, ds = median_time(build, args.runs)
-    rows.append(("data set: 27 demos + 60 samples/step", t, ts, 30.0, None))
+        def build():
+            q, lengths, _ = teacher_demonstrations(robot, world, grid, TeacherConfig(), ctrl)
+            return build_dataset(robot, grid, q, lengths, valid_sample_fn(robot, world, grid), dcfg, progress=False)
 
-    pre = FeaturePreprocessor.fit(ds.raw_training_features(60), ds.feature_names, 0.98)
-    steps = ds.steps(pre, 60, dtype=torch.float64)
-    t, ts, (cost, _) = median_time(lambda: train_cost(steps, 30, iterations=100), args.runs)
-    rows.append(("train K=30, N=27, M=60, 100 it", t, ts, 15.0, 1800.0))
-    t0, ts0, _ = median_time(lambda: train_cost(steps, 0, iterations=100), args.runs)
-    rows.append(("train K=0, 100 it", t0, ts0, 3.0, 60.0))
+        t, ts, ds = median_time(build, args.runs)
+        rows.append(("data set: 27 demos + 60 samples/step", t, ts, 30.0, None))
 
-    cost.normalize_()
-    method = CostController(robot, cost, pre)
-    sb = batch(val[:1])
-    tasks = method.tasks_for(sb, world)
-    merit = method.merit_for(sb, world)
-    one = ControllerConfig(steps=1)
-    q0 = home_posture().unsqueeze(0)
-    clearance = world.clearance_fn(sb)
+        pre = FeaturePreprocessor.fit(ds.raw_training_features(60), ds.feature_names, 0.98)
+        steps = ds.steps(pre, 60, dtype=torch.float64)
+        t, ts, (cost, _) = median_time(lambda: train_cost(steps, 30, iterations=100), args.runs)
+        rows.append(("train K=30, N=27, M=60, 100 it", t, ts, 15.0, 1800.0))
+        t0, ts0, _ = median_time(lambda: train_cost(steps, 0, iterations=100), args.runs)
+        rows.append(("train K=0, 100 it", t0, ts0, 3.0, 60.0))
+
+        cost.normalize_()
+        method = CostController(robot, cost, pre)
+
     from tric.core.control import rollout
 
-    rollout(tasks, q0, robot, clearance, one, merit)  # warm up
+    def per_cycle(meth, scenes, n=50):
+        """Median over runs of one cycle's seconds in an n-cycle rollout (after a warm-up)."""
+        sb = batch(scenes)
+        tasks, merit, clearance = meth.tasks_for(sb, world), meth.merit_for(sb, world), world.clearance_fn(sb)
+        q0 = home_posture().expand(len(scenes), -1).clone()
+        rollout(tasks, q0, robot, clearance, ControllerConfig(steps=2), merit)  # warm up
+        per = []
+        for _ in range(args.runs):
+            t = time.perf_counter()
+            rollout(tasks, q0, robot, clearance, ControllerConfig(steps=n), merit)
+            per.append((time.perf_counter() - t) / n)
+        return statistics.median(per), per
 
-    def cycles():
-        n = 50
-        t = time.perf_counter()
-        rollout(tasks, q0, robot, clearance, ControllerConfig(steps=n), merit)
-        return (time.perf_counter() - t) / n
-
-    per = [cycles() for _ in range(args.runs)]
-    rows.append(("one learned-controller cycle, 1 scene", statistics.median(per), per, 3e-3, 1e-3))
+    t, per = per_cycle(method, val[:1])
+    rows.append(("one learned-controller cycle, 1 scene", t, per, 3e-3, 1e-3))
+    top = {"cycle_s": t}
+    t, per = per_cycle(method, val)
+    rows.append(("one learned-controller cycle, 15 scenes", t, per, 6e-3, 2e-3))
+    top["cycle_batch15_s"] = t
+    t, per = per_cycle(TeacherMethod(robot), val[:1])
+    rows.append(("one teacher cycle, 1 scene", t, per, 3e-3, 1e-3))
+    top["teacher_cycle_s"] = t
+    top["pin_fk_jac_s"] = pin_fk_jac(robot, args.runs)
+    if top["pin_fk_jac_s"] is not None:
+        rows.append(("pinocchio FK + 7 landmark Jacobians, 1 q", top["pin_fk_jac_s"], [], float("nan"), None))
+    sb = batch(val[:1])
+    tasks, merit, clearance = method.tasks_for(sb, world), method.merit_for(sb, world), world.clearance_fn(sb)
     breakdown = cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, args.runs) if args.cycle_breakdown \
         else None
 
     if args.end_to_end:
         import subprocess
-        import sys
-        from pathlib import Path
 
         repo = Path(__file__).resolve().parents[1]
 
@@ -128,50 +158,81 @@ def main():
     out = []
     for name, med, all_ts, target, ref in rows:
         ratio = f"{med / ref:.3g}" if ref else "-"
-        print(f"{name:<42}{med:>12.4g}{target:>10.3g}{'yes' if med <= target else 'NO':>5}"
+        ok = "" if target != target else ("yes" if med <= target else "NO")
+        print(f"{name:<42}{med:>12.4g}{target:>10.3g}{ok:>5}"
               f"{(ref if ref else float('nan')):>13.4g}{ratio:>9}")
-        out.append({"task": name, "median_s": med, "runs_s": all_ts, "target_s": target, "reference_s": ref})
+        out.append({"task": name, "median_s": med, "runs_s": all_ts, "target_s": None if target != target else target,
+                    "reference_s": ref})
+    if top["pin_fk_jac_s"]:
+        print(f"cycle / pinocchio FK + Jacobians: {top['cycle_s'] / top['pin_fk_jac_s']:.3g} "
+              f"(teacher {top['teacher_cycle_s'] / top['pin_fk_jac_s']:.3g})")
     if breakdown:
         print(f"\n{'one cycle, piece by piece (1 scene)':<42}{'median ms':>12}{'ATen calls':>12}")
         for name, ms, ops in breakdown:
             print(f"{name:<42}{ms:>12.3f}{ops:>12d}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"threads": args.threads, "torch": torch.__version__, "rows": out,
+            json.dump({**top, "threads": args.threads, "torch": torch.__version__, "rows": out,
                        "cycle_breakdown": [{"piece": n, "median_ms": ms, "aten_calls": o} for n, ms, o in breakdown or []]},
                       f, indent=2)
+
+
+def pin_fk_jac(robot, runs: int):
+    """Median seconds of pinocchio's FK + the 7 landmark Jacobians of one configuration
+    (``benchmarks/bench_kinematics.py``'s model; None without pinocchio)."""
+    try:
+        from bench_kinematics import Pinocchio
+    except ImportError:
+        return None
+    from tric.methods.teacher.controller import home_posture
+
+    try:
+        pin = Pinocchio(robot)
+    except ImportError:
+        return None
+    Q = pin.q(home_posture().unsqueeze(0))
+    n = 2000
+    pin.fk_jacobians(Q)
+    ts = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        for _ in range(n):
+            pin.fk_jacobians(Q)
+        ts.append((time.perf_counter() - t) / n)
+    return statistics.median(ts)
 
 
 def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int):
     """The learned-controller cycle's pieces, each timed alone (median of ``runs`` x 200 calls)
     and with its count of ATen calls (views included) from ``torch.profiler``.
 
-    A cycle computes FK once, in the merit (8 candidates); the safety check's distances at the
-    chosen candidate take its rows (:meth:`tric.core.robot.Robot.take_rows`), and the next cycle's
-    features and gradient reuse them in turn: the "FK memoised" rows are what the cycle runs.
+    A cycle computes one :class:`tric.core.kinematics.Kinematics` result: FK once, for the
+    merit's 8 candidates; the chosen candidate keeps its rows (the joint axes are computed for
+    it), and the safety check's distances and the next cycle's features and gradient use them.
     """
     import torch
     import torch.profiler as tp
 
-    from tric.core.control import ControllerConfig, prior_model, rollout, solve_step
+    from tric.core.control import ControllerConfig, Plan, prior_model, rollout, solve_step
     from tric.methods.teacher.controller import home_posture
 
     cfg = ControllerConfig()
     q0 = home_posture().unsqueeze(0)
     q = q0.clone()
-    robot.forward_kinematics(q)  # the FK memo then serves the features, as in the cycle
-    task_list = tasks(q, 0)
-    cl = clearance(q, None, True)
+    kin = robot.kinematics(q)
+    plan = tasks(kin, 0)
+    task_list, state = (plan.tasks, plan.state) if isinstance(plan, Plan) else (plan, None)
+    cl = clearance(kin, None, True)
     dq = solve_step(q, task_list, robot.lower, robot.upper, cl, cfg)
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype)
-    trial = q.unsqueeze(0) + fr.view(-1, 1, 1) * dq
+    trial = (q.unsqueeze(0) + fr.view(-1, 1, 1) * dq).reshape(-1, q.shape[1])
+    cand = robot.kinematics(trial, axes=False)
     pieces = [
-        ("FK (pytorch-kinematics)", lambda: robot.forward_kinematics(q0.clone())),
-        ("distances + Jacobian (FK included)", lambda: clearance(q0.clone(), None, True)),
-        ("distances + Jacobian (FK memoised)", lambda: clearance(q, None, True)),  # as in the cycle
-        ("f o phi and its gradient (FK memoised)", lambda: method.gradient(q, sb.target_pose)),
-        # a fresh copy of the candidates each call: the FK memo would serve a second call on them
-        ("exact Eq. (8) merit, 8 fractions (FK incl.)", lambda: merit(trial.clone(), q)),
+        ("FK (pytorch-kinematics), 1 q", lambda: robot.forward_kinematics(q0)),
+        ("FK, 8 candidates + joint axes of 1", lambda: robot.kinematics(q, robot.forward_kinematics(trial)[:, :1])),
+        ("distances + Jacobian (given kinematics)", lambda: clearance(kin, None, True)),
+        ("f o phi and its gradient (given kinematics)", lambda: method.gradient(q, sb.target_pose, kin)),
+        ("exact Eq. (8) merit, 8 fractions (given FK)", lambda: merit(cand, kin, state)),
         ("step: solve_step", lambda: solve_step(q, task_list, robot.lower, robot.upper, cl, cfg)),
         ("priors' part of the merit", lambda: prior_model(fr, dq, q, robot.lower, robot.upper, cl, cfg)),
     ]
