@@ -95,15 +95,24 @@ def _one_thread():
 
 @pytest.fixture
 def fk_counter(robot, monkeypatch):
-    """Records the batch size of every FK computation of ``robot``."""
+    """Records the batch size of every FK computation of ``robot`` (``forward_kinematics`` and the
+    cycle's :class:`tric.core.kinematics.LevelFK`)."""
+    from tric.core.kinematics import LevelFK
+
     calls = []
     inner = robot.expand  # the coupling, applied once per computation
+    level = LevelFK.__call__
 
     def counted(q):
         calls.append(q.shape[0])
         return inner(q)
 
+    def counted_level(self, q):
+        calls.append(q.shape[0])
+        return level(self, q)
+
     monkeypatch.setattr(robot, "expand", counted)
+    monkeypatch.setattr(LevelFK, "__call__", counted_level)
     return calls
 
 

@@ -505,3 +505,20 @@ def test_joint_axes_follow_the_fk_result(robot):
     z2, o2 = robot.joint_axes_world(T2)
     torch.testing.assert_close(o2[:, 0], o[:, 0] + 1.0, rtol=0, atol=1e-15)
     torch.testing.assert_close(z2, z, rtol=0, atol=0)
+
+
+def test_level_fk_equals_the_library_fk(robot, random_q):
+    """The cycle's FK (:class:`tric.core.kinematics.LevelFK`, behind ``Robot.kinematics``) gives
+    pytorch-kinematics' poses for every frame, in float64 and float32, for batches of 1 and 100;
+    under autograd ``Robot.kinematics`` takes the library's FK (LevelFK writes in place)."""
+    from tric.core.kinematics import LevelFK
+
+    for dtype, tol in ((torch.float64, 1e-15), (torch.float32, 1e-6)):
+        fk = LevelFK(robot, dtype)
+        for n in (1, 100):
+            q = random_q(robot, n, 17 + n).to(dtype)
+            torch.testing.assert_close(fk(q), robot.forward_kinematics(q), rtol=0, atol=tol)
+    q = random_q(robot, 3, 5).requires_grad_(True)
+    kin = robot.kinematics(q)
+    kin.T[:, :, :3, 3].sum().backward()
+    assert q.grad is not None and bool(torch.isfinite(q.grad).all())

@@ -95,3 +95,95 @@ def _put(x, dim, index, y):
     if y is None:
         raise ValueError("replace_rows: the replacement rows lack a field these kinematics have")
     return x.index_copy(dim, index, y)
+
+
+class LevelFK:
+    """Forward kinematics for the control cycle's small batches: the same products as
+    pytorch-kinematics' ``_fk_impl`` in far fewer tensor operations.
+
+    One batched Rodrigues formula gives every frame's joint transform (fixed frames: identity;
+    prismatic: a translation along the axis), one batched product the local transforms
+    ``offset @ joint``, and each level of the frame tree one ``index_select`` and one ``bmm``
+    written in place. The rotation entries are computed as pytorch-kinematics computes them
+    (``c + k_x k_x (1 - c)``, ``k_x k_y (1 - c) - k_z s``, ...), so the poses agree with
+    :meth:`tric.core.robot.Robot.forward_kinematics` to rounding (about 1e-16).
+
+    Parameters
+    ----------
+    robot : Robot
+    dtype, device
+    """
+
+    def __init__(self, robot, dtype=torch.float64, device="cpu"):
+        ch = robot.chain_for(dtype, device)
+        E, c = robot.fk_inputs(dtype, device)[:2]
+        self.E_T, self.c = E.T.contiguous(), c
+        F = int(ch._num_frames)
+        jt = ch.joint_type_indices.tolist()
+        jidx = ch._joint_indices_clamped
+        ax = ch.axes.to(dtype=dtype, device=device)[jidx]                      # (F, 3) axis of each frame's joint
+        rev = torch.tensor([t == 1 for t in jt], dtype=dtype, device=device)
+        pri = torch.tensor([t == 2 for t in jt], dtype=dtype, device=device)
+        kx, ky, kz = ax.unbind(-1)
+        zero = torch.zeros_like(kx)
+        # rotation (revolute frames): R = c I + (1 - c) k k^T + s [k]x, entry by entry as pytorch-kinematics
+        kk = (ax.unsqueeze(-1) * ax.unsqueeze(-2)) * rev.view(F, 1, 1)          # (F, 3, 3)
+        skew = torch.stack([torch.stack([zero, -kz, ky], -1), torch.stack([kz, zero, -kx], -1),
+                            torch.stack([-ky, kx, zero], -1)], -2) * rev.view(F, 1, 1)
+        self.kk = torch.zeros(F, 4, 4, dtype=dtype, device=device)
+        self.kk[:, :3, :3] = kk
+        self.skew = torch.zeros(F, 4, 4, dtype=dtype, device=device)
+        self.skew[:, :3, :3] = skew
+        self.cI = torch.zeros(F, 4, 4, dtype=dtype, device=device)              # the c I part (revolute frames)
+        self.cI[:, :3, :3] = torch.eye(3, dtype=dtype, device=device) * rev.view(F, 1, 1)
+        base = torch.eye(4, dtype=dtype, device=device).repeat(F, 1, 1)
+        base[:, :3, :3] *= (1.0 - rev).view(F, 1, 1)                            # identity for fixed / prismatic
+        self.base = base
+        self.trans = torch.zeros(F, 4, 4, dtype=dtype, device=device)           # prismatic: d * axis in the last column
+        self.trans[:, :3, 3] = ax * pri.view(F, 1)
+        self.rev, self.pri = bool(rev.any()), bool(pri.any())
+        self.jidx = jidx.to(device)
+        self.offsets = ch._static_offsets.to(dtype=dtype, device=device).contiguous()
+        # the tree by levels: frames renumbered in breadth-first order, each level a contiguous range
+        levels = [lv.tolist() for lv in ch._bfs_levels]
+        order = [f for lv in levels for f in lv]
+        pos = {f: i for i, f in enumerate(order)}
+        parent = ch._direct_parent_idx.tolist()
+        self.order = torch.tensor(order, dtype=torch.long, device=device)
+        self.inverse = torch.empty_like(self.order)
+        self.inverse[self.order] = torch.arange(F, device=device)
+        self.identity_order = order == list(range(F))
+        self.levels = []
+        start = 0
+        for lv in levels:
+            stop = start + len(lv)
+            par = [pos[parent[f]] for f in lv] if start else None
+            self.levels.append((start, stop, None if par is None else torch.tensor(par, dtype=torch.long, device=device)))
+            start = stop
+        self.num_frames = F
+
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        """(F, B, 4, 4) world pose of every frame for actuated ``q`` (B, dof), as ``Robot.forward_kinematics``."""
+        B = q.shape[0]
+        F = self.num_frames
+        th = torch.addmm(self.c, q, self.E_T).index_select(1, self.jidx).T.reshape(F, B, 1, 1)  # (F, B, 1, 1)
+        J = self.base.unsqueeze(1)
+        if self.rev:
+            c = torch.cos(th)
+            J = J + c * self.cI.unsqueeze(1) + (1 - c) * self.kk.unsqueeze(1) + torch.sin(th) * self.skew.unsqueeze(1)
+        if self.pri:
+            J = J + th * self.trans.unsqueeze(1)
+        order = None if self.identity_order else self.order
+        off = self.offsets if order is None else self.offsets.index_select(0, order)
+        J = J if order is None else J.index_select(0, order)
+        local = torch.bmm(off.unsqueeze(1).expand(F, B, 4, 4).reshape(F * B, 4, 4), J.reshape(F * B, 4, 4))
+        W = torch.empty(F, B, 4, 4, dtype=q.dtype, device=q.device)
+        Wf = W.view(F * B, 4, 4)
+        local = local.view(F, B, 4, 4)
+        for start, stop, par in self.levels:
+            if par is None:
+                W[start:stop] = local[start:stop]
+            else:
+                torch.bmm(W.index_select(0, par).view(-1, 4, 4), local[start:stop].view(-1, 4, 4),
+                          out=Wf[start * B:stop * B])
+        return W if order is None else W.index_select(0, self.inverse)

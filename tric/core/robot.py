@@ -37,7 +37,7 @@ import numpy as np
 import torch
 
 from tric.core.errors import RobotModelError
-from tric.core.kinematics import Kinematics
+from tric.core.kinematics import Kinematics, LevelFK
 
 LANDMARK_FRAMES = ("tip_1", "tip_2", "tip_3", "digit_1", "digit_2", "digit_3", "palm_center")
 """The paper's robot landmarks a2..a8 (Sec. 4.1); a1 is the target object."""
@@ -271,6 +271,7 @@ class Robot:
         self._chain64 = chain
         self._chains = {(torch.float64, torch.device("cpu")): chain}
         self._fk_inputs: dict = {}
+        self._level_fk: dict = {}  # (dtype, device) -> the cycle's LevelFK (constants, built once)
         self.frame_to_idx = dict(chain.frame_to_idx)
 
         # parent link of every frame, for adjacency in the collision model
@@ -395,6 +396,9 @@ class Robot:
     def kinematics(self, q: torch.Tensor, T: torch.Tensor | None = None, axes: bool = True) -> Kinematics:
         """The :class:`tric.core.kinematics.Kinematics` of ``q`` (B, dof): FK and the joint axes.
 
+        FK by :class:`tric.core.kinematics.LevelFK` (the same numbers as :meth:`forward_kinematics`
+        in about half the tensor operations; :meth:`forward_kinematics` under autograd).
+
         Parameters
         ----------
         q : (B, dof) tensor
@@ -404,7 +408,15 @@ class Robot:
             Also the world joint axes and origins (:meth:`joint_axes_world`), for Jacobians.
         """
         q = self.check_q(q)
-        T = self.forward_kinematics(q) if T is None else T
+        if T is None:
+            if q.requires_grad:  # LevelFK writes its levels in place: autograd takes the library's FK
+                T = self.forward_kinematics(q)
+            else:
+                key = (q.dtype, q.device)
+                if key not in self._level_fk:
+                    with torch.inference_mode(False):
+                        self._level_fk[key] = LevelFK(self, q.dtype, q.device)
+                T = self._level_fk[key](q)
         z, o = self.joint_axes_world(T) if axes else (None, None)
         return Kinematics(q, T, z, o)
 
