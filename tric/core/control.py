@@ -26,6 +26,13 @@ collision-free start stays collision-free. When no fraction of the step is admis
 method pushing through a margin harder than the prior pushes back), the cycle takes the
 priors' own step instead, if that is admissible (``recover``), so the robot backs off rather
 than freezing in place.
+
+Data flow of one cycle: a single :class:`tric.core.kinematics.Kinematics` result at ``q`` (FK,
+joint axes, the distances and their Jacobians) is passed explicitly to the method's task
+function (which returns its tasks, or a :class:`Plan` with a state for its merit), the priors,
+the merit (which gets the candidates' kinematics, computed once for all step fractions) and the
+safety check (which takes the chosen candidate's rows of it). Nothing is cached between calls,
+so no result depends on the order of the calls.
 """
 
 from __future__ import annotations
