@@ -228,8 +228,9 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
     trial = (q.unsqueeze(0) + fr.view(-1, 1, 1) * dq).reshape(-1, q.shape[1])
     cand = robot.kinematics(trial, axes=False)
     pieces = [
-        ("FK (pytorch-kinematics), 1 q", lambda: robot.forward_kinematics(q0)),
-        ("FK, 8 candidates + joint axes of 1", lambda: robot.kinematics(q, robot.forward_kinematics(trial)[:, :1])),
+        ("FK (pytorch-kinematics), 8 candidates", lambda: robot.forward_kinematics(trial)),
+        ("the cycle's kinematics: LevelFK of 8, axes of 1",
+         lambda: robot.kinematics(q, robot.kinematics(trial, axes=False).T[:, :1])),
         ("distances + Jacobian (given kinematics)", lambda: clearance(kin, None, True)),
         ("f o phi and its gradient (given kinematics)", lambda: method.gradient(q, sb.target_pose, kin)),
         ("exact Eq. (8) merit, 8 fractions (given FK)", lambda: merit(cand, kin, state)),
