@@ -8,6 +8,7 @@ Checked against :meth:`tric.core.geometry.RobotCollisionModel.evaluate` on the b
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from tric.core.control import CONTACT, SCENE, SELF, TARGET
@@ -42,3 +43,19 @@ def test_clearance_matches_the_collision_model(robot):
     assert torch.equal(d, expected[index]) and torch.equal(J, r.J[index])
     d, J, _ = clearance(robot.kinematics(q, axes=False), None, False)
     assert J is None and torch.equal(d, expected)
+
+
+def test_clearance_jacobian_needs_the_joint_axes(robot):
+    """The cycle's distances come from its kinematics: asking for their Jacobian from kinematics
+    without the joint axes is one clear error (so is the feature Jacobian's)."""
+    from tric.core.features import TaskFeatures
+
+    world = World(robot)
+    sb = batch([Scene("ball", Shape.sphere(0.05, (0.5, -0.2, 0.4)))])
+    kin = robot.kinematics(home_posture().unsqueeze(0), axes=False)
+    with pytest.raises(ValueError, match="joint axes"):
+        world.clearance_fn(sb)(kin, None, True)
+    d, J, _ = world.clearance_fn(sb)(kin, None, False)
+    assert J is None and torch.equal(d, world.clearance(kin.q, sb, jacobian=False)[0])
+    with pytest.raises(ValueError, match="joint axes"):
+        TaskFeatures(robot).features_and_jacobian(kin.q, sb.target_pose, kin=kin)
