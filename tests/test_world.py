@@ -8,6 +8,7 @@ Checked against :meth:`tric.core.geometry.RobotCollisionModel.evaluate` on the b
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from tric.core.control import CONTACT, SCENE, SELF, TARGET
@@ -29,7 +30,7 @@ def test_clearance_matches_the_collision_model(robot):
     expected = r.d.masked_fill(~r.valid, float("inf"))
     expected[:, r.groups["contact"]] += world.pad_allowance
     clearance = world.clearance_fn(sb)
-    for d, J, kind in (clearance(q), clearance(q.clone()), world.clearance(q, sb)):
+    for d, J, kind in (clearance(robot.kinematics(q)), clearance(robot.kinematics(q.clone())), world.clearance(q, sb)):
         assert torch.equal(d, expected)
         assert torch.equal(J, r.J)
         assert bool(torch.isinf(d[1, r.groups["obstacles"]]).any()) and bool(torch.isfinite(d[0]).all())
@@ -38,7 +39,23 @@ def test_clearance_matches_the_collision_model(robot):
             assert bool((kind[r.groups[group]] == k).all()), group
     # rows of other scenes (the safety check's backtracking)
     index = torch.tensor([1, 1, 0])
-    d, J, _ = clearance(q[index], index)
+    d, J, _ = clearance(robot.kinematics(q[index]), index)
     assert torch.equal(d, expected[index]) and torch.equal(J, r.J[index])
-    d, J, _ = clearance(q, None, False)
+    d, J, _ = clearance(robot.kinematics(q, axes=False), None, False)
     assert J is None and torch.equal(d, expected)
+
+
+def test_clearance_jacobian_needs_the_joint_axes(robot):
+    """The cycle's distances come from its kinematics: asking for their Jacobian from kinematics
+    without the joint axes is one clear error (so is the feature Jacobian's)."""
+    from tric.core.features import TaskFeatures
+
+    world = World(robot)
+    sb = batch([Scene("ball", Shape.sphere(0.05, (0.5, -0.2, 0.4)))])
+    kin = robot.kinematics(home_posture().unsqueeze(0), axes=False)
+    with pytest.raises(ValueError, match="joint axes"):
+        world.clearance_fn(sb)(kin, None, True)
+    d, J, _ = world.clearance_fn(sb)(kin, None, False)
+    assert J is None and torch.equal(d, world.clearance(kin.q, sb, jacobian=False)[0])
+    with pytest.raises(ValueError, match="joint axes"):
+        TaskFeatures(robot).features_and_jacobian(kin.q, sb.target_pose, kin=kin)
