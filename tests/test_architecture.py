@@ -175,7 +175,8 @@ class HomeController:
     def tasks_for(self, sb, world):
         from tric.core.control import Task
 
-        def tasks(q, step):
+        def tasks(kin, step):  # the cycle's kinematics result (tric.core.kinematics.Kinematics)
+            q = kin.q
             B, n = q.shape
             eye = torch.eye(n, dtype=q.dtype).expand(B, n, n)
             return [Task(eye, torch.zeros_like(q), torch.full((B, 1), self.precision, dtype=q.dtype))]
