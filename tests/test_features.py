@@ -13,7 +13,10 @@ import pytest
 import torch
 
 from tric.core.features import COORDS, FeaturePreprocessor, TaskFeatures
-from tric.core.robot import LANDMARK_FRAMES, Robot
+from tric.core.description import default_description
+from tric.core.robot import Robot
+
+LANDMARK_FRAMES = default_description().landmarks
 
 LANDMARKS = ("object",) + LANDMARK_FRAMES
 N_PAIRS = 8 * 7

@@ -9,7 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from tric.core.metrics import SIGMA, SUCCESS_THRESHOLD, TIPS, grasp_error, grasp_error_terms
+from tric.core.description import default_description
+from tric.core.metrics import SIGMA, SUCCESS_THRESHOLD, grasp_error, grasp_error_terms
+
+TIPS = default_description().tips
 
 f64 = torch.float64
 

@@ -16,7 +16,10 @@ import torch
 from lxml import etree
 
 from tric.core.errors import RobotModelError
-from tric.core.robot import LANDMARK_FRAMES, Robot
+from tric.core.description import default_description
+from tric.core.robot import Robot
+
+LANDMARK_FRAMES = default_description().landmarks
 
 POS_TOL64 = 1e-9  # m, the brief's bound on float64 FK
 ROT_TOL64 = 1e-9  # rad

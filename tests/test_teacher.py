@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from tric.methods.teacher.controller import (DIGITS, TIPS, Teacher, TeacherConfig, TeacherMethod, axis_jacobian, frame_jacobians,
+from tric.methods.teacher.controller import (Teacher, TeacherConfig, TeacherMethod, axis_jacobian, frame_jacobians,
                           home_posture, potential)
 
 f64 = torch.float64
@@ -49,6 +49,9 @@ def test_potential_derivative_finite_differences(scale):
 
 
 # ------------------------------------------------------------------------------------ Jacobians
+from tric.core.description import default_description  # noqa: E402
+
+TIPS, DIGITS = default_description().tips, default_description().digits
 NAMES = ("palm_center",) + TIPS + DIGITS + ("sdh_finger_21_link", "arm_4_link")
 
 

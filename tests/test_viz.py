@@ -23,6 +23,10 @@ from tric.methods.teacher.controller import home_posture
 
 SPHERE_CENTRE = (0.5, 0.0, 0.3)
 
+from tric.core.description import default_description  # noqa: E402
+
+LANDMARKS = ("object",) + default_description().landmarks
+
 
 def _png_stats(path):
     """Read a PNG back: (file size in bytes, (H, W, 3) float RGB in [0, 1])."""
@@ -243,14 +247,14 @@ def test_pair_maps_follow_the_feature_layout(feature_names):
     D = len(feature_names)
     scores = np.arange(1.0, D + 1.0)
     maps = plots.landmark_pair_maps(scores, feature_names)
-    L = len(plots.DEFAULT_LANDMARKS)
+    L = len(LANDMARKS)
     assert maps.shape == (4, L, L)
     off = ~np.eye(L, dtype=bool)
     for c in range(4):
         np.testing.assert_array_equal(maps[c][off], scores[c * 56:(c + 1) * 56])
         assert np.isnan(np.diag(maps[c])).all()
     # one known cell: y of tip_2 in the palm frame
-    lm = list(plots.DEFAULT_LANDMARKS)
+    lm = list(LANDMARKS)
     i = feature_names.index("y:tip_2@palm_center")
     assert maps[COORDS.index("y"), lm.index("palm_center"), lm.index("tip_2")] == scores[i]
 
@@ -268,7 +272,7 @@ def test_pair_maps_figure_pruned_cells_blank(feature_names, tmp_path):
     path = tmp_path / "maps.png"
     fig = plots.landmark_pair_maps_figure(scores, names, path=path)
     _check_png(path)
-    lm = list(plots.DEFAULT_LANDMARKS)
+    lm = list(LANDMARKS)
     arr = fig.axes[COORDS.index("z")].images[0].get_array()
     assert arr[lm.index("tip_3"), lm.index("object")] == 7.5
     maps = plots.landmark_pair_maps(scores, names)
@@ -285,7 +289,7 @@ def test_pair_maps_reject_bad_names():
     with pytest.raises(ValueError, match="form"):
         plots.landmark_pair_maps([1.0], ["x-tip_1-object"])
     with pytest.raises(ValueError, match="unknown landmark"):
-        plots.landmark_pair_maps([1.0], ["x:tip_9@object"])
+        plots.landmark_pair_maps([1.0], ["x:tip_9@object"], LANDMARKS)
     with pytest.raises(ValueError, match="twice"):
         plots.landmark_pair_maps([1.0, 2.0], ["x:tip_1@object", "x:tip_1@object"])
     with pytest.raises(ValueError, match="2 scores for 1 names"):

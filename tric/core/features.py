@@ -1,23 +1,28 @@
 """Task-space features of Eq. (18), their Jacobians, and the fitted preprocessing (Sec. 4.1).
 
-Landmarks (Sec. 4.1): a1 = the target object, a2..a4 = fingertips ``tip_1..3``, a5..a7 = lower
-digits ``digit_1..3``, a8 = ``palm_center``. For every ordered pair (a, b), a != b, the features
-hold ``x_a^b = R_b^T (p_a - p_b)`` (landmark a's origin in landmark b's frame) and its norm:
-8 x 7 x 4 = 224 numbers.
+Landmarks (Sec. 4.1): a1 = the target object, then the robot description's landmarks
+(:attr:`tric.core.description.RobotDescription.landmarks`): the fingertips, the lower digits and
+the palm centre (a2..a4, a5..a7, a8 for a three-fingered hand). For every ordered pair (a, b),
+a != b, the features hold ``x_a^b = R_b^T (p_a - p_b)`` (landmark a's origin in landmark b's
+frame) and its norm: with L landmarks L x (L - 1) x 4 numbers (8 x 7 x 4 = 224 for three
+fingers, 6 x 5 x 4 = 120 for two).
 
-Layout of the 224-vector (and :attr:`TaskFeatures.names`): coordinate-major. Index
-``c * 56 + k`` with ``c`` in (x, y, z, n) and ``k`` the pair index, pairs enumerated with b
-(the reference frame) outer and a inner, both in landmark order, skipping a == b. The first
-name is ``"x:tip_1@object"``; each block of 56 reshapes to the 8 x 8 landmark-pair map of
-Fig. 10 (rows b, columns a, diagonal empty).
+Layout of the vector (and :attr:`TaskFeatures.names`): coordinate-major. Index
+``c * P + k`` with ``c`` in (x, y, z, n), P = L (L - 1) and ``k`` the pair index, pairs
+enumerated with b (the reference frame) outer and a inner, both in landmark order, skipping
+a == b. Names are ``"<coord>:<a>@<b>"`` from the landmark names (the first is
+``"x:<first tip>@object"``); each block of P reshapes to the L x L landmark-pair map of
+Fig. 10 (rows b, columns a, diagonal empty). The shapes below say 224 and 14 for the
+three-fingered bundled robot.
 
 The Jacobian d(phi)/dq is analytic: with v_a the velocity of landmark a's origin and w_b the
 angular velocity of frame b for a unit rate of one joint,
 ``d x_a^b = R_b^T (v_a - v_b - w_b x (p_a - p_b))`` and ``d n = x . dx / n``, mapped from the
-chain's joints to the 14 actuated ones through the knuckle coupling. For a revolute joint j
+chain's joints to the actuated ones through the coupling (``<mimic>``). For a revolute joint j
 with world axis z_j through o_j, ``v_a = m_aj z_j x (p_a - o_j)`` and ``w_b = m_bj z_j`` (m_aj = 1
 where j moves landmark a, 0 for the object), so the bracket is
-``(m_aj - m_bj) z_j x (p_a - o_j)``: one cross product per landmark, not per pair.
+``(m_aj - m_bj) z_j x (p_a - o_j)``: one cross product per landmark, not per pair. A prismatic
+joint translates along z_j and turns nothing: the bracket is ``(m_aj - m_bj) z_j``.
 
 Large batches (e.g. the 27 x 40 x 60 noisy samples) go through
 :meth:`TaskFeatures.features_batched`: the same arithmetic in fixed-size chunks without
@@ -31,7 +36,7 @@ from typing import Sequence
 import torch
 
 from tric.core.fileio import atomic_torch_save
-from tric.core.robot import LANDMARK_FRAMES, CompiledKernel, Robot, chain_fk, compile_requested
+from tric.core.robot import CompiledKernel, Robot, chain_fk, compile_requested
 
 COORDS = ("x", "y", "z", "n")
 
@@ -103,8 +108,11 @@ class TaskFeatures:
     Parameters
     ----------
     robot : Robot
-    landmarks : sequence of str
-        The robot landmark frames; the object is prepended as landmark ``"object"``.
+    landmarks : sequence of str or None
+        The robot landmark frames (``None``: ``robot.landmarks``, the description's fingertips,
+        lower digits and palm centre); the object is prepended as landmark ``"object"``. With
+        L landmarks (the object included) there are 4 L (L - 1) pair features, named from the
+        landmark names.
     joints : bool
         Append the robot's joint angles q (14 more features named ``"q:<joint>"``, Jacobian the
         identity), as the lab's code did (``features.joints``; ``GetFeatures`` in
@@ -113,8 +121,9 @@ class TaskFeatures:
 
     JOINT_PREFIX = "q:"
 
-    def __init__(self, robot: Robot, landmarks: Sequence[str] = LANDMARK_FRAMES, joints: bool = False):
+    def __init__(self, robot: Robot, landmarks: Sequence[str] | None = None, joints: bool = False):
         self.robot = robot
+        landmarks = robot.landmarks if landmarks is None else tuple(landmarks)
         self.landmarks = ("object",) + tuple(landmarks)
         self._frames = robot.frame_indices(landmarks)
         self._frames_t = torch.tensor(self._frames, dtype=torch.long)
@@ -287,6 +296,9 @@ class TaskFeatures:
         # d(p_a - p_b)/dth_j + (p_a - p_b) x w_b = (m_aj - m_bj) z_j x (p_a - o_j): one lever per landmark
         lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3), the object included
         u = torch.linalg.cross(z.transpose(0, 1).unsqueeze(1), lever)  # (B, L, nj, 3)
+        if robot.has_prismatic:  # a prismatic joint translates along z_j and turns nothing: (m_aj - m_bj) z_j
+            u = torch.where(robot.prismatic_mask(T.dtype, T.device).view(1, 1, -1, 1),
+                            z.transpose(0, 1).unsqueeze(1).expand_as(u), u)
         u = (u.reshape(B, 1, L * nj, 3) @ R).reshape(B, L * L, nj, 3)  # rows (R_b^T u_aj)^T, pair grid b * L + a
         dx = u.index_select(1, pidx) * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
         P = dx.shape[1]

@@ -23,7 +23,7 @@ simulator). For each final posture ``q`` (B, 14) and its scene:
    -y, +z, -z for ``push_time`` (0.5 s) each, on top of gravity.
 
 The grasp **holds** if the target's centre stays within ``hold_radius`` (2 cm) of where it was
-at the start, in the palm frame (the ``palm_center`` landmark), at every check (every
+at the start, in the palm frame (the description's palm landmark), at every check (every
 ``check_every`` s) of the whole test; ``drift`` is the largest such displacement (m). A posture
 whose hand geoms (the URDF's boxes, not the capsules) already overlap the target by more than
 ``max_initial_penetration`` (5 mm, about what the SDH's rubber pads can be indented) is no grasp
@@ -52,8 +52,6 @@ import torch
 
 from tric.core.geometry import BOX, CYLINDER
 
-PALM_FRAME = "palm_center"
-TIP_FRAMES = ("tip_1", "tip_2", "tip_3")
 PUSH_DIRECTIONS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
 
 
@@ -126,15 +124,17 @@ def closing_directions(robot, q: np.ndarray, eps: float = 1e-5) -> np.ndarray:
     """
     qt = torch.as_tensor(q, dtype=torch.float64)
     B, n = qt.shape
-    names = TIP_FRAMES + (PALM_FRAME,)
+    tips = robot.description.tips
+    k = len(tips)
+    names = tips + (robot.description.palm,)
     dq = torch.eye(n, dtype=torch.float64) * eps
     qq = torch.cat([qt.unsqueeze(1) + dq, qt.unsqueeze(1) - dq], 1).reshape(-1, n)  # (B*2n, n)
     T = robot.link_poses(qq, names).reshape(B, 2, n, len(names), 4, 4)
     dp = (T[:, 0, ..., :3, 3] - T[:, 1, ..., :3, 3]) / (2 * eps)  # (B, n, frames, 3)
-    z = robot.link_poses(qt, TIP_FRAMES)[..., :3, 2]              # (B, 3, 3)
-    along = (dp[:, :, :3] * z.unsqueeze(1)).sum(-1)                # (B, n, 3)
-    norm = torch.linalg.vector_norm(dp[:, :, :3], dim=-1)
-    moves_palm = torch.linalg.vector_norm(dp[:, :, 3], dim=-1) > 1e-6
+    z = robot.link_poses(qt, tips)[..., :3, 2]                     # (B, k, 3)
+    along = (dp[:, :, :k] * z.unsqueeze(1)).sum(-1)                # (B, n, k)
+    norm = torch.linalg.vector_norm(dp[:, :, :k], dim=-1)
+    moves_palm = torch.linalg.vector_norm(dp[:, :, k], dim=-1) > 1e-6
     closing = ((along.abs() > 0.5 * norm) & (norm > 1e-6)).any(-1) & ~moves_palm
     sign = torch.sign(along.sum(-1))
     return (sign * closing).numpy()
@@ -188,14 +188,15 @@ class HoldModel:
 
         cfg = self.cfg
         spec = mujoco.MjSpec.from_file(self.urdf_path)
-        spec.compiler.fusestatic = False  # keep the landmark bodies (palm_center, tips)
+        spec.compiler.fusestatic = False  # keep the landmark bodies (palm centre, tips)
         spec.option.timestep = cfg.timestep
         spec.option.gravity = [0.0, 0.0, 0.0]  # switched on after closing
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if cfg.elliptic else mujoco.mjtCone.mjCONE_PYRAMIDAL
         spec.option.impratio = cfg.impratio
         hand = self._hand_bodies(spec)
-        palm_body = next(b for b in spec.bodies if b.name == PALM_FRAME).parent.name
+        palm_frame = self.robot.description.palm
+        palm_body = next(b for b in spec.bodies if b.name == palm_frame).parent.name
         for b in spec.bodies:
             if b.name == "world":
                 continue
@@ -239,7 +240,7 @@ class HoldModel:
             "dadr": np.array([model.joint(n).dofadr[0] for n in self.robot.joint_names]),
             "target": model.body("target").id,
             "target_qadr": model.joint("target_free").qposadr[0],
-            "palm": model.body(PALM_FRAME).id,
+            "palm": model.body(palm_frame).id,
             "target_geom": model.geom("target_geom").id,
             "hand_geoms": np.array([g for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name in hand]),
             "obstacle_geoms": np.array([model.geom(f"obstacle_{k}").id for k in range(len(obstacles))], dtype=int),
@@ -249,10 +250,9 @@ class HoldModel:
         }
         return model, ids
 
-    @staticmethod
-    def _hand_bodies(spec) -> set:
+    def _hand_bodies(self, spec) -> set:
         """The palm's body and every body below it (the hand)."""
-        palm = next(b for b in spec.bodies if b.name == PALM_FRAME).parent
+        palm = next(b for b in spec.bodies if b.name == self.robot.description.palm).parent
         out, stack = set(), [palm]
         while stack:
             b = stack.pop()

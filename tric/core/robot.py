@@ -29,7 +29,6 @@ import operator
 import os
 import warnings
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Sequence
 
@@ -38,22 +37,15 @@ import torch
 
 from tric.core.errors import RobotModelError
 
-LANDMARK_FRAMES = ("tip_1", "tip_2", "tip_3", "digit_1", "digit_2", "digit_3", "palm_center")
-"""The paper's robot landmarks a2..a8 (Sec. 4.1); a1 is the target object."""
-
-_JOINT_TYPES = ("revolute", "continuous", "fixed")
-"""Joint types tric handles (its analytic Jacobians assume revolute joints: no prismatic)."""
+_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
+"""Joint types tric handles (the analytic Jacobians treat revolute/continuous and prismatic joints)."""
 
 
 def default_urdf_path() -> Path:
-    """Path of the bundled ``lwa3_sdh.urdf`` (installed copy first, then the source tree)."""
-    try:
-        packaged = resources.files("tric") / "_urdf" / "lwa3_sdh.urdf"
-        if packaged.is_file():
-            return Path(str(packaged))
-    except (ModuleNotFoundError, FileNotFoundError):  # pragma: no cover - broken install
-        pass
-    return Path(__file__).resolve().parents[2] / "urdf" / "lwa3_sdh.urdf"
+    """Path of the bundled robot's URDF (:func:`tric.core.description.default_description`)."""
+    from tric.core.description import default_description
+
+    return default_description().urdf_path
 
 
 @dataclass(frozen=True)
@@ -105,8 +97,6 @@ def _strict_parse(path: Path, text: str):
         if name in names:
             raise RobotModelError(path, f"duplicate joint name '{name}'")
         names.add(name)
-        if typ == "prismatic":
-            raise RobotModelError(path, f"joint '{name}' is prismatic: tric supports revolute, continuous and fixed joints")
         if typ not in _JOINT_TYPES:
             raise RobotModelError(path, f"joint '{name}' has unknown type '{typ}' (expected one of {_JOINT_TYPES})")
         for tag in ("parent", "child"):
@@ -168,18 +158,27 @@ class Robot:
         URDF XML.
     path : str or Path
         Where it came from (used in messages).
-    landmarks : sequence of str
-        Frames that must exist (the robot landmarks of Sec. 4.1).
+    landmarks : sequence of str or None
+        Frames that must exist (the robot landmarks of Sec. 4.1; ``None``: the description's).
     dof : int or None
-        Required number of actuated joints (``None``: any).
+        Required number of actuated joints (``None``: the description's).
+    description : tric.core.description.RobotDescription or None
+        What tric knows about the robot beyond the URDF (``None``: the bundled robot's,
+        :func:`tric.core.description.default_description`); its names are checked against the URDF.
     """
 
-    def __init__(self, text: str, path="<string>", landmarks: Sequence[str] = LANDMARK_FRAMES, dof: int | None = 14):
+    def __init__(self, text: str, path="<string>", landmarks: Sequence[str] | None = None, dof: int | None = None,
+                 description=None):
         import pytorch_kinematics as pk
         import yourdfpy
 
+        from tric.core.description import DescriptionError, default_description
+
         path = Path(path) if not isinstance(path, Path) else path
         self.path = path
+        self.description = default_description() if description is None else description
+        landmarks = self.description.landmarks if landmarks is None else tuple(landmarks)
+        dof = self.description.dof if dof is None else dof
         _strict_parse(path, text)
         # yourdfpy logs (does not raise) on problems; the strict parse above already ran
         logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
@@ -200,7 +199,7 @@ class Robot:
             if j.origin is not None and np.abs(np.asarray(j.origin, dtype=np.float64)[:3, 3]).max() > _max_m("TRIC_MAX_COORDINATE_M"):
                 raise RobotModelError(path, f"joint '{j.name}' has an <origin> offset above "
                                             f"{_max_m('TRIC_MAX_COORDINATE_M'):g} m (TRIC_MAX_COORDINATE_M)")
-            if j.type == "revolute" and j.limit is not None:
+            if j.type in ("revolute", "prismatic") and j.limit is not None:
                 lo, hi = j.limit.lower, j.limit.upper
                 if lo is None or hi is None or not (math.isfinite(float(lo)) and math.isfinite(float(hi))):
                     raise RobotModelError(path, f"joint '{j.name}' has a non-finite <limit lower={lo} upper={hi}>")
@@ -223,6 +222,10 @@ class Robot:
         if missing:
             raise RobotModelError(path, f"missing landmark frame(s) {missing}")
         self.landmarks = tuple(landmarks)
+        try:
+            self.description.check_against(self.joint_names, frames, {j.name for j in movable})
+        except DescriptionError as exc:
+            raise RobotModelError(path, f"does not match its robot description: {exc}") from None
 
         # limits of the actuated joints (continuous joints: +-inf)
         def limits(j):
@@ -267,6 +270,10 @@ class Robot:
             a = np.asarray(joints[name].axis, dtype=np.float64)
             axes[r] = torch.from_numpy(a / np.linalg.norm(a))
         chain.axes = axes
+        self.prismatic = tuple(joints[n].type == "prismatic" for n in self.chain_joint_names)
+        """Per chain joint: prismatic (True) or revolute/continuous."""
+        self.has_prismatic = any(self.prismatic)
+        self._prismatic64 = torch.tensor(self.prismatic, dtype=torch.bool)
         self._chain64 = chain
         self._chains = {(torch.float64, torch.device("cpu")): chain}
         self._fk_last = None  # (q, q._version, T) of the last call (see forward_kinematics)
@@ -294,25 +301,44 @@ class Robot:
         self.static_links = tuple(sorted(
             {ln.name for ln in urdf.robot.links if ln.name not in self.parent_link}
             | {ln for ln, js in path_joints.items() if all(j.type == "fixed" for j in js)}))
-        self.reach = max(sum(0.0 if j.origin is None else float(np.linalg.norm(np.asarray(j.origin)[:3, 3]))
-                             for j in path_joints.get(f, ())) for f in self.landmarks) if self.landmarks else 0.0
+        def travel(j):  # a prismatic joint moves its child by up to its largest limit
+            return max(abs(float(j.limit.lower)), abs(float(j.limit.upper))) if j.type == "prismatic" else 0.0
+
+        self.reach = max(sum((0.0 if j.origin is None else float(np.linalg.norm(np.asarray(j.origin)[:3, 3])))
+                             + travel(j) for j in path_joints.get(f, ())) for f in self.landmarks) \
+            if self.landmarks else 0.0
         """Upper bound (m) of a landmark's distance from the root frame's origin (the sum of the
         joint offsets along its chain), from the URDF."""
         self.fingerprint = hashlib.sha256(
-            ("|".join(self.joint_names) + "#" + "|".join(self.landmarks) + "#" + text).encode()).hexdigest()[:16]
+            ("|".join(self.joint_names) + "#" + "|".join(self.landmarks) + "#" + text + "#"
+             + self.description.digest()).encode()).hexdigest()[:16]
+        """Hash of the joints, landmarks, URDF text and description (checkpoints and caches key on it)."""
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def load(cls, path=None, landmarks: Sequence[str] = LANDMARK_FRAMES, dof: int | None = 14) -> "Robot":
-        """Load a URDF file (default: the bundled LWA 3 + SDH).
+    def load(cls, path=None, landmarks: Sequence[str] | None = None, dof: int | None = None,
+             description=None) -> "Robot":
+        """Load a URDF file (default: the description's URDF; the default description is the bundled robot's).
+
+        ``description`` is a :class:`tric.core.description.RobotDescription`, a robot name
+        (``conf/robot/NAME.yaml``) or ``None`` (the bundled robot's).
 
         Raises
         ------
         RobotModelError
             Naming the file and the problem, for anything it cannot use.
         """
-        path = Path(path) if path is not None else default_urdf_path()
+        from tric.core.description import DescriptionError, RobotDescription, default_description
         from tric.core.limits import check_file_size
+
+        if description is None:
+            description = default_description()
+        elif not isinstance(description, RobotDescription):
+            try:
+                description = RobotDescription.load(description)
+            except DescriptionError as exc:
+                raise RobotModelError(exc.source, str(exc).split(": ", 1)[1]) from None
+        path = Path(path) if path is not None else description.urdf_path
 
         def fail(problem):
             raise RobotModelError(path, problem)
@@ -325,7 +351,7 @@ class Robot:
             raise RobotModelError(path, f"cannot read: {exc.strerror or exc}") from None
         except UnicodeDecodeError as exc:
             raise RobotModelError(path, f"not UTF-8 text: {exc}") from None
-        return cls(text, path, landmarks=landmarks, dof=dof)
+        return cls(text, path, landmarks=landmarks, dof=dof, description=description)
 
     @staticmethod
     def _collision_primitives(urdf) -> list[CollisionPrimitive]:
@@ -509,6 +535,10 @@ class Robot:
         """(n_chain, F) mask: 1 where chain joint j moves frame f."""
         return self.chain_for(dtype, device)._dof_ancestor_mask
 
+    def prismatic_mask(self, dtype=torch.float64, device="cpu") -> torch.Tensor:
+        """(n_chain,) bool: chain joint j is prismatic (its world axis z_j is a translation)."""
+        return self._prismatic64.to(device=device)
+
     def coupling(self, dtype=torch.float64, device="cpu") -> torch.Tensor:
         """(n_chain, dof) matrix E with d(th)/d(q) = E."""
         return self._E.to(dtype=dtype, device=device)
@@ -550,6 +580,10 @@ def frame_jacobians(robot, T: torch.Tensor, names):
         d p / dq (n actuated joints).
     Jw : (B, L, 3, n) tensor
         Angular velocity per unit joint rate; d(R e_k)/dq_j = Jw[..., j] x (R e_k).
+
+    A revolute chain joint j with world axis z_j through o_j moves frame l's origin by
+    ``z_j x (p_l - o_j)`` and turns it by ``z_j``; a prismatic one moves it by ``z_j`` and
+    does not turn it.
     """
     idx = robot.frame_indices(names)
     Tl = T[idx].transpose(0, 1)
@@ -562,6 +596,10 @@ def frame_jacobians(robot, T: torch.Tensor, names):
     E = robot.coupling(T.dtype, T.device)  # (nj, n)
     v = torch.cross(zb.expand_as(lever), lever, dim=-1) * m
     w = zb * m
+    if robot.has_prismatic:
+        pri = robot.prismatic_mask(T.dtype, T.device).view(1, 1, -1, 1)
+        v = torch.where(pri, zb.expand_as(lever) * m, v)
+        w = torch.where(pri, torch.zeros_like(w), w)
     Jv = torch.einsum("bljc,jk->blck", v, E)
     Jw = torch.einsum("bljc,jk->blck", w.expand_as(v), E)
     return p, R, Jv, Jw

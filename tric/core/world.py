@@ -31,17 +31,6 @@ def collision_scene(sb: SceneBatch) -> CollisionScene:
     return CollisionScene(obstacles=obstacles, target=target, table_height=0.0)
 
 
-LWA3_SDH_SELF_EXCLUSIONS = (
-    ("arm_2_link", "arm_4_link"),          # upper arm / forearm around the elbow module
-    ("arm_4_link", "arm_6_link"),          # forearm / wrist link around the wrist module
-    ("sdh_palm_link", "sdh_finger_12_link"),  # proximal phalanges pivot above the palm:
-    ("sdh_palm_link", "sdh_finger_22_link"),  # only the capsules' overshoot can touch it
-    ("sdh_palm_link", "sdh_thumb_2_link"),
-)
-"""Self-collision pairs of the bundled robot that only the capsules' overshoot (their round
-ends reach 4-6 cm past the modules) brings into contact: neighbours around one joint module."""
-
-
 class _WorldScene(NamedTuple):
     """A scene batch laid out for :meth:`World._distances`."""
 
@@ -56,9 +45,10 @@ class World:
     Parameters
     ----------
     robot : Robot
-    extra_self_exclusions : sequence of (str, str)
-        Link pairs left out of self-collision (default: :data:`LWA3_SDH_SELF_EXCLUSIONS`, only
-        the pairs whose links the robot has).
+    extra_self_exclusions : sequence of (str, str) or None
+        Link pairs left out of self-collision (``None``: the description's
+        ``collision.self_exclusions``, pairs that only the capsules' overshoot brings into
+        contact, such as neighbours around one joint module).
     **collision_kw
         Passed to :class:`tric.core.geometry.RobotCollisionModel`.
     """
@@ -68,8 +58,7 @@ class World:
         self.pad_allowance = float(pad_allowance)
         self._kinds: dict = {}  # pair layout -> (P,) kind of each pair
         if extra_self_exclusions is None:
-            extra_self_exclusions = [p for p in LWA3_SDH_SELF_EXCLUSIONS
-                                     if p[0] in robot.frame_to_idx and p[1] in robot.frame_to_idx]
+            extra_self_exclusions = robot.description.self_exclusions
         self.collision = RobotCollisionModel(robot, extra_self_exclusions=[tuple(p) for p in extra_self_exclusions],
                                              contact=True, **collision_kw)
 

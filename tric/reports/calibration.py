@@ -26,8 +26,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-HAND_PREFIX = "sdh_"
-
 
 def _rows_of_postures(robot, world, q, sb, phys_cfg):
     """Scores of bare final postures ``q`` (B, 14) in scenes ``sb`` (no motion)."""
@@ -60,7 +58,7 @@ def collect(robot, world, ctrl, sets, checkpoints: dict, noise, seed: int = 0, p
     methods = {"teacher": TeacherMethod(robot)}
     for name, path in checkpoints.items():
         methods[name] = controller_from_checkpoint(path, robot)[0]
-    hand = torch.tensor([n.startswith(HAND_PREFIX) for n in robot.joint_names])
+    hand = torch.tensor([n in robot.description.hand_joints for n in robot.joint_names])
     rng = np.random.default_rng(seed)
     rows = []
     for set_name in sets:

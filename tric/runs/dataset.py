@@ -234,9 +234,9 @@ def hand_joints(robot) -> torch.Tensor:
     """(n,) bool: the actuated joints that do not move the palm (the fingers), read off the URDF's tree.
 
     An actuated joint is the hand's when none of the chain joints it drives (through the
-    coupling of :meth:`tric.core.robot.Robot.coupling`) is an ancestor of ``palm_center``.
+    coupling of :meth:`tric.core.robot.Robot.coupling`) is an ancestor of the palm landmark.
     """
-    palm = robot.ancestor_mask(torch.float64)[:, robot.frame_indices(["palm_center"])[0]]  # (n_chain,)
+    palm = robot.ancestor_mask(torch.float64)[:, robot.frame_indices([robot.description.palm])[0]]  # (n_chain,)
     drives = robot.coupling(torch.float64) != 0  # (n_chain, n)
     return ~(drives & (palm != 0).unsqueeze(1)).any(0)
 

@@ -50,7 +50,7 @@ def run_method(method, scenes, world, ctrl: ControllerConfig, dtype=torch.float6
     scenes : list of Scene
     world : tric.core.world.World
     ctrl : ControllerConfig
-    home : (14,) tensor, optional
+    home : (dof,) tensor, optional
         Start posture (default :func:`tric.methods.teacher.controller.home_posture`).
 
     Returns
@@ -58,7 +58,7 @@ def run_method(method, scenes, world, ctrl: ControllerConfig, dtype=torch.float6
     Rollout, SceneBatch
     """
     sb = batch(scenes, dtype=dtype)
-    q0 = (home_posture(dtype) if home is None else home.to(dtype)).expand(len(sb), -1).clone()
+    q0 = (home_posture(dtype, robot=world.robot) if home is None else home.to(dtype)).expand(len(sb), -1).clone()
     merit = method.merit_for(sb, world) if hasattr(method, "merit_for") else None
     ro = rollout(method.tasks_for(sb, world), q0, world.robot, world.clearance_fn(sb), ctrl, merit)
     return ro, sb

@@ -64,11 +64,20 @@ def _output_dir(out_dir=None) -> Path:
 def setup(cfg):
     """Threads, robot and world from the config."""
     torch.set_num_threads(int(cfg.get("threads", 1)))
-    rc = cfg.robot
-    robot = Robot.load(rc.urdf or None, landmarks=list(rc.landmarks), dof=int(rc.dof))
-    coll = _plain(rc.get("collision", {})) or {}
-    world = World(robot, **coll)
+    robot = Robot.load(description=robot_description(cfg))
+    world = World(robot)
     return robot, world
+
+
+def robot_description(cfg):
+    """The ``robot`` group (``conf/robot/NAME.yaml``) as a :class:`tric.core.description.RobotDescription`."""
+    from tric.core.description import DescriptionError, RobotDescription
+
+    plain = _plain(cfg.robot)
+    try:
+        return RobotDescription.from_dict(plain, source=f"conf/robot/{plain.get('name', '?')}.yaml (robot=...)")
+    except DescriptionError as exc:
+        raise ConfigError(f"robot: {exc}") from None
 
 
 def controller_config(cfg) -> ControllerConfig:

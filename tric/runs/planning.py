@@ -234,12 +234,12 @@ def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: Planne
 
     dt = torch.float64
     lo, hi = robot.lower.to(dt), robot.upper.to(dt)
-    home = home_posture(dt)
-    arm = 7 if robot.dof >= 7 else robot.dof
+    home = home_posture(dt, robot=robot)
+    arm = torch.tensor([j not in robot.description.hand_joints for j in robot.joint_names])
     u = torch.rand(cfg.pool, robot.dof, generator=generator, dtype=dt)
     q = home.expand(cfg.pool, -1).clone()
-    q[:, :arm] = (lo[:arm] + 0.1) + u[:, :arm] * (hi[:arm] - lo[:arm] - 0.2)
-    palm = robot.link_poses(q, ["palm_center"])[:, 0, :3, 3]
+    q[:, arm] = ((lo + 0.1) + u * (hi - lo - 0.2))[:, arm]
+    palm = robot.link_poses(q, [robot.description.palm])[:, 0, :3, 3]
     sdf, _ = target_sdf(palm.unsqueeze(0))
     near = (sdf[0] >= cfg.pre_distance) & (sdf[0] <= cfg.start_radius)
     q = q[near]
@@ -285,7 +285,7 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
     cost = torch.where(free, cost, torch.full_like(cost, float("inf")))
     # pre-grasp: the last cycle with the palm centre at least pre_distance from the target surface
     T1 = ro.q.shape[1]
-    palm = robot.link_poses(ro.q.reshape(-1, n), ["palm_center"])[:, 0, :3, 3].reshape(S, T1, 1, 3)
+    palm = robot.link_poses(ro.q.reshape(-1, n), [robot.description.palm])[:, 0, :3, 3].reshape(S, T1, 1, 3)
     sdf, _ = world.target_sdf(sb)(palm.reshape(S, T1, 3))
     far = sdf >= cfg.pre_distance
     t_idx = torch.arange(T1).expand(S, -1)
@@ -543,7 +543,7 @@ def run_planned(method, scenes, world, ctrl: ControllerConfig, cfg: PlannerConfi
     """
     from tric.methods.teacher.controller import home_posture
 
-    q_home = (home_posture(dtype) if home is None else home.to(dtype))
+    q_home = (home_posture(dtype, robot=world.robot) if home is None else home.to(dtype))
     plans = [plan_scene(method, s, world, ctrl, cfg, q_home) for s in scenes]
     refs = [reference(p.path, cfg.track_speed) if p.path is not None else q_home.unsqueeze(0) for p in plans]
     R = max(r.shape[0] for r in refs) + cfg.settle

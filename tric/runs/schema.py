@@ -192,12 +192,15 @@ SCHEMA: dict[str, Key] = {
     "eval.physics": Key("bool"),
     "eval.success": Key("str", choices=("geometric", "physics", "both")),
     "logger.tensorboard": Key("bool"),
-    # robot (conf/robot/*.yaml)
+    # robot (conf/robot/*.yaml): the groups are checked by tric.core.description.RobotDescription.from_dict
     "robot.name": Key("str"),
     "robot.urdf": Key("str", null=True),
     "robot.dof": _INT1,
-    "robot.landmarks": Key("strs"),
+    "robot.landmarks": Key("any"),
+    "robot.hand": Key("any"),
+    "robot.home": Key("any"),
     "robot.collision": Key("any"),
+    "robot.teacher": Key("any"),
 }
 """Every checked key: ``"group.key" -> Key``."""
 

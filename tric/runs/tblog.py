@@ -226,13 +226,14 @@ class RunLogger:
             if self.writer is not None:
                 for pname, p in cost.named_parameters():
                     self.writer.add_histogram(f"weights/{pname}", p.detach().cpu(), 0)
-            from tric.viz.plots import feature_scores_figure, landmark_pair_maps_figure
+            from tric.viz.plots import feature_scores_figure, landmark_pair_maps_figure, landmarks_of
             from tric.methods.tric.fit import active_features
 
             scores = cost.scores().detach().cpu()
             names = parts["pre"].names
             self.figure("pictures/feature_scores", feature_scores_figure(scores, names), "feature_scores.png")
-            self.figure("pictures/feature_pair_maps", landmark_pair_maps_figure(scores, names), "feature_pair_maps.png")
+            self.figure("pictures/feature_pair_maps", landmark_pair_maps_figure(
+                scores, names, landmarks_of(parts["pre"].raw_names)), "feature_pair_maps.png")
             act = active_features(scores)
             results.setdefault("features", {})["active_95"] = int(act.to(torch.int64).sum())
             order = scores.argsort(descending=True)[:20].tolist()
@@ -288,15 +289,16 @@ def rollout_curves(method, ro, sb, world, every: int = 1) -> dict:
     """Per-cycle curves of a rollout, each ``(B, T+1)`` numpy float64.
 
     ``f``: the learned cost f(phi(q)) (methods with ``value``, i.e. TRIC; absent otherwise);
-    ``target_distance``: the mean over the fingertips tip_1..3 of their signed distance to the
+    ``target_distance``: the mean over the fingertips (the description's tips) of their signed distance to the
     target surface (m); ``clearance``: the rollout's smallest signed distance (m).
     """
     q = ro.q[:, ::every]
     B, T1, n = q.shape
     flat = q.reshape(-1, n).to(torch.float64)
-    poses = world.robot.link_poses(flat, ["tip_1", "tip_2", "tip_3"])[..., :3, 3]  # (B*T1, 3, 3)
-    sdf, _ = world.target_sdf(sb.to(dtype=torch.float64))(poses.reshape(B, T1 * 3, 3))
-    out = {"target_distance": sdf.reshape(B, T1, 3).mean(-1).detach().cpu().double().numpy(),
+    tips = world.robot.description.tips
+    poses = world.robot.link_poses(flat, tips)[..., :3, 3]  # (B*T1, k, 3)
+    sdf, _ = world.target_sdf(sb.to(dtype=torch.float64))(poses.reshape(B, T1 * len(tips), 3))
+    out = {"target_distance": sdf.reshape(B, T1, len(tips)).mean(-1).detach().cpu().double().numpy(),
            "clearance": ro.min_clearance[:, ::every].detach().cpu().double().numpy()}
     if hasattr(method, "value"):
         obj = sb.target_pose.to(torch.float64).repeat_interleave(T1, 0)

@@ -6,7 +6,8 @@ state, works headless) and saves a PNG when given ``path``.
 
 Feature names are those of :class:`tric.core.features.TaskFeatures`: ``"c:a@b"`` with ``c`` in
 ``x, y, z, n`` (a coordinate of landmark a's origin in landmark b's frame, or the norm) and
-a, b landmark names (``object``, ``tip_1..3``, ``digit_1..3``, ``palm_center``).
+a, b landmark names (``object``, then the robot description's fingertips, lower digits and palm
+centre).
 """
 
 from __future__ import annotations
@@ -17,10 +18,21 @@ from pathlib import Path
 import numpy as np
 
 from tric.core.features import COORDS
-from tric.core.robot import LANDMARK_FRAMES
 
-DEFAULT_LANDMARKS = ("object",) + LANDMARK_FRAMES
-"""Landmark order of the pair maps: a1 = object, a2..a4 tips, a5..a7 digits, a8 palm centre."""
+
+def landmarks_of(names) -> tuple:
+    """The landmark order of feature names: every landmark in order of first appearance (the
+    features' own order, :class:`tric.core.features.TaskFeatures`: the object first, then the
+    robot's landmarks)."""
+    out: list = ["object"]
+    for name in names:
+        if str(name).startswith("q:"):
+            continue
+        _, a, b = parse_feature_name(str(name))
+        for lm in (b, a):
+            if lm not in out:
+                out.append(lm)
+    return tuple(out)
 
 
 def _figure(width: float, height: float):
@@ -177,7 +189,7 @@ def parse_feature_name(name: str) -> tuple[str, str, str]:
     return c, a, b
 
 
-def landmark_pair_maps(scores, names, landmarks: Sequence[str] = DEFAULT_LANDMARKS) -> np.ndarray:
+def landmark_pair_maps(scores, names, landmarks: Sequence[str] | None = None) -> np.ndarray:
     """The scores arranged as the four landmark-pair maps of Fig. 10.
 
     Parameters
@@ -186,8 +198,9 @@ def landmark_pair_maps(scores, names, landmarks: Sequence[str] = DEFAULT_LANDMAR
     names : sequence of str
         (D,) names ``"c:a@b"``; any subset of the 224 (pruned features are simply absent); joint
         angles ``"q:<joint>"`` (``features.joints``) have no pair and are left out of the maps.
-    landmarks : sequence of str
-        The L landmarks, in row/column order.
+    landmarks : sequence of str or None
+        The L landmarks, in row/column order (``None``: :func:`landmarks_of` the names; pass
+        ``("object",) + robot.landmarks`` for a pruned subset).
 
     Returns
     -------
@@ -196,6 +209,8 @@ def landmark_pair_maps(scores, names, landmarks: Sequence[str] = DEFAULT_LANDMAR
         frame), columns a; NaN where no such feature was given and on the diagonal.
     """
     s, names = _scores_array(scores, names)
+    if landmarks is None:
+        landmarks = landmarks_of(names)
     idx = {n: i for i, n in enumerate(landmarks)}
     L = len(landmarks)
     maps = np.full((len(COORDS), L, L), np.nan)
@@ -216,7 +231,7 @@ def landmark_pair_maps(scores, names, landmarks: Sequence[str] = DEFAULT_LANDMAR
     return maps
 
 
-def landmark_pair_maps_figure(scores, names, landmarks: Sequence[str] = DEFAULT_LANDMARKS, log: bool = False,
+def landmark_pair_maps_figure(scores, names, landmarks: Sequence[str] | None = None, log: bool = False,
                               cmap: str = "viridis", title: str | None = None, path=None, dpi: int = 100):
     """Fig. 10: the feature scores as four landmark-pair maps (x, y, z and the norm n).
 
@@ -230,7 +245,7 @@ def landmark_pair_maps_figure(scores, names, landmarks: Sequence[str] = DEFAULT_
     names : sequence of str
         (D,) feature names.
     landmarks : sequence of str
-        Row/column order (default: object, tip_1..3, digit_1..3, palm_center).
+        Row/column order (default: :func:`landmarks_of` the names).
     log : bool
         Logarithmic colour scale (zero scores then show as the lowest colour).
     cmap : str
@@ -247,6 +262,8 @@ def landmark_pair_maps_figure(scores, names, landmarks: Sequence[str] = DEFAULT_
     from matplotlib.colors import LogNorm, Normalize
     from matplotlib.patches import Rectangle
 
+    if landmarks is None:
+        landmarks = landmarks_of(names)
     maps = landmark_pair_maps(scores, names, landmarks)
     L = len(landmarks)
     vals = maps[np.isfinite(maps)]

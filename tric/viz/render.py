@@ -9,12 +9,12 @@ What is drawn
 * the robot: every ``<collision>`` primitive of the URDF (:attr:`tric.core.robot.Robot.collision_primitives`),
   meshed with :mod:`trimesh` (cylinders with ``sections`` = 16 sides, boxes), moved to its
   link's world pose and flat-shaded with a light from above the camera; arm links grey, the
-  SDH dark;
+  hand (the palm's link and the links below it) dark, each finger tinted with its fingertip's colour;
 * the target object in red, obstacles in translucent blue with dark edges, the table top (z = 0) as a
   translucent square of 0.1 m tiles around the workspace;
-* optionally the landmark frames (Sec. 4.1) as dots: fingertips ``tip_1..3`` (large; finger 1
-  orange, finger 2 green, thumb blue), lower digits ``digit_1..3`` (small, same colours),
-  ``palm_center`` (black).
+* optionally the landmark frames (Sec. 4.1) as dots, coloured by their role in the robot
+  description: fingertips (large; the first orange, the second green, the third blue, then
+  :data:`TIP_COLORS` on), lower digits (small, their fingertip's colour), the palm centre (black).
 
 The projection is orthographic with equal scale on the three axes. Faces that look away from
 the camera are dropped (the meshes are closed and convex), and all faces of one picture go
@@ -57,11 +57,20 @@ OBSTACLE_EDGE = (0.05, 0.15, 0.40, 0.9)
 SUCCESS_COLOR, FAILURE_COLOR = "#1a7f37", "#c62828"
 TABLE_COLOR = (0.80, 0.72, 0.58)
 TABLE_ALPHA = 0.35
-LANDMARK_COLORS = {
-    "tip_1": "#ff7f0e", "tip_2": "#2ca02c", "tip_3": "#1f77b4",
-    "digit_1": "#ff7f0e", "digit_2": "#2ca02c", "digit_3": "#1f77b4",
-    "palm_center": "#000000",
-}
+TIP_COLORS = ("#ff7f0e", "#2ca02c", "#1f77b4", "#d62728", "#9467bd", "#8c564b")
+"""Colour of fingertip k (and of its lower digit and finger links), cycled beyond six."""
+PALM_LANDMARK_COLOR = "#000000"
+
+
+def landmark_color(robot, name: str) -> str:
+    """The colour of a landmark by its role (:meth:`tric.core.description.RobotDescription.landmark_role`)."""
+    role, k = robot.description.landmark_role(name)
+    return PALM_LANDMARK_COLOR if role == "palm" else TIP_COLORS[k % len(TIP_COLORS)]
+
+
+def landmark_size(robot, name: str) -> int:
+    """Dot size of a landmark by its role: fingertips large, lower digits small."""
+    return {"tip": 18, "digit": 9, "palm": 12}[robot.description.landmark_role(name)[0]]
 PATH_COLOR = "#7b2cbf"
 CYLINDER_SECTIONS = 16
 SPHERE_SUBDIVISIONS = 2
@@ -107,15 +116,26 @@ class _RobotMesh:
     color: np.ndarray      # (F, 3) RGB
 
 
-def _link_color(link: str) -> tuple:
-    """Arm grey, SDH dark; each finger's links tinted with its landmark colour."""
+def _ancestors(robot, frame: str) -> list:
+    """``frame`` and the links above it up to the root."""
+    out = [frame]
+    while out[-1] in robot.parent_link:
+        out.append(robot.parent_link[out[-1]])
+    return out
+
+
+def _link_color(robot, link: str) -> tuple:
+    """Arm grey, hand (the palm's link and below) dark; a link above exactly one fingertip
+    (that finger's links) tinted with the fingertip's colour."""
     from matplotlib.colors import to_rgb
 
-    if not link.startswith("sdh_"):
+    desc = robot.description
+    palm_link = robot.parent_link.get(desc.palm, desc.palm)
+    if palm_link not in _ancestors(robot, link):
         return ARM_COLOR
-    for key, tip in (("finger_1", "tip_1"), ("finger_2", "tip_2"), ("thumb", "tip_3")):
-        if key in link:
-            return tuple(0.75 * np.asarray(HAND_COLOR) + 0.25 * np.asarray(to_rgb(LANDMARK_COLORS[tip])))
+    above = [k for k, tip in enumerate(desc.tips) if link in _ancestors(robot, tip)[1:]]
+    if len(above) == 1:
+        return tuple(0.75 * np.asarray(HAND_COLOR) + 0.25 * np.asarray(to_rgb(TIP_COLORS[above[0] % len(TIP_COLORS)])))
     return HAND_COLOR
 
 
@@ -137,7 +157,7 @@ def _robot_mesh(robot) -> _RobotMesh:
         tris.append(tri)
         nrms.append(nrm)
         idx.append(np.full(len(tri), links.index(prim.link)))
-        color = _link_color(prim.link)
+        color = _link_color(robot, prim.link)
         cols.append(np.tile(color, (len(tri), 1)))
     if not tris:
         raise ValueError(f"robot {robot.name} has no collision primitives to draw")
@@ -259,7 +279,7 @@ def _shade(rgb: np.ndarray, normal: np.ndarray, light: np.ndarray) -> np.ndarray
 
 def _closeup_angles(robot, q: torch.Tensor) -> tuple[float, float]:
     """Camera angles (elev, azim) of the close-up: from the side of the hand (module docstring)."""
-    T = robot.link_poses(q[-1:], ["palm_center"])[0, 0].numpy()
+    T = robot.link_poses(q[-1:], [robot.description.palm])[0, 0].numpy()
     x, y, z = T[:3, 0], T[:3, 1], T[:3, 2]
     v = y - 0.5 * x + 0.3 * z
     if v[2] < 0:  # look from above the table: mirror across the palm's x-z plane
@@ -466,9 +486,9 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
         P = robot.link_poses(q, names)[0, :, :3, 3].numpy()
         opaque = [v for v, f in zip(verts, face_rgba) if f[0, 3] >= 1.0]
         hidden = occluded(P, eye, np.concatenate(opaque)) if opaque else np.zeros(len(P), dtype=bool)
-        colors = np.array([to_rgba(LANDMARK_COLORS.get(n, "#000000")) for n in names])
+        colors = np.array([to_rgba(landmark_color(robot, n)) for n in names])
         colors[hidden, 3] = 0.45
-        sizes = np.array([18 if n.startswith("tip") else 9 if n.startswith("digit") else 12 for n in names])
+        sizes = np.array([landmark_size(robot, n) for n in names])
         ax.scatter(P[:, 0], P[:, 1], P[:, 2], c=colors, s=sizes, edgecolors=np.where(hidden[:, None], colors, 1.0),
                    linewidths=0.4, depthshade=False, zorder=4)
 
@@ -575,7 +595,7 @@ def grasp_figure(robot, qs, scenes, titles: Sequence[str] | None = None, views: 
         Each scene's success (:mod:`tric.runs.evaluation`): "success" (green) or "FAILURE" (red)
         appended to its title, in that colour.
     legend : bool
-        A legend under the panels: the finger colours (finger 1, finger 2, thumb, palm centre),
+        A legend under the panels: the fingertip colours and the palm centre,
         target, obstacle.
 
     Returns
@@ -625,22 +645,28 @@ def grasp_figure(robot, qs, scenes, titles: Sequence[str] | None = None, views: 
             render_scene(ax, robot, q[b], objs[b], view=view,
                          landmarks=landmarks and view == "close-up")
     if legend:
-        fig.legend(handles=legend_handles(landmarks, any(o.obstacles for o in objs)), loc="lower center",
+        fig.legend(handles=legend_handles(landmarks, any(o.obstacles for o in objs), robot), loc="lower center",
                    ncols=7, fontsize=8, frameon=False, bbox_to_anchor=(0.5, 0.0))
     _save(fig, path, dpi)
     return fig
 
 
-def legend_handles(landmarks: bool = True, obstacles: bool = True) -> list:
-    """Legend entries of the pictures: the fingertip colours (dots), target and obstacle (patches)."""
+def legend_handles(landmarks: bool = True, obstacles: bool = True, robot=None) -> list:
+    """Legend entries of the pictures: the fingertip colours (dots), target and obstacle (patches).
+
+    ``robot``: whose fingertips (``None``: the bundled robot's description)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
+    from tric.core.description import default_description
+
     h = []
     if landmarks:
-        for lm, text in (("tip_1", "finger 1 tip"), ("tip_2", "finger 2 tip"), ("tip_3", "thumb tip"),
-                         ("palm_center", "palm centre")):
-            h.append(Line2D([], [], ls="none", marker="o", ms=6, color=LANDMARK_COLORS[lm], label=text))
+        tips = (default_description() if robot is None else robot.description).tips
+        for k in range(len(tips)):
+            h.append(Line2D([], [], ls="none", marker="o", ms=6, color=TIP_COLORS[k % len(TIP_COLORS)],
+                            label=f"fingertip {k + 1}"))
+        h.append(Line2D([], [], ls="none", marker="o", ms=6, color=PALM_LANDMARK_COLOR, label="palm centre"))
     h.append(Patch(facecolor=TARGET_COLOR, label="target"))
     if obstacles:
         h.append(Patch(facecolor=(*OBSTACLE_COLOR, OBSTACLE_ALPHA), edgecolor=OBSTACLE_EDGE, label="obstacle"))
@@ -677,7 +703,7 @@ def trajectory_figure(robot, q_traj, scene, every: int | None = None, views: Seq
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
     ghost_idx = list(range(0, Tn - 1, every))
-    palm = robot.link_poses(q, ["palm_center"])[:, 0, :3, 3].numpy()
+    palm = robot.link_poses(q, [robot.description.palm])[:, 0, :3, 3].numpy()
     views = tuple(views)
     fig = _new_figure(len(views) * panel_size, panel_size + 0.3)
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.9, wspace=0.0)
@@ -752,7 +778,7 @@ def grasp_scene(robot, qs, scenes, spacing: float = 1.5, ncols: int | None = Non
         i = count[prim.link] = count.get(prim.link, -1) + 1
         size = tuple(prim.size) + (0.0,) * (3 - len(prim.size))
         parts.append((links.index(prim.link), np.asarray(prim.origin, dtype=np.float64),
-                      _primitive_mesh(_SHAPE_CODE[prim.shape], size), _link_color(prim.link), f"{prim.link}_{i}"))
+                      _primitive_mesh(_SHAPE_CODE[prim.shape], size), _link_color(robot, prim.link), f"{prim.link}_{i}"))
     for k, obj in enumerate(objs):
         shift = np.eye(4)
         shift[:2, 3] = spacing * (k % ncols), -spacing * (k // ncols)

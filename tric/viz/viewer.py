@@ -77,12 +77,13 @@ def load_run(run_dir) -> RunRollouts:
 
 
 def fingertip_traces(robot, q: np.ndarray) -> np.ndarray:
-    """(B, 3, T+1, 3) world positions of tip_1, tip_2, tip_3 over every control cycle."""
+    """(B, k, T+1, 3) world positions of the k fingertips (the description's tips) over every control cycle."""
     import torch
 
     B, T1, n = q.shape
-    p = robot.link_poses(torch.as_tensor(q, dtype=torch.float64).reshape(-1, n), ["tip_1", "tip_2", "tip_3"])
-    return p[..., :3, 3].reshape(B, T1, 3, 3).permute(0, 2, 1, 3).numpy()
+    tips = robot.description.tips
+    p = robot.link_poses(torch.as_tensor(q, dtype=torch.float64).reshape(-1, n), tips)
+    return p[..., :3, 3].reshape(B, T1, len(tips), 3).permute(0, 2, 1, 3).numpy()
 
 
 def _shape_mesh(shape, color, alpha: float):
@@ -121,13 +122,13 @@ class RolloutViewer:
         from viser.extras import ViserUrdf
 
         from tric.core.robot import Robot, default_urdf_path
-        from tric.viz.render import LANDMARK_COLORS, OBSTACLE_ALPHA, OBSTACLE_COLOR, TARGET_COLOR
+        from tric.viz.render import OBSTACLE_ALPHA, OBSTACLE_COLOR, TARGET_COLOR, landmark_color
 
         self.run = load_run(run_dir)
         self.robot = robot or Robot.load()
         self._colors = (TARGET_COLOR, OBSTACLE_COLOR, OBSTACLE_ALPHA)
-        self._tip_colors = [tuple(int(LANDMARK_COLORS[t][i:i + 2], 16) for i in (1, 3, 5))
-                            for t in ("tip_1", "tip_2", "tip_3")]
+        self._tip_colors = [tuple(int(landmark_color(self.robot, t)[i:i + 2], 16) for i in (1, 3, 5))
+                            for t in self.robot.description.tips]
         self.traces = fingertip_traces(self.robot, self.run.q)
         self.server = viser.ViserServer(host=host, port=port, label=f"tric: {Path(run_dir).name}", verbose=False)
         self.port = self.server.get_port()

@@ -200,7 +200,7 @@ class RobotCollisionModel:
     smallest volume), or, for the links in ``splits``, several side-by-side capsules.
     :attr:`fits` records per capsule how far it reaches beyond the primitive (``overshoot``,
     the one-sided Hausdorff distance, and ``extent_overshoot`` along the primitive's axes) and
-    the volume ratio; :meth:`describe` prints them. For the bundled LWA 3 + SDH: arm modules
+    the volume ratio; :meth:`describe` prints them. For the bundled robot (the Schunk arm and hand): arm modules
     1-4 mm radially and 37-59 mm at their ends (volume x1.3-2.5); the palm, split in three,
     3.9 mm above its face and 26-38 mm at its rim; knuckle boxes 3-12 mm; finger boxes
     6-7 mm beside the pads (a 28 x 30 mm section under a circle of 20.8 mm radius) and
@@ -218,29 +218,28 @@ class RobotCollisionModel:
       joint), (4) ``extra_self_exclusions``. :attr:`self_excluded` records each excluded
       capsule pair with its reason; :attr:`self_pair_links` names the pairs kept. For the
       bundled robot (default arguments): the 17 parent/child link pairs, and two pairs that
-      overlap at ``q = 0``: ``arm_0_link``/``arm_2_link`` (base column and upper arm at the
-      shoulder, -20 mm) and ``arm_6_link``/``sdh_palm_link`` (-2.7 mm); 158 capsule pairs are
-      kept. The three finger bases on the palm are 15 mm apart at ``q = 0`` and stay apart
+      overlap at ``q = 0``: the base column and the upper arm at the shoulder (-20 mm) and the
+      wrist link and the palm (-2.7 mm); 158 capsule pairs are kept. The three finger bases on the palm are 15 mm apart at ``q = 0`` and stay apart
       over the knuckle's range, so their pairs are kept.
 
     Jacobians (:meth:`evaluate`) are analytic. For a witness point ``p`` moving with its link and
     the unit normal ``n`` of the distance at ``p``, ``d(dist)/d(theta_j) = n . (z_j x (p - o_j))``
-    for the chain joints ``j`` that move the link (all revolute: :meth:`tric.core.robot.Robot.load`
-    refuses prismatic joints), written as the product of the wrench ``(p x n, n)`` with the joint
-    twist ``(z_j, o_j x z_j)``; the chain joints map to the actuated ones by
+    for the revolute chain joints ``j`` that move the link and ``n . z_j`` for the prismatic ones,
+    written as the product of the wrench ``(p x n, n)`` with the joint twist ``(z_j, o_j x z_j)``
+    (revolute) or ``(0, z_j)`` (prismatic); the chain joints map to the actuated ones by
     ``robot.coupling()``. For a self pair the two links' contributions share the wrench and their
     common ancestors cancel.
 
     Parameters
     ----------
     robot : tric.core.robot.Robot
-    table_exempt : sequence of str
-        Links not checked against the table (default: the base column and shoulder, which
-        stand on it).
+    table_exempt : sequence of str or None
+        Links not checked against the table (``None``: the description's
+        ``collision.table_exempt``, the links that stand on it).
     target_exempt : sequence of str or None
-        Links not checked against the target. ``None``: every ``sdh_*`` link whose name
-        contains ``finger`` or ``thumb`` (fingers and knuckles): fingertip contact with the
-        target is the goal, while palm and arm must stay out of it.
+        Links not checked against the target. ``None``: the description's ``hand.links``
+        (fingers and knuckles): fingertip contact with the target is the goal, while palm and
+        arm must stay out of it.
     contact : bool
         Also give the *contact* pairs: the ``target_exempt`` capsules (the fingers) vs. the target,
         group ``"contact"`` (the caller decides how much indentation counts as contact).
@@ -254,20 +253,26 @@ class RobotCollisionModel:
         Capsule-box/cylinder search resolution (module docstring).
     splits : dict of str to int or None
         Cover a link's primitive by that many side-by-side capsules (:func:`_fit_capsules`).
-        ``None``: ``{"sdh_palm_link": 3}`` where that link exists: one capsule would inflate the
-        flat palm's top face by 32 mm (the target sphere at ``palm_center`` would penetrate
-        it), three inflate it by 3.9 mm. ``{}``: one capsule per primitive.
+        ``None``: the description's ``collision.splits`` (the bundled robot's palm in three: one
+        capsule would inflate the flat palm's top face by 32 mm and the target sphere at the
+        palm centre would penetrate it; three inflate it by 3.9 mm). ``{}``: one capsule per
+        primitive.
     pad_distance : float
         Distance reported for padded (invalid) obstacle slots.
     """
 
-    def __init__(self, robot, table_exempt: Sequence[str] = ("arm_0_link", "arm_1_link"),
+    def __init__(self, robot, table_exempt: Sequence[str] | None = None,
                  target_exempt: Sequence[str] | None = None, self_collision: bool = True,
                  self_margin: float = 0.0, extra_self_exclusions: Sequence[tuple] = (),
                  splits: dict | None = None, points: int = 16, iters: int = 4, pad_distance: float = 10.0,
                  contact: bool = False):
         self.robot = robot
         self.contact = bool(contact)
+        desc = robot.description
+        if table_exempt is None:
+            table_exempt = desc.table_exempt
+        if target_exempt is None:
+            target_exempt = desc.hand_links
         prims = list(robot.collision_primitives)
         if not prims:
             raise ValueError(f"{robot.path}: no collision primitives to build a collision model from")
@@ -282,7 +287,7 @@ class RobotCollisionModel:
             raise ValueError("the capsule search needs points >= 3 and iters >= 1")
 
         if splits is None:
-            splits = {k: v for k, v in {"sdh_palm_link": 3}.items() if k in {p.link for p in prims}}
+            splits = {k: v for k, v in desc.splits.items() if k in {p.link for p in prims}}
         splits = dict(splits)
         bad = sorted(set(splits) - {p.link for p in prims})
         if bad:
@@ -305,9 +310,6 @@ class RobotCollisionModel:
         C = len(self.capsule_links)
         cap_links = set(self.capsule_links)
         self.table_exempt_links = tuple(table_exempt)
-        if target_exempt is None:
-            target_exempt = [n for n in robot.frame_to_idx
-                             if n.startswith("sdh_") and ("finger" in n or "thumb" in n)]
         self.target_exempt_links = tuple(target_exempt)
         self.table_capsules = torch.tensor([c for c in range(C) if self.capsule_links[c] not in table_exempt],
                                            dtype=torch.long)
@@ -625,7 +627,10 @@ class RobotCollisionModel:
     def _jacobian(self, T, s, n, jmask, k):
         """(B, P, 14) from witness points ``s`` and normals ``n`` ((3, P, B) tensors)."""
         z, o = self.robot.joint_axes_world(T)                                     # (n_chain, B, 3)
-        twist = torch.cat([z, torch.linalg.cross(o, z)], -1)  # revolute joints (Robot.load refuses prismatic ones)
+        twist = torch.cat([z, torch.linalg.cross(o, z)], -1)                      # revolute joints
+        if self.robot.has_prismatic:  # prismatic: (0, z)
+            pri = self.robot.prismatic_mask(T.dtype, T.device).view(-1, 1, 1)
+            twist = torch.where(pri, torch.cat([torch.zeros_like(z), z], -1), twist)
         s, n = s.detach(), n.detach()
         wrench = torch.cat([_cross(s, n), n], 0).permute(2, 1, 0)                 # (B, P, 6)
         Jc = torch.bmm(wrench.contiguous(), twist.permute(1, 2, 0).contiguous())  # (B, P, n_chain)

@@ -7,14 +7,15 @@ The target's signed distance ``sdf(x)`` (> 0 outside) defines the potential
 which is 0 on the surface, tends to 1 far away and is negative inside; ``grad phi`` points
 along the outward surface normal. With ``n(x) = grad phi / |grad phi|`` and phi_palm, phi_tip,
 phi_fing the potential at the palm centre and its means over the fingertips and the lower
-digits, the task variables (target; precision) recomputed every control cycle are
+digits (the robot description's landmarks: any number of fingertips from 2, one lower digit
+per fingertip or none), the task variables (target; precision) recomputed every control cycle are
 
 =================  =========================================  ======  ===========================================
 task               value y                                    target  precision
 =================  =========================================  ======  ===========================================
 palm position      palm-centre position                       y - 0.05 n      1e3 * max(phi_palm, 0)
-opposition         z_tip1 + z_tip2 + z_tip3 (3)               0       10
-zero level         phi at each fingertip (3)                  0       2e3 * (1 - max(phi_tip, 0))
+opposition         sum of the fingertip z axes (3)            0       10
+zero level         phi at each fingertip                      0       2e3 * (1 - max(phi_tip, 0))
 tip alignment      <n, z_tip> per fingertip                   -1      1e3 * (1 - max(phi_tip, 0))
 digit alignment    <n, z_digit> per lower digit               -1      max(3e2 * sin(pi * phi_fing), 0)
 posture            q                                          home    0.1
@@ -35,8 +36,11 @@ setting of ``conf/teacher/default.yaml``:
   minimises the cycle's objective evaluated exactly, ``step_cost ||dq||^2 + sum_k w_k
   ||y_k(q + dq) - target_k||^2`` (:meth:`Teacher.merit`; ``line_search: false`` switches it off).
   Without it the linearised step overshoots nonlinear tasks and the grasp chatters.
-* The knuckle's posture target depends on the object: 60 degrees (centric grasp) for spheres,
-  0 (parallel grasp, two fingers against the thumb) for cylinders and boxes.
+* The grasp's pre-shape depends on the object: the robot description's ``teacher.pre_shapes``
+  give posture targets per object kind for some joints (the bundled hand's knuckle: 60 degrees,
+  a centric grasp, for spheres; 0, a parallel grasp with two fingers against the thumb, for
+  cylinders and boxes), held with ``teacher.pre_shape_precision``. With two fingertips the
+  opposition task asks for antipodal pads (``z_1 + z_2 = 0``).
 * Cylinders get two tasks: ``axis_alignment`` turns the palm's approach (z) and closing (x)
   directions across the cylinder's axis, so that the hand grasps its side rather than its end,
   and ``axis_centering`` moves the palm to the middle of its length (without it the lower digits
@@ -44,29 +48,27 @@ setting of ``conf/teacher/default.yaml``:
 
 Each task moves ``gain`` = 0.1 of the way to its target per cycle; collisions and joint limits
 are the controller core's C_prior (:mod:`tric.core.control`). All of it runs on
-:func:`tric.core.control.rollout`, one batch for many scenes, from the home posture, which is the same
-for every scene.
+:func:`tric.core.control.rollout`, one batch for many scenes, from the home posture (the robot
+description's ``home``), which is the same for every scene.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 
 from tric.core.control import Task
 from tric.core.robot import axis_jacobian, frame_jacobians
 
-HOME_ARM = (0.0, 0.52, 0.0, -1.06, 0.0, -1.57, 0.0)
-"""Arm part of the home posture: the hand 0.7 m up, in front of the shoulder, palm forward-down."""
-HOME_HAND = (math.pi / 3, -0.35, 0.35, -0.35, 0.35, -0.35, 0.35)
-"""Hand part: knuckle at 60 degrees (fingers 120 degrees apart), fingers opened."""
+def home_posture(dtype=torch.float64, device="cpu", robot=None) -> torch.Tensor:
+    """(dof,) the fixed start posture of every method: the robot description's ``home``
+    (``robot=None``: the bundled robot's, :func:`tric.core.description.default_description`)."""
+    from tric.core.description import default_description
 
-
-def home_posture(dtype=torch.float64, device="cpu") -> torch.Tensor:
-    """(14,) the fixed start posture of every method."""
-    return torch.tensor(HOME_ARM + HOME_HAND, dtype=dtype, device=device)
+    desc = default_description() if robot is None else robot.description
+    return torch.tensor(desc.home, dtype=dtype, device=device)
 
 
 @dataclass
@@ -82,12 +84,9 @@ class TeacherConfig:
     tip_alignment: float = 1e3
     digit_alignment: float = 3e2  # lab: 1e3
     posture: float = 0.1
-    home: tuple = field(default_factory=lambda: HOME_ARM + HOME_HAND)
-    knuckle_sphere: float = math.pi / 3   # posture target of the knuckle: centric grasp for spheres
-    knuckle_elongated: float = 0.0        # parallel grasp (two fingers against the thumb) for cylinders, boxes
+    home: tuple | None = None             # posture target (None: the robot description's home)
     axis_alignment: float = 100.0         # cylinders: palm z and palm x across the cylinder's axis
     axis_centering: float = 1000.0        # cylinders: the palm at the middle of the cylinder's length
-    knuckle_precision: float = 0.1        # posture precision of the knuckle (the grasp's pre-shape)
     line_search: bool = True              # step fraction by the cycle's exact objective (Teacher.merit)
     step_cost: float = 0.2                # weight of ||dq||^2 in that objective (the core's damping)
 
@@ -114,14 +113,33 @@ def potential(sdf: torch.Tensor, scale: float = 10.0):
     return 1.0 - e, e * (d + 1.0) * scale
 
 
-def knuckle_index(robot) -> int | None:
-    """Index in q of the SDH knuckle (the fingers' spread), None for a hand without one."""
-    names = robot.joint_names
-    return names.index("sdh_knuckle_joint") if "sdh_knuckle_joint" in names else None
+def pre_shape(robot, kinds: torch.Tensor, home: torch.Tensor):
+    """Posture targets and precisions of the grasp's pre-shape (the description's ``teacher``).
 
+    Parameters
+    ----------
+    robot : Robot
+    kinds : (B,) long tensor
+        Target object codes (:data:`tric.core.scenes.SPHERE`, ``CYLINDER``, ``BOX``).
+    home : (dof,) tensor
 
-TIPS = ("tip_1", "tip_2", "tip_3")
-DIGITS = ("digit_1", "digit_2", "digit_3")
+    Returns
+    -------
+    target : (B, dof) tensor
+        ``home`` with the pre-shape joints set per object kind.
+    precision : dict of int to float
+        Posture precision per joint index (the pre-shape joints).
+    """
+    from tric.core.scenes import BOX, CYLINDER, SPHERE
+
+    desc = robot.description
+    target = home.to(torch.float64).repeat(len(kinds), 1)
+    for kind, code in (("sphere", SPHERE), ("cylinder", CYLINDER), ("box", BOX)):
+        for joint, value in desc.pre_shapes.get(kind, {}).items():
+            k = robot.joint_names.index(joint)
+            target[:, k] = torch.where(kinds == code, torch.tensor(value, dtype=torch.float64), target[:, k])
+    precision = {robot.joint_names.index(j): w for j, w in desc.pre_shape_precision.items()}
+    return target, precision
 
 
 class Teacher:
@@ -140,14 +158,16 @@ class Teacher:
         self.robot = robot
         self.target_sdf = target_sdf
         self.cfg = cfg
-        self.posture_target = posture_target  # (B, 14) or None: cfg.home
+        self.posture_target = posture_target  # (B, dof) or None: cfg.home or the description's home
         self.target_axis = target_axis        # (B, 3) unit axes of elongated targets (zeros: none) or None
         self.target_center = target_center    # (B, 3) their centres (needed with target_axis)
-        self._names = ("palm_center",) + TIPS + DIGITS
+        desc = robot.description
+        self._names = (desc.palm,) + desc.tips + desc.digits
+        self._nt, self._nd = len(desc.tips), len(desc.digits)
         self._frames = robot.frame_indices(self._names)
         self._batch = None if posture_target is None else posture_target.shape[0]
         self._last = None
-        self._knuckle = knuckle_index(robot)
+        self._precision = {robot.joint_names.index(j): w for j, w in desc.pre_shape_precision.items()}
 
     def _target_sdf(self, p: torch.Tensor):
         """The batch's target SDF at points ``p`` (A * B, k, 3) of A stacked copies of the batch."""
@@ -179,7 +199,7 @@ class Teacher:
         return x if x.shape[0] == rows else x.repeat(rows // x.shape[0], *([1] * (x.ndim - 1)))
 
     def terms(self, q: torch.Tensor, jacobian: bool = True):
-        """The task variables at ``q`` (B, 14): a list of ``(y, A, target, w)``.
+        """The task variables at ``q`` (B, dof): a list of ``(y, A, target, w)``.
 
         ``y`` (B, m) value, ``A`` (B, m, 14) its Jacobian (None unless ``jacobian``),
         ``target`` (B, m) the value this cycle moves to (``gain`` of the way to the task's
@@ -196,7 +216,8 @@ class Teacher:
         phi, dphi = potential(sdf, c.scale)
         gphi = dphi.unsqueeze(-1) * grad  # (B, 7, 3)
         normal = grad / torch.linalg.vector_norm(grad, dim=-1, keepdim=True).clamp_min(1e-12)
-        phi_palm, phi_tip, phi_fing = phi[:, 0], phi[:, 1:4].mean(-1), phi[:, 4:7].mean(-1)
+        tips, digs = slice(1, 1 + self._nt), slice(1 + self._nt, 1 + self._nt + self._nd)
+        phi_palm, phi_tip = phi[:, 0], phi[:, tips].mean(-1)
         out = []
 
         def add(y, A, goal, w):
@@ -207,28 +228,29 @@ class Teacher:
         add(y_palm, Jv[:, 0] if jacobian else None, y_palm - c.palm_offset * normal[:, 0],
             (c.palm * phi_palm.clamp_min(0)).unsqueeze(-1))
         # opposition: the sum of the fingertip z axes -> 0 (cost: its squared norm)
-        zt = R[:, 1:4, :, 2]  # (B, 3, 3)
-        dz = axis_jacobian(Jw[:, 1:4], zt) if jacobian else None  # (B, 3, 3, n)
+        zt = R[:, tips, :, 2]  # (B, k, 3)
+        dz = axis_jacobian(Jw[:, tips], zt) if jacobian else None  # (B, k, 3, n)
         s = zt.sum(1)
         add(s, dz.sum(1) if jacobian else None, torch.zeros_like(s), torch.full_like(s, c.opposition))
         # zero level: phi at the fingertips -> 0
         near = 1.0 - phi_tip.clamp_min(0)
-        A_zero = torch.einsum("bkc,bkcn->bkn", gphi[:, 1:4], Jv[:, 1:4]) if jacobian else None
-        add(phi[:, 1:4], A_zero, torch.zeros_like(phi[:, 1:4]), (c.zero_level * near).unsqueeze(-1))
+        A_zero = torch.einsum("bkc,bkcn->bkn", gphi[:, tips], Jv[:, tips]) if jacobian else None
+        add(phi[:, tips], A_zero, torch.zeros_like(phi[:, tips]), (c.zero_level * near).unsqueeze(-1))
         if jacobian:  # the normal's change along the surface: d n / dq = (d n / d p) Jv
             dn = torch.einsum("bkcd,bkdn->bkcn", self._normal_jacobian(p), Jv)
         # tip alignment: <n, z_tip> -> -1
-        y_al = (normal[:, 1:4] * zt).sum(-1)
-        A_al = (torch.einsum("bkc,bkcn->bkn", normal[:, 1:4], dz)
-                + torch.einsum("bkc,bkcn->bkn", zt, dn[:, 1:4])) if jacobian else None
+        y_al = (normal[:, tips] * zt).sum(-1)
+        A_al = (torch.einsum("bkc,bkcn->bkn", normal[:, tips], dz)
+                + torch.einsum("bkc,bkcn->bkn", zt, dn[:, tips])) if jacobian else None
         add(y_al, A_al, torch.full_like(y_al, -1.0), (c.tip_alignment * near).unsqueeze(-1))
-        # digit alignment: <n, z_digit> -> -1
-        zd = R[:, 4:7, :, 2]
-        y_dg = (normal[:, 4:7] * zd).sum(-1)
-        A_dg = (torch.einsum("bkc,bkcn->bkn", normal[:, 4:7], axis_jacobian(Jw[:, 4:7], zd))
-                + torch.einsum("bkc,bkcn->bkn", zd, dn[:, 4:7])) if jacobian else None
-        w_dg = (c.digit_alignment * torch.sin(math.pi * phi_fing)).clamp_min(0).unsqueeze(-1)
-        add(y_dg, A_dg, torch.full_like(y_dg, -1.0), w_dg)
+        if self._nd:  # digit alignment: <n, z_digit> -> -1
+            phi_fing = phi[:, digs].mean(-1)
+            zd = R[:, digs, :, 2]
+            y_dg = (normal[:, digs] * zd).sum(-1)
+            A_dg = (torch.einsum("bkc,bkcn->bkn", normal[:, digs], axis_jacobian(Jw[:, digs], zd))
+                    + torch.einsum("bkc,bkcn->bkn", zd, dn[:, digs])) if jacobian else None
+            w_dg = (c.digit_alignment * torch.sin(math.pi * phi_fing)).clamp_min(0).unsqueeze(-1)
+            add(y_dg, A_dg, torch.full_like(y_dg, -1.0), w_dg)
         # axis alignment (cylinders): the palm's z (approach) and x (closing) directions across the axis
         if self.target_axis is not None:
             ax = self._per_row(self.target_axis.to(q), q.shape[0])
@@ -245,17 +267,18 @@ class Teacher:
             A_c = torch.einsum("bc,bcn->bn", ax, Jv[:, 0]).unsqueeze(1) if jacobian else None
             add(y_c, A_c, torch.zeros_like(y_c), c.axis_centering * on)
         # posture: q -> home
-        home = torch.tensor(c.home, dtype=q.dtype, device=q.device) if self.posture_target is None \
+        home = torch.tensor(self.robot.description.home if c.home is None else c.home, dtype=q.dtype,
+                            device=q.device) if self.posture_target is None \
             else self._per_row(self.posture_target.to(q), q.shape[0])
         eye = torch.eye(q.shape[1], dtype=q.dtype, device=q.device).expand(q.shape[0], -1, -1)
         w_post = torch.full(q.shape, c.posture, dtype=q.dtype, device=q.device)
-        if self._knuckle is not None:  # the grasp's pre-shape: the knuckle is held firmly
-            w_post[:, self._knuckle] = c.knuckle_precision
+        for k, w in self._precision.items():  # the grasp's pre-shape (the description's teacher group)
+            w_post[:, k] = w
         add(q, eye, home.expand_as(q), w_post)
         return out
 
     def tasks(self, q: torch.Tensor, step: int = 0) -> list[Task]:
-        """The teacher's task terms at ``q`` (B, 14)."""
+        """The teacher's task terms at ``q`` (B, dof)."""
         if self._batch is None:
             self._batch = q.shape[0]
         terms = self.terms(q)
@@ -295,15 +318,11 @@ class TeacherMethod:
         """The :class:`Teacher` of a scene batch (one per batch: its tasks and merit share state)."""
         if self._cache is not None and self._cache[0] is sb:
             return self._cache[1]
-        from tric.core.scenes import CYLINDER, SPHERE
+        from tric.core.scenes import CYLINDER
 
         c = self.cfg
-        target = torch.tensor(c.home, dtype=torch.float64).repeat(len(sb), 1)
-        k = knuckle_index(self.robot)
-        if k is not None:
-            sphere = sb.target_code == SPHERE
-            target[:, k] = torch.where(sphere, torch.tensor(c.knuckle_sphere, dtype=torch.float64),
-                                       torch.tensor(c.knuckle_elongated, dtype=torch.float64))
+        home = torch.tensor(self.robot.description.home if c.home is None else c.home, dtype=torch.float64)
+        target, _ = pre_shape(self.robot, sb.target_code, home)
         axis = sb.target_pose[:, :3, 2] * (sb.target_code == CYLINDER).to(torch.float64).unsqueeze(-1)
         teacher = Teacher(self.robot, world.target_sdf(sb), c, posture_target=target, target_axis=axis,
                           target_center=sb.target_pose[:, :3, 3])
