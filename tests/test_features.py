@@ -216,19 +216,29 @@ def test_jacobian_structure(robot, feats, jac_case):
     assert J[:, f2, k].abs().min().item() > 1e-4
 
 
-def test_prismatic_joint_refused(urdf_text, tmp_path):
-    """The analytic Jacobians assume revolute joints: a prismatic joint is refused at load."""
+def test_prismatic_joint_jacobian(urdf_text, tmp_path):
+    """A prismatic joint (the last phalanx of finger 1 made to slide along its axis): the
+    analytic feature Jacobian (the bracket (m_aj - m_bj) z_j) matches central differences."""
     from lxml import etree
-
-    from tric.core.errors import RobotModelError
 
     root = etree.fromstring(urdf_text.encode())
     (j,) = root.xpath("/robot/joint[@name='sdh_finger_13_joint']")
     j.set("type", "prismatic")
+    j.find("limit").set("lower", "-0.02")
+    j.find("limit").set("upper", "0.02")
     path = tmp_path / "prismatic.urdf"
     path.write_text(etree.tostring(root, encoding="unicode"))
-    with pytest.raises(RobotModelError, match="sdh_finger_13_joint.*prismatic"):
-        Robot.load(path)
+    rob = Robot.load(path)
+    assert rob.has_prismatic and sum(rob.prismatic) == 1
+    feats = TaskFeatures(rob)
+    g = torch.Generator().manual_seed(5)
+    q = rob.clamp(0.3 * torch.randn(4, rob.dof, generator=g, dtype=torch.float64))
+    obj = torch.from_numpy(random_object_poses(4, seed=6))
+    y, J = feats.features_and_jacobian(q, obj)
+    J_fd = fd_jacobian(lambda qq: feats(qq, obj.repeat_interleave(rob.dof, 0)), q)
+    assert_jacobian_close(J, J_fd)
+    k = rob.joint_names.index("sdh_finger_13_joint")
+    assert J[:, :, k].abs().max() > 0.1  # the sliding joint moves the fingertip
 
 
 # ---------------------------------------------------------------------------------- preprocessing

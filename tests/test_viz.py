@@ -270,12 +270,12 @@ def test_pair_maps_figure_pruned_cells_blank(feature_names, tmp_path):
         del names[j]
         scores = np.delete(scores, j)
     path = tmp_path / "maps.png"
-    fig = plots.landmark_pair_maps_figure(scores, names, path=path)
+    fig = plots.landmark_pair_maps_figure(scores, names, LANDMARKS, path=path)
     _check_png(path)
     lm = list(LANDMARKS)
     arr = fig.axes[COORDS.index("z")].images[0].get_array()
     assert arr[lm.index("tip_3"), lm.index("object")] == 7.5
-    maps = plots.landmark_pair_maps(scores, names)
+    maps = plots.landmark_pair_maps(scores, names, LANDMARKS)
     for c in range(4):
         a = fig.axes[c].images[0].get_array()
         np.testing.assert_array_equal(np.ma.getmaskarray(a), np.isnan(maps[c]))

@@ -12,7 +12,7 @@ solution is the pseudo-inverse step of Eq. (9).
 
 C_prior (linearised the same way, active only inside their margins):
 
-* joint limits: for a joint closer than ``limit_margin`` to a limit, a task pushing it back
+* joint limits: for a joint closer than ``limit_margin`` (at most a quarter of its range) to a limit, a task pushing it back
   to the margin;
 * collisions: for every robot-vs-scene and robot-vs-robot distance below
   ``collision_margin``, a task raising it to the margin.
@@ -200,8 +200,9 @@ class _PriorTerms(NamedTuple):
 
 def _prior_terms(q, lower, upper, clearance, cfg: ControllerConfig, margin=None) -> _PriorTerms:
     """The terms at ``q``; ``margin`` is :func:`margins` of the clearance's kinds if the caller has it."""
-    lo_gap = torch.relu(cfg.limit_margin - (q - lower))
-    hi_gap = torch.relu(cfg.limit_margin - (upper - q))
+    m = (0.25 * (upper - lower)).clamp_max(cfg.limit_margin)  # a short range (a gripper's metres) keeps its middle free
+    lo_gap = torch.relu(m - (q - lower))
+    hi_gap = torch.relu(m - (upper - q))
     active = ((lo_gap > 0) | (hi_gap > 0)).to(q.dtype)
     if clearance is None:
         return _PriorTerms(active, lo_gap - hi_gap, None, None, None)

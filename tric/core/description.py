@@ -8,6 +8,8 @@ joints); no module under ``tric/`` names a link, joint or file of any robot, exc
 
 Keys (``conf/robot/lwa3_sdh.yaml`` is the worked example):
 
+``defaults``
+    Hydra's defaults list (e.g. the robot's own training and validation sets); ignored here.
 ``name``
     The robot's name (the file's stem by convention).
 ``urdf``
@@ -189,6 +191,7 @@ class RobotDescription:
                 fail(key, f"expected a finite number, got {v!r}")
             return float(v)
 
+        d = {k: v for k, v in d.items() if k != "defaults"}  # Hydra's defaults list (read directly from the file)
         known(d, _TOP, "")
         for key in ("name", "dof", "landmarks", "hand", "home"):
             if d.get(key) is None:

@@ -1,0 +1,25 @@
+# Franka Emika Panda, 7-DoF arm + parallel gripper (urdf/panda.urdf, made by urdf/make_panda.py from
+# example-robot-data, Apache-2.0: urdf/panda_LICENSE). The robot description (tric.core.description).
+# python train.py robot=panda: the Panda's own training and validation sets (defaults below).
+defaults:
+  - override /scene: panda_grid
+  - override /eval: panda
+name: panda
+urdf: panda.urdf
+dof: 8                     # 7 arm joints + panda_finger_joint1 (panda_finger_joint2 mimics it)
+landmarks:                 # tip/digit z axes: the pad normals, into the grasped object
+  tips: [panda_left_tip, panda_right_tip]
+  digits: [panda_left_digit, panda_right_digit]
+  palm: panda_palm_center  # z: approach, x: closing direction (across the fingers)
+hand:
+  links: [panda_leftfinger, panda_rightfinger]   # may touch the target
+  joints: [panda_finger_joint1]
+# start posture: Franka's "ready" posture (the hand 0.59 m up above x = 0.31 m, pointing down), gripper open (0.04 m)
+home: [0.0, -0.7853981633974483, 0.0, -2.356194490192345, 0.0, 1.5707963267948966, 0.7853981633974483, 0.04]
+collision:
+  table_exempt: [panda_link0, panda_link1]   # the base and the shoulder column stand on the table
+  self_exclusions: []
+  splits: {}
+teacher:
+  pre_shapes: {}
+  pre_shape_precision: {}
