@@ -1,6 +1,5 @@
 # python train.py [overrides]: train a method on the training scenes, evaluate it, print the table.
 defaults:
-  - robot: lwa3_sdh
   - scene: grid          # training scenes (grid: the paper's 27 demonstrations)
   - data: default
   - features: default
@@ -11,6 +10,7 @@ defaults:
   - teacher: default
   - eval: default
   - planner: none       # planner=ompl: the global planner of tric.runs.planning
+  - robot: lwa3_sdh   # after the groups a robot file may override (conf/robot/panda.yaml: scene, eval)
   - logger: tensorboard
   - experiment: null
   - override hydra/launcher: joblib   # -m sweeps run locally in parallel; hydra/launcher=submitit_slurm on a cluster

@@ -1,12 +1,12 @@
 # python evaluate.py method=teacher scene=validation
 # python evaluate.py checkpoint=RUN_DIR scene=validation   (or eval.scenes_file=PATH)
 defaults:
-  - robot: lwa3_sdh
   - scene: validation    # the scenes to evaluate on
   - control: default
   - teacher: default
   - eval: default
   - planner: none       # planner=ompl: the global planner of tric.runs.planning
+  - robot: lwa3_sdh   # after the groups a robot file may override (conf/robot/panda.yaml: scene, eval)
   - logger: tensorboard
   - _self_
 

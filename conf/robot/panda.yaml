@@ -2,8 +2,8 @@
 # example-robot-data, Apache-2.0: urdf/panda_LICENSE). The robot description (tric.core.description).
 # python train.py robot=panda: the Panda's own training and validation sets (defaults below).
 defaults:
-  - override /scene: panda_grid
-  - override /eval: panda
+  - override /scene@_global_.scene: panda_grid
+  - override /eval@_global_.eval: panda
 name: panda
 urdf: panda.urdf
 dof: 8                     # 7 arm joints + panda_finger_joint1 (panda_finger_joint2 mimics it)
