@@ -8,7 +8,7 @@ What changes against the source file:
   attributes that are not URDF's (``D``, ``K``, ``mu_coulomb``, ``mu_viscous``);
 * the hand and the two fingers get boxes fitted with trimesh to the package's collision meshes
   (``hand.stl``, ``finger.stl``) instead of the source's screw-mount spheres: the hand as two
-  boxes (the body, and the top plate between the fingers, slice ``z >= HAND_SPLIT_Z``), each
+  boxes (the body, and the finger rail between the fingers, slice ``z >= HAND_SPLIT_Z``), each
   finger as two boxes (its base and the pad, slice ``z >= PAD_Z``); the right finger's mesh is
   the left one turned by pi about z, as in the source's visual;
 * landmark frames are added as fixed links: per finger a fingertip on the pad face near its
@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 
 PAD_Z = 0.03         # m, finger frame: the pad is the part of the finger above this
-HAND_SPLIT_Z = 0.04  # m, hand frame: the top plate between the fingers is above this
-TIP_Z = 0.048        # m, finger frame: fingertip landmark height on the pad
-DIGIT_Z = 0.034      # m, finger frame: lower digit landmark height
+HAND_SPLIT_Z = 0.033  # m, hand frame: the body is below this, the finger rail (|x| < 18 mm) above it
+TIP_Z = 0.045        # m, finger frame: fingertip landmark height on the pad (9 mm from its end)
+DIGIT_Z = 0.033      # m, finger frame: lower digit landmark height
 FINGER_Z = 0.0584    # m, the finger joints' origin in the hand frame (from the source)
 PALM_GAP = 0.03      # m, palm centre below the fingertips' height (the sphere radius of panda_grid)
 

@@ -403,30 +403,30 @@
   <joint name="panda_left_tip_joint" type="fixed">
     <parent link="panda_leftfinger"/>
     <child link="panda_left_tip"/>
-    <origin xyz="0.00000 0.00000 0.04800" rpy="1.5707963267948966 0 0"/>
+    <origin xyz="0.00000 0.00000 0.04500" rpy="1.5707963267948966 0 0"/>
   </joint>
   <link name="panda_right_tip"/>
   <joint name="panda_right_tip_joint" type="fixed">
     <parent link="panda_rightfinger"/>
     <child link="panda_right_tip"/>
-    <origin xyz="0.00000 0.00000 0.04800" rpy="-1.5707963267948966 0 0"/>
+    <origin xyz="0.00000 0.00000 0.04500" rpy="-1.5707963267948966 0 0"/>
   </joint>
   <link name="panda_left_digit"/>
   <joint name="panda_left_digit_joint" type="fixed">
     <parent link="panda_leftfinger"/>
     <child link="panda_left_digit"/>
-    <origin xyz="0.00000 0.00000 0.03400" rpy="1.5707963267948966 0 0"/>
+    <origin xyz="0.00000 0.00000 0.03300" rpy="1.5707963267948966 0 0"/>
   </joint>
   <link name="panda_right_digit"/>
   <joint name="panda_right_digit_joint" type="fixed">
     <parent link="panda_rightfinger"/>
     <child link="panda_right_digit"/>
-    <origin xyz="0.00000 0.00000 0.03400" rpy="-1.5707963267948966 0 0"/>
+    <origin xyz="0.00000 0.00000 0.03300" rpy="-1.5707963267948966 0 0"/>
   </joint>
   <link name="panda_palm_center"/>
   <joint name="panda_palm_center_joint" type="fixed">
     <parent link="panda_hand"/>
     <child link="panda_palm_center"/>
-    <origin xyz="0.00000 0.00000 0.07640" rpy="0 0 1.5707963267948966"/>
+    <origin xyz="0.00000 0.00000 0.07340" rpy="0 0 1.5707963267948966"/>
   </joint>
 </robot>

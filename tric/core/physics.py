@@ -11,7 +11,9 @@ simulator). For each final posture ``q`` (B, 14) and its scene:
    arm controller does; the robot is held by position actuators on the 14 actuated joints,
    their torque bounded by the URDF's ``effort`` (arm 9.6-370 N m, fingers 5 N m).
 2. **Close** (``close_time``, gravity off): the finger joints that close the hand move their
-   targets ``close_extra_deg`` (5 degrees) past the final posture in the closing direction.
+   targets ``close_extra_deg`` (5 degrees) past the final posture in the closing direction
+   (prismatic fingers, e.g. a parallel gripper's: ``close_extra_m`` = 1 cm, servo stiffness
+   ``slide_kp`` in N / m, bounded by the URDF's ``effort`` in N).
    A closing joint is one that moves some fingertip along its own pad normal (the tip
    landmark's z axis, the URDF's knowledge): ``s_j = sign(sum_i z_i . dp_i / dq_j)`` with
    ``|z_i . dp_i/dq_j| > 0.5 |dp_i/dq_j|`` for some tip (the knuckle's spread is tangential and
@@ -71,6 +73,9 @@ class PhysicsConfig:
     hold_radius: float = 0.02      # m
     finger_kp: float = 20.0        # N m / rad: 5 degrees of squeeze = 1.75 N m per joint
     finger_kv: float = 0.5         # N m s / rad
+    close_extra_m: float = 0.01    # m: a prismatic closing joint's target this far past the final posture
+    slide_kp: float = 2000.0       # N / m, prismatic finger servos: 1 cm of squeeze = 20 N (a parallel gripper's 20-70 N)
+    slide_kv: float = 50.0         # N s / m
     arm_kp: float = 2000.0         # N m / rad
     arm_kv: float = 100.0          # N m s / rad
     arm_armature: float = 0.01     # kg m^2
@@ -226,6 +231,8 @@ class HoldModel:
             finger = jt.parent.name in hand
             jt.armature = cfg.finger_armature if finger else cfg.arm_armature
             kp, kv = (cfg.finger_kp, cfg.finger_kv) if finger else (cfg.arm_kp, cfg.arm_kv)
+            if jt.type == mujoco.mjtJoint.mjJNT_SLIDE:  # a prismatic finger: a position servo in N / m
+                kp, kv = cfg.slide_kp, cfg.slide_kv
             act = spec.add_actuator(name=f"act_{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
             act.set_to_position(kp=kp, kv=kv)
             lim = _effort(self.urdf_path, name)
@@ -234,10 +241,15 @@ class HoldModel:
         for jt in spec.joints:  # the mimicked joint is as compliant as the others
             if jt.name not in self.robot.joint_names and jt.name != "target_free":
                 jt.armature = cfg.finger_armature
+        slides = {jt.name for jt in spec.joints if jt.type == mujoco.mjtJoint.mjJNT_SLIDE}
+        for eq in spec.equalities:  # a parallel gripper's coupled fingers: the mimic is rigid, as the gearing
+            if eq.type == mujoco.mjtEq.mjEQ_JOINT and {eq.name1, eq.name2} & slides:
+                eq.solref = [2 * cfg.timestep, 1.0]
         model = spec.compile()
         ids = {
             "qadr": np.array([model.joint(n).qposadr[0] for n in self.robot.joint_names]),
             "dadr": np.array([model.joint(n).dofadr[0] for n in self.robot.joint_names]),
+            "slide": np.array([int(model.joint(n).type[0]) == int(mujoco.mjtJoint.mjJNT_SLIDE) for n in self.robot.joint_names]),
             "target": model.body("target").id,
             "target_qadr": model.joint("target_free").qposadr[0],
             "palm": model.body(palm_frame).id,
@@ -330,7 +342,8 @@ def simulate(model, ids, q: np.ndarray, close_dir: np.ndarray, cfg: PhysicsConfi
     tg = ids["target_geom"]
     dists = [c.dist for c in data.contact[:data.ncon] if tg in (c.geom1, c.geom2)]
     pen0 = float(max(0.0, -min(dists))) if dists else 0.0
-    extra = math.radians(cfg.close_extra_deg) * close_dir
+    slide = ids.get("slide", np.zeros(len(q), dtype=bool))
+    extra = np.where(slide, cfg.close_extra_m, math.radians(cfg.close_extra_deg)) * close_dir
     lo = model.jnt_range[model.actuator_trnid[:, 0], 0]
     hi = model.jnt_range[model.actuator_trnid[:, 0], 1]
     goal = np.clip(q + extra, lo, hi)
