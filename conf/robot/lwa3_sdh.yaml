@@ -22,6 +22,7 @@ collision:
     - [sdh_palm_link, sdh_finger_12_link]  # proximal phalanges pivot above the palm:
     - [sdh_palm_link, sdh_finger_22_link]  # only the capsules' overshoot can touch it
     - [sdh_palm_link, sdh_thumb_2_link]
+  pad_allowance: 0.03       # m: the finger capsules reach 6-7 mm beyond the pads and 17 mm beyond their ends
   splits: {sdh_palm_link: 3}   # one capsule would inflate the flat palm's top face by 32 mm, three by 3.9 mm
 teacher:
   pre_shapes:        # the knuckle's posture target: centric grasp for spheres, parallel grasp (two fingers

@@ -30,7 +30,10 @@ Keys (``conf/robot/lwa3_sdh.yaml`` is the worked example):
 ``collision``
     ``table_exempt``: links not checked against the table (they stand on it);
     ``self_exclusions``: link pairs left out of self-collision;
-    ``splits``: ``{link: n}`` covers that link's primitive by n side-by-side capsules.
+    ``splits``: ``{link: n}`` covers that link's primitive by n side-by-side capsules;
+    ``pad_allowance`` (m, default 0.03): how deep the finger capsules may indent the target and
+    still count as in contact (about how far the capsules reach beyond the pads;
+    :class:`tric.core.world.World`).
 ``teacher``
     ``pre_shapes``: ``{object kind: {joint: posture target}}`` for object kinds ``sphere``,
     ``cylinder``, ``box`` (the grasp's pre-shape; other joints go to ``home``);
@@ -59,7 +62,7 @@ DEFAULT_ROBOT = "lwa3_sdh"
 _TOP = ("name", "urdf", "dof", "landmarks", "hand", "home", "collision", "teacher")
 _LANDMARKS = ("tips", "digits", "palm")
 _HAND = ("links", "joints")
-_COLLISION = ("table_exempt", "self_exclusions", "splits")
+_COLLISION = ("table_exempt", "self_exclusions", "splits", "pad_allowance")
 _TEACHER = ("pre_shapes", "pre_shape_precision")
 
 
@@ -100,6 +103,7 @@ class RobotDescription:
     table_exempt: tuple = ()
     self_exclusions: tuple = ()
     splits: Mapping = field(default_factory=dict)
+    pad_allowance: float = 0.03
     pre_shapes: Mapping = field(default_factory=dict)
     pre_shape_precision: Mapping = field(default_factory=dict)
     source: str = "<dict>"
@@ -238,6 +242,9 @@ class RobotDescription:
         for k, v in splits.items():
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 fail(f"collision.splits.{k}", f"expected a positive integer, got {v!r}")
+        pad = number(col.get("pad_allowance", 0.03), "collision.pad_allowance")
+        if pad < 0:
+            fail("collision.pad_allowance", f"a depth is >= 0, got {pad}")
         te = group("teacher")
         known(te, _TEACHER, "teacher.")
         shapes = te.get("pre_shapes") or {}
@@ -261,7 +268,7 @@ class RobotDescription:
             precision[str(j)] = x
         return cls(name=nm, urdf=urdf, dof=dof, tips=tips, digits=digits, palm=palm, hand_links=hand_links,
                    hand_joints=hand_joints, home=home, table_exempt=table_exempt, self_exclusions=tuple(pairs),
-                   splits={str(k): int(v) for k, v in splits.items()}, pre_shapes=pre,
+                   splits={str(k): int(v) for k, v in splits.items()}, pad_allowance=pad, pre_shapes=pre,
                    pre_shape_precision=precision, source=str(source))
 
     @classmethod

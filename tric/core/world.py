@@ -5,10 +5,11 @@
 
 * a clearance function ``(q, index, jacobian) -> (d, J, kind)`` for the controller core's C_prior
   and safety check: robot vs. table, obstacles and itself; palm and arm vs. the target; and the
-  finger capsules vs. the target (*contact* pairs), shifted by ``pad_allowance``: the capsules
-  reach 6-7 mm beyond the finger pads and 17 mm beyond the finger ends, so a pad on the surface
-  indents them; up to ``pad_allowance`` (default 3 cm) of indentation counts as contact, more
-  (a finger pushed into the object) as collision;
+  finger capsules vs. the target (*contact* pairs), shifted by ``pad_allowance`` (the robot
+  description's ``collision.pad_allowance``): the capsules reach beyond the finger pads (the
+  bundled hand's by 6-7 mm beside the pads and 17 mm beyond the finger ends), so a pad on the
+  surface indents them; up to ``pad_allowance`` (3 cm for the bundled hand) of indentation
+  counts as contact, more (a finger pushed into the object) as collision;
 * the target's signed distance and normal at query points (the teacher's potential and the
   grasp metric).
 """
@@ -49,13 +50,16 @@ class World:
         Link pairs left out of self-collision (``None``: the description's
         ``collision.self_exclusions``, pairs that only the capsules' overshoot brings into
         contact, such as neighbours around one joint module).
+    pad_allowance : float or None
+        Indentation of the finger capsules into the target that still counts as contact (m;
+        ``None``: the description's ``collision.pad_allowance``).
     **collision_kw
         Passed to :class:`tric.core.geometry.RobotCollisionModel`.
     """
 
-    def __init__(self, robot, extra_self_exclusions=None, pad_allowance: float = 0.03, **collision_kw):
+    def __init__(self, robot, extra_self_exclusions=None, pad_allowance: float | None = None, **collision_kw):
         self.robot = robot
-        self.pad_allowance = float(pad_allowance)
+        self.pad_allowance = float(robot.description.pad_allowance if pad_allowance is None else pad_allowance)
         self._kinds: dict = {}  # pair layout -> (P,) kind of each pair
         if extra_self_exclusions is None:
             extra_self_exclusions = robot.description.self_exclusions
