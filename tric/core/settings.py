@@ -28,6 +28,6 @@ def checked_fields(cls, d: Mapping | None, what: str, tuples: tuple = ()) -> dic
     if unknown:
         raise ValueError(f"unknown {what} setting(s) {sorted(unknown)}; known: {sorted(known)}")
     for k in tuples:
-        if k in d:
+        if d.get(k) is not None:  # None: the field's own default meaning (e.g. the robot description's value)
             d[k] = tuple(float(v) for v in d[k])
     return d

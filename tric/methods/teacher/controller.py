@@ -311,6 +311,9 @@ class TeacherMethod:
     name = "teacher"
 
     def __init__(self, robot, cfg: TeacherConfig = TeacherConfig()):
+        if cfg.home is not None and len(cfg.home) != robot.dof:
+            raise ValueError(f"teacher.home has {len(cfg.home)} values, robot {robot.name} has {robot.dof} joints "
+                             f"(null: the robot description's home)")
         self.robot, self.cfg = robot, cfg
         self._cache = None
 
