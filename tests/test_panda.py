@@ -111,6 +111,17 @@ def test_checkpoint_of_the_other_robot_refused(panda, robot, tmp_path, make_tiny
     assert panda.fingerprint != robot.fingerprint
 
 
+def test_description_travels_with_the_checkpoint(panda, tmp_path, make_tiny_checkpoint):
+    from tric.runs.checkpoint import load_checkpoint, robot_description
+
+    path = make_tiny_checkpoint(tmp_path / "panda.pt", panda)
+    desc = robot_description(path)
+    assert desc.as_dict() == panda.description.as_dict()
+    again = Robot.load(description=desc)
+    assert again.fingerprint == panda.fingerprint
+    load_checkpoint(path, again)  # accepted
+
+
 # ------------------------------------------------------------------ kinematics
 def test_fk_matches_yourdfpy(panda):
     """Every frame, the mimicked finger included, against yourdfpy's FK (which applies <mimic>)."""

@@ -48,7 +48,8 @@ def save_checkpoint(path, method: str, model_hparams: dict, state_dict: dict, pr
         "state_dict": {k: v.detach().cpu().clone() for k, v in state_dict.items()},
         "preprocessing": pre.state_dict(),
         "robot": {"name": robot.name, "fingerprint": robot.fingerprint, "joint_names": list(robot.joint_names),
-                  "feature_names": list(TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names)).names)},
+                  "feature_names": list(TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names)).names),
+                  "description": robot.description.as_dict()},
         "config": config_yaml,
         "metrics": dict(metrics or {}),
     }
@@ -63,16 +64,25 @@ def resolve_path(path) -> Path:
     return p
 
 
-def load_checkpoint(path, robot) -> dict:
-    """Read and check a checkpoint against ``robot``.
+def robot_description(path):
+    """The robot description a checkpoint was made with (:class:`tric.core.description.RobotDescription`),
+    or ``None`` for a checkpoint without one. Raises :class:`CheckpointError` for an unreadable file
+    or a description that does not parse."""
+    from tric.core.description import DescriptionError, RobotDescription
 
-    Raises
-    ------
-    CheckpointError
-        Missing file, not a tric checkpoint, another robot (URDF fingerprint or joints) or
-        another feature set.
-    """
     p = resolve_path(path)
+    ckpt = _read(p)
+    d = ckpt["robot"].get("description")
+    if d is None:
+        return None
+    try:
+        return RobotDescription.from_dict(d, source=f"{p} [robot.description]")
+    except DescriptionError as exc:
+        raise CheckpointError(p, f"its robot description does not parse: {exc}") from None
+
+
+def _read(p: Path) -> dict:
+    """The checked contents of checkpoint file ``p`` (format, version, structure)."""
     if not p.is_file():
         raise CheckpointError(p, "no such checkpoint (pass a training run directory or its checkpoint.pt)")
     _check_archive(p)
@@ -88,6 +98,20 @@ def load_checkpoint(path, robot) -> dict:
     if not isinstance(version, int) or isinstance(version, bool) or version != VERSION:
         raise CheckpointError(p, f"checkpoint version {ckpt.get('version')} (this tric reads {VERSION})")
     _check_structure(p, ckpt)
+    return ckpt
+
+
+def load_checkpoint(path, robot) -> dict:
+    """Read and check a checkpoint against ``robot``.
+
+    Raises
+    ------
+    CheckpointError
+        Missing file, not a tric checkpoint, another robot (URDF fingerprint or joints) or
+        another feature set.
+    """
+    p = resolve_path(path)
+    ckpt = _read(p)
     r = ckpt["robot"]
     if list(r["joint_names"]) != list(robot.joint_names):
         raise CheckpointError(p, f"made for robot '{r['name']}' with joints {r['joint_names']}, "

@@ -61,12 +61,26 @@ def _output_dir(out_dir=None) -> Path:
         return Path.cwd()
 
 
-def setup(cfg):
-    """Threads, robot and world from the config."""
+def setup(cfg, description=None):
+    """Threads, robot and world from the config (``description``: instead of the ``robot`` group's)."""
     torch.set_num_threads(int(cfg.get("threads", 1)))
-    robot = Robot.load(description=robot_description(cfg))
+    robot = Robot.load(description=robot_description(cfg) if description is None else description)
     world = World(robot)
     return robot, world
+
+
+def _checkpoint_robot(cfg):
+    """The description a ``checkpoint=`` run was trained with when it names another robot than the
+    ``robot`` group (the description travels with the checkpoint), else None."""
+    if not cfg.get("checkpoint"):
+        return None
+    from tric.runs.checkpoint import robot_description as checkpoint_description
+
+    desc = checkpoint_description(cfg.checkpoint)
+    if desc is None or desc.name == cfg.robot.get("name"):
+        return None
+    log.info("robot: %s, from the checkpoint's robot description (not robot=%s)", desc.name, cfg.robot.get("name"))
+    return desc
 
 
 def robot_description(cfg):
@@ -537,7 +551,7 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
     out.mkdir(parents=True, exist_ok=True)
     set_enabled(progress)
     log.info("run directory: %s", out)
-    robot, world = setup(cfg)
+    robot, world = setup(cfg, _checkpoint_robot(cfg))
     ctrl = controller_config(cfg)
     if cfg.get("checkpoint") and cfg.get("method"):
         raise ConfigError(f"checkpoint={cfg.checkpoint!r} and method={cfg.method!r}: give one of them, not both")
