@@ -49,7 +49,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
@@ -133,12 +133,16 @@ class RobotDescription:
         raise KeyError(f"{name!r} is no landmark of {self.name} ({self.source})")
 
     def as_dict(self) -> dict:
-        """The description as plain data (the checkpoint's copy), ``source`` left out."""
-        d = asdict(self)
-        d.pop("source")
-        d["splits"], d["pre_shapes"], d["pre_shape_precision"] = (
-            dict(self.splits), {k: dict(v) for k, v in self.pre_shapes.items()}, dict(self.pre_shape_precision))
-        return json.loads(json.dumps(d))
+        """The description in the file's form (what :meth:`from_dict` reads; the checkpoint's copy)."""
+        return json.loads(json.dumps({
+            "name": self.name, "urdf": self.urdf, "dof": self.dof,
+            "landmarks": {"tips": list(self.tips), "digits": list(self.digits), "palm": self.palm},
+            "hand": {"links": list(self.hand_links), "joints": list(self.hand_joints)},
+            "home": list(self.home),
+            "collision": {"table_exempt": list(self.table_exempt), "self_exclusions": [list(p) for p in self.self_exclusions],
+                          "splits": dict(self.splits), "pad_allowance": self.pad_allowance},
+            "teacher": {"pre_shapes": {k: dict(v) for k, v in self.pre_shapes.items()},
+                        "pre_shape_precision": dict(self.pre_shape_precision)}}))
 
     def digest(self) -> str:
         """A hash of :meth:`as_dict` (part of :attr:`tric.core.robot.Robot.fingerprint`)."""
