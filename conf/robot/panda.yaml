@@ -24,3 +24,4 @@ collision:
 teacher:
   pre_shapes: {}
   pre_shape_precision: {}
+sample_scale: {panda_finger_joint1: 0.1}   # the noisy samples' sigma (0.05 rad) as 5 mm for the finger (metres)

@@ -34,6 +34,9 @@ Keys (``conf/robot/lwa3_sdh.yaml`` is the worked example):
     ``pad_allowance`` (m, default 0.03): how deep the finger capsules may indent the target and
     still count as in contact (about how far the capsules reach beyond the pads;
     :class:`tric.core.world.World`).
+``sample_scale``
+    ``{joint: factor}`` on the noisy samples' sigma (Eq. (12), in rad) for joints in other units
+    (a prismatic finger's metres); 1 for the joints not named.
 ``teacher``
     ``pre_shapes``: ``{object kind: {joint: posture target}}`` for object kinds ``sphere``,
     ``cylinder``, ``box`` (the grasp's pre-shape; other joints go to ``home``);
@@ -59,7 +62,7 @@ OBJECT_KINDS = ("sphere", "cylinder", "box")
 DEFAULT_ROBOT = "lwa3_sdh"
 """The bundled robot, the description used where none is given."""
 
-_TOP = ("name", "urdf", "dof", "landmarks", "hand", "home", "collision", "teacher")
+_TOP = ("name", "urdf", "dof", "landmarks", "hand", "home", "collision", "teacher", "sample_scale")
 _LANDMARKS = ("tips", "digits", "palm")
 _HAND = ("links", "joints")
 _COLLISION = ("table_exempt", "self_exclusions", "splits", "pad_allowance")
@@ -106,6 +109,7 @@ class RobotDescription:
     pad_allowance: float = 0.03
     pre_shapes: Mapping = field(default_factory=dict)
     pre_shape_precision: Mapping = field(default_factory=dict)
+    sample_scale: Mapping = field(default_factory=dict)
     source: str = "<dict>"
 
     # ------------------------------------------------------------------ derived
@@ -142,7 +146,8 @@ class RobotDescription:
             "collision": {"table_exempt": list(self.table_exempt), "self_exclusions": [list(p) for p in self.self_exclusions],
                           "splits": dict(self.splits), "pad_allowance": self.pad_allowance},
             "teacher": {"pre_shapes": {k: dict(v) for k, v in self.pre_shapes.items()},
-                        "pre_shape_precision": dict(self.pre_shape_precision)}}))
+                        "pre_shape_precision": dict(self.pre_shape_precision)},
+            "sample_scale": dict(self.sample_scale)}))
 
     def digest(self) -> str:
         """A hash of :meth:`as_dict` (part of :attr:`tric.core.robot.Robot.fingerprint`)."""
@@ -270,10 +275,19 @@ class RobotDescription:
             if x < 0:
                 fail(f"teacher.pre_shape_precision.{j}", f"a precision is >= 0, got {x}")
             precision[str(j)] = x
+        ss = d.get("sample_scale") or {}
+        if not isinstance(ss, Mapping):
+            fail("sample_scale", f"expected a mapping joint: factor, got {ss!r}")
+        scale = {}
+        for j, v in ss.items():
+            x = number(v, f"sample_scale.{j}")
+            if x <= 0:
+                fail(f"sample_scale.{j}", f"a factor is > 0, got {x}")
+            scale[str(j)] = x
         return cls(name=nm, urdf=urdf, dof=dof, tips=tips, digits=digits, palm=palm, hand_links=hand_links,
                    hand_joints=hand_joints, home=home, table_exempt=table_exempt, self_exclusions=tuple(pairs),
                    splits={str(k): int(v) for k, v in splits.items()}, pad_allowance=pad, pre_shapes=pre,
-                   pre_shape_precision=precision, source=str(source))
+                   pre_shape_precision=precision, sample_scale=scale, source=str(source))
 
     @classmethod
     def load(cls, name_or_path) -> "RobotDescription":
@@ -325,6 +339,9 @@ class RobotDescription:
         bad = [j for j in self.pre_shape_precision if j not in joint_names]
         if bad:
             fail("teacher.pre_shape_precision", f"joint(s) {bad} are no actuated joints of the URDF")
+        bad = [j for j in self.sample_scale if j not in joint_names]
+        if bad:
+            fail("sample_scale", f"joint(s) {bad} are no actuated joints of the URDF")
 
 
 _DEFAULT: dict = {}

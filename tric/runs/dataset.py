@@ -241,7 +241,7 @@ def hand_joints(robot) -> torch.Tensor:
     return ~(drives & (palm != 0).unsqueeze(1)).any(0)
 
 
-def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: torch.Generator, valid_fn,
+def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma, generator: torch.Generator, valid_fn,
                        max_rounds: int = 200, single_joint: float = 0.0, fingers=None, fingers_only: float = 0.0,
                        hand=None) -> torch.Tensor:
     """Eq. (12): M samples around each configuration, redrawn until ``valid_fn`` accepts them.
@@ -250,6 +250,8 @@ def draw_noisy_samples(q_prev: torch.Tensor, M: int, sigma: float, generator: to
     ----------
     q_prev : (P, n) tensor
         The configurations q_{t-1}.
+    sigma : float or (n,) tensor
+        Noise standard deviation (rad), per joint when a tensor (the description's ``sample_scale``).
     valid_fn : callable ``(q (K, n), owner (K,) long) -> (K,) bool``
         Within limits and collision-free for the scene of configuration ``owner``.
     single_joint : float
@@ -326,7 +328,11 @@ def build_dataset(robot, scenes, demos_q: torch.Tensor, lengths: torch.Tensor, v
         t_prev = torch.arange(T).unsqueeze(0).expand(N, T)
         fingers = (t_prev >= (lengths.unsqueeze(1) - cfg.fingers_steps)).reshape(-1)
         hand = hand_joints(robot)
-    q_noise = draw_noisy_samples(q_prev, cfg.M_build, cfg.sigma, gen, valid_owner, cfg.max_rounds, cfg.single_joint,
+    sigma = cfg.sigma
+    if robot.description.sample_scale:  # joints in other units than rad (the robot description's sample_scale)
+        sigma = cfg.sigma * torch.tensor([robot.description.sample_scale.get(j, 1.0) for j in robot.joint_names],
+                                         dtype=torch.float64)
+    q_noise = draw_noisy_samples(q_prev, cfg.M_build, sigma, gen, valid_owner, cfg.max_rounds, cfg.single_joint,
                                  fingers, cfg.fingers_only, hand)
     q_noise = q_noise.reshape(N, T, cfg.M_build, n)
     bar.update(1)
