@@ -71,6 +71,8 @@ def _lwa3_dict():
     (lambda d: d["teacher"]["pre_shape_precision"].update(sdh_knuckle_joint=-1.0),
      "teacher.pre_shape_precision.sdh_knuckle_joint"),
     (lambda d: d.pop("hand"), "hand"),
+    (lambda d: d.update(sample_scale={"sdh_knuckle_joint": 0.0}), "sample_scale.sdh_knuckle_joint"),
+    (lambda d: d["collision"].update(pad_allowance=-0.01), "collision.pad_allowance"),
 ])
 def test_description_refuses_bad_values(edit, key):
     d = _lwa3_dict()
@@ -86,6 +88,7 @@ def test_description_refuses_bad_values(edit, key):
     (lambda d: d["teacher"]["pre_shapes"]["sphere"].update(elbow_joint=1.0), "teacher.pre_shapes.sphere",
      "elbow_joint"),
     (lambda d: d["hand"].update(joints=["arm_0_link"]), "hand.joints", "arm_0_link"),
+    (lambda d: d.update(sample_scale={"sdh_finger_21_joint": 0.5}), "sample_scale", "sdh_finger_21_joint"),
 ])
 def test_description_refuses_names_the_urdf_lacks(edit, key, name):
     d = _lwa3_dict()

@@ -19,7 +19,7 @@ other branches keep working; ``tests/test_schema.py`` lists such keys so that th
 key that no config file declares (``+train.bogus=1``, ``+foo=1``) is refused.
 
 Groups that are not closed (``scene.*``: checked by :func:`tric.core.scenes.load_scene_set` for
-its kind; ``robot.collision.*``: the :class:`tric.core.world.World` arguments; ``hydra.*``) and
+its kind; ``robot.*`` groups: :class:`tric.core.description.RobotDescription`; ``hydra.*``) and
 top-level groups that exist only as ``conf/<group>/`` folders are left to their readers.
 """
 
@@ -201,6 +201,7 @@ SCHEMA: dict[str, Key] = {
     "robot.home": Key("any"),
     "robot.collision": Key("any"),
     "robot.teacher": Key("any"),
+    "robot.sample_scale": Key("any"),
 }
 """Every checked key: ``"group.key" -> Key``."""
 
