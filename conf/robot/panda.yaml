@@ -19,7 +19,7 @@ home: [0.0, -0.7853981633974483, 0.0, -2.356194490192345, 0.0, 1.570796326794896
 collision:
   table_exempt: [panda_link0, panda_link1]   # the base and the shoulder column stand on the table
   self_exclusions: []
-  pad_allowance: 0.01       # m: the finger capsules reach 3.7 mm beyond the pads (1 cm: a pad may indent the object ~6 mm)
+  pad_allowance: 0.006      # m: the finger capsules reach 3.7 mm beyond the pads: a pad may indent the object 2.3 mm
   splits: {panda_hand: 3}   # body and rail each as 3 slabs: one capsule would inflate the rail top by 12 mm
 teacher:
   pre_shapes: {}
