@@ -1,6 +1,7 @@
 # Franka Emika Panda, 7-DoF arm + parallel gripper (urdf/panda.urdf, made by urdf/make_panda.py from
 # example-robot-data, Apache-2.0: urdf/panda_LICENSE). The robot description (tric.core.description).
-# python train.py robot=panda: the Panda's own training and validation sets (defaults below).
+# python train.py robot=panda: the Panda's own training and validation sets (defaults below; the robot group comes
+# after the groups it overrides in conf/config.yaml and conf/evaluate.yaml; scene=... on the command line still wins).
 defaults:
   - override /scene@_global_.scene: panda_grid
   - override /eval@_global_.eval: panda
@@ -25,3 +26,9 @@ teacher:
   pre_shapes: {}
   pre_shape_precision: {}
 sample_scale: {panda_finger_joint1: 0.1}   # the noisy samples' sigma (0.05 rad) as 5 mm for the finger (metres)
+# a rigid parallel gripper's landmarks leave few independent pair features (10 of 120 survive pruning at 0.98):
+# TRIC on panda_validation (seed 0) grasped 0/15 with the defaults, 12/15 with the joint angles appended, 15/15
+# with them and pruning at 0.99 (python train.py robot=panda features.joints=true model.prune_threshold=0.99)
+training:
+  features.joints: true
+  model.prune_threshold: 0.99

@@ -37,6 +37,10 @@ Keys (``conf/robot/lwa3_sdh.yaml`` is the worked example):
 ``sample_scale``
     ``{joint: factor}`` on the noisy samples' sigma (Eq. (12), in rad) for joints in other units
     (a prismatic finger's metres); 1 for the joints not named.
+``training``
+    Settings of a training run (``python train.py``) that the robot's landmarks call for:
+    ``{"features.joints": bool, "model.prune_threshold": float}`` (e.g. a rigid two-finger
+    gripper's landmarks give few independent pair features); they replace the config's values.
 ``teacher``
     ``pre_shapes``: ``{object kind: {joint: posture target}}`` for object kinds ``sphere``,
     ``cylinder``, ``box`` (the grasp's pre-shape; other joints go to ``home``);
@@ -62,7 +66,8 @@ OBJECT_KINDS = ("sphere", "cylinder", "box")
 DEFAULT_ROBOT = "lwa3_sdh"
 """The bundled robot, the description used where none is given."""
 
-_TOP = ("name", "urdf", "dof", "landmarks", "hand", "home", "collision", "teacher", "sample_scale")
+_TOP = ("name", "urdf", "dof", "landmarks", "hand", "home", "collision", "teacher", "sample_scale", "training")
+_TRAINING = {"features.joints": bool, "model.prune_threshold": float}
 _LANDMARKS = ("tips", "digits", "palm")
 _HAND = ("links", "joints")
 _COLLISION = ("table_exempt", "self_exclusions", "splits", "pad_allowance")
@@ -110,6 +115,7 @@ class RobotDescription:
     pre_shapes: Mapping = field(default_factory=dict)
     pre_shape_precision: Mapping = field(default_factory=dict)
     sample_scale: Mapping = field(default_factory=dict)
+    training: Mapping = field(default_factory=dict)
     source: str = "<dict>"
 
     # ------------------------------------------------------------------ derived
@@ -147,7 +153,7 @@ class RobotDescription:
                           "splits": dict(self.splits), "pad_allowance": self.pad_allowance},
             "teacher": {"pre_shapes": {k: dict(v) for k, v in self.pre_shapes.items()},
                         "pre_shape_precision": dict(self.pre_shape_precision)},
-            "sample_scale": dict(self.sample_scale)}))
+            "sample_scale": dict(self.sample_scale), "training": dict(self.training)}))
 
     def digest(self) -> str:
         """A hash of :meth:`as_dict` (part of :attr:`tric.core.robot.Robot.fingerprint`)."""
@@ -284,10 +290,25 @@ class RobotDescription:
             if x <= 0:
                 fail(f"sample_scale.{j}", f"a factor is > 0, got {x}")
             scale[str(j)] = x
+        tr = d.get("training") or {}
+        if not isinstance(tr, Mapping):
+            fail("training", f"expected a mapping, got {tr!r}")
+        known(tr, tuple(_TRAINING), "training.")
+        training = {}
+        for k, v in tr.items():
+            if _TRAINING[k] is bool:
+                if not isinstance(v, bool):
+                    fail(f"training.{k}", f"expected true or false, got {v!r}")
+                training[k] = v
+            else:
+                x = number(v, f"training.{k}")
+                if not 0 < x <= 1:
+                    fail(f"training.{k}", f"expected a number in (0, 1], got {x}")
+                training[k] = x
         return cls(name=nm, urdf=urdf, dof=dof, tips=tips, digits=digits, palm=palm, hand_links=hand_links,
                    hand_joints=hand_joints, home=home, table_exempt=table_exempt, self_exclusions=tuple(pairs),
                    splits={str(k): int(v) for k, v in splits.items()}, pad_allowance=pad, pre_shapes=pre,
-                   pre_shape_precision=precision, sample_scale=scale, source=str(source))
+                   pre_shape_precision=precision, sample_scale=scale, training=training, source=str(source))
 
     @classmethod
     def load(cls, name_or_path) -> "RobotDescription":

@@ -69,6 +69,20 @@ def setup(cfg, description=None):
     return robot, world
 
 
+def robot_training_settings(cfg, robot) -> None:
+    """Set what the robot description's ``training`` group fixes (``features.joints``,
+    ``model.prune_threshold``) in ``cfg``, so that the saved config, the logs and the caches see it."""
+    from omegaconf import open_dict
+
+    for key, value in robot.description.training.items():
+        group, name = key.split(".")
+        if cfg.get(group) is None or cfg[group].get(name) == value:
+            continue
+        log.info("%s=%s: from the robot description of %s (was %s)", key, value, robot.name, cfg[group].get(name))
+        with open_dict(cfg):
+            cfg[group][name] = value
+
+
 def _checkpoint_robot(cfg):
     """The description a ``checkpoint=`` run was trained with when it names another robot than the
     ``robot`` group (the description travels with the checkpoint), else None."""
@@ -453,6 +467,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     out = _output_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     robot, world = setup(cfg)
+    robot_training_settings(cfg, robot)
     ctrl = controller_config(cfg)
     scenes_eval = eval_scenes(cfg, robot=robot)  # fail early on a bad scene file
     physics_settings(cfg)  # and on a bad eval.physics / eval.success

@@ -202,6 +202,7 @@ SCHEMA: dict[str, Key] = {
     "robot.collision": Key("any"),
     "robot.teacher": Key("any"),
     "robot.sample_scale": Key("any"),
+    "robot.training": Key("any"),
 }
 """Every checked key: ``"group.key" -> Key``."""
 
