@@ -338,7 +338,7 @@ def test_grasp_grid_marks_success_and_has_a_legend(robot):
     assert [sf._suptitle.get_text() for sf in subs] == ["e0  e = 0.100  success", "e1  e = 0.600  FAILURE"]
     assert subs[0]._suptitle.get_color() == viz.SUCCESS_COLOR and subs[1]._suptitle.get_color() == viz.FAILURE_COLOR
     texts = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert texts == ["finger 1 tip", "finger 2 tip", "thumb tip", "palm centre", "target", "obstacle"]
+    assert texts == ["fingertip 1", "fingertip 2", "fingertip 3", "palm centre", "target", "obstacle"]
     with pytest.raises(ValueError, match="success flags"):
         viz.grasp_figure(robot, home_posture().expand(2, -1), scenes, success=[True])
 
