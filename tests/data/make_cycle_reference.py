@@ -34,9 +34,8 @@ def setup():
     from tric.core.robot import Robot
     from tric.core.world import World
 
-    rc = yaml.safe_load((ROOT / "conf/robot/lwa3_sdh.yaml").read_text())
-    robot = Robot.load(None, landmarks=list(rc["landmarks"]), dof=int(rc["dof"]))
-    world = World(robot, **(rc.get("collision") or {}))
+    robot = Robot.load(description="lwa3_sdh")  # conf/robot/lwa3_sdh.yaml
+    world = World(robot)
     ctrl = ControllerConfig.from_dict(yaml.safe_load((ROOT / "conf/control/default.yaml").read_text()))
     return robot, world, ctrl
 

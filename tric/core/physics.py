@@ -11,7 +11,9 @@ simulator). For each final posture ``q`` (B, 14) and its scene:
    arm controller does; the robot is held by position actuators on the 14 actuated joints,
    their torque bounded by the URDF's ``effort`` (arm 9.6-370 N m, fingers 5 N m).
 2. **Close** (``close_time``, gravity off): the finger joints that close the hand move their
-   targets ``close_extra_deg`` (5 degrees) past the final posture in the closing direction.
+   targets ``close_extra_deg`` (5 degrees) past the final posture in the closing direction
+   (prismatic fingers, e.g. a parallel gripper's: ``close_extra_m`` = 1 cm, servo stiffness
+   ``slide_kp`` in N / m, bounded by the URDF's ``effort`` in N).
    A closing joint is one that moves some fingertip along its own pad normal (the tip
    landmark's z axis, the URDF's knowledge): ``s_j = sign(sum_i z_i . dp_i / dq_j)`` with
    ``|z_i . dp_i/dq_j| > 0.5 |dp_i/dq_j|`` for some tip (the knuckle's spread is tangential and
@@ -23,7 +25,7 @@ simulator). For each final posture ``q`` (B, 14) and its scene:
    -y, +z, -z for ``push_time`` (0.5 s) each, on top of gravity.
 
 The grasp **holds** if the target's centre stays within ``hold_radius`` (2 cm) of where it was
-at the start, in the palm frame (the ``palm_center`` landmark), at every check (every
+at the start, in the palm frame (the description's palm landmark), at every check (every
 ``check_every`` s) of the whole test; ``drift`` is the largest such displacement (m). A posture
 whose hand geoms (the URDF's boxes, not the capsules) already overlap the target by more than
 ``max_initial_penetration`` (5 mm, about what the SDH's rubber pads can be indented) is no grasp
@@ -52,8 +54,6 @@ import torch
 
 from tric.core.geometry import BOX, CYLINDER
 
-PALM_FRAME = "palm_center"
-TIP_FRAMES = ("tip_1", "tip_2", "tip_3")
 PUSH_DIRECTIONS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
 
 
@@ -73,6 +73,9 @@ class PhysicsConfig:
     hold_radius: float = 0.02      # m
     finger_kp: float = 20.0        # N m / rad: 5 degrees of squeeze = 1.75 N m per joint
     finger_kv: float = 0.5         # N m s / rad
+    close_extra_m: float = 0.01    # m: a prismatic closing joint's target this far past the final posture
+    slide_kp: float = 2000.0       # N / m, prismatic finger servos: 1 cm of squeeze = 20 N (a parallel gripper's 20-70 N)
+    slide_kv: float = 50.0         # N s / m
     arm_kp: float = 2000.0         # N m / rad
     arm_kv: float = 100.0          # N m s / rad
     arm_armature: float = 0.01     # kg m^2
@@ -126,15 +129,17 @@ def closing_directions(robot, q: np.ndarray, eps: float = 1e-5) -> np.ndarray:
     """
     qt = torch.as_tensor(q, dtype=torch.float64)
     B, n = qt.shape
-    names = TIP_FRAMES + (PALM_FRAME,)
+    tips = robot.description.tips
+    k = len(tips)
+    names = tips + (robot.description.palm,)
     dq = torch.eye(n, dtype=torch.float64) * eps
     qq = torch.cat([qt.unsqueeze(1) + dq, qt.unsqueeze(1) - dq], 1).reshape(-1, n)  # (B*2n, n)
     T = robot.link_poses(qq, names).reshape(B, 2, n, len(names), 4, 4)
     dp = (T[:, 0, ..., :3, 3] - T[:, 1, ..., :3, 3]) / (2 * eps)  # (B, n, frames, 3)
-    z = robot.link_poses(qt, TIP_FRAMES)[..., :3, 2]              # (B, 3, 3)
-    along = (dp[:, :, :3] * z.unsqueeze(1)).sum(-1)                # (B, n, 3)
-    norm = torch.linalg.vector_norm(dp[:, :, :3], dim=-1)
-    moves_palm = torch.linalg.vector_norm(dp[:, :, 3], dim=-1) > 1e-6
+    z = robot.link_poses(qt, tips)[..., :3, 2]                     # (B, k, 3)
+    along = (dp[:, :, :k] * z.unsqueeze(1)).sum(-1)                # (B, n, k)
+    norm = torch.linalg.vector_norm(dp[:, :, :k], dim=-1)
+    moves_palm = torch.linalg.vector_norm(dp[:, :, k], dim=-1) > 1e-6
     closing = ((along.abs() > 0.5 * norm) & (norm > 1e-6)).any(-1) & ~moves_palm
     sign = torch.sign(along.sum(-1))
     return (sign * closing).numpy()
@@ -188,14 +193,15 @@ class HoldModel:
 
         cfg = self.cfg
         spec = mujoco.MjSpec.from_file(self.urdf_path)
-        spec.compiler.fusestatic = False  # keep the landmark bodies (palm_center, tips)
+        spec.compiler.fusestatic = False  # keep the landmark bodies (palm centre, tips)
         spec.option.timestep = cfg.timestep
         spec.option.gravity = [0.0, 0.0, 0.0]  # switched on after closing
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
         spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if cfg.elliptic else mujoco.mjtCone.mjCONE_PYRAMIDAL
         spec.option.impratio = cfg.impratio
         hand = self._hand_bodies(spec)
-        palm_body = next(b for b in spec.bodies if b.name == PALM_FRAME).parent.name
+        palm_frame = self.robot.description.palm
+        palm_body = next(b for b in spec.bodies if b.name == palm_frame).parent.name
         for b in spec.bodies:
             if b.name == "world":
                 continue
@@ -225,6 +231,8 @@ class HoldModel:
             finger = jt.parent.name in hand
             jt.armature = cfg.finger_armature if finger else cfg.arm_armature
             kp, kv = (cfg.finger_kp, cfg.finger_kv) if finger else (cfg.arm_kp, cfg.arm_kv)
+            if jt.type == mujoco.mjtJoint.mjJNT_SLIDE:  # a prismatic finger: a position servo in N / m
+                kp, kv = cfg.slide_kp, cfg.slide_kv
             act = spec.add_actuator(name=f"act_{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
             act.set_to_position(kp=kp, kv=kv)
             lim = _effort(self.urdf_path, name)
@@ -233,13 +241,18 @@ class HoldModel:
         for jt in spec.joints:  # the mimicked joint is as compliant as the others
             if jt.name not in self.robot.joint_names and jt.name != "target_free":
                 jt.armature = cfg.finger_armature
+        slides = {jt.name for jt in spec.joints if jt.type == mujoco.mjtJoint.mjJNT_SLIDE}
+        for eq in spec.equalities:  # a parallel gripper's coupled fingers: the mimic is rigid, as the gearing
+            if eq.type == mujoco.mjtEq.mjEQ_JOINT and {eq.name1, eq.name2} & slides:
+                eq.solref = [2 * cfg.timestep, 1.0]
         model = spec.compile()
         ids = {
             "qadr": np.array([model.joint(n).qposadr[0] for n in self.robot.joint_names]),
             "dadr": np.array([model.joint(n).dofadr[0] for n in self.robot.joint_names]),
+            "slide": np.array([int(model.joint(n).type[0]) == int(mujoco.mjtJoint.mjJNT_SLIDE) for n in self.robot.joint_names]),
             "target": model.body("target").id,
             "target_qadr": model.joint("target_free").qposadr[0],
-            "palm": model.body(PALM_FRAME).id,
+            "palm": model.body(palm_frame).id,
             "target_geom": model.geom("target_geom").id,
             "hand_geoms": np.array([g for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name in hand]),
             "obstacle_geoms": np.array([model.geom(f"obstacle_{k}").id for k in range(len(obstacles))], dtype=int),
@@ -249,10 +262,9 @@ class HoldModel:
         }
         return model, ids
 
-    @staticmethod
-    def _hand_bodies(spec) -> set:
+    def _hand_bodies(self, spec) -> set:
         """The palm's body and every body below it (the hand)."""
-        palm = next(b for b in spec.bodies if b.name == PALM_FRAME).parent
+        palm = next(b for b in spec.bodies if b.name == self.robot.description.palm).parent
         out, stack = set(), [palm]
         while stack:
             b = stack.pop()
@@ -330,7 +342,8 @@ def simulate(model, ids, q: np.ndarray, close_dir: np.ndarray, cfg: PhysicsConfi
     tg = ids["target_geom"]
     dists = [c.dist for c in data.contact[:data.ncon] if tg in (c.geom1, c.geom2)]
     pen0 = float(max(0.0, -min(dists))) if dists else 0.0
-    extra = math.radians(cfg.close_extra_deg) * close_dir
+    slide = ids.get("slide", np.zeros(len(q), dtype=bool))
+    extra = np.where(slide, cfg.close_extra_m, math.radians(cfg.close_extra_deg)) * close_dir
     lo = model.jnt_range[model.actuator_trnid[:, 0], 0]
     hi = model.jnt_range[model.actuator_trnid[:, 0], 1]
     goal = np.clip(q + extra, lo, hi)

@@ -6,7 +6,7 @@ from tric.runs.evaluation import evaluate as run_evaluation
 from tric.runs.evaluation import format_table, write_json
 from tric.runs.scenesets import eval_scenes
 from tric.runs.settings import as_settings, eval_settings, planner_config
-from tric.runs.setup import log, output_dir, say, setup
+from tric.runs.setup import checkpoint_robot, log, output_dir, say, setup
 
 
 def evaluate_method(s, method, scenes, world, ctrl):
@@ -40,7 +40,7 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
     set_enabled(progress)
     log.info("run directory: %s", out)
     s = as_settings(cfg, "evaluate")
-    robot, world = setup(s)
+    robot, world = setup(s, checkpoint_robot(s))
     if s.checkpoint:
         method, _ = controller_from_checkpoint(s.checkpoint, robot)
     else:

@@ -13,25 +13,19 @@ Fig. 7 comparison): :func:`as_settings` parses it there.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from tric.core.control import ControllerConfig
+import logging
+
+from tric.core.description import DescriptionError, RobotDescription
 from tric.methods.base import LossConfig, Method, TrainConfig
 from tric.methods.teacher.controller import TeacherConfig
 from tric.runs.dataset import DataConfig
 from tric.runs.schema import ConfigError
 
-
-@dataclass(frozen=True)
-class RobotSettings:
-    """``conf/robot/NAME.yaml`` as :func:`tric.runs.setup.setup` reads it."""
-
-    name: str
-    urdf: str | None
-    dof: int
-    landmarks: tuple
-    collision: dict = field(default_factory=dict)   # keyword arguments of tric.core.world.World
+log = logging.getLogger("tric.runs.jobs")
 
 
 @dataclass(frozen=True)
@@ -62,7 +56,7 @@ class RunSettings:
     raw: dict
     config_yaml: str
     threads: int
-    robot: RobotSettings
+    robot: RobotDescription   # conf/robot/NAME.yaml, validated (tric.core.description)
     control: ControllerConfig
     teacher: TeacherConfig
     eval: EvalSettings
@@ -153,13 +147,38 @@ def method_and_model(model_group) -> tuple[Method, Any]:
     return method, _group("model", method.parse, m)
 
 
-def robot_settings(group) -> RobotSettings:
-    r = plain(group)
+def robot_settings(group) -> RobotDescription:
+    """The ``robot`` group (``conf/robot/NAME.yaml``) as a validated :class:`RobotDescription`."""
+    r = plain(group) or {}
     try:
-        return RobotSettings(name=str(r.get("name", "")), urdf=r.get("urdf") or None, dof=int(r["dof"]),
-                             landmarks=tuple(r["landmarks"]), collision=dict(r.get("collision") or {}))
-    except (KeyError, TypeError, ValueError) as exc:
+        return RobotDescription.from_dict(r, source=f"conf/robot/{r.get('name', '?')}.yaml (robot=...)")
+    except DescriptionError as exc:
         raise ConfigError(f"robot: {exc}") from None
+
+
+def command_line_keys() -> set:
+    """The keys given on the command line (Hydra's task overrides; empty outside a Hydra app)."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        task = HydraConfig.get().overrides.task
+    except Exception:  # noqa: BLE001 - outside a Hydra app
+        return set()
+    return {str(o).lstrip("+~").partition("=")[0] for o in task}
+
+
+def with_robot_training(raw: dict, desc: RobotDescription, given: set) -> dict:
+    """``raw`` with the robot description's ``training`` defaults (``features.joints``,
+    ``model.prune_threshold``) filled in where the command line did not set the key (``given``)."""
+    out = raw
+    for key, value in desc.training.items():
+        group, name = key.split(".")
+        if key in given or not isinstance(raw.get(group), dict) or raw[group].get(name) == value:
+            continue
+        log.info("%s=%s: the default of robot %s (conf/robot/%s.yaml, training:; was %s)", key, value, desc.name,
+                 desc.name, raw[group].get(name))
+        out = {**out, group: {**out[group], name: value}}
+    return out
 
 
 def parse(cfg, app: str | None = None) -> RunSettings:
@@ -170,9 +189,13 @@ def parse(cfg, app: str | None = None) -> RunSettings:
     raw = plain(cfg)
     raw = {k: v for k, v in raw.items() if k != "hydra"}
     app = app or ("train" if "model" in raw else "evaluate")
-    common = dict(app=app, raw=raw, config_yaml=OmegaConf.to_yaml(cfg, resolve=True) if not isinstance(cfg, dict)
-                  else OmegaConf.to_yaml(OmegaConf.create(raw)),
-                  threads=int(raw.get("threads", 1)), robot=robot_settings(raw.get("robot", {})),
+    robot = robot_settings(raw.get("robot", {}))
+    filled = with_robot_training(raw, robot, command_line_keys()) if app == "train" else raw
+    yaml = OmegaConf.to_yaml(cfg, resolve=True) if not isinstance(cfg, dict) and filled is raw \
+        else OmegaConf.to_yaml(OmegaConf.create(filled))
+    raw = filled
+    common = dict(app=app, raw=raw, config_yaml=yaml,
+                  threads=int(raw.get("threads", 1)), robot=robot,
                   control=controller_config(raw.get("control")), teacher=teacher_config(raw.get("teacher")),
                   eval=eval_settings(raw.get("eval") or {}), planner=planner_config(raw.get("planner")),
                   tensorboard=bool((raw.get("logger") or {}).get("tensorboard", False)), scene=dict(raw.get("scene") or {}))

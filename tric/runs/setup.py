@@ -33,15 +33,29 @@ def output_dir(out_dir=None) -> Path:
         return Path.cwd()
 
 
-def setup(s):
-    """Threads, robot and world of :class:`tric.runs.settings.RunSettings` ``s`` (or a raw config)."""
+def setup(s, description=None):
+    """Threads, robot and world of :class:`tric.runs.settings.RunSettings` ``s`` (or a raw config);
+    ``description`` (a :class:`tric.core.description.RobotDescription`) instead of the ``robot`` group's."""
     from tric.runs.settings import RunSettings, plain, robot_settings
 
     if isinstance(s, RunSettings):
-        threads, rs = s.threads, s.robot
+        threads, desc = s.threads, s.robot
     else:
-        threads, rs = int(plain(s).get("threads", 1)), robot_settings(s.robot if hasattr(s, "robot") else s["robot"])
+        threads, desc = int(plain(s).get("threads", 1)), robot_settings(s.robot if hasattr(s, "robot") else s["robot"])
     torch.set_num_threads(threads)
-    robot = Robot.load(rs.urdf or None, landmarks=list(rs.landmarks), dof=int(rs.dof))
-    world = World(robot, **rs.collision)
-    return robot, world
+    robot = Robot.load(description=desc if description is None else description)
+    return robot, World(robot)
+
+
+def checkpoint_robot(s):
+    """The description a ``checkpoint=`` run was trained with when it names another robot than the
+    ``robot`` group (the description travels with the checkpoint), else None."""
+    if not s.checkpoint:
+        return None
+    from tric.runs.checkpoint import robot_description
+
+    desc = robot_description(s.checkpoint)
+    if desc is None or desc.name == s.robot.name:
+        return None
+    log.info("robot: %s, from the checkpoint's robot description (not robot=%s)", desc.name, s.robot.name)
+    return desc

@@ -74,7 +74,7 @@ def data_spec(s, robot):
         used = dcfg.split(used)[0]  # data.holdout: the left-out demonstrations are never trained on
         key = {"scenes": [sc.to_dict() for sc in scenes], "teacher": raw["teacher"], "control": raw["control"]}
     key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed, single_joint=dcfg.single_joint,
-               collision=dict(s.robot.collision), source=source_hash(DATASET_ROOTS), version=tric.__version__)
+               source=source_hash(DATASET_ROOTS), version=tric.__version__)
     if dcfg.fingers_only > 0 and dcfg.fingers_steps > 0:  # only when on: the paper's data sets keep their keys
         key.update(fingers_only=dcfg.fingers_only, fingers_steps=dcfg.fingers_steps)
     return dcfg, scenes, used, key, demos
