@@ -20,8 +20,10 @@ where j moves landmark a, 0 for the object), so the bracket is
 ``(m_aj - m_bj) z_j x (p_a - o_j)``: one cross product per landmark, not per pair.
 
 Large batches (e.g. the 27 x 40 x 60 noisy samples) go through
-:meth:`TaskFeatures.features_batched`: the same arithmetic in fixed-size chunks without
-autograd, optionally ``torch.compile``-d into one fused CPU kernel (see ``BENCHMARKS.md``).
+:meth:`TaskFeatures.features_batched`: chunks without autograd, by default with the landmark
+poses from :class:`tric.core.treefk.TreeFK` (batch last, only the landmarks and the joints above
+them) and Eq. (18) as a few whole-row operations (:func:`_pair_features_rows`); optionally the
+generic FK ``torch.compile``-d into one fused CPU kernel (see ``BENCHMARKS.md``).
 """
 
 from __future__ import annotations
@@ -32,11 +34,13 @@ import torch
 
 from tric.core.fileio import atomic_torch_save
 from tric.core.robot import LANDMARK_FRAMES, CompiledKernel, Robot, chain_fk, compile_requested
+from tric.core.treefk import TreeFK
 
 COORDS = ("x", "y", "z", "n")
 
 EAGER_CHUNK = 4096
-"""Default chunk of :meth:`TaskFeatures.features_batched` when eager (fastest of 2k..16k here)."""
+"""Default chunk of :meth:`TaskFeatures.features_batched` when eager (rows of a chunk stay in
+the L2 cache; see ``BENCHMARKS.md``)."""
 COMPILED_CHUNK = 2048
 """Default chunk when compiled (buffers stay in cache, few parallel regions; best of 512..16k)."""
 SMALL_EAGER = 64
@@ -93,6 +97,37 @@ def _features_kernel(q, object_pose, frames, pair_index, *fk_inputs):
     return _stack_norms(_pair_vectors(Tl[..., :3, 3], Tl[..., :3, :3], pair_index))
 
 
+def _pair_features_rows(poses: torch.Tensor, pair_index: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """Eq. (18) for all ordered pairs from batch-last landmark poses, into ``out``.
+
+    ``G[b, c, a] = (R_b^T p_a)_c`` for every (b, a) with three whole-row multiply-adds, then
+    ``x_a^b = G[b, :, a] - G[b, :, b]`` (= ``R_b^T (p_a - p_b)``), the pairs selected and the norms.
+
+    Parameters
+    ----------
+    poses : (L, 3, 4, B) tensor
+        ``[R | p]`` of the landmarks (the object first), batch last.
+    pair_index : (P,) long tensor
+        ``b * L + a`` of the pairs, in the order of :attr:`TaskFeatures.names`.
+    out : (4, P, B) tensor
+        Filled with x, y, z and the norm (coordinate-major, batch last).
+
+    Returns
+    -------
+    (4, P, B) tensor
+        ``out``.
+    """
+    L, B = poses.shape[0], poses.shape[-1]
+    R, p = poses[:, :, :3].permute(1, 2, 0, 3), poses[:, :, 3]  # (3i, 3c, L_b, B), (L_a, 3i, B)
+    G = torch.mul(R[0].unsqueeze(2), p[:, 0], out=torch.empty(3, L, L, B, dtype=poses.dtype, device=poses.device))
+    G.addcmul_(R[1].unsqueeze(2), p[:, 1]).addcmul_(R[2].unsqueeze(2), p[:, 2])
+    G.sub_(G.diagonal(dim1=1, dim2=2).permute(0, 2, 1).unsqueeze(2).clone())  # minus (R_b^T p_b)_c
+    torch.index_select(G.view(3, L * L, B), 1, pair_index, out=out[:3])
+    n = torch.mul(out[0], out[0], out=out[3])  # the norm, row by row (a reduction over dim 0 is slow)
+    n.addcmul_(out[1], out[1]).addcmul_(out[2], out[2]).sqrt_()
+    return out
+
+
 _COMPILED_FEATURES = CompiledKernel(_features_kernel)
 """Shared by every :class:`TaskFeatures` (shapes, not values, select the specialisation)."""
 
@@ -118,6 +153,10 @@ class TaskFeatures:
         self.landmarks = ("object",) + tuple(landmarks)
         self._frames = robot.frame_indices(landmarks)
         self._frames_t = torch.tensor(self._frames, dtype=torch.long)
+        try:  # the batch-last FK of the landmarks for features_batched (None: joint types it lacks)
+            self._tree_fk = TreeFK(robot, landmarks)
+        except ValueError:
+            self._tree_fk = None
         self._signs: dict = {}
         self._on_device: dict = {}  # device -> (frames, pair index) there
         L = len(self.landmarks)
@@ -239,13 +278,24 @@ class TaskFeatures:
         dev = q.device
         args = self._indices(dev) + tuple(self.robot.fk_inputs(q.dtype, dev))
         out = torch.empty(B, 4 * self.n_pairs, dtype=q.dtype, device=dev)
+        tfk = self._tree_fk
+        if tfk is not None:
+            buf = torch.empty(tfk.n_slots, 3, 4, C, dtype=q.dtype, device=dev)
+            lm_slots, lm_range, pidx = tfk.output_slots(dev), tfk.output_range, args[1]
         with torch.no_grad():
             for s in range(0, B, C):
                 qc = q[s:s + C]
                 oc = obj if shared else obj[s:s + C]
                 n = qc.shape[0]
                 if not use_compile or n <= SMALL_EAGER:
-                    out[s:s + n] = _features_kernel(qc, oc, *args)
+                    if tfk is None:
+                        out[s:s + n] = _features_kernel(qc, oc, *args)
+                        continue
+                    poses = tfk.poses(qc, None if n != C else buf)
+                    lm = poses.index_select(0, lm_slots) if lm_slots is not None else poses[lm_range[0]:lm_range[1]]
+                    Lp = torch.cat([oc[:, :3].permute(1, 2, 0).expand(3, 4, n).unsqueeze(0), lm])  # (L, 3, 4, n)
+                    Y = _pair_features_rows(Lp, pidx, torch.empty(4, self.n_pairs, n, dtype=q.dtype, device=dev))
+                    out[s:s + n] = Y.view(4 * self.n_pairs, n).T
                     continue
                 if n < C:  # pad: one compiled specialisation per chunk size
                     qc = torch.cat([qc, qc[-1:].expand(C - n, -1)])
