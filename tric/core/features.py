@@ -128,6 +128,34 @@ def _pair_features_rows(poses: torch.Tensor, pair_index: torch.Tensor, out: torc
     return out
 
 
+class _RowsPlan:
+    """FK (:class:`tric.core.treefk.TreeFK`) and Eq. (18) for chunks of ``B`` configurations,
+    batch last, with every buffer allocated once (the eager path of
+    :meth:`TaskFeatures.features_batched`)."""
+
+    def __init__(self, tfk: TreeFK, n_pairs: int, pair_index: torch.Tensor, B: int, dtype, device):
+        self.fk = tfk.plan(B, dtype, device)
+        P = self.fk.P
+        L = len(tfk.frames) + 1
+        r = tfk.output_range
+        if r is not None and tfk.extra_slots == 1 and r[0] == tfk.extra_start + 1:
+            self.poses, self.gather = P[tfk.extra_start:r[1]], None  # the object's slot, then the landmarks
+        else:
+            self.poses = torch.empty(L, 3, 4, B, dtype=dtype, device=device)
+            self.gather = tfk.output_slots(device) if r is None else torch.arange(r[0], r[1], device=device)
+        self.Y = torch.empty(4, n_pairs, B, dtype=dtype, device=device)
+        self.pair_index, self.B = pair_index, B
+
+    def run(self, q: torch.Tensor, object_pose: torch.Tensor, out: torch.Tensor) -> None:
+        """Write the (B, 4 P) features of ``q`` (B, dof) and ``object_pose`` ((B or 1), 4, 4) into ``out``."""
+        P = self.fk.run(q)
+        if self.gather is not None:
+            torch.index_select(P, 0, self.gather, out=self.poses[1:])
+        self.poses[0].copy_(object_pose[:, :3].permute(1, 2, 0))  # (3, 4, B or 1), broadcast
+        Y = _pair_features_rows(self.poses, self.pair_index, self.Y)
+        out.copy_(Y.view(-1, self.B).T)  # to (B, 4 P): one transposed copy
+
+
 _COMPILED_FEATURES = CompiledKernel(_features_kernel)
 """Shared by every :class:`TaskFeatures` (shapes, not values, select the specialisation)."""
 
@@ -154,7 +182,7 @@ class TaskFeatures:
         self._frames = robot.frame_indices(landmarks)
         self._frames_t = torch.tensor(self._frames, dtype=torch.long)
         try:  # the batch-last FK of the landmarks for features_batched (None: joint types it lacks)
-            self._tree_fk = TreeFK(robot, landmarks)
+            self._tree_fk = TreeFK(robot, landmarks, extra_slots=1)  # the object's slot before the landmarks
         except ValueError:
             self._tree_fk = None
         self._signs: dict = {}
@@ -278,24 +306,19 @@ class TaskFeatures:
         dev = q.device
         args = self._indices(dev) + tuple(self.robot.fk_inputs(q.dtype, dev))
         out = torch.empty(B, 4 * self.n_pairs, dtype=q.dtype, device=dev)
-        tfk = self._tree_fk
-        if tfk is not None:
-            buf = torch.empty(tfk.n_slots, 3, 4, C, dtype=q.dtype, device=dev)
-            lm_slots, lm_range, pidx = tfk.output_slots(dev), tfk.output_range, args[1]
+        plans = {}  # chunk size -> _RowsPlan (the full chunks and the last partial one)
         with torch.no_grad():
             for s in range(0, B, C):
                 qc = q[s:s + C]
                 oc = obj if shared else obj[s:s + C]
                 n = qc.shape[0]
                 if not use_compile or n <= SMALL_EAGER:
-                    if tfk is None:
+                    if self._tree_fk is None:
                         out[s:s + n] = _features_kernel(qc, oc, *args)
                         continue
-                    poses = tfk.poses(qc, None if n != C else buf)
-                    lm = poses.index_select(0, lm_slots) if lm_slots is not None else poses[lm_range[0]:lm_range[1]]
-                    Lp = torch.cat([oc[:, :3].permute(1, 2, 0).expand(3, 4, n).unsqueeze(0), lm])  # (L, 3, 4, n)
-                    Y = _pair_features_rows(Lp, pidx, torch.empty(4, self.n_pairs, n, dtype=q.dtype, device=dev))
-                    out[s:s + n] = Y.view(4 * self.n_pairs, n).T
+                    if n not in plans:
+                        plans[n] = _RowsPlan(self._tree_fk, self.n_pairs, args[1], n, q.dtype, dev)
+                    plans[n].run(qc, oc, out[s:s + n])
                     continue
                 if n < C:  # pad: one compiled specialisation per chunk size
                     qc = torch.cat([qc, qc[-1:].expand(C - n, -1)])

@@ -42,6 +42,9 @@ class TreeFK:
     robot : Robot
     frames : sequence of str
         Frames whose world poses are computed (e.g. the feature landmarks).
+    extra_slots : int
+        Free slots of the pose buffer reserved just before the requested frames' slots
+        (:attr:`extra_start`), for the caller to fill (e.g. with the target object's pose).
 
     Notes
     -----
@@ -49,7 +52,7 @@ class TreeFK:
     the rotation and translation rows of the K frames' world poses, batch last.
     """
 
-    def __init__(self, robot, frames: Sequence[str]):
+    def __init__(self, robot, frames: Sequence[str], extra_slots: int = 0):
         E, c, offsets, jidx, jtype, parents, _levels, axes = robot.fk_inputs(torch.float64, "cpu")[:8]
         E, c = E.numpy(), c.numpy()
         offsets, jidx, jtype = offsets.numpy(), jidx.numpy(), jtype.numpy()
@@ -89,9 +92,22 @@ class TreeFK:
                 depth[f] = 0 if par[f] < 0 else dep(par[f]) + 1
             return depth[f]
 
-        order = sorted(kept, key=lambda f: (dep(f), f))  # level by level: one slice per level
-        slot = {f: i + 1 for i, f in enumerate(order)}  # slot 0: the identity (parent of the roots)
+        children = {f: [g for g in kept if par[g] == f] for f in kept}
+        # Groups computed one after the other, each with one set of whole-row operations: frames of
+        # one depth and kind (movable or fixed); requested leaves (no kept children) are deferred
+        # to one last group per kind, in the order asked for, so that their slots are contiguous.
+        leaf = {f: f in want and not children[f] for f in kept}
+        movable = {f: bool(jtype[f] != _FIXED) for f in kept}
+        rank = {f: i for i, f in enumerate(want)}
+
+        def key(f):
+            return (1, 0, not movable[f], rank[f]) if leaf[f] else (0, dep(f), not movable[f], f)
+
+        order = sorted(kept, key=key)
         n = len(order)
+        first_out = min((i for i, f in enumerate(order) if leaf[f]), default=n)
+        slot = {f: i + 1 + (extra_slots if i >= first_out else 0) for i, f in enumerate(order)}
+        # slot 0: the identity (parent of the roots); extra_slots free slots just before the leaves
         C = np.zeros((n, 3, 3, 4))  # per kept frame: the top rows [R | t] of the three blocks
         th_E = np.zeros((n, E.shape[1]))
         th_c = np.zeros(n)
@@ -117,22 +133,16 @@ class TreeFK:
                 blocks[0, :3, :3] = R
             if jtype[f] != _FIXED:
                 th_E[i], th_c[i] = E[jidx[f]], c[jidx[f]]
-        self._parent_slot = [slot[par[f]] if par[f] >= 0 else 0 for f in order]
-        levels: list[tuple[int, int, list[int]]] = []
+        groups = []  # (first row in order, stop row, movable, parent slots)
         for i, f in enumerate(order):
-            s = slot[f]
-            if levels and depth[order[levels[-1][0] - 1]] == depth[f]:
-                levels[-1] = (levels[-1][0], s + 1, levels[-1][2] + [self._parent_slot[i]])
+            g = key(f)[:3]
+            if groups and groups[-1][0] == g:
+                groups[-1][2].append(i)
             else:
-                levels.append((s, s + 1, [self._parent_slot[i]]))
-        def parent_rows(p):  # an int: the slice P[p0 : p0 + k] (or P[p0 : p0 + 1] broadcast), else an index
-            if p == list(range(p[0], p[0] + len(p))):
-                return p[0], len(p)
-            if len(set(p)) == 1:
-                return p[0], 1
-            return torch.tensor(p), None
-
-        self._levels = [(s, e) + parent_rows(p) for s, e, p in levels]
+                groups.append((g, movable[f], [i]))
+        self._groups = [(rows[0], rows[-1] + 1, mov, [slot[par[order[i]]] if par[order[i]] >= 0 else 0 for i in rows])
+                        for _, mov, rows in groups]
+        self._slot_of_row = [slot[f] for f in order]
         self._C64 = torch.from_numpy(C)
         self._E64, self._c64 = torch.from_numpy(th_E), torch.from_numpy(th_c)
         self._prismatic = torch.from_numpy(prismatic)
@@ -141,7 +151,9 @@ class TreeFK:
         self._out_range = (self._out_slots[0], self._out_slots[-1] + 1) if self._out_slots == list(
             range(self._out_slots[0], self._out_slots[0] + len(want))) else None
         self._out_index = torch.tensor(self._out_slots)
-        self.n_slots = n + 1
+        self.extra_slots = int(extra_slots)
+        self.extra_start = first_out + 1
+        self.n_slots = n + 1 + self.extra_slots
         self._consts: dict = {}
 
     def _constants(self, dtype, device):
@@ -155,41 +167,25 @@ class TreeFK:
                                      self._out_index.to(key[1]))
         return self._consts[key]
 
-    def poses(self, q: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
-        """World poses of every kept slot, batch last.
+    def plan(self, B: int, dtype: torch.dtype, device="cpu") -> "_Plan":
+        """Buffers and views for repeated calls on ``B`` configurations (see :class:`_Plan`)."""
+        return _Plan(self, B, dtype, device)
+
+    def poses(self, q: torch.Tensor) -> torch.Tensor:
+        """World poses of every slot, batch last.
 
         Parameters
         ----------
         q : (B, dof) tensor
             Actuated joint values (not checked: see :meth:`Robot.check_q`).
-        out : (n_slots, 3, 4, B) tensor, optional
-            Buffer to fill (reused across chunks).
 
         Returns
         -------
         (n_slots, 3, 4, B) tensor
-            Slot 0 is the identity; see :meth:`__call__` for the requested frames.
+            Slot 0 is the identity, the extra slots are uninitialised; see :meth:`__call__`
+            for the requested frames.
         """
-        C, Eth, cth, pris, _ = self._constants(q.dtype, q.device)
-        B = q.shape[0]
-        P = torch.empty(self.n_slots, 3, 4, B, dtype=q.dtype, device=q.device) if out is None else out
-        th = torch.addmm(cth, Eth, q.T)  # (n, B): the kept frames' joint values (mimic coupling included)
-        k1 = torch.cos(th)
-        k2 = torch.sin(th)
-        if self._any_prismatic:
-            k2 = torch.where(pris, th, k2)
-        k1, k2 = k1.unsqueeze(1).unsqueeze(1), k2.unsqueeze(1).unsqueeze(1)  # (n, 1, 1, B)
-        P[0].zero_()
-        P[0, 0, 0].fill_(1.0), P[0, 1, 1].fill_(1.0), P[0, 2, 2].fill_(1.0)
-        for s, e, ps, k in self._levels:
-            W = P[ps:ps + k] if k is not None else P.index_select(0, ps)  # (k or 1, 3, 4, B) parent poses
-            C0, C1, C2 = C[s - 1:e - 1].unbind(1)  # (k, 3, 4, 1) each
-            L = torch.addcmul(C0, k1[s - 1:e - 1], C1).addcmul_(k2[s - 1:e - 1], C2)  # (k, 3, 4, B) local rows
-            dst = P[s:e]
-            torch.mul(W[:, :, 0:1], L[:, 0:1], out=dst)  # [R_c | p_c] = R_W L + [0 | p_W]
-            dst.addcmul_(W[:, :, 1:2], L[:, 1:2]).addcmul_(W[:, :, 2:3], L[:, 2:3])
-            dst[:, :, 3].add_(W[:, :, 3])
-        return P
+        return self.plan(q.shape[0], q.dtype, q.device).run(q)
 
     @property
     def output_range(self):
@@ -216,3 +212,67 @@ class TreeFK:
         if self._out_range is not None:
             return P[self._out_range[0]:self._out_range[1]]
         return P.index_select(0, self._constants(q.dtype, q.device)[4])
+
+
+class _Plan:
+    """:meth:`TreeFK.poses` for a fixed batch size: buffers and every view made once.
+
+    :meth:`run` then issues only the arithmetic: per group of frames, three multiply-adds for the
+    local rows ``L = G_0 + k1 G_1 + k2 G_2`` (movable frames only) and four for ``W L`` with the
+    parent poses W.
+    """
+
+    def __init__(self, fk: TreeFK, B: int, dtype, device):
+        C, Eth, cth, pris, _ = fk._constants(dtype, device)
+        self.fk, self.B = fk, B
+        n = C.shape[0]
+        opts = dict(dtype=dtype, device=device)
+        self.P = P = torch.empty(fk.n_slots, 3, 4, B, **opts)
+        P[0].zero_()
+        for i in range(3):
+            P[0, i, i].fill_(1.0)
+        self.th = torch.empty(n, B, **opts)
+        self.k1, self.k2 = torch.empty(n, 1, 1, B, **opts), torch.empty(n, 1, 1, B, **opts)
+        self.Eth, self.cth, self.pris = Eth, cth, pris if fk._any_prismatic else None
+        self.steps = []
+        for r0, r1, movable, parents in fk._groups:
+            s0 = fk._slot_of_row[r0]
+            k = r1 - r0
+            if parents == list(range(parents[0], parents[0] + k)):
+                W, gather = P[parents[0]:parents[0] + k], None
+            elif len(set(parents)) == 1:
+                W, gather = P[parents[0]:parents[0] + 1], None
+            else:
+                idx = torch.tensor(parents, device=device)
+                W, gather = torch.empty(k, 3, 4, B, **opts), idx
+            C0, C1, C2 = (C[r0:r1, j] for j in range(3))  # (k, 3, 4, 1)
+            if movable:
+                L = torch.empty(k, 3, 4, B, **opts)
+                local = (L, self.k1[r0:r1], C1, C0, self.k2[r0:r1], C2)
+                Lr = [L[:, r:r + 1] for r in range(3)]
+            else:
+                local = None
+                Lr = [C0[:, r:r + 1] for r in range(3)]
+            dst = P[s0:s0 + k]
+            self.steps.append((gather, W, local, [W[:, :, r:r + 1] for r in range(3)], Lr, dst, dst[:, :, 3],
+                               W[:, :, 3]))
+
+    def run(self, q: torch.Tensor) -> torch.Tensor:
+        """Fill and return the pose buffer ``(n_slots, 3, 4, B)`` for ``q`` (B, dof)."""
+        th = torch.addmm(self.cth, self.Eth, q.T, out=self.th)  # joint values of the kept frames (mimic included)
+        k1, k2 = self.k1.view_as(th), self.k2.view_as(th)
+        torch.cos(th, out=k1)
+        torch.sin(th, out=k2)
+        if self.pris is not None:
+            torch.where(self.pris, th, k2, out=k2)
+        P = self.P
+        for gather, W, local, Wr, Lr, dst, dst_t, W_t in self.steps:
+            if gather is not None:
+                torch.index_select(P, 0, gather, out=W)
+            if local is not None:
+                L, a1, C1, C0, a2, C2 = local
+                torch.mul(a1, C1, out=L).add_(C0).addcmul_(a2, C2)
+            torch.mul(Wr[0], Lr[0], out=dst)  # [R_c | p_c] = R_W L + [0 | p_W]
+            dst.addcmul_(Wr[1], Lr[1]).addcmul_(Wr[2], Lr[2])
+            dst_t.add_(W_t)
+        return P
