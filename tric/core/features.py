@@ -100,7 +100,8 @@ def _features_kernel(q, object_pose, frames, pair_index, *fk_inputs):
 def _pair_features_rows(poses: torch.Tensor, pair_index: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
     """Eq. (18) for all ordered pairs from batch-last landmark poses, into ``out``.
 
-    ``G[b, c, a] = (R_b^T p_a)_c`` for every (b, a) with three whole-row multiply-adds, then
+    ``G[b, a] = (R_b^T p_a)_c`` for every (b, a), one coordinate c at a time, with three whole-row
+    multiply-adds, then
     ``x_a^b = G[b, :, a] - G[b, :, b]`` (= ``R_b^T (p_a - p_b)``), the pairs selected and the norms.
 
     Parameters
@@ -118,11 +119,13 @@ def _pair_features_rows(poses: torch.Tensor, pair_index: torch.Tensor, out: torc
         ``out``.
     """
     L, B = poses.shape[0], poses.shape[-1]
-    R, p = poses[:, :, :3].permute(1, 2, 0, 3), poses[:, :, 3]  # (3i, 3c, L_b, B), (L_a, 3i, B)
-    G = torch.mul(R[0].unsqueeze(2), p[:, 0], out=torch.empty(3, L, L, B, dtype=poses.dtype, device=poses.device))
-    G.addcmul_(R[1].unsqueeze(2), p[:, 1]).addcmul_(R[2].unsqueeze(2), p[:, 2])
-    G.sub_(G.diagonal(dim1=1, dim2=2).permute(0, 2, 1).unsqueeze(2).clone())  # minus (R_b^T p_b)_c
-    torch.index_select(G.view(3, L * L, B), 1, pair_index, out=out[:3])
+    R, p = poses[:, :, :3], poses[:, :, 3]  # (L_b, 3i, 3c, B), (L_a, 3i, B)
+    G = torch.empty(L, L, B, dtype=poses.dtype, device=poses.device)  # one coordinate at a time: stays in cache
+    for c in range(3):
+        torch.mul(R[:, 0, c].unsqueeze(1), p[:, 0], out=G)  # G[b, a] = (R_b^T p_a)_c
+        G.addcmul_(R[:, 1, c].unsqueeze(1), p[:, 1]).addcmul_(R[:, 2, c].unsqueeze(1), p[:, 2])
+        G.sub_(G.diagonal().T.unsqueeze(1).clone())  # minus (R_b^T p_b)_c
+        torch.index_select(G.view(L * L, B), 0, pair_index, out=out[c])
     n = torch.mul(out[0], out[0], out=out[3])  # the norm, row by row (a reduction over dim 0 is slow)
     n.addcmul_(out[1], out[1]).addcmul_(out[2], out[2]).sqrt_()
     return out

@@ -254,6 +254,11 @@ class _Plan:
                 local = None
                 Lr = [C0[:, r:r + 1] for r in range(3)]
             dst = P[s0:s0 + k]
+            if movable and parents == [0] * k:  # children of the identity: the pose is L itself
+                L = dst
+                local = (L, self.k1[r0:r1], C1, C0, self.k2[r0:r1], C2)
+                self.steps.append((None, None, local, None, None, None, None, None))
+                continue
             self.steps.append((gather, W, local, [W[:, :, r:r + 1] for r in range(3)], Lr, dst, dst[:, :, 3],
                                W[:, :, 3]))
 
@@ -272,6 +277,8 @@ class _Plan:
             if local is not None:
                 L, a1, C1, C0, a2, C2 = local
                 torch.mul(a1, C1, out=L).add_(C0).addcmul_(a2, C2)
+                if W is None:
+                    continue
             torch.mul(Wr[0], Lr[0], out=dst)  # [R_c | p_c] = R_W L + [0 | p_W]
             dst.addcmul_(Wr[1], Lr[1]).addcmul_(Wr[2], Lr[2])
             dst_t.add_(W_t)
