@@ -326,16 +326,20 @@ def test_preprocessor_refuses_bad_input(fit_data, feats):
 
 # ---------------------------------------------------------------------------------- large batches
 def test_features_batched_equals_call(robot, random_q):
-    """The chunked path gives the same bits as ``__call__`` (eager), with a per-config or shared pose."""
+    """The chunked path (TreeFK, batch last) equals ``__call__`` up to rounding, with a per-config
+    or shared pose: 1e-12 in float64, float32 rounding in float32 (other operation order)."""
     f = TaskFeatures(robot)
     q = random_q(robot, 300, seed=11)
     obj = torch.eye(4, dtype=torch.float64).repeat(300, 1, 1)
     obj[:, :3, 3] = torch.rand(300, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(3))
     ref = f(q, obj)
-    got = f.features_batched(q, obj, chunk=128, compile=False)
-    assert torch.equal(got, ref)
+    got = f.features_batched(q, obj, chunk=128, compile=False)  # two full chunks and a partial one
+    torch.testing.assert_close(got, ref, rtol=0, atol=1e-12)
     shared = f.features_batched(q[:70].float(), obj[0].float(), chunk=64, compile=False)
-    assert torch.equal(shared, f(q[:70].float(), obj[0].float()))
+    torch.testing.assert_close(shared, f(q[:70].float(), obj[0].float()), rtol=0, atol=3e-6)
+    torch.testing.assert_close(shared.double(), f(q[:70], obj[0]), rtol=0, atol=3e-6)
+    fj = TaskFeatures(robot, joints=True)
+    torch.testing.assert_close(fj.features_batched(q, obj, chunk=100, compile=False), fj(q, obj), rtol=0, atol=1e-12)
 
 
 @pytest.mark.slow
