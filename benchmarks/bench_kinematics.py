@@ -18,6 +18,11 @@ computes no features), plus ``computeJointJacobians`` and the 7 landmark frame J
 Jacobian rows. tric and pinocchio alternate within each run; ``pin/tric`` is the median over
 runs of the pinocchio time over the tric time: above 1, tric is faster.
 
+``--json OUT`` writes, besides every row, the top-level ``features_per_s`` (FK + 224 features on
+the default path, ``features_batched()`` without opting in: eager, :class:`tric.core.treefk.TreeFK`,
+float32 as the data set uses it) and ``pin_fk_per_s`` (pinocchio's FK-only throughput in the same
+rows), their ratio ``features_over_pin_fk``, and the same for float64.
+
 ``--cold-cache`` points inductor at an empty cache directory, so the reported compile time is
 that of a first run on a fresh machine; without it, a warm cache from earlier runs is used.
 """
@@ -135,6 +140,7 @@ def main():
     ap.add_argument("--cold-cache", action="store_true", help="empty inductor cache: first-run compile time")
     ap.add_argument("--no-compile", action="store_true", help="skip the compiled rows")
     args = ap.parse_args()
+    os.environ.pop("TRIC_COMPILE", None)  # the default rows measure what a user gets without opting in
     if args.cold_cache:
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="tric-inductor-")
 
@@ -174,7 +180,7 @@ def main():
     with torch.inference_mode():
         for dtype in (torch.float32, torch.float64):
             qd, od = q.to(dtype), obj.to(dtype)
-            modes = [("eager", False)] + ([] if args.no_compile else [("compiled", True)])
+            modes = [("default (eager, TreeFK)", None)] + ([] if args.no_compile else [("compiled", True)])
             for mode, comp in modes:
                 t0 = time.perf_counter()
                 tf.features_batched(qd, od, compile=comp)
@@ -194,7 +200,7 @@ def main():
     # compiled vs eager: does compilation pay, and after how many calls of 64,800?
     pays = {}
     for dt in ("float32", "float64"):
-        e = [r for r in rows if r["dtype"] == dt and r["task"] == "FK + 224 features" and r["mode"].startswith("eager")]
+        e = [r for r in rows if r["dtype"] == dt and r["task"] == "FK + 224 features" and r["mode"].startswith("default")]
         c = [r for r in rows if r["dtype"] == dt and r["task"] == "FK + 224 features" and r["mode"].startswith("comp")]
         if e and c:
             compile_s = c[0]["first_call_s"] - c[0]["median_s"]
@@ -213,12 +219,12 @@ def main():
         print(f"pinocchio: <mimic> as {pin.mimic}; landmark poses agree with tric to {pin_err:.1e}")
     else:
         print("pinocchio is not installed (pip install pin): no reference columns")
-    hdr = f"{'task':38s} {'dtype':8s} {'mode':26s} {'n':>6s} {'median s':>10s} {'cpu s':>9s} {'per s':>10s} " \
+    hdr = f"{'task':38s} {'dtype':8s} {'mode':42s} {'n':>6s} {'median s':>10s} {'cpu s':>9s} {'per s':>10s} " \
           f"{'target s':>9s} {'':4s} {'pin s':>9s} {'pin/tric':>8s}"
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
-        print(f"{r['task']:38s} {r['dtype']:8s} {r['mode']:26s} {r['n']:6d} {r['median_s']:10.4g} {r['cpu_s']:9.4g} "
+        print(f"{r['task']:38s} {r['dtype']:8s} {r['mode']:42s} {r['n']:6d} {r['median_s']:10.4g} {r['cpu_s']:9.4g} "
               f"{r['per_s']:10.4g} {r['target_s']:9.4g} {'pass' if r['pass'] else 'FAIL':4s} {r['pin_s']:9.4g} "
               f"{r['pin_over_tric']:8.2f}")
     for dt, p in pays.items():
@@ -226,9 +232,26 @@ def main():
               f"{p['gain_per_call_s']:.3f} s per 64,800-call: pays after {p['break_even_calls']:.0f} calls")
     if info["compile_error"]:
         print(f"torch.compile failed, compiled rows ran eagerly: {info['compile_error']}")
+    # the issue's machine-readable numbers: the default path (what features_batched() does without
+    # opting in: eager, TreeFK) against pinocchio's FK-only throughput, measured alternating in this run
+    default = {dt: next((r for r in rows if r["task"] == "FK + 224 features" and r["dtype"] == dt
+                         and r["mode"].startswith("default")), None) for dt in ("float32", "float64")}
+    summary = {}
+    if default["float32"] is not None:
+        d32, d64 = default["float32"], default["float64"]
+        summary = {"features_per_s": d32["per_s"], "features_dtype": "float32 (the data set's dtype)",
+                   "pin_fk_per_s": N_FEATURES / d32["pin_s"] if pin else None,
+                   "features_over_pin_fk": d32["pin_over_tric"] if pin else None,
+                   "features_per_s_float64": d64["per_s"] if d64 else None,
+                   "pin_fk_per_s_float64_row": N_FEATURES / d64["pin_s"] if (pin and d64) else None,
+                   "features_over_pin_fk_float64": d64["pin_over_tric"] if (pin and d64) else None,
+                   "threads": args.threads}
+        print(f"default path: {summary['features_per_s']:.4g} configs/s (float32); pinocchio FK "
+              f"{summary['pin_fk_per_s'] or float('nan'):.4g} configs/s; ratio {summary['features_over_pin_fk'] or float('nan'):.2f}"
+              f" (float64: {summary['features_over_pin_fk_float64'] or float('nan'):.2f})")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"info": info, "rows": rows, "compile": pays}, f, indent=1)
+            json.dump({**summary, "info": info, "rows": rows, "compile": pays}, f, indent=1)
 
 
 if __name__ == "__main__":
