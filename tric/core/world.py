@@ -96,6 +96,15 @@ class World:
             sb = sb[index]
         return self._distances(q, self._prepare(sb, q), jacobian)
 
+    def collision_free(self, q: torch.Tensor, sb: SceneBatch, index: torch.Tensor | None = None) -> torch.Tensor:
+        """``(B',)`` bool: every distance of :meth:`clearance` is ``>= 0`` (the same answer as
+        ``clearance(q, sb, index, jacobian=False)[0].min(-1).values >= 0``), with far self pairs
+        pruned by a bound (:meth:`tric.core.geometry.collision_model.RobotCollisionModel.clear`)."""
+        if index is not None:
+            sb = sb[index]
+        ws = self._prepare(sb, q)
+        return self.collision.clear(q, ws.scene, ws.shift)
+
     def _prepare(self, sb: SceneBatch, like: torch.Tensor) -> "_WorldScene":
         """The scene batch laid out for :meth:`_distances` in ``like``'s dtype and device."""
         cs = collision_scene(sb.to(dtype=like.dtype, device=like.device))

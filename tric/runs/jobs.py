@@ -190,9 +190,8 @@ def valid_sample_fn(robot, world, scenes):
     def valid(q, owner):  # float32 distances: ~1e-7 m rounding, far below any margin
         out = robot.within_limits(q)
         q32 = q.to(torch.float32)
-        for s in range(0, q.shape[0], 16384):
-            d, _, _ = world.clearance(q32[s:s + 16384], sb, owner[s:s + 16384], jacobian=False)
-            out[s:s + 16384] &= d.min(-1).values >= 0.0
+        for s in range(0, q.shape[0], 16384):  # clearance(...).min(-1) >= 0, far self pairs pruned
+            out[s:s + 16384] &= world.collision_free(q32[s:s + 16384], sb, owner[s:s + 16384])
         return out
 
     return valid

@@ -401,6 +401,8 @@ class RobotCollisionModel:
             k["pi"], k["pj"] = (x.contiguous() for x in k["pairs"].unbind(-1))
             r = k["radii"].unsqueeze(-1)                                          # (C, 1)
             k["r_i"], k["r_j"] = r[k["pi"]], r[k["pj"]]
+            k["half"] = (0.5 * torch.linalg.vector_norm(self.ends_local64[:, 1] - self.ends_local64[:, 0], dim=-1)).to(
+                dtype=dtype, device=device)                                       # (C,) half lengths
         return self._cache[key]
 
     # ------------------------------------------------------------------ capsules
@@ -621,6 +623,71 @@ class RobotCollisionModel:
                 J = J * prep.valid.unsqueeze(-1)
         return CollisionDistances(d.T.contiguous(), J, prep.valid, lay["groups"], lay["capsule"],
                                   lay["other"], s.permute(2, 1, 0), n.permute(2, 1, 0))
+
+    def clear(self, q: torch.Tensor, scene: PreparedScene, shift: torch.Tensor, margin: float = 1e-4) -> torch.Tensor:
+        """Whether every pair of :meth:`evaluate` is clear: ``(d + shift).min(-1) >= 0`` per row.
+
+        The same answer as ``(evaluate(q, scene, jacobian=False).d + shift).min(-1).values >= 0``
+        (the test that drawn noisy samples are collision-free), computed with self pairs pruned:
+        a capsule's points lie within its half length ``h`` of its midpoint ``m``, so the capsule
+        distance is at least ``|m_i - m_j| - h_i - h_j - r_i - r_j``. Only entries (pair, row)
+        whose bound plus ``shift`` is at most ``margin`` get the exact distance, elementwise by
+        the same code on the gathered entries; the others are clear by more than ``margin``,
+        far above the rounding of either computation. Table and primitive pairs are exact.
+
+        Parameters
+        ----------
+        q : (B, 14) tensor
+        scene : PreparedScene
+            From :meth:`prepare` for ``B`` configurations in ``q``'s dtype and device.
+        shift : (P,) or (B, P) tensor
+            Added to every pair's distance (``+inf`` ignores a pair).
+        margin : float
+            Bound above which a self pair is not computed exactly (m).
+
+        Returns
+        -------
+        (B,) bool tensor
+        """
+        T = self.robot.forward_kinematics(q)
+        q = self.robot.check_q(q)
+        B = q.shape[0]
+        if scene.batch != B or scene.dtype != T.dtype or scene.device != T.device:
+            raise ValueError(f"scene prepared for {scene.batch} configurations ({scene.dtype}, {scene.device}), "
+                             f"got {B} ({T.dtype}, {T.device})")
+        k = self._consts(T.dtype, T.device)
+        lay = scene.layout
+        X = self._ends(T, k)                                                      # (3, 2, C, B)
+        ok = torch.ones(B, dtype=torch.bool, device=T.device)
+        groups = lay["groups"]
+        tab, pc = lay["tab"], lay["prim_c"]
+        shift = shift.expand(B, lay["num_pairs"]).T                               # (P, B)
+        if len(tab):  # as in evaluate: the lower endpoint decides
+            Xt = X.index_select(2, tab)
+            d = torch.minimum(Xt[2, 0], Xt[2, 1]) - scene.scene.table_height - lay["r_tab"]
+            ok &= ((d + shift[:len(tab)]).amin(0) >= 0)
+        if len(pc):
+            Xp = X.index_select(2, pc)
+            d = _capsule_primitive(Xp[:, 0], Xp[:, 1], lay["r_prim"], scene.shapes, scene.R, scene.tr, scene.h,
+                                   self.points, self.iters)[0]
+            d = d if scene.prim_valid is None else torch.where(scene.prim_valid, d, self.pad_distance)
+            ok &= ((d + shift[len(tab):len(tab) + len(pc)]).amin(0) >= 0)
+        pi, pj = k["pi"], k["pj"]
+        if len(pi):
+            sh = shift[groups["self"]]                                            # (Ps, B)
+            mid = X.sum(1) * 0.5                                                  # (3, C, B)
+            gap = torch.linalg.vector_norm(mid.index_select(1, pi) - mid.index_select(1, pj), dim=0)  # (Ps, B)
+            reach = (k["half"][pi] + k["half"][pj] + k["radii"][pi] + k["radii"][pj]).unsqueeze(1)
+            near = (gap - reach + sh <= margin).nonzero()                        # (N, 2): pair, row
+            if len(near):
+                p, b = near.unbind(1)
+                C = X.shape[2]
+                Xf = X.reshape(3, 2, C * B)
+                Xi, Xj = Xf.index_select(2, pi[p] * B + b), Xf.index_select(2, pj[p] * B + b)  # (3, 2, N)
+                d = _capsule_capsule(Xi[:, 0], Xi[:, 1], k["r_i"][p, 0], Xj[:, 0], Xj[:, 1], k["r_j"][p, 0], False)[0]
+                hit = (d + sh[p, b]) < 0
+                ok.index_fill_(0, b[hit], False)
+        return ok
 
     def _jacobian(self, T, s, n, jmask, k):
         """(B, P, 14) from witness points ``s`` and normals ``n`` ((3, P, B) tensors)."""
