@@ -661,7 +661,7 @@ class RobotCollisionModel:
         ok = torch.ones(B, dtype=torch.bool, device=T.device)
         groups = lay["groups"]
         tab, pc = lay["tab"], lay["prim_c"]
-        shift = shift.expand(B, lay["num_pairs"]).T                               # (P, B)
+        shift = shift.expand(B, lay["num_pairs"]).T.contiguous()                  # (P, B)
         if len(tab):  # as in evaluate: the lower endpoint decides
             Xt = X.index_select(2, tab)
             d = torch.minimum(Xt[2, 0], Xt[2, 1]) - scene.scene.table_height - lay["r_tab"]
@@ -676,7 +676,8 @@ class RobotCollisionModel:
         if len(pi):
             sh = shift[groups["self"]]                                            # (Ps, B)
             mid = X.sum(1) * 0.5                                                  # (3, C, B)
-            gap = torch.linalg.vector_norm(mid.index_select(1, pi) - mid.index_select(1, pj), dim=0)  # (Ps, B)
+            dm = mid.index_select(1, pi) - mid.index_select(1, pj)                # (3, Ps, B)
+            gap = (dm[0] * dm[0]).addcmul_(dm[1], dm[1]).addcmul_(dm[2], dm[2]).sqrt_()  # (Ps, B); not a dim-0 norm (slow)
             reach = (k["half"][pi] + k["half"][pj] + k["radii"][pi] + k["radii"][pj]).unsqueeze(1)
             near = (gap - reach + sh <= margin).nonzero()                        # (N, 2): pair, row
             if len(near):
