@@ -42,3 +42,22 @@ def test_clearance_matches_the_collision_model(robot):
     assert torch.equal(d, expected[index]) and torch.equal(J, r.J[index])
     d, J, _ = clearance(q, None, False)
     assert J is None and torch.equal(d, expected)
+
+
+def test_collision_free_equals_the_clearance_test(robot):
+    """``collision_free`` (far self pairs pruned by a bound) gives exactly the booleans of
+    ``clearance(...).min(-1) >= 0`` on samples around a posture, about half of them colliding,
+    in both dtypes, with obstacles, a padded slot and per-row scenes."""
+    world = World(robot)
+    scenes = [Scene("cyl", Shape.cylinder(0.04, 0.2, (0.6, 0.0, 0.3)), (Shape.box((0.04, 0.4, 0.4), (0.5, 0.3, 0.5)),)),
+              Scene("ball", Shape.sphere(0.05, (0.5, -0.2, 0.4)))]
+    g = torch.Generator().manual_seed(6)
+    q = home_posture().expand(3000, -1) + 0.6 * torch.randn(3000, robot.dof, generator=g, dtype=F64)
+    owner = torch.arange(3000) % 2
+    for dtype in (torch.float32, F64):
+        sb = batch(scenes, dtype=dtype)
+        d, _, _ = world.clearance(q.to(dtype), sb, owner, jacobian=False)
+        expected = d.min(-1).values >= 0
+        got = world.collision_free(q.to(dtype), sb, owner)
+        assert 0.2 < expected.float().mean().item() < 0.8  # both answers occur
+        assert torch.equal(got, expected)
