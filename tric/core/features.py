@@ -445,7 +445,7 @@ class FeaturePreprocessor:
         if not torch.isfinite(y).all():
             raise ValueError("features to fit contain NaN or inf")
         y = y.to(torch.float64)
-        lo, hi = y.min(0).values, y.max(0).values
+        lo, hi = y.amin(0), y.amax(0)  # (min(0) also computes indices: several times slower on CPU)
         rng = hi - lo
         varying = rng > min_range
         scale = torch.where(varying, 1.0 / rng.clamp_min(max(min_range, range_floor)), torch.zeros_like(rng))
@@ -455,8 +455,9 @@ class FeaturePreprocessor:
             raise ValueError(f"no feature varies by more than min_range={min_range:g} over the {y.shape[0]} fitting "
                              "rows (equal postures?): fit the preprocessing on varied data (demonstrations and "
                              "noisy samples)")
-        yc = y01[:, idx] - y01[:, idx].mean(0)
-        yc = yc / torch.linalg.vector_norm(yc, dim=0).clamp_min(1e-300)
+        yc = y01[:, idx]
+        yc = yc - yc.mean(0)
+        yc = yc / yc.square().sum(0).sqrt().clamp_min(1e-300)  # column norms (a dim-0 vector_norm is slow on CPU)
         C = (yc.T @ yc).abs()
         kept: list[int] = []
         for k in range(idx.numel()):
