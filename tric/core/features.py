@@ -267,19 +267,24 @@ class TaskFeatures:
                          compile: bool | None = None) -> torch.Tensor:
         """Raw features, Eq. (18), for large batches: chunked, no autograd, optionally compiled.
 
-        The same numbers as :meth:`__call__` (eager: identical; compiled: equal up to rounding,
-        about 1e-15 in float64 and 1e-6 in float32), computed ``chunk`` configurations at a time
-        under ``torch.no_grad`` so intermediates stay small, in ``q``'s dtype. Use
-        :meth:`__call__` or :meth:`features_and_jacobian` where derivatives are needed.
+        The same numbers as :meth:`__call__` up to rounding (about 1e-15 in float64 and 3e-7 in
+        float32: another order of operations), computed ``chunk`` configurations at a time under
+        ``torch.no_grad`` so intermediates stay in cache, in ``q``'s dtype. Use :meth:`__call__`
+        or :meth:`features_and_jacobian` where derivatives are needed.
 
-        With ``compile``, FK and features run as one ``torch.compile``-d kernel
-        (:class:`tric.core.robot.CompiledKernel`; 4-6x faster than eager on the benchmark CPU). The
-        first call per (dtype, chunk, object-pose form) compiles, which takes seconds to tens of
-        seconds; it pays for repeated large batches, not for a single one (``BENCHMARKS.md``).
-        The last partial chunk is padded to ``chunk`` rows (copies of its last row) so one
-        specialisation serves every batch size; batches and last chunks of at most
-        :data:`SMALL_EAGER` (64) configurations run eagerly. Without a C++ compiler (or if
-        compilation fails otherwise) it warns once and runs eagerly.
+        The default (eager) path computes the landmark poses with :class:`tric.core.treefk.TreeFK`
+        (batch last; only the landmarks and the joints above them) and Eq. (18) with
+        :func:`_pair_features_rows`, with buffers made once per chunk size (:class:`_RowsPlan`).
+        For a robot whose joint types TreeFK lacks it runs the generic kernel (pytorch-kinematics'
+        FK), whose numbers are bit-identical to :meth:`__call__`.
+
+        With ``compile``, the generic FK and features run as one ``torch.compile``-d kernel
+        (:class:`tric.core.robot.CompiledKernel`), which is slower than the default path on the
+        benchmark CPU (``BENCHMARKS.md``). The first call per (dtype, chunk, object-pose form)
+        compiles, which takes seconds to tens of seconds. The last partial chunk is padded to
+        ``chunk`` rows (copies of its last row) so one specialisation serves every batch size;
+        batches and last chunks of at most :data:`SMALL_EAGER` (64) configurations run eagerly.
+        Without a C++ compiler (or if compilation fails otherwise) it warns once and runs eagerly.
 
         Parameters
         ----------
