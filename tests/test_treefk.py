@@ -107,6 +107,18 @@ def test_treefk_refuses_unknown_joint_types(robot):
         TreeFK(fake, LANDMARK_FRAMES)
 
 
+def test_features_batched_in_inference_mode(robot, random_q):
+    """First called under ``torch.inference_mode`` (as the benchmark does), later outside it: same numbers."""
+    f = TaskFeatures(robot)
+    q = random_q(robot, 90, seed=10)
+    obj = torch.eye(4, dtype=torch.float64)
+    with torch.inference_mode():
+        a = f.features_batched(q, obj, chunk=64, compile=False)
+    b = f.features_batched(q, obj, chunk=64, compile=False)
+    assert torch.equal(a, b)
+    torch.testing.assert_close(b, f(q, obj.expand(90, 4, 4)), rtol=0, atol=1e-12)
+
+
 def test_features_batched_generic_fallback(robot, random_q):
     """Without a TreeFK (joint types it lacks), features_batched runs the generic kernel: same bits as __call__."""
     f = TaskFeatures(robot)

@@ -184,10 +184,7 @@ class TaskFeatures:
         self.landmarks = ("object",) + tuple(landmarks)
         self._frames = robot.frame_indices(landmarks)
         self._frames_t = torch.tensor(self._frames, dtype=torch.long)
-        try:  # the batch-last FK of the landmarks for features_batched (None: joint types it lacks)
-            self._tree_fk = TreeFK(robot, landmarks, extra_slots=1)  # the object's slot before the landmarks
-        except ValueError:
-            self._tree_fk = None
+        self._tree_fk: TreeFK | None | bool = False  # built by features_batched when first needed
         self._signs: dict = {}
         self._on_device: dict = {}  # device -> (frames, pair index) there
         L = len(self.landmarks)
@@ -315,6 +312,12 @@ class TaskFeatures:
         args = self._indices(dev) + tuple(self.robot.fk_inputs(q.dtype, dev))
         out = torch.empty(B, 4 * self.n_pairs, dtype=q.dtype, device=dev)
         plans = {}  # chunk size -> _RowsPlan (the full chunks and the last partial one)
+        if self._tree_fk is False:
+            try:  # the batch-last FK of the landmarks (None: joint types it lacks -> the generic kernel)
+                with torch.inference_mode(False):  # normal tensors even when first built in inference mode
+                    self._tree_fk = TreeFK(self.robot, self.landmarks[1:], extra_slots=1)  # the object's slot first
+            except ValueError:
+                self._tree_fk = None
         with torch.no_grad():
             for s in range(0, B, C):
                 qc = q[s:s + C]
