@@ -1,24 +1,21 @@
-"""Forward kinematics of a kinematic tree for large batches, batch-last, as a few big GEMMs.
+"""Forward kinematics of a kinematic tree for large batches, batch last, without compilation.
 
 The same FK as :meth:`tric.core.robot.Robot.forward_kinematics` (pytorch-kinematics'
-``_fk_impl``, which stays the reference it is tested against), organised for throughput on a
-CPU without compilation:
+``_fk_impl``, which stays the reference it is tested against), organised for throughput on a CPU:
 
 * **Only the frames asked for.** The tree is reduced to the requested frames and the movable
   joints above them; chains of fixed joints are multiplied out once, in float64, into the
   constant offset of the next kept frame.
 * **Closed-form joint transforms folded into constants.** For a kept frame with constant offset
-  ``G = [R_G | t_G]`` and a revolute joint about the unit axis ``a`` (Rodrigues),
-  ``G Rot(a, th) = G_0 + cos(th) G_1 + sin(th) G_2`` with ``G_0 = R_G a a^T``,
-  ``G_1 = R_G (I - a a^T)``, ``G_2 = R_G [a]_x`` and the translation ``t_G`` in ``G_0``; a
-  prismatic joint gives ``G_0 = [R_G | t_G]`` and ``th`` times ``[0 | R_G a]``; a fixed frame
-  ``G_0 = G``. The world pose of a frame with parent pose ``W = [R | p]`` is then
-  ``[R | p] [[G_k], [0 0 0 delta_k]]`` for the three blocks k = 0, 1, 2, weighted by
-  ``(1, cos th, sin th)`` (revolute) or ``(1, 0, th)`` (prismatic).
-* **Batch last, one GEMM per tree level.** Poses are stored as ``(frames, 3, 4, B)``: the
-  product of every frame of a tree level with its parent is one matrix product
-  ``(12, 4) @ (4, B)`` per frame and row with B columns (not B products of 4 x 4 matrices),
-  and the weighting by ``cos``/``sin`` is two fused multiply-adds over contiguous rows.
+  ``G = [R_G | t_G]`` and a revolute joint about the unit axis ``a`` (Rodrigues), the local pose
+  is ``G Rot(a, th) = G_0 + cos(th) G_1 + sin(th) G_2`` with ``G_0 = [R_G a a^T | t_G]``,
+  ``G_1 = [R_G (I - a a^T) | 0]``, ``G_2 = [R_G [a]_x | 0]``; a prismatic joint gives
+  ``G_0 = [R_G | t_G]`` and ``th`` times ``G_2 = [0 | R_G a]``; a fixed frame ``G_0 = G``.
+* **Batch last.** Poses are stored as ``(slots, 3, 4, B)``, so every operation runs over whole
+  contiguous rows of B numbers (not B products of 4 x 4 matrices): per group of frames (one
+  depth and kind; the requested leaves last, in one group), three multiply-adds for the local
+  rows and four for the product ``[R | p] L + [0 | p]`` with the parent poses. :class:`_Plan`
+  makes the buffers and views once per batch size.
 
 Everything that defines the tree comes from :meth:`Robot.fk_inputs`, i.e. from the URDF.
 """
@@ -57,6 +54,8 @@ class TreeFK:
         E, c = E.numpy(), c.numpy()
         offsets, jidx, jtype = offsets.numpy(), jidx.numpy(), jtype.numpy()
         parents, axes = parents.numpy(), axes.numpy()
+        if not len(frames):
+            raise ValueError("TreeFK needs at least one frame")
         want = robot.frame_indices(list(frames))
         self.frames = tuple(frames)
         unsupported = sorted(set(int(t) for t in jtype) - {_FIXED, _REVOLUTE, _PRISMATIC})
