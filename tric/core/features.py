@@ -25,8 +25,10 @@ where j moves landmark a, 0 for the object), so the bracket is
 joint translates along z_j and turns nothing: the bracket is ``(m_aj - m_bj) z_j``.
 
 Large batches (e.g. the 27 x 40 x 60 noisy samples) go through
-:meth:`TaskFeatures.features_batched`: the same arithmetic in fixed-size chunks without
-autograd, optionally ``torch.compile``-d into one fused CPU kernel (see ``BENCHMARKS.md``).
+:meth:`TaskFeatures.features_batched`: chunks without autograd, by default with the landmark
+poses from :class:`tric.core.treefk.TreeFK` (batch last, only the landmarks and the joints above
+them) and Eq. (18) as a few whole-row operations (:func:`_pair_features_rows`); optionally the
+generic FK ``torch.compile``-d into one fused CPU kernel (see ``BENCHMARKS.md``).
 """
 
 from __future__ import annotations
@@ -38,11 +40,13 @@ import torch
 from tric.core.fileio import atomic_torch_save
 from tric.core.kinematics import Kinematics
 from tric.core.robot import CompiledKernel, Robot, chain_fk, compile_requested
+from tric.core.treefk import TreeFK
 
 COORDS = ("x", "y", "z", "n")
 
 EAGER_CHUNK = 4096
-"""Default chunk of :meth:`TaskFeatures.features_batched` when eager (fastest of 2k..16k here)."""
+"""Default chunk of :meth:`TaskFeatures.features_batched` when eager (rows of a chunk stay in
+the L2 cache; see ``BENCHMARKS.md``)."""
 COMPILED_CHUNK = 2048
 """Default chunk when compiled (buffers stay in cache, few parallel regions; best of 512..16k)."""
 SMALL_EAGER = 64
@@ -99,6 +103,68 @@ def _features_kernel(q, object_pose, frames, pair_index, *fk_inputs):
     return _stack_norms(_pair_vectors(Tl[..., :3, 3], Tl[..., :3, :3], pair_index))
 
 
+def _pair_features_rows(poses: torch.Tensor, pair_index: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """Eq. (18) for all ordered pairs from batch-last landmark poses, into ``out``.
+
+    ``G[b, a] = (R_b^T p_a)_c`` for every (b, a), one coordinate c at a time, with three whole-row
+    multiply-adds, then
+    ``x_a^b = G[b, :, a] - G[b, :, b]`` (= ``R_b^T (p_a - p_b)``), the pairs selected and the norms.
+
+    Parameters
+    ----------
+    poses : (L, 3, 4, B) tensor
+        ``[R | p]`` of the landmarks (the object first), batch last.
+    pair_index : (P,) long tensor
+        ``b * L + a`` of the pairs, in the order of :attr:`TaskFeatures.names`.
+    out : (4, P, B) tensor
+        Filled with x, y, z and the norm (coordinate-major, batch last).
+
+    Returns
+    -------
+    (4, P, B) tensor
+        ``out``.
+    """
+    L, B = poses.shape[0], poses.shape[-1]
+    R, p = poses[:, :, :3], poses[:, :, 3]  # (L_b, 3i, 3c, B), (L_a, 3i, B)
+    G = torch.empty(L, L, B, dtype=poses.dtype, device=poses.device)  # one coordinate at a time: stays in cache
+    for c in range(3):
+        torch.mul(R[:, 0, c].unsqueeze(1), p[:, 0], out=G)  # G[b, a] = (R_b^T p_a)_c
+        G.addcmul_(R[:, 1, c].unsqueeze(1), p[:, 1]).addcmul_(R[:, 2, c].unsqueeze(1), p[:, 2])
+        G.sub_(G.diagonal().T.unsqueeze(1).clone())  # minus (R_b^T p_b)_c
+        torch.index_select(G.view(L * L, B), 0, pair_index, out=out[c])
+    n = torch.mul(out[0], out[0], out=out[3])  # the norm, row by row (a reduction over dim 0 is slow)
+    n.addcmul_(out[1], out[1]).addcmul_(out[2], out[2]).sqrt_()
+    return out
+
+
+class _RowsPlan:
+    """FK (:class:`tric.core.treefk.TreeFK`) and Eq. (18) for chunks of ``B`` configurations,
+    batch last, with every buffer allocated once (the eager path of
+    :meth:`TaskFeatures.features_batched`)."""
+
+    def __init__(self, tfk: TreeFK, n_pairs: int, pair_index: torch.Tensor, B: int, dtype, device):
+        self.fk = tfk.plan(B, dtype, device)
+        P = self.fk.P
+        L = len(tfk.frames) + 1
+        r = tfk.output_range
+        if r is not None and tfk.extra_slots == 1 and r[0] == tfk.extra_start + 1:
+            self.poses, self.gather = P[tfk.extra_start:r[1]], None  # the object's slot, then the landmarks
+        else:
+            self.poses = torch.empty(L, 3, 4, B, dtype=dtype, device=device)
+            self.gather = tfk.output_slots(device) if r is None else torch.arange(r[0], r[1], device=device)
+        self.Y = torch.empty(4, n_pairs, B, dtype=dtype, device=device)
+        self.pair_index, self.B = pair_index, B
+
+    def run(self, q: torch.Tensor, object_pose: torch.Tensor, out: torch.Tensor) -> None:
+        """Write the (B, 4 P) features of ``q`` (B, dof) and ``object_pose`` ((B or 1), 4, 4) into ``out``."""
+        P = self.fk.run(q)
+        if self.gather is not None:
+            torch.index_select(P, 0, self.gather, out=self.poses[1:])
+        self.poses[0].copy_(object_pose[:, :3].permute(1, 2, 0))  # (3, 4, B or 1), broadcast
+        Y = _pair_features_rows(self.poses, self.pair_index, self.Y)
+        out.copy_(Y.view(-1, self.B).T)  # to (B, 4 P): one transposed copy
+
+
 _COMPILED_FEATURES = CompiledKernel(_features_kernel)
 """Shared by every :class:`TaskFeatures` (shapes, not values, select the specialisation)."""
 
@@ -128,6 +194,7 @@ class TaskFeatures:
         self.landmarks = ("object",) + tuple(landmarks)
         self._frames = robot.frame_indices(landmarks)
         self._frames_t = torch.tensor(self._frames, dtype=torch.long)
+        self._tree_fk: TreeFK | None | bool = False  # built by features_batched when first needed
         self._signs: dict = {}
         self._on_device: dict = {}  # device -> (frames, pair index) there
         L = len(self.landmarks)
@@ -209,19 +276,24 @@ class TaskFeatures:
                          compile: bool | None = None) -> torch.Tensor:
         """Raw features, Eq. (18), for large batches: chunked, no autograd, optionally compiled.
 
-        The same numbers as :meth:`__call__` (eager: identical; compiled: equal up to rounding,
-        about 1e-15 in float64 and 1e-6 in float32), computed ``chunk`` configurations at a time
-        under ``torch.no_grad`` so intermediates stay small, in ``q``'s dtype. Use
-        :meth:`__call__` or :meth:`features_and_jacobian` where derivatives are needed.
+        The same numbers as :meth:`__call__` up to rounding (about 1e-15 in float64 and 3e-7 in
+        float32: another order of operations), computed ``chunk`` configurations at a time under
+        ``torch.no_grad`` so intermediates stay in cache, in ``q``'s dtype. Use :meth:`__call__`
+        or :meth:`features_and_jacobian` where derivatives are needed.
 
-        With ``compile``, FK and features run as one ``torch.compile``-d kernel
-        (:class:`tric.core.robot.CompiledKernel`; 4-6x faster than eager on the benchmark CPU). The
-        first call per (dtype, chunk, object-pose form) compiles, which takes seconds to tens of
-        seconds; it pays for repeated large batches, not for a single one (``BENCHMARKS.md``).
-        The last partial chunk is padded to ``chunk`` rows (copies of its last row) so one
-        specialisation serves every batch size; batches and last chunks of at most
-        :data:`SMALL_EAGER` (64) configurations run eagerly. Without a C++ compiler (or if
-        compilation fails otherwise) it warns once and runs eagerly.
+        The default (eager) path computes the landmark poses with :class:`tric.core.treefk.TreeFK`
+        (batch last; only the landmarks and the joints above them) and Eq. (18) with
+        :func:`_pair_features_rows`, with buffers made once per chunk size (:class:`_RowsPlan`).
+        For a robot whose joint types TreeFK lacks it runs the generic kernel (pytorch-kinematics'
+        FK), whose numbers are bit-identical to :meth:`__call__`.
+
+        With ``compile``, the generic FK and features run as one ``torch.compile``-d kernel
+        (:class:`tric.core.robot.CompiledKernel`), which is slower than the default path on the
+        benchmark CPU (``BENCHMARKS.md``). The first call per (dtype, chunk, object-pose form)
+        compiles, which takes seconds to tens of seconds. The last partial chunk is padded to
+        ``chunk`` rows (copies of its last row) so one specialisation serves every batch size;
+        batches and last chunks of at most :data:`SMALL_EAGER` (64) configurations run eagerly.
+        Without a C++ compiler (or if compilation fails otherwise) it warns once and runs eagerly.
 
         Parameters
         ----------
@@ -251,13 +323,25 @@ class TaskFeatures:
         dev = q.device
         args = self._indices(dev) + tuple(self.robot.fk_inputs(q.dtype, dev))
         out = torch.empty(B, 4 * self.n_pairs, dtype=q.dtype, device=dev)
+        plans = {}  # chunk size -> _RowsPlan (the full chunks and the last partial one)
+        if self._tree_fk is False:
+            try:  # the batch-last FK of the landmarks (None: joint types it lacks -> the generic kernel)
+                with torch.inference_mode(False):  # normal tensors even when first built in inference mode
+                    self._tree_fk = TreeFK(self.robot, self.landmarks[1:], extra_slots=1)  # the object's slot first
+            except ValueError:
+                self._tree_fk = None
         with torch.no_grad():
             for s in range(0, B, C):
                 qc = q[s:s + C]
                 oc = obj if shared else obj[s:s + C]
                 n = qc.shape[0]
                 if not use_compile or n <= SMALL_EAGER:
-                    out[s:s + n] = _features_kernel(qc, oc, *args)
+                    if self._tree_fk is None:
+                        out[s:s + n] = _features_kernel(qc, oc, *args)
+                        continue
+                    if n not in plans:
+                        plans[n] = _RowsPlan(self._tree_fk, self.n_pairs, args[1], n, q.dtype, dev)
+                    plans[n].run(qc, oc, out[s:s + n])
                     continue
                 if n < C:  # pad: one compiled specialisation per chunk size
                     qc = torch.cat([qc, qc[-1:].expand(C - n, -1)])
@@ -390,7 +474,7 @@ class FeaturePreprocessor:
         if not torch.isfinite(y).all():
             raise ValueError("features to fit contain NaN or inf")
         y = y.to(torch.float64)
-        lo, hi = y.min(0).values, y.max(0).values
+        lo, hi = y.amin(0), y.amax(0)  # (min(0) also computes indices: several times slower on CPU)
         rng = hi - lo
         varying = rng > min_range
         scale = torch.where(varying, 1.0 / rng.clamp_min(max(min_range, range_floor)), torch.zeros_like(rng))
@@ -400,8 +484,9 @@ class FeaturePreprocessor:
             raise ValueError(f"no feature varies by more than min_range={min_range:g} over the {y.shape[0]} fitting "
                              "rows (equal postures?): fit the preprocessing on varied data (demonstrations and "
                              "noisy samples)")
-        yc = y01[:, idx] - y01[:, idx].mean(0)
-        yc = yc / torch.linalg.vector_norm(yc, dim=0).clamp_min(1e-300)
+        yc = y01[:, idx]
+        yc = yc - yc.mean(0)
+        yc = yc / yc.square().sum(0).sqrt().clamp_min(1e-300)  # column norms (a dim-0 vector_norm is slow on CPU)
         C = (yc.T @ yc).abs()
         kept: list[int] = []
         for k in range(idx.numel()):
