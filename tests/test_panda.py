@@ -269,3 +269,51 @@ def test_physics_holds_the_panda_grasp_and_drops_an_open_one(panda, teacher_gras
     cfg = PhysicsConfig(close_extra_m=0.0)  # the fingers stay open
     dropped = hold_test(panda, q_open, sb[torch.tensor([0])], cfg)[0]
     assert not dropped.holds and dropped.drift > 0.05
+
+
+# ------------------------------------------------------------------ experiment=panda and the training defaults
+def _parse_as_hydra_app(overrides):
+    """Compose ``train.py``'s config with ``overrides`` and parse it as the running Hydra app does (the
+    command line's keys read from HydraConfig's task overrides, tric.runs.settings.command_line_keys)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.hydra_config import HydraConfig
+
+    from tric.core.paths import conf_dir
+    from tric.runs.settings import parse
+
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        hydra_cfg = compose("config", overrides=overrides, return_hydra_config=True)
+        cfg = compose("config", overrides=overrides)
+    HydraConfig.instance().set_config(hydra_cfg)
+    try:
+        return hydra_cfg, parse(cfg, "train")
+    finally:
+        HydraConfig.instance().cfg = None
+
+
+def test_experiment_panda_composes_with_the_robots_training_defaults():
+    from tric.core.description import RobotDescription
+
+    desc = RobotDescription.load("panda")
+    assert set(desc.training) == {"features.joints", "model.prune_threshold"}
+    cfg, s = _parse_as_hydra_app(["experiment=panda"])
+    assert s.robot.name == "panda" and cfg.scene.name == "panda_grid" and cfg.eval.scenes == "panda_validation"
+    assert [x.strip() for x in str(cfg.hydra.sweeper.params.seed).split(",")] == ["0", "1", "2"]
+    assert s.feature_joints is bool(desc.training["features.joints"])
+    assert s.model.prune_threshold == pytest.approx(desc.training["model.prune_threshold"])
+    # the composed files alone (before the description's defaults) differ from them: the defaults do the work
+    assert (cfg.features.joints, cfg.model.prune_threshold) != (desc.training["features.joints"],
+                                                                desc.training["model.prune_threshold"])
+
+
+@pytest.mark.parametrize("joints", [False, True])
+def test_command_line_wins_over_the_robots_training_default(joints):
+    from tric.core.description import RobotDescription
+
+    desc = RobotDescription.load("panda")
+    _, s = _parse_as_hydra_app(["experiment=panda", f"features.joints={str(joints).lower()}",
+                                "model.prune_threshold=0.95"])
+    assert s.feature_joints is joints
+    assert s.model.prune_threshold == pytest.approx(0.95)
+    _, s = _parse_as_hydra_app(["experiment=panda", "model.prune_threshold=0.95"])  # the other key: the description's
+    assert s.feature_joints is bool(desc.training["features.joints"])
