@@ -24,11 +24,19 @@ for e in validation:validation_final cylinder:cylinder_final obstacle:obstacle_f
   python train.py -m experiment=${e%%:*} eval.scenes=${e##*:} hydra.sweep.dir="$OUT/${e##*:}" train.cache=true \
     data.cache_dir="$OUT/cache" > "$OUT/${e##*:}.log" 2>&1 || echo "sweep ${e##*:}: some jobs failed"
 done
+# the Franka Panda (second robot): experiment=panda on panda_validation, then the final set drawn once (the same fits)
+python train.py -m experiment=panda hydra.sweep.dir="$OUT/panda" train.cache=true data.cache_dir="$OUT/cache" \
+  > "$OUT/panda.log" 2>&1 || echo "sweep panda: some jobs failed (see $OUT/panda.log)"
+python train.py -m experiment=panda eval.scenes=panda_final hydra.sweep.dir="$OUT/panda_final" train.cache=true \
+  data.cache_dir="$OUT/cache" > "$OUT/panda_final.log" 2>&1 || echo "sweep panda_final: some jobs failed"
+for s in panda_validation panda_final; do
+  python evaluate.py robot=panda method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
+done
 for s in validation grid cylinder_test obstacle cylinder_shifted obstacle_large validation_final cylinder_final obstacle_final; do
   python evaluate.py method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
 # RESULTS.md (with results/discussion/*.md merged), results/report.md, report.csv and the figures
 python -m tric.reports.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
   "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise "$OUT"/cylinder_shifted "$OUT"/obstacle_large \
-  "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/obstacle_final "$OUT"/teacher_*/ --out results --results RESULTS.md > /dev/null
+  "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/obstacle_final "$OUT"/panda "$OUT"/panda_final "$OUT"/teacher_*/ --out results --results RESULTS.md > /dev/null
 echo "reproduction: $(( $(date +%s) - start )) s wall; RESULTS.md and results/report.csv from $OUT"

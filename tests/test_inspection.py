@@ -303,6 +303,27 @@ def test_report_sections_tables_csv_and_discussion(sweeps, tmp_path):
     assert any(r["experiment"] == "teacher" and r["paper"] == "0.06 +- 0.01" for r in rows)
 
 
+def test_report_panda_section_shows_both_sets_and_the_teacher(tmp_path):
+    """experiment=panda on panda_validation and panda_final (benchmarks/reproduce.sh's folders): one section
+    with a row per set over the seeds, and the Panda teacher's rows on both sets."""
+    from tric.reports.report import report
+
+    root = tmp_path / "rep"
+    for seed, (ev, ef) in enumerate(((0.10, 0.20), (0.30, 0.40), (0.20, 0.30))):
+        _job(root / "panda", f"{seed}_x", ["experiment=panda", f"seed={seed}", "train.cache=true"], [ev])
+        _job(root / "panda_final", f"{seed}_x", ["experiment=panda", "eval.scenes=panda_final", f"seed={seed}",
+                                                 "train.cache=true"], [ef], success=0.8)
+    _job(root, "teacher_panda_validation", ["robot=panda", "method=teacher", "scene=panda_validation"], [0.05, 0.07])
+    _job(root, "teacher_panda_final", ["robot=panda", "method=teacher", "scene=panda_final"], [0.04, 0.06])
+    text = report([root / "panda", root / "panda_final", root], tmp_path / "out")
+    sec = {s.split("\n", 1)[0]: s for s in text.split("\n## ")[1:]}
+    panda = sec["Franka Panda (second robot)"]
+    assert "| defaults | 0.200 +- 0.082 | 1.00 |" in panda
+    assert "| panda_final (drawn once) | 0.300 +- 0.082 | 0.80 |" in panda
+    assert "| `panda_validation` | 0.060 +- 0.010 |" in panda and "| `panda_final` | 0.050 +- 0.010 |" in panda
+    assert not any(k.startswith("Other runs") for k in sec)
+
+
 def test_report_figure_conventions(sweeps, tmp_path):
     from tric.reports import report as rp
     from tric.viz.plots import metric_vs_parameter_figure

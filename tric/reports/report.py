@@ -166,6 +166,13 @@ SECTIONS: tuple[Section, ...] = (
             intro="`python train.py -m experiment=E eval.scenes=E_final` for E = validation, cylinder, obstacle "
                   "(the same fits, `train.cache=true`), run after every default and setting was frozen.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
+    Section("panda", "Franka Panda (second robot)", ("panda",),
+            intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
+                  "the description's `training:` defaults, chosen on folds of `panda_grid`) on `panda_validation` "
+                  "and, with `eval.scenes=panda_final` (the same fits), on the final set drawn once after the choice.",
+            teacher=("panda_validation", "panda_final"),
+            pictures=(Picture("panda", "grasps_tric.png", "tric_panda_validation_seed0.png",
+                              "TRIC on the Panda, seed 0, on `panda_validation`"),)),
     Section("features", "Feature selection (Sec. 4.3, Figs. 9 and 10)", ("features",),
             intro="`python train.py -m experiment=features`: the default model's feature scores.",
             paper_text="\"about 40 of 100\" features carry the cost; the fingertip-object features are the most "
@@ -188,7 +195,8 @@ LABELS = {
     "data.N": "N = {v}",
     "model": {"tric": "TRIC K = 30", "tric_linear": "TRIC K = 0", "dpl_mse": "DPL Eq. (1)",
               "dpl_howard": "DPL Eq. (2)"},
-    "eval.scenes": {"perturbed_0": "(a) training scenes", "perturbed_2": "(b) 2 cm", "perturbed_4": "(c) 4 cm"},
+    "eval.scenes": {"perturbed_0": "(a) training scenes", "perturbed_2": "(b) 2 cm", "perturbed_4": "(c) 4 cm",
+                    "panda_final": "panda_final (drawn once)"},
     "data.sigma": "sigma = {v} rad",
     "loss.alpha_n": "alpha_n = {v}",
     "train.restarts": "{v} restart(s)",
