@@ -26,9 +26,11 @@ teacher:
   pre_shapes: {}
   pre_shape_precision: {}
 sample_scale: {panda_finger_joint1: 0.1}   # the noisy samples' sigma (0.05 rad) as 5 mm for the finger (metres)
-# a rigid parallel gripper's landmarks leave few independent pair features (10 of 120 survive pruning at 0.98):
-# TRIC on panda_validation (seed 0) grasped 0/15 with the defaults, 12/15 with the joint angles appended, 15/15
-# with them and pruning at 0.99 (python train.py robot=panda features.joints=true model.prune_threshold=0.99)
+# a rigid parallel gripper's landmarks leave few independent pair features (10-13 of 120 survive pruning at 0.98).
+# Chosen on training data only (results/discussion/panda.md): leave-a-third-out folds of panda_grid (seed 0,
+# python train.py robot=panda data.holdout=3 data.holdout_fold=F eval.scenes=heldout features.joints=J
+# model.prune_threshold=P): joints off 0/18 (P = 0.98, 0.99); on: 10/18 (0.98), 15/18 (0.99), 27/27 (0.999,
+# held-out error 0.008; 0.9999: 27/27, 0.015). panda_validation and panda_final were not looked at while choosing.
 training:
   features.joints: true
-  model.prune_threshold: 0.99
+  model.prune_threshold: 0.999
