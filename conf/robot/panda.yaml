@@ -30,7 +30,7 @@ sample_scale: {panda_finger_joint1: 0.1}   # the noisy samples' sigma (0.05 rad)
 # Chosen on training data only (results/discussion/panda.md): leave-a-third-out folds of panda_grid (seed 0,
 # python train.py robot=panda data.holdout=3 data.holdout_fold=F eval.scenes=heldout features.joints=J
 # model.prune_threshold=P): joints off 0/18 (P = 0.98, 0.99); on: 10/18 (0.98), 15/18 (0.99), 27/27 (0.999,
-# held-out error 0.008; 0.9999: 27/27, 0.015). panda_validation and panda_final were not looked at while choosing.
+# held-out error 0.008; 0.9999: 27/27, 0.015). Not scored while choosing: panda_validation, panda_final.
 training:
   features.joints: true
   model.prune_threshold: 0.999
