@@ -169,7 +169,8 @@ SECTIONS: tuple[Section, ...] = (
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
                   "the description's `training:` defaults, chosen on folds of `panda_grid`) on `panda_validation` "
-                  "and, with `eval.scenes=panda_final` (the same fits), on the final set drawn once after the choice.",
+                  "and, with `eval.scenes=panda_final` (the same fits), on the final set drawn once after the choice; the "
+                  "teacher: `python evaluate.py robot=panda method=teacher scene=S`.",
             teacher=("panda_validation", "panda_final"),
             pictures=(Picture("panda", "grasps_tric.png", "tric_panda_validation_seed0.png",
                               "TRIC on the Panda, seed 0, on `panda_validation`"),)),
