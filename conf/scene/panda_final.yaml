@@ -1,6 +1,6 @@
-# Final test set of the Panda (robot=panda), drawn once with a new seed (3001) after the Panda's training
-# defaults were re-chosen on folds of panda_grid (results/discussion/panda.md): panda_validation was seen
-# while choosing them earlier. 15 sphere centres uniform in panda_grid's box, as panda_validation. Scored once.
+# Final test set of the Panda (robot=panda), drawn once with a new seed (3001) and scored once, after the Panda's
+# training defaults were re-chosen on folds of panda_grid (results/discussion/panda.md): panda_validation was seen
+# by the earlier choice. 15 sphere centres uniform in panda_grid's box, as panda_validation.
 name: panda_final
 kind: uniform
 box:
