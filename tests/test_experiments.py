@@ -12,7 +12,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ("validation", "fig5_samples", "fig6_demos", "fig7_dpl", "cylinder", "obstacle", "features",
-               "tric_wide_noise", "obstacle_wide_noise")
+               "tric_wide_noise", "obstacle_wide_noise", "panda")
 # one job each: every swept key pinned to one value
 PIN = {"fig5_samples": ["data.M=4", "model.K=0", "loss.alpha_g=0.4", "seed=0"],
        "fig6_demos": ["data.N=3", "model.K=0", "loss.alpha_g=0.0", "seed=0"],
@@ -22,7 +22,8 @@ PIN = {"fig5_samples": ["data.M=4", "model.K=0", "loss.alpha_g=0.4", "seed=0"],
        "features": ["seed=0"],
        "validation": ["seed=0"],
        "tric_wide_noise": ["seed=0"],
-       "obstacle_wide_noise": ["seed=0"]}
+       "obstacle_wide_noise": ["seed=0"],
+       "panda": ["seed=0"]}
 SCENES = """scenes:
   - name: a
     target: {shape: sphere, radius: 0.05, position: [0.5, 0.0, 0.3]}
