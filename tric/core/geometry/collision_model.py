@@ -581,9 +581,7 @@ class RobotCollisionModel:
             T = self.robot.forward_kinematics(q)
         B = q.shape[0]
         prep = scene if isinstance(scene, PreparedScene) else self.prepare(scene, B, T.dtype, T.device)
-        if prep.batch != B or prep.dtype != T.dtype or prep.device != T.device:
-            raise ValueError(f"scene prepared for {prep.batch} configurations ({prep.dtype}, {prep.device}), "
-                             f"got {B} ({T.dtype}, {T.device})")
+        _check_prepared(prep, B, T)
         k = self._consts(T.dtype, T.device)
         lay = prep.layout
         X = self._ends(T, k)                                                      # (3, 2, C, B)
@@ -654,12 +652,10 @@ class RobotCollisionModel:
         -------
         (B,) bool tensor
         """
-        T = self.robot.forward_kinematics(q)
         q = self.robot.check_q(q)
+        T = self.robot.forward_kinematics(q)
         B = q.shape[0]
-        if scene.batch != B or scene.dtype != T.dtype or scene.device != T.device:
-            raise ValueError(f"scene prepared for {scene.batch} configurations ({scene.dtype}, {scene.device}), "
-                             f"got {B} ({T.dtype}, {T.device})")
+        _check_prepared(scene, B, T)
         k = self._consts(T.dtype, T.device)
         lay = scene.layout
         X = self._ends(T, k)                                                      # (3, 2, C, B)
@@ -738,3 +734,10 @@ class RobotCollisionModel:
         n_obs = 0 if scene.obstacles is None else scene.obstacles.num
         n_tgt = 0 if scene.target is None else scene.target.num
         return dict(self._layout(k, n_obs, n_tgt, scene.table_height is not None)["groups"])
+
+
+def _check_prepared(prep: PreparedScene, B: int, T: torch.Tensor) -> None:
+    """A scene prepared for ``B`` configurations in FK ``T``'s dtype and device, or one clear error."""
+    if prep.batch != B or prep.dtype != T.dtype or prep.device != T.device:
+        raise ValueError(f"scene prepared for {prep.batch} configurations ({prep.dtype}, {prep.device}), "
+                         f"got {B} ({T.dtype}, {T.device})")
