@@ -12,7 +12,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ("validation", "fig5_samples", "fig6_demos", "fig7_dpl", "cylinder", "obstacle", "features",
-               "tric_wide_noise", "obstacle_wide_noise", "panda")
+               "tric_wide_noise", "obstacle_wide_noise", "panda", "clutter")
 # one job each: every swept key pinned to one value
 PIN = {"fig5_samples": ["data.M=4", "model.K=0", "loss.alpha_g=0.4", "seed=0"],
        "fig6_demos": ["data.N=3", "model.K=0", "loss.alpha_g=0.0", "seed=0"],
@@ -23,7 +23,10 @@ PIN = {"fig5_samples": ["data.M=4", "model.K=0", "loss.alpha_g=0.4", "seed=0"],
        "validation": ["seed=0"],
        "tric_wide_noise": ["seed=0"],
        "obstacle_wide_noise": ["seed=0"],
-       "panda": ["seed=0"]}
+       "panda": ["seed=0"],
+       # train.py through the planner end to end (a small search: the smoke scene has no clutter)
+       "clutter": ["seed=0", "planner.pool=2000", "planner.starts=8", "planner.descent_steps=10",
+                   "planner.time_limit=1", "planner.settle=1", "planner.close_steps=5"]}
 SCENES = """scenes:
   - name: a
     target: {shape: sphere, radius: 0.05, position: [0.5, 0.0, 0.3]}
@@ -72,6 +75,11 @@ def test_experiment_smoke_sweep(name, tmp_path_factory):
     cache = tmp_path_factory.getbasetemp() / "cache"
     _sweep([f"experiment={name}", *_small(tmp, cache), *PIN[name]], tmp / "sweep")
     assert (_job(tmp / "sweep", 0) / "results.json").is_file()
+    if name == "clutter":  # the final evaluation went through the planner
+        import json
+
+        row = json.loads((_job(tmp / "sweep", 0) / "results.json").read_text())["scenes"][0]
+        assert "planning" in row and row["planning"]["reason"]
 
 
 @pytest.mark.slow

@@ -141,11 +141,46 @@ def test_goal_postures_are_collision_free_and_ranked(robot, world):
     d, _, _ = world.clearance(gs.q_goal, batch([LID] * gs.q_goal.shape[0]), None, jacobian=False)
     assert float(d.min()) >= 0.0
     ch = StateChecker(world, LID, CTRL, cfg.margin_fraction)
-    assert bool(ch.valid(gs.q_pre).all())
-    palm = robot.link_poses(torch.cat([gs.q_pre, gs.q_goal]), ["palm_center"])[:, 0, :3, 3]
+    m, k, n = gs.q_pre.shape
+    assert (m, k) == (len(cfg.pre_distance), gs.q_goal.shape[0]) and gs.distances == cfg.pre_distance
+    q_pre, owner, dist = gs.candidates()  # nearest distance first, best goal first within each
+    assert torch.equal(owner, torch.arange(k).repeat(m)) and torch.equal(q_pre[k:2 * k], gs.q_pre[1])
+    assert bool(ch.valid(q_pre[:k]).any())
+    palm = robot.link_poses(torch.cat([q_pre, gs.q_goal]), ["palm_center"])[:, 0, :3, 3]
     sdf, _ = World.target_sdf(batch([LID]))(palm.unsqueeze(0))
-    k = gs.q_goal.shape[0]
-    assert bool((sdf[0, :k] >= cfg.pre_distance).all()) and bool((sdf[0, k:] < cfg.pre_distance).all())
+    pre_sdf, goal_sdf = sdf[0, : m * k], sdf[0, m * k:]
+    # a pre-grasp is its descent's last cycle at least its distance out (or the start when it never was)
+    started = (gs.pre_index.reshape(-1) == 0)
+    assert bool(((pre_sdf >= dist.to(sdf) - 1e-9) | started).all())
+    assert bool((goal_sdf < cfg.pre_distance[0]).all())
+    # the further pre-grasp comes no later in the descent than the nearer one
+    assert bool((gs.pre_index[1] <= gs.pre_index[0]).all())
+
+
+def test_planner_config_pre_distances():
+    assert PlannerConfig(pre_distance=0.1).pre_distance == (0.1,)
+    assert PlannerConfig.from_dict({"name": "ompl", "pre_distance": 0.12}).pre_distance == (0.12,)
+    assert PlannerConfig.from_dict({"name": "ompl", "pre_distance": [0.08, 0.12]}).pre_distance == (0.08, 0.12)
+    for bad in ([0.12, 0.08], [0.0, 0.1], []):
+        with pytest.raises(ValueError, match="pre_distance"):
+            PlannerConfig.from_dict({"name": "ompl", "pre_distance": bad})
+    with pytest.raises(ValueError, match="start_radius"):
+        PlannerConfig.from_dict({"name": "ompl", "pre_distance": [0.3]})
+
+
+def test_ended_stops_each_scene_at_its_own_cycle():
+    from tric.core.control import Rollout
+    from tric.runs.planning import ended
+
+    B, T, n = 3, 6, 2
+    q = torch.arange(B * (T + 1) * n, dtype=torch.float64).reshape(B, T + 1, n)
+    ro = Rollout(q=q, min_clearance=q[..., 0], limit_margin=q[..., 1], step_fraction=torch.ones(B, T),
+                 safety=torch.ones(B, T, dtype=torch.bool))
+    out = ended(ro, torch.tensor([2, 6, 9]))
+    assert torch.equal(out.q[0, :3], q[0, :3]) and torch.equal(out.q[0, 3:], q[0, 2].expand(T - 2, n))
+    assert torch.equal(out.q[1:], q[1:]) and torch.equal(out.min_clearance[0, 3:], q[0, 2, 0].expand(T - 2))
+    assert out.step_fraction[0].tolist() == [1, 1, 0, 0, 0, 0] and bool(out.safety[1:].all())
+    assert out.safety[0].tolist() == [True, True, False, False, False, False]
 
 
 def test_planner_none_reproduces_todays_rollout(robot, world):

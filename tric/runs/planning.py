@@ -12,8 +12,10 @@ might be used in a global planner to avoid local minima." This module is that pl
    cost again (f o phi for TRIC, Eq. (19); the teacher's task objective for the teacher) and the
    lowest-cost ones kept. The descent's own trajectory gives each goal a **pre-grasp** posture
    short of it: the last cycle at which the palm centre is still ``pre_distance`` from the
-   target surface. From there the method's controller reproduces the rest of the descent, so
-   the grasp is closed by the method itself, "as today".
+   target surface, one per distance of ``pre_distance`` (nearest first: a pre-grasp further out
+   lies in a wider part of a compartment and is easier to reach). From there the method's
+   controller reproduces the rest of the descent, so the grasp is closed by the method itself,
+   "as today".
 2. **A joint-space path** (:class:`JointPlanner`) from the home posture to a pre-grasp with
    OMPL (RRT-Connect by default, any geometric planner by name), the project's collision model
    (:class:`tric.core.world.World`) as the state-validity checker and a batched motion checker (all
@@ -43,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from tric.core.control import CONTACT, ControllerConfig, Plan, Task, margins, rollout
+from tric.core.control import CONTACT, ControllerConfig, Plan, Rollout, Task, margins, rollout
 from tric.core.scenes import batch
 
 PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM", "KPIECE1", "LBKPIECE1", "BKPIECE1")
@@ -55,21 +57,28 @@ class PlannerConfig:
 
     name: str = "none"             # none: today's local controller; ompl: this module
     algorithm: str = "RRTConnect"  # an OMPL geometric planner (PLANNERS)
-    time_limit: float = 5.0        # CPU s (one core) of OMPL search per scene, all goals together
+    time_limit: float = 10.0       # CPU s (one core) of OMPL search per scene, all goals together
     seed: int = 0                  # the random starts (per scene), OMPL's RNG (effective once per process)
     pool: int = 20000              # random configurations screened for starts
-    starts: int = 96               # descents run at once (one batch)
+    starts: int = 48               # descents run at once (one batch)
     descent_steps: int = 80        # control cycles of each descent
     goals: int = 4                 # lowest-cost goals kept (straight lines tried best first, then one search to all)
-    pre_distance: float = 0.08     # m: pre-grasp = last descent cycle with the palm this far from the target
+    pre_distance: tuple = (0.08, 0.12)  # m: pre-grasps = last descent cycles with the palm this far from the target, nearest first
     start_radius: float = 0.25     # m: random starts have the palm centre between pre_distance and this from the target
     margin_fraction: float = 0.5   # valid state: every pair >= this x the controller's margin of its kind
     resolution: float = 0.03       # rad: max joint change between checked states along a motion
+    range: float = 0.0             # rad: the planner's longest extension (setRange; 0: OMPL's default, a fifth of the space's extent)
+    hand_space: str = "hull"       # hull: the hand's joints sampled between their start and pre-grasp values; limits: within their limits
     simplify: float = 0.5          # s of path simplification (0: none)
     track_speed: float = 0.04      # rad per cycle of the reference along the path (max_step is 0.05)
     track_precision: float = 1e3
     settle: int = 20               # cycles holding the pre-grasp before the method takes over
     close_steps: int = 200         # cycles of the method's own controller after the switch
+
+    def __post_init__(self):
+        if isinstance(self.pre_distance, (int, float)):
+            self.pre_distance = (float(self.pre_distance),)
+        self.pre_distance = tuple(float(v) for v in self.pre_distance)
 
     @classmethod
     def shipped(cls, name: str = "ompl") -> "PlannerConfig":
@@ -84,17 +93,30 @@ class PlannerConfig:
     def from_dict(cls, d) -> "PlannerConfig":
         from tric.core.settings import checked_fields
 
-        cfg = cls(**checked_fields(cls, dict(d), "planner"))
+        d = dict(d)
+        if isinstance(d.get("pre_distance"), (int, float)):  # one distance given as a number
+            d["pre_distance"] = (d["pre_distance"],)
+        cfg = cls(**checked_fields(cls, d, "planner", tuples=("pre_distance",)))
         if cfg.name not in ("none", "ompl"):
             raise ValueError(f"planner.name={cfg.name!r}: expected 'none' or 'ompl'")
         if cfg.algorithm not in PLANNERS:
             raise ValueError(f"planner.algorithm={cfg.algorithm!r}: expected one of {', '.join(PLANNERS)}")
-        for k in ("time_limit", "resolution", "track_speed", "pre_distance"):
+        for k in ("time_limit", "resolution", "track_speed"):
             if not getattr(cfg, k) > 0:
                 raise ValueError(f"planner.{k}={getattr(cfg, k)} must be > 0")
+        pre = cfg.pre_distance
+        if not pre or any(not v > 0 for v in pre) or any(b <= a for a, b in zip(pre[:-1], pre[1:])):
+            raise ValueError(f"planner.pre_distance={list(pre)}: expected one or more distances > 0 (m), "
+                             "increasing (nearest first)")
+        if cfg.start_radius <= pre[0]:
+            raise ValueError(f"planner.start_radius={cfg.start_radius} must exceed the nearest pre_distance {pre[0]}")
+        if cfg.range < 0:
+            raise ValueError(f"planner.range={cfg.range} must be >= 0 (0: OMPL's default)")
         for k in ("pool", "starts", "goals", "descent_steps"):
             if int(getattr(cfg, k)) < 1:
                 raise ValueError(f"planner.{k}={getattr(cfg, k)} must be >= 1")
+        if cfg.hand_space not in ("hull", "limits"):
+            raise ValueError(f"planner.hand_space={cfg.hand_space!r}: expected 'hull' or 'limits'")
         if cfg.starts > cfg.pool:
             raise ValueError(f"planner.starts={cfg.starts} exceeds planner.pool={cfg.pool}")
         return cfg
@@ -202,11 +224,13 @@ class GoalSet:
 
     Attributes
     ----------
-    q_goal, q_pre : (k, n) tensors
-        Final descent postures and their pre-grasp postures.
+    q_goal : (k, n) tensor
+        Final descent postures.
+    q_pre : (m, k, n) tensor
+        Their pre-grasp postures, one per distance of ``distances`` (nearest first).
     cost : (k,) tensor
         The method's cost at ``q_goal``.
-    pre_index : (k,) long tensor
+    pre_index : (m, k) long tensor
         Descent cycle of each pre-grasp.
     starts : int
         Collision-free random starts the descents ran from.
@@ -221,6 +245,24 @@ class GoalSet:
     starts: int
     seconds: float
     cpu_seconds: float = math.nan
+    distances: tuple = ()
+
+    def candidates(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The pre-grasps in the order the planner tries them: every goal (best first) at the nearest
+        distance, then every goal at the next distance, ...
+
+        Returns
+        -------
+        q : (m k, n) tensor
+        goal : (m k,) long tensor
+            The goal (index into ``q_goal``) of each.
+        distance : (m k,) tensor
+            Its pre-grasp distance (m).
+        """
+        m, k, n = self.q_pre.shape
+        goal = torch.arange(k).repeat(m)
+        dist = torch.tensor(self.distances, dtype=torch.float64).repeat_interleave(k)
+        return self.q_pre.reshape(m * k, n), goal, dist
 
 
 def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: PlannerConfig, generator: torch.Generator):
@@ -228,7 +270,7 @@ def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: Planne
 
     The arm's joints are uniform within their limits shrunk by 0.1 rad, the hand's are the home
     pre-shape; kept are the valid ones (:meth:`StateChecker.valid`) whose palm centre is between
-    ``pre_distance`` and ``start_radius`` from the target surface (``target_sdf``: points (1, k, 3)
+    the nearest ``pre_distance`` and ``start_radius`` from the target surface (``target_sdf``: points (1, k, 3)
     -> (sdf (1, k), normal)). Fewer than ``cfg.starts`` when fewer of the pool qualify.
     """
     from tric.methods.teacher.controller import home_posture
@@ -242,7 +284,7 @@ def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: Planne
     q[:, arm] = ((lo + 0.1) + u * (hi - lo - 0.2))[:, arm]
     palm = robot.link_poses(q, [robot.description.palm])[:, 0, :3, 3]
     sdf, _ = target_sdf(palm.unsqueeze(0))
-    near = (sdf[0] >= cfg.pre_distance) & (sdf[0] <= cfg.start_radius)
+    near = (sdf[0] >= cfg.pre_distance[0]) & (sdf[0] <= cfg.start_radius)
     q = q[near]
     q = q[checker.valid(q)]
     if q.shape[0] == 0:
@@ -271,10 +313,12 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
     sb1 = batch([scene], dtype=dt)
     q0 = random_starts(robot, checker, method_cost(method, sb1, world), world.target_sdf(sb1), cfg, generator)
     n = robot.dof
-    empty = torch.zeros(0, n, dtype=dt)
+    dists = tuple(cfg.pre_distance)
+    m = len(dists)
     if q0.shape[0] == 0:
-        return GoalSet(empty, empty, torch.zeros(0, dtype=dt), torch.zeros(0, dtype=torch.long), 0,
-                       time.perf_counter() - t0, time.process_time() - c0)
+        return GoalSet(torch.zeros(0, n, dtype=dt), torch.zeros(m, 0, n, dtype=dt), torch.zeros(0, dtype=dt),
+                       torch.zeros(m, 0, dtype=torch.long), 0, time.perf_counter() - t0, time.process_time() - c0,
+                       dists)
     S = q0.shape[0]
     sb = batch([scene] * S, dtype=dt)
     dctrl = dataclasses.replace(ctrl, steps=int(cfg.descent_steps))
@@ -284,21 +328,21 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
     cost = method_cost(method, sb, world)(qT)
     free = ro.min_clearance.amin(-1) >= 0.0
     cost = torch.where(free, cost, torch.full_like(cost, float("inf")))
-    # pre-grasp: the last cycle with the palm centre at least pre_distance from the target surface
+    # pre-grasps: per distance, the last cycle with the palm centre at least that far from the target surface
     T1 = ro.q.shape[1]
     palm = robot.link_poses(ro.q.reshape(-1, n), [robot.description.palm])[:, 0, :3, 3].reshape(S, T1, 1, 3)
     sdf, _ = world.target_sdf(sb)(palm.reshape(S, T1, 3))
-    far = sdf >= cfg.pre_distance
-    t_idx = torch.arange(T1).expand(S, -1)
-    pre = torch.where(far, t_idx, torch.zeros_like(t_idx)).amax(-1)  # 0 (the start) when never far
-    q_pre = ro.q[torch.arange(S), pre]
-    reached = sdf[:, -1] < cfg.pre_distance  # a goal has the palm nearer than its pre-grasp
-    pre_ok = checker.valid(q_pre) & reached
+    far = sdf.unsqueeze(0) >= torch.tensor(dists, dtype=sdf.dtype).view(m, 1, 1)  # (m, S, T1)
+    t_idx = torch.arange(T1).expand(m, S, -1)
+    pre = torch.where(far, t_idx, torch.zeros_like(t_idx)).amax(-1)  # (m, S); 0 (the start) when never far
+    q_pre = ro.q[torch.arange(S).expand(m, -1), pre]  # (m, S, n)
+    reached = sdf[:, -1] < dists[0]  # a goal has the palm nearer than its pre-grasps
+    pre_ok = checker.valid(q_pre.reshape(m * S, n)).reshape(m, S).any(0) & reached  # at least one valid pre-grasp
     cost = torch.where(pre_ok, cost, torch.full_like(cost, float("inf")))
     order = torch.argsort(cost)
     keep = order[torch.isfinite(cost[order])][: cfg.goals]
-    return GoalSet(qT[keep], q_pre[keep], cost[keep], pre[keep], S, time.perf_counter() - t0,
-                   time.process_time() - c0)
+    return GoalSet(qT[keep], q_pre[:, keep], cost[keep], pre[:, keep], S, time.perf_counter() - t0,
+                   time.process_time() - c0, dists)
 
 
 # ------------------------------------------------------------------------------ OMPL
@@ -315,6 +359,7 @@ class PlanResult:
     checks: int                  # states checked by the validity and motion checkers
     cpu_seconds: float = math.nan  # this process's CPU time for the whole scene (goals + path): one core
     goal_cpu_seconds: float = math.nan  # of which the goal postures
+    pre_distance: float | None = None  # m: the palm distance of the pre-grasp the path ends at
 
 def _ompl():
     try:
@@ -336,9 +381,12 @@ class JointPlanner:
         State validity; the motion checker interpolates at ``cfg.resolution`` and checks all
         states of a motion in one batched call.
     cfg : PlannerConfig
+    lower, upper : (n,) tensors or None
+        The sampled joint ranges (default: the joint limits); :func:`search_bounds` narrows the hand's.
     """
 
-    def __init__(self, checker: StateChecker, cfg: PlannerConfig):
+    def __init__(self, checker: StateChecker, cfg: PlannerConfig, lower: torch.Tensor | None = None,
+                 upper: torch.Tensor | None = None):
         ob, og, ou = _ompl()
         self.ob, self.og, self.ou = ob, og, ou
         self.checker, self.cfg = checker, cfg
@@ -347,9 +395,11 @@ class JointPlanner:
         self.n = n
         self.space = ob.RealVectorStateSpace(n)
         b = ob.RealVectorBounds(n)
+        lo = checker.lower if lower is None else lower
+        hi = checker.upper if upper is None else upper
         for i in range(n):
-            b.setLow(i, float(checker.lower[i]))
-            b.setHigh(i, float(checker.upper[i]))
+            b.setLow(i, float(lo[i]))
+            b.setHigh(i, float(hi[i]))
         self.space.setBounds(b)
         self.ss = og.SimpleSetup(self.space)
         self.ss.setStateValidityChecker(self._valid)
@@ -418,7 +468,10 @@ class JointPlanner:
         for g in goals:
             gs.addState(self._state(g))
         self.ss.setGoal(gs)
-        self.ss.setPlanner(getattr(self.og, self.cfg.algorithm)(self.si))
+        planner = getattr(self.og, self.cfg.algorithm)(self.si)
+        if self.cfg.range > 0 and hasattr(planner, "setRange"):
+            planner.setRange(float(self.cfg.range))
+        self.ss.setPlanner(planner)
         c0 = time.process_time()  # the limit is CPU time of this process (one core), not the wall clock under load
         status = self.ss.solve(self.ob.PlannerTerminationCondition(lambda: time.process_time() - c0 > time_limit))
         if not self.ss.haveExactSolutionPath():
@@ -428,6 +481,25 @@ class JointPlanner:
         p = self.ss.getSolutionPath()
         path = torch.stack([self._tensor(p.getState(k)) for k in range(p.getStateCount())])
         return path, "exact solution", time.perf_counter() - t0
+
+
+def search_bounds(robot, q_start: torch.Tensor, q_goals: torch.Tensor, cfg: PlannerConfig, pad: float = 0.05):
+    """``(lower, upper)`` (n,) joint ranges the search samples.
+
+    The arm's joints: their limits. The hand's (the description's ``hand_joints``) with
+    ``hand_space: hull``: between the smallest and largest of their values at the start and the
+    pre-grasps, ``pad`` rad wider, within the limits. The hand's shape on the way to a pre-grasp
+    needs no search; this leaves the seven arm joints to plan and the hand a narrow band around
+    its pre-shapes (the search's volume shrinks by orders of magnitude).
+    """
+    lo, hi = robot.lower.to(torch.float64), robot.upper.to(torch.float64)
+    if cfg.hand_space == "limits":
+        return lo, hi
+    hand = torch.tensor([j in robot.description.hand_joints for j in robot.joint_names])
+    q = torch.cat([q_start.reshape(1, -1), q_goals.reshape(-1, q_start.numel())]).to(torch.float64)
+    lo = torch.where(hand, torch.maximum(lo, q.amin(0) - pad), lo)
+    hi = torch.where(hand, torch.minimum(hi, q.amax(0) + pad), hi)
+    return lo, hi
 
 
 def _motion_validator(ob, planner: "JointPlanner"):
@@ -460,15 +532,18 @@ def _plan_scene(method, scene, world, ctrl, cfg, q_start):
     gs = goal_postures(method, scene, world, ctrl, cfg, checker)
     if gs.q_goal.shape[0] == 0:
         why = "no collision-free random start near the target" if gs.starts == 0 else \
-            f"no descent ended collision-free with the palm within {cfg.pre_distance} m of the target and a valid pre-grasp"
+            f"no descent ended collision-free with the palm within {cfg.pre_distance[0]} m of the target and a valid pre-grasp"
         return PlanResult(None, None, why, 0.0, gs.seconds, None, checker.states), gs
-    jp = JointPlanner(checker, cfg)
+    q_pre, owner, dist = gs.candidates()
+    jp = JointPlanner(checker, cfg, *search_bounds(world.robot, q_start, q_pre, cfg))
     t0 = time.perf_counter()
-    path, reason, _ = jp.plan(q_start.to(torch.float64), gs.q_pre, cfg.time_limit)
+    path, reason, _ = jp.plan(q_start.to(torch.float64), q_pre, cfg.time_limit)
     if path is None:
         return PlanResult(None, None, reason, time.perf_counter() - t0, gs.seconds, None, checker.states), gs
-    k = int((gs.q_pre - path[-1]).abs().amax(-1).argmin())  # the goal the path ends at
-    return PlanResult(path, k, reason, time.perf_counter() - t0, gs.seconds, float(gs.cost[k]), checker.states), gs
+    c = int((q_pre - path[-1]).abs().amax(-1).argmin())  # the pre-grasp the path ends at
+    k = int(owner[c])
+    return PlanResult(path, k, reason, time.perf_counter() - t0, gs.seconds, float(gs.cost[k]), checker.states,
+                      pre_distance=float(dist[c])), gs
 
 
 # ------------------------------------------------------------------------------ execution
@@ -567,7 +642,26 @@ def run_planned(method, scenes, world, ctrl: ControllerConfig, cfg: PlannerConfi
     rctrl = dataclasses.replace(ctrl, steps=steps)
     q0 = q_home.expand(B, -1).clone()
     ro = rollout(pm.tasks_for(sb, world), q0, world.robot, world.clearance_fn(sb), rctrl, pm.merit_for(sb, world))
-    return ro, sb, plans
+    # every planned scene closes for exactly close_steps cycles, however long the other scenes' paths are
+    end = torch.where(switch < never, switch + int(cfg.close_steps), torch.full_like(switch, steps))
+    return ended(ro, end), sb, plans
+
+
+def ended(ro, end: torch.Tensor):
+    """The rollout ``ro`` with scene ``i`` stopped after cycle ``end[i]`` (its posture held from there on).
+
+    The scenes of one batched rollout run for the same number of cycles; this gives each its own
+    length without a loop over scenes: the states after ``end[i]`` repeat the one at ``end[i]``,
+    and its later cycles count no step and no safety intervention.
+    """
+    B, T1, _ = ro.q.shape
+    t = torch.arange(T1)
+    idx = torch.minimum(t.unsqueeze(0), end.clamp(max=T1 - 1).unsqueeze(1))  # (B, T1)
+    rows = torch.arange(B).unsqueeze(1)
+    live = t[:-1].unsqueeze(0) < end.unsqueeze(1)  # (B, T1 - 1): cycles that ran
+    return Rollout(q=ro.q[rows, idx], min_clearance=ro.min_clearance[rows, idx], limit_margin=ro.limit_margin[rows, idx],
+                   step_fraction=torch.where(live, ro.step_fraction, torch.zeros_like(ro.step_fraction)),
+                   safety=None if ro.safety is None else ro.safety & live)
 
 
 def motion_clearances(world, ro, sb, chunk: int = 4096) -> tuple[torch.Tensor, torch.Tensor]:
@@ -612,6 +706,7 @@ def evaluate_planned(method, scenes, world, ctrl: ControllerConfig, cfg: Planner
         r["arm_palm_clearance"] = a
         r["finger_penetration_m"] = f
         r["planning"] = {"found": p.path is not None, "reason": p.reason, "goal": p.goal, "goal_cost": p.goal_cost,
+                         "pre_distance": p.pre_distance,
                          "planning_seconds": p.planning_seconds, "goal_seconds": p.goal_seconds,
                          "cpu_seconds": p.cpu_seconds, "goal_cpu_seconds": p.goal_cpu_seconds, "waypoints": 0 if p.path is None else int(p.path.shape[0]),
                          "states_checked": p.checks}

@@ -1,0 +1,20 @@
+# @package _global_
+# Issue 16 (beyond the paper): the learned cost in a global planner, grasping in clutter.
+#   python train.py experiment=clutter          # K = 30, seed 0: trains as experiment=obstacle, evaluates with planner=ompl on clutter
+#   python train.py -m experiment=clutter       # seeds 0, 1, 2
+#   python evaluate.py checkpoint=RUN_DIR planner=ompl scene=clutter   # the same evaluation of any run
+# The model is experiment=obstacle's (prune 0.9999, noisy samples tied to the seed; with train.cache=true the
+# same fits): chosen for the planner on clutter_dev (the grid's training targets in clutter of their own),
+# seeds 0 and 1, against the defaults (0.98), see results/discussion/clutter.md. No clutter test scene was seen.
+defaults:
+  - override /planner: ompl
+hydra:
+  sweeper:
+    params:
+      seed: 0,1,2
+data:
+  seed: ${seed}
+model:
+  prune_threshold: 0.9999
+eval:
+  scenes: clutter
