@@ -1,7 +1,7 @@
 # The global planner of tric.runs.planning (planner=ompl): goal postures by batched descent of the method's cost
 # from random collision-free starts, an OMPL joint-space path home -> pre-grasp, then the method closes the grasp.
 name: ompl
-algorithm: RRTConnect    # an OMPL geometric planner: RRTConnect, RRT, BITstar, RRTstar, InformedRRTstar, PRM, KPIECE1, ...
+algorithm: LBKPIECE1     # an OMPL geometric planner: LBKPIECE1 (lazy: motions checked once a path is found), RRTConnect, RRT, BITstar, RRTstar, InformedRRTstar, PRM, KPIECE1, ...
 time_limit: 10.0         # CPU s (this process, one core) of OMPL search per scene, all goals together; no path: the scene fails
 seed: 0                  # the random starts (per scene) and OMPL's RNG (once per process); see results/discussion/clutter.md on determinism
 pool: 20000              # random configurations screened (one batched FK, then clearance of those near the target)

@@ -17,7 +17,8 @@ might be used in a global planner to avoid local minima." This module is that pl
    controller reproduces the rest of the descent, so the grasp is closed by the method itself,
    "as today".
 2. **A joint-space path** (:class:`JointPlanner`) from the home posture to a pre-grasp with
-   OMPL (RRT-Connect by default, any geometric planner by name), the project's collision model
+   OMPL (LBKPIECE1 by default: lazy bi-directional KPIECE, which checks a motion only once it lies
+   on a candidate path; any geometric planner by name), the project's collision model
    (:class:`tric.core.world.World`) as the state-validity checker and a batched motion checker (all
    states interpolated along a motion at ``resolution`` rad in one clearance call), then OMPL's
    path simplification.
@@ -56,7 +57,7 @@ class PlannerConfig:
     """Settings of the global planner (``conf/planner/{none,ompl}.yaml``)."""
 
     name: str = "none"             # none: today's local controller; ompl: this module
-    algorithm: str = "RRTConnect"  # an OMPL geometric planner (PLANNERS)
+    algorithm: str = "LBKPIECE1"   # an OMPL geometric planner (PLANNERS)
     time_limit: float = 10.0       # CPU s (one core) of OMPL search per scene, all goals together
     seed: int = 0                  # the random starts (per scene), OMPL's RNG (effective once per process)
     pool: int = 20000              # random configurations screened for starts
@@ -440,7 +441,7 @@ class JointPlanner:
         """A simplified path from ``q_start`` (n,) to one of the goals ``q_goal`` ((n,) or (k, n), best first).
 
         The straight line to each goal is tried first, in order; then one search with all valid
-        goals as OMPL ``GoalStates`` (RRT-Connect grows a goal tree from each), stopped after
+        goals as OMPL ``GoalStates`` (the bi-directional planners grow a goal tree from each), stopped after
         ``time_limit`` CPU seconds of this process.
 
         Returns
