@@ -24,7 +24,8 @@ SIZES = {"grid": 27, "validation": 15, "perturbed_0": 30, "perturbed_2": 30, "pe
          # issue 11: development sets (training targets + box), second layouts, final sets
          "grid_obstacle": 27, "grid_obstacle_large": 27, "obstacle_large": 10, "cylinder_shifted": 10,
          "validation_final": 15, "cylinder_final": 10, "obstacle_final": 10,
-         "panda_grid": 27, "panda_validation": 15, "panda_final": 15}  # issue 13: the Panda's training, validation and final sets
+         "panda_grid": 27, "panda_validation": 15, "panda_final": 15,  # issue 13: the Panda's training, validation and final sets
+         "clutter_dev": 10}  # issue 16: the planner's development set
 TRAINING = ("grid", "cylinder_train")
 
 
@@ -460,3 +461,12 @@ def test_batch_layout_and_padding(sets):
     assert b64.to(dtype=torch.float32).obstacle_code.dtype == torch.int64
     empty = batch(sets["grid"])
     assert empty.obstacle_pose.shape == (27, 0, 4, 4) and empty.obstacle_valid.shape == (27, 0)
+
+
+def test_clutter_dev_is_built_from_training_targets(sets):
+    """The planner's development set holds grid training targets only, none of the clutter test set's."""
+    grid, dev, test = positions(sets["grid"]), positions(sets["clutter_dev"]), positions(sets["clutter"])
+    assert all(np.isclose(grid, p).all(1).any() for p in dev)
+    assert not any(np.isclose(test, p).all(1).any() for p in dev)
+    assert len({tuple(p) for p in dev}) == len(dev)
+    assert all(s.obstacles for s in sets["clutter_dev"])
