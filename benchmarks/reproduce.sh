@@ -32,11 +32,16 @@ python train.py -m experiment=panda eval.scenes=panda_final hydra.sweep.dir="$OU
 for s in panda_validation panda_final; do
   python evaluate.py robot=panda method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
+# issue 16: the obstacle models (the same fits) through the global planner in clutter, and the teacher with the planner
+python train.py -m experiment=clutter hydra.sweep.dir="$OUT/clutter" train.cache=true data.cache_dir="$OUT/cache" \
+  > "$OUT/clutter.log" 2>&1 || echo "sweep clutter: some jobs failed (see $OUT/clutter.log)"
+python evaluate.py method=teacher planner=ompl scene=clutter hydra.run.dir="$OUT/teacher_clutter" > "$OUT/teacher_clutter.log" 2>&1
 for s in validation grid cylinder_test obstacle cylinder_shifted obstacle_large validation_final cylinder_final obstacle_final; do
   python evaluate.py method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
 # RESULTS.md (with results/discussion/*.md merged), results/report.md, report.csv and the figures
 python -m tric.reports.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
   "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise "$OUT"/cylinder_shifted "$OUT"/obstacle_large \
-  "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/obstacle_final "$OUT"/panda "$OUT"/panda_final "$OUT"/teacher_*/ --out results --results RESULTS.md > /dev/null
+  "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/obstacle_final "$OUT"/panda "$OUT"/panda_final "$OUT"/clutter \
+  "$OUT"/teacher_*/ --out results --results RESULTS.md > /dev/null
 echo "reproduction: $(( $(date +%s) - start )) s wall; RESULTS.md and results/report.csv from $OUT"

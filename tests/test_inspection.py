@@ -258,7 +258,10 @@ def sweeps(tmp_path):
     disc = tmp_path / "discussion"
     disc.mkdir()
     (disc / "fig5_samples.md").write_text("# Fig. 5\n\nMore samples help (a sentence only the discussion has).\n")
-    (disc / "physics.md").write_text("# Physics\n\n## Hold test\n\nThe physics prose.\n")
+    (disc / "physics.md").write_text("# Physics\n\n## Hold test\n\nThe physics prose.\n\n![hold](physics/hold.png) "
+                                     "[paper](https://example.org/p.pdf)\n")
+    (disc / "physics").mkdir()
+    (disc / "physics" / "hold.png").write_bytes(b"png")
     (disc / "brand_new.md").write_text("# A new finding\n\nUnregistered prose.\n")
     return root, disc
 
@@ -295,6 +298,10 @@ def test_report_sections_tables_csv_and_discussion(sweeps, tmp_path):
         assert (out / f).is_file() and (out / f).stat().st_size > 3000, f
     assert "](fig5_samples.png)" in text
     assert "](out/fig5_samples.png)" in results.read_text()
+    # a discussion's own pictures are linked from where each document lies; web links stay
+    assert "![hold](../discussion/physics/hold.png)" in text
+    assert "![hold](discussion/physics/hold.png)" in results.read_text()
+    assert "[paper](https://example.org/p.pdf)" in results.read_text()
     # report.csv: one row per experiment and variant, the same numbers
     rows = list(csv.DictReader(open(out / "report.csv")))
     r = next(r for r in rows if r["experiment"] == "fig5_samples" and r["variant"] == "K = 30, M = 20")

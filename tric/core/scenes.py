@@ -74,6 +74,8 @@ parameters of that kind)
 * ``clutter`` (kind ``list``: the scenes written out under ``scenes:`` in the scene-file format):
   10 targets under lids or shelf boards, beside walls, among boxes, for the global planner
   (:mod:`tric.runs.planning`); the local controllers stop at the clutter in most of them.
+  ``clutter_dev`` (kind ``list``): the planner's development set, 10 of the grid's training
+  targets each in clutter of its own (the planner's settings were chosen on it).
 
 Random draws use only ``numpy.random.default_rng(seed).random`` (53-bit doubles from PCG64's bit
 stream, which NumPy keeps stable), Gaussians by Box-Muller from those, so the sets do not change

@@ -3,7 +3,7 @@
 Each PATH is a multirun directory (``multirun/DATE/TIME``) or a single run directory. A job is
 a folder with ``.hydra/overrides.yaml``; its result is ``results.json``. Jobs are grouped by
 experiment (the ``experiment=`` override) and, within one, by every override except ``seed``,
-``hydra.*`` and the storage settings (:data:`STORAGE_KEYS`); each group gives the mean +- std
+``hydra.*`` and the storage and logging settings (:data:`STORAGE_KEYS`); each group gives the mean +- std
 over seeds of the scenes' mean grasp error, the mean success and collision-free rates, each
 seed's value and the number of runs. A job without a readable ``results.json`` (failed,
 killed, still running) is listed under "missing or broken runs", never silently dropped.
@@ -29,6 +29,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import shutil
 import statistics
 from dataclasses import dataclass, field
@@ -36,8 +37,9 @@ from pathlib import Path
 
 from tric.runs.evaluation import collision_free_with_allowance_rate
 
-STORAGE_KEYS = ("train.cache", "data.cache_dir")
-"""Overrides that say where data and fits are stored, not what is computed: not part of a variant."""
+STORAGE_KEYS = ("train.cache", "data.cache_dir", "logger", "eval.pictures")
+"""Overrides that say where data, fits and logs are stored or what is drawn, not what is computed: not part of a
+variant."""
 DISCUSSION_DIR = Path("results") / "discussion"
 """Where the written discussion lives (relative to the current folder unless ``--discussion``)."""
 METRIC_NOTE = ("Grasp error: mean +- std over the training seeds of each run's mean over its scenes (the teacher: "
@@ -184,7 +186,12 @@ SECTIONS: tuple[Section, ...] = (
                               "Fig. 10: scores by landmark pair, seed 0"))),
     Section("physics", "Physics check of the grasps"),
     Section("reliability", "Reliability"),
-    Section("clutter", "Clutter"),
+    Section("clutter", "Clutter (beyond the paper: the learned cost in a global planner)", ("clutter",),
+            intro="`python train.py -m experiment=clutter` (the `experiment=obstacle` models, evaluated with "
+                  "`planner=ompl` on `clutter`); the teacher's row: `python evaluate.py method=teacher planner=ompl "
+                  "scene=clutter`. The collision-free rate is guaranteed by the planner's margin and the safety "
+                  "layer and is no evidence of anything.",
+            teacher=("clutter",)),
 )
 """The document's sections, in order (one entry per section: the only place to register one)."""
 
@@ -476,8 +483,31 @@ def _demote(text: str) -> str:
     return "\n".join(out).strip()
 
 
-def build(paths, out: Path, discussion_dir=None, link_prefix: str = "", sections=SECTIONS) -> tuple[str, list]:
-    """The document (Markdown) and the CSV rows; figures and pictures are written into ``out``."""
+def _relink(text: str, discussion_dir, doc_dir) -> str:
+    """A discussion's Markdown links to its own files (``![x](clutter/a.png)``) made relative to ``doc_dir``,
+    the folder of the document it is merged into; other links are left as they are."""
+    if discussion_dir is None or doc_dir is None:
+        return text
+    base = Path(discussion_dir)
+    prefix = os.path.relpath(base.resolve(), Path(doc_dir).resolve()).replace(os.sep, "/")
+    if prefix == ".":
+        return text
+
+    def fix(m):
+        target = m.group(2)
+        if "://" in target or target.startswith(("/", "#")) or not (base / target).exists():
+            return m.group(0)
+        return f"{m.group(1)}{prefix}/{target})"
+
+    return re.sub(r"(!?\[[^\]]*\]\()([^)\s]+)\)", fix, text)
+
+
+def build(paths, out: Path, discussion_dir=None, link_prefix: str = "", sections=SECTIONS,
+          doc_dir=None) -> tuple[str, list]:
+    """The document (Markdown) and the CSV rows; figures and pictures are written into ``out``.
+
+    ``doc_dir``: the folder the document goes to (default ``out``), for the discussions' own links."""
+    doc_dir = out if doc_dir is None else doc_dir
     jobs = [read_job(j) for j in find_jobs(paths)]
     groups = group(jobs)
     teacher = _teacher_jobs(jobs)
@@ -516,7 +546,7 @@ def build(paths, out: Path, discussion_dir=None, link_prefix: str = "", sections
         for name, caption in _copy_pictures(sec, jobs, out):
             body += [f"![{caption}]({link_prefix}{name})", f"*{caption}* (`{name}`)", ""]
         if sec.key in discussions:
-            body += [_demote(discussions[sec.key]), ""]
+            body += [_relink(_demote(discussions[sec.key]), discussion_dir, doc_dir), ""]
         return body
 
     for sec in sections:
@@ -534,7 +564,7 @@ def build(paths, out: Path, discussion_dir=None, link_prefix: str = "", sections
         text = discussions[stem]
         first = text.splitlines()[0] if text else ""
         title = first[2:].strip() if first.startswith("# ") else stem.replace("_", " ").capitalize()
-        lines += [f"## {title}", "", _demote(text), ""]
+        lines += [f"## {title}", "", _relink(_demote(text), discussion_dir, doc_dir), ""]
     bad = [j for j in jobs if j["results"] is None]
     lines += ["## Missing or broken runs", ""]
     lines += [f"- `{j['dir']}`: {j['problem']} (overrides: {j['overrides']})" for j in bad] or ["- none"]
@@ -571,7 +601,8 @@ def report(paths, out: Path | None = None, results: Path | None = None, discussi
     if results is not None:
         results = Path(results)
         prefix = os.path.relpath(out.resolve(), results.resolve().parent).replace(os.sep, "/")
-        doc, _ = build(paths, out, discussion_dir, link_prefix="" if prefix == "." else prefix + "/")
+        doc, _ = build(paths, out, discussion_dir, link_prefix="" if prefix == "." else prefix + "/",
+                       doc_dir=results.resolve().parent)
         results.write_text(doc)
     return text
 
