@@ -228,3 +228,33 @@ def test_planner_lets_the_teacher_grasp_under_a_lid(robot, world):
     assert row["planning"]["found"], row["planning"]["reason"]
     assert row["success"] and row["arm_palm_clearance"] >= 0.0 and row["clearance_with_pad_allowance_m"] >= 0.0
     assert math.isfinite(row["planning"]["cpu_seconds"])
+
+
+def test_search_bounds_narrow_the_hand_only(robot):
+    from tric.runs.planning import search_bounds
+
+    q0 = home_posture()
+    g = torch.Generator().manual_seed(3)
+    goals = robot.lower + torch.rand(3, robot.dof, generator=g, dtype=torch.float64) * (robot.upper - robot.lower)
+    hand = torch.tensor([j in robot.description.hand_joints for j in robot.joint_names])
+    assert 0 < int(hand.sum()) < robot.dof
+    lo, hi = search_bounds(robot, q0, goals, PlannerConfig(hand_space="hull"))
+    lim_lo, lim_hi = robot.lower.to(lo), robot.upper.to(hi)
+    assert torch.equal(lo[~hand], lim_lo[~hand]) and torch.equal(hi[~hand], lim_hi[~hand])
+    both = torch.cat([q0.unsqueeze(0), goals])
+    assert bool((lo <= both.amin(0) + 1e-12).all() and (hi >= both.amax(0) - 1e-12).all())  # start and goals inside
+    assert bool((lo >= lim_lo).all() and (hi <= lim_hi).all())
+    assert bool(((hi - lo)[hand] <= (both.amax(0) - both.amin(0))[hand] + 0.1 + 1e-12).all())  # +-0.05 rad
+    lo2, hi2 = search_bounds(robot, q0, goals, PlannerConfig(hand_space="limits"))
+    assert torch.equal(lo2, lim_lo) and torch.equal(hi2, lim_hi)
+    with pytest.raises(ValueError, match="hand_space"):
+        PlannerConfig.from_dict({"name": "ompl", "hand_space": "free"})
+
+
+def test_palm_positions_match_the_reference_fk(robot):
+    from tric.runs.planning import palm_positions
+
+    g = torch.Generator().manual_seed(11)
+    q = robot.lower + torch.rand(64, robot.dof, generator=g, dtype=torch.float64) * (robot.upper - robot.lower)
+    ref = robot.link_poses(q, [robot.description.palm])[:, 0, :3, 3]
+    assert torch.allclose(palm_positions(robot, q), ref, atol=1e-12, rtol=0)

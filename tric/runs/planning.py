@@ -48,6 +48,7 @@ import torch
 
 from tric.core.control import CONTACT, ControllerConfig, Plan, Rollout, Task, margins, rollout
 from tric.core.scenes import batch
+from tric.core.treefk import TreeFK
 
 PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM", "KPIECE1", "LBKPIECE1", "BKPIECE1")
 
@@ -266,7 +267,19 @@ class GoalSet:
         return self.q_pre.reshape(m * k, n), goal, dist
 
 
-def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: PlannerConfig, generator: torch.Generator):
+def palm_positions(robot, q: torch.Tensor, fk=None) -> torch.Tensor:
+    """(B, 3) world positions of the description's palm frame for ``q`` (B, n), float64.
+
+    Through :class:`tric.core.treefk.TreeFK` reduced to that one frame (the same FK as
+    :meth:`Robot.link_poses` to ~1e-15 m, tens of times faster for the planner's 20,000 screened
+    configurations); ``fk`` reuses one built for the robot.
+    """
+    fk = fk or TreeFK(robot, [robot.description.palm])
+    return fk(q.to(torch.float64))[0, :, 3, :].T
+
+
+def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: PlannerConfig, generator: torch.Generator,
+                  fk=None):
     """(s, n) the ``cfg.starts`` lowest-cost collision-free configurations of a random pool.
 
     The arm's joints are uniform within their limits shrunk by 0.1 rad, the hand's are the home
@@ -283,7 +296,7 @@ def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: Planne
     u = torch.rand(cfg.pool, robot.dof, generator=generator, dtype=dt)
     q = home.expand(cfg.pool, -1).clone()
     q[:, arm] = ((lo + 0.1) + u * (hi - lo - 0.2))[:, arm]
-    palm = robot.link_poses(q, [robot.description.palm])[:, 0, :3, 3]
+    palm = palm_positions(robot, q, fk)
     sdf, _ = target_sdf(palm.unsqueeze(0))
     near = (sdf[0] >= cfg.pre_distance[0]) & (sdf[0] <= cfg.start_radius)
     q = q[near]
@@ -312,7 +325,8 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
         generator = torch.Generator().manual_seed(int(cfg.seed))
     dt = torch.float64  # the descents run in the evaluation's precision
     sb1 = batch([scene], dtype=dt)
-    q0 = random_starts(robot, checker, method_cost(method, sb1, world), world.target_sdf(sb1), cfg, generator)
+    fk = TreeFK(robot, [robot.description.palm])
+    q0 = random_starts(robot, checker, method_cost(method, sb1, world), world.target_sdf(sb1), cfg, generator, fk)
     n = robot.dof
     dists = tuple(cfg.pre_distance)
     m = len(dists)
@@ -331,7 +345,7 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
     cost = torch.where(free, cost, torch.full_like(cost, float("inf")))
     # pre-grasps: per distance, the last cycle with the palm centre at least that far from the target surface
     T1 = ro.q.shape[1]
-    palm = robot.link_poses(ro.q.reshape(-1, n), [robot.description.palm])[:, 0, :3, 3].reshape(S, T1, 1, 3)
+    palm = palm_positions(robot, ro.q.reshape(-1, n), fk)
     sdf, _ = world.target_sdf(sb)(palm.reshape(S, T1, 3))
     far = sdf.unsqueeze(0) >= torch.tensor(dists, dtype=sdf.dtype).view(m, 1, 1)  # (m, S, T1)
     t_idx = torch.arange(T1).expand(m, S, -1)
