@@ -24,8 +24,11 @@ A controller is any object with ``name``, ``tasks_for(sb, world)`` and optionall
 from __future__ import annotations
 
 import dataclasses
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
+
+import torch
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,7 @@ class TrainConfig:
     offending_rounds: int = 0    # TRIC: retrain with the controller's rollouts as extra samples
     offending_states: int = 10   # rollout states per scene added in each round
     cache: bool = False          # reuse an identical earlier fit (tric.runs.fitting.fit_cache_path)
+    threads: int | None = None   # torch threads of the optimiser's large products (None: 1; the run settings resolve it)
 
     @classmethod
     def from_dict(cls, d) -> "TrainConfig":
@@ -72,7 +76,27 @@ class TrainConfig:
         out = cls(**checked_fields(cls, d, "train"))
         if out.restarts < 1:
             raise ValueError(f"train.restarts={out.restarts} must be >= 1")
+        if out.threads is not None and int(out.threads) < 1:
+            raise ValueError(f"train.threads={out.threads} must be >= 1 (or null)")
         return out
+
+
+@contextmanager
+def intra_op_threads(n: int | None):
+    """torch's intra-op threads set to ``n`` (None: unchanged) inside the block, restored after.
+
+    For a method's optimiser: its large matrix products and reductions give the same numbers bit
+    for bit with any thread count (``tests/test_training_threads.py``), while the controller's
+    rollouts, many small batched steps, keep the run's own setting.
+    """
+    before = torch.get_num_threads()
+    if n is not None and int(n) != before:
+        torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        if torch.get_num_threads() != before:
+            torch.set_num_threads(before)
 
 
 @dataclass(frozen=True)

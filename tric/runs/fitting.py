@@ -124,7 +124,7 @@ def fit_cache_path(s, robot, dcfg=None, spec=None) -> Path:
     dcfg = dcfg if dcfg is not None else s.data
     _, _, used, data_key, _ = spec if spec is not None else data_spec(s, robot)
     raw = s.raw
-    train_cfg = {k: v for k, v in raw["train"].items() if k != "cache"}
+    train_cfg = {k: v for k, v in raw["train"].items() if k not in ("cache", "threads")}  # neither changes the fit
     parts = {"data": data_key, "used": [sc.name for sc in used], "M": dcfg.M, "model": raw["model"],
              "features": raw.get("features", {}),
              "loss": raw["loss"], "train": train_cfg, "control": raw["control"], "seed": int(s.seed),

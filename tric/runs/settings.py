@@ -13,6 +13,7 @@ Fig. 7 comparison): :func:`as_settings` parses it there.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,6 +81,33 @@ def plain(cfg) -> dict:
     if isinstance(cfg, DictConfig):
         return OmegaConf.to_container(cfg, resolve=True)
     return dict(cfg) if cfg is not None else {}
+
+
+def available_cores() -> int:
+    """The CPU cores this process may run on (a SLURM allocation's, not the node's)."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no affinity on this platform
+        return max(1, os.cpu_count() or 1)
+
+
+def in_sweep() -> bool:
+    """Whether this job is one of a Hydra multirun (``-m``), whose jobs share the machine's cores."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+    except ImportError:  # pragma: no cover - hydra is a dependency
+        return False
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+
+
+def training_threads(train: TrainConfig | None) -> TrainConfig | None:
+    """``train.threads: null`` resolved: the available cores in a single run, 1 in a sweep."""
+    if train is None or train.threads is not None:
+        return train
+    return dataclasses.replace(train, threads=1 if in_sweep() else available_cores())
 
 
 def _group(what: str, fn, *args):
@@ -203,7 +231,7 @@ def parse(cfg, app: str | None = None) -> RunSettings:
         method, model = method_and_model(raw.get("model"))
         return RunSettings(**common, seed=int(raw.get("seed", 0)), data=data_config(raw.get("data")),
                            method=method, model=model, loss=_group("loss", LossConfig.from_dict, raw.get("loss")),
-                           train=_group("train", TrainConfig.from_dict, raw.get("train")),
+                           train=training_threads(_group("train", TrainConfig.from_dict, raw.get("train"))),
                            feature_joints=bool((raw.get("features") or {}).get("joints", False)))
     return RunSettings(**common, checkpoint=raw.get("checkpoint") or None, method=_untrained(raw))
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
-from tric.methods.base import Fit, FitContext, Method, ModelSettings
+from tric.methods.base import Fit, FitContext, Method, ModelSettings, intra_op_threads
 from tric.methods.registry import register
 
 
@@ -52,7 +52,9 @@ def fit(ctx: FitContext) -> Fit:
     kw = dict(alpha_n=float(L.alpha_n), alpha_g=float(L.alpha_g), alpha_w=float(L.alpha_w),
               iterations=int(ctx.train.iterations), seed=ctx.seed, reduction=str(L.reduction))
     rounds = int(ctx.train.offending_rounds)
-    cost, hist = train_cost(steps, K, callback=None if rounds else ctx.callback, **kw)  # retrained below: replayed
+    threads = ctx.train.threads  # the L-BFGS products only; the offending rollouts keep the run's threads
+    with intra_op_threads(threads):
+        cost, hist = train_cost(steps, K, callback=None if rounds else ctx.callback, **kw)  # retrained below: replayed
     if rounds:
         features = TaskFeatures(ctx.robot, joints=TaskFeatures.has_joints(ctx.ds.feature_names))
         for _ in range(rounds):  # Eq. (6)'s offending answers from the learned controller (tric.methods.tric.offending)
@@ -61,7 +63,8 @@ def fit(ctx: FitContext) -> Fit:
             ro = ctx.rollout(_controller(ctx.robot, probe, ctx.pre, hp_ctrl))
             states = recorded_states(ro, ctx.ctrl.record_every, int(ctx.train.offending_states))
             steps = augment(steps, ctx.ds, ctx.pre, states, features)
-            cost, hist = train_cost(steps, K, **kw)
+            with intra_op_threads(threads):
+                cost, hist = train_cost(steps, K, **kw)
         hist["offending_rounds"] = rounds
         hist["samples_per_step"] = steps.M
     hist["normalisation_divisor"] = cost.normalize_()
