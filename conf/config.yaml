@@ -27,4 +27,4 @@ hydra:            # sweeps: joblib runs one job per core (hydra.launcher.n_jobs=
     dir: ${unique_dir:multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}}
     subdir: ${hydra.job.num}${tric_name:${hydra.overrides.task},_}
 
-threads: 1       # torch intra-op threads (1: small batched steps run faster without thread hand-offs)
+threads: 1       # torch intra-op threads of the rollouts (1: small batched steps run faster without thread hand-offs); the L-BFGS training: train.threads
