@@ -48,6 +48,8 @@ def compose(overrides, name="config"):
     ("+eval.bogus=1", "eval.bogus"), ("loss.alpha_w=nan", "loss.alpha_w"), ("model.K=true", "model.K"),
     ("data.M=61", "data.M"), ("+model.hidden=4", "model.hidden"), ("control.backtrack=[1.0,0]", "control.backtrack"),
     ("data.single_joint=2", "data.single_joint"), ("+teacher.bogus=1", "teacher.bogus"),
+    ("+teacher.home=false", "teacher.home"), ("+teacher.home=abc", "teacher.home"),  # found by test_fuzz
+    ("train.threads=0", "train.threads"), ("train.threads=abc", "train.threads"),
 ])
 def test_bad_training_config_is_refused_naming_the_key(override, key):
     with pytest.raises(ConfigError) as e:

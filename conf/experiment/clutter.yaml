@@ -5,7 +5,8 @@
 #   python evaluate.py checkpoint=RUN_DIR planner=ompl scene=clutter   # the same evaluation of any run
 # The model is experiment=obstacle's (prune 0.9999, noisy samples tied to the seed; with train.cache=true the
 # same fits): chosen for the planner on clutter_dev (the grid's training targets in clutter of their own),
-# seeds 0 and 1, against the defaults (0.98), see results/discussion/clutter.md. No clutter test scene was seen.
+# seeds 0 and 1, against the defaults (0.98), as were the planner's settings (conf/planner/ompl.yaml); the clutter
+# test set had been scored before the last choice (the algorithm): results/discussion/clutter.md says in which order.
 defaults:
   - override /planner: ompl
 hydra:

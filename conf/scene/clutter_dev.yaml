@@ -1,5 +1,5 @@
 # Development set for the planner (issue 16), built from TRAINING targets only: 10 of the 27 grid
-# training spheres, each with clutter of its own (lids 12-17 cm above the centre, side walls, shelf
+# training spheres, each with clutter of its own (lids 12-19 cm above the centre, side walls, shelf
 # boards, table boxes) in layouts that differ from the `clutter` test set's. Used to choose the
 # planner's TRIC model and settings (results/discussion/clutter.md); no test target in it.
 name: clutter_dev

@@ -67,7 +67,7 @@ class TrainConfig:
     offending_rounds: int = 0    # TRIC: retrain with the controller's rollouts as extra samples
     offending_states: int = 10   # rollout states per scene added in each round
     cache: bool = False          # reuse an identical earlier fit (tric.runs.fitting.fit_cache_path)
-    threads: int | None = None   # torch threads of the optimiser's large products (None: 1; the run settings resolve it)
+    threads: int | None = None   # torch threads of the optimiser's large products (None: the run's; tric.runs.settings resolves null)
 
     @classmethod
     def from_dict(cls, d) -> "TrainConfig":

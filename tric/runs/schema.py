@@ -255,6 +255,8 @@ def _key_from_annotation(tp) -> Key:
         return Key("float", null=null)
     if tp is str:
         return Key("str", null=null)
+    if tp is tuple or origin is tuple:  # the dataclasses' tuple fields hold numbers (a posture, fractions)
+        return Key("floats", null=null)
     return Key("any", null=null)
 
 
