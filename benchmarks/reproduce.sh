@@ -20,7 +20,7 @@ python train.py -m experiment=cylinder eval.scenes=cylinder_shifted hydra.sweep.
   data.cache_dir="$OUT/cache" > "$OUT/cylinder_shifted.log" 2>&1 || echo "sweep cylinder_shifted: some jobs failed"
 python train.py -m experiment=obstacle eval.scenes=obstacle_large hydra.sweep.dir="$OUT/obstacle_large" train.cache=true \
   data.cache_dir="$OUT/cache" > "$OUT/obstacle_large.log" 2>&1 || echo "sweep obstacle_large: some jobs failed"
-for e in validation:validation_final cylinder:cylinder_final obstacle:obstacle_final; do
+for e in validation:validation_final cylinder:cylinder_final obstacle:obstacle_final clutter:clutter_final; do
   python train.py -m experiment=${e%%:*} eval.scenes=${e##*:} hydra.sweep.dir="$OUT/${e##*:}" train.cache=true \
     data.cache_dir="$OUT/cache" > "$OUT/${e##*:}.log" 2>&1 || echo "sweep ${e##*:}: some jobs failed"
 done
@@ -35,7 +35,9 @@ done
 # issue 16: the obstacle models (the same fits) through the global planner in clutter, and the teacher with the planner
 python train.py -m experiment=clutter hydra.sweep.dir="$OUT/clutter" train.cache=true data.cache_dir="$OUT/cache" \
   > "$OUT/clutter.log" 2>&1 || echo "sweep clutter: some jobs failed (see $OUT/clutter.log)"
-python evaluate.py method=teacher planner=ompl scene=clutter hydra.run.dir="$OUT/teacher_clutter" > "$OUT/teacher_clutter.log" 2>&1
+for s in clutter clutter_final; do
+  python evaluate.py method=teacher planner=ompl scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
+done
 for s in validation grid cylinder_test obstacle cylinder_shifted obstacle_large validation_final cylinder_final obstacle_final; do
   python evaluate.py method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
@@ -43,5 +45,6 @@ done
 python -m tric.reports.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
   "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise "$OUT"/cylinder_shifted "$OUT"/obstacle_large \
   "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/obstacle_final "$OUT"/panda "$OUT"/panda_final "$OUT"/clutter \
+  "$OUT"/clutter_final \
   "$OUT"/teacher_*/ --out results --results RESULTS.md > /dev/null
 echo "reproduction: $(( $(date +%s) - start )) s wall; RESULTS.md and results/report.csv from $OUT"

@@ -75,7 +75,8 @@ parameters of that kind)
   10 targets under lids or shelf boards, beside walls, among boxes, for the global planner
   (:mod:`tric.runs.planning`); the local controllers stop at the clutter in most of them.
   ``clutter_dev`` (kind ``list``): the planner's development set, 10 of the grid's training
-  targets each in clutter of its own (the planner's settings were chosen on it).
+  targets each in clutter of its own (the planner's settings were chosen on it); ``clutter_final``
+  (kind ``list``): 10 scenes drawn once by ``benchmarks/make_clutter_final.py`` (seed 3003).
 
 Random draws use only ``numpy.random.default_rng(seed).random`` (53-bit doubles from PCG64's bit
 stream, which NumPy keeps stable), Gaussians by Box-Muller from those, so the sets do not change

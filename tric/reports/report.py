@@ -114,8 +114,8 @@ class Section:
         return {v: r for v, r in variants.items() if shows(v)}
 
 
-FINAL_SETS = ("validation_final", "cylinder_final", "obstacle_final")
-"""Test sets drawn once with new seeds and scored once, after every choice was frozen (issue 11)."""
+FINAL_SETS = ("validation_final", "cylinder_final", "obstacle_final", "clutter_final")
+"""Test sets drawn once with new seeds and scored once, after every choice was frozen (issues 11, 16)."""
 
 
 SECTIONS: tuple[Section, ...] = (
@@ -164,9 +164,9 @@ SECTIONS: tuple[Section, ...] = (
                       Picture("teacher_obstacle", "grasps_teacher.png", "fig8b_teacher_obstacle.png",
                               "the teacher behind B"))),
     Section("cylinder_obstacle", "Cylinders and the obstacle: diagnosis"),
-    Section("final", "Final test sets (drawn once, scored once)", ("validation", "cylinder", "obstacle"),
-            intro="`python train.py -m experiment=E eval.scenes=E_final` for E = validation, cylinder, obstacle "
-                  "(the same fits, `train.cache=true`), run after every default and setting was frozen.",
+    Section("final", "Final test sets (drawn once, scored once)", ("validation", "cylinder", "obstacle", "clutter"),
+            intro="`python train.py -m experiment=E eval.scenes=E_final` for E = validation, cylinder, obstacle, "
+                  "clutter (the same fits, `train.cache=true`), run after every default and setting was frozen.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
