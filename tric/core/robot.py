@@ -375,6 +375,10 @@ class Robot:
     def dof(self) -> int:
         return len(self.joint_names)
 
+    def hand_mask(self, dtype: torch.dtype = torch.bool) -> torch.Tensor:
+        """(dof,) the actuated joints the robot description names as the hand's (``hand.joints``)."""
+        return torch.tensor([j in self.description.hand_joints for j in self.joint_names], dtype=dtype)
+
     def chain_for(self, dtype: torch.dtype, device) -> "object":
         """The pytorch-kinematics chain in ``dtype`` on ``device`` (built once, cached)."""
         if not dtype.is_floating_point:

@@ -58,7 +58,7 @@ def collect(robot, world, ctrl, sets, checkpoints: dict, noise, seed: int = 0, p
     methods = {"teacher": TeacherMethod(robot)}
     for name, path in checkpoints.items():
         methods[name] = controller_from_checkpoint(path, robot)[0]
-    hand = torch.tensor([n in robot.description.hand_joints for n in robot.joint_names])
+    hand = robot.hand_mask()
     rng = np.random.default_rng(seed)
     rows = []
     for set_name in sets:

@@ -109,7 +109,7 @@ def held_and_dropped(out_dir, seed: int = 0, tensorboard=None):
     ro, sb = run_method(TeacherMethod(robot), load_scene_set("validation")[:1], world, ControllerConfig())
     q = robot.clamp(ro.q[:, -1])
     held = hold_test(robot, q, sb, record=True)[0]
-    hand = torch.tensor([n in robot.description.hand_joints for n in robot.joint_names], dtype=q.dtype)
+    hand = robot.hand_mask(q.dtype)
     gen = torch.Generator().manual_seed(seed)
     for _ in range(50):
         qs = robot.clamp(q + 0.15 * torch.randn(q.shape, generator=gen, dtype=q.dtype) * hand)

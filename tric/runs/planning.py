@@ -78,9 +78,13 @@ class PlannerConfig:
     close_steps: int = 200         # cycles of the method's own controller after the switch
 
     def __post_init__(self):
-        if isinstance(self.pre_distance, (int, float)):
-            self.pre_distance = (float(self.pre_distance),)
-        self.pre_distance = tuple(float(v) for v in self.pre_distance)
+        pre = self.pre_distance
+        if isinstance(pre, (int, float)) and not isinstance(pre, bool):  # one distance given as a number
+            pre = (pre,)
+        if isinstance(pre, (str, bytes)) or not hasattr(pre, "__iter__") \
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in pre):
+            raise ValueError(f"planner.pre_distance={self.pre_distance!r}: expected a list of numbers")
+        self.pre_distance = tuple(float(v) for v in pre)
 
     @classmethod
     def shipped(cls, name: str = "ompl") -> "PlannerConfig":
@@ -95,10 +99,7 @@ class PlannerConfig:
     def from_dict(cls, d) -> "PlannerConfig":
         from tric.core.settings import checked_fields
 
-        d = dict(d)
-        if isinstance(d.get("pre_distance"), (int, float)):  # one distance given as a number
-            d["pre_distance"] = (d["pre_distance"],)
-        cfg = cls(**checked_fields(cls, d, "planner", tuples=("pre_distance",)))
+        cfg = cls(**checked_fields(cls, d, "planner"))  # __post_init__ reads pre_distance
         if cfg.name not in ("none", "ompl"):
             raise ValueError(f"planner.name={cfg.name!r}: expected 'none' or 'ompl'")
         if cfg.algorithm not in PLANNERS:
@@ -292,7 +293,7 @@ def random_starts(robot, checker: StateChecker, cost_fn, target_sdf, cfg: Planne
     dt = torch.float64
     lo, hi = robot.lower.to(dt), robot.upper.to(dt)
     home = home_posture(dt, robot=robot)
-    arm = torch.tensor([j not in robot.description.hand_joints for j in robot.joint_names])
+    arm = ~robot.hand_mask()
     u = torch.rand(cfg.pool, robot.dof, generator=generator, dtype=dt)
     q = home.expand(cfg.pool, -1).clone()
     q[:, arm] = ((lo + 0.1) + u * (hi - lo - 0.2))[:, arm]
@@ -510,7 +511,7 @@ def search_bounds(robot, q_start: torch.Tensor, q_goals: torch.Tensor, cfg: Plan
     lo, hi = robot.lower.to(torch.float64), robot.upper.to(torch.float64)
     if cfg.hand_space == "limits":
         return lo, hi
-    hand = torch.tensor([j in robot.description.hand_joints for j in robot.joint_names])
+    hand = robot.hand_mask()
     q = torch.cat([q_start.reshape(1, -1), q_goals.reshape(-1, q_start.numel())]).to(torch.float64)
     lo = torch.where(hand, torch.maximum(lo, q.amin(0) - pad), lo)
     hi = torch.where(hand, torch.minimum(hi, q.amax(0) + pad), hi)
