@@ -24,6 +24,8 @@ def main():
     ap.add_argument("--checkpoint", default=None, help="a training run directory (default: the teacher)")
     ap.add_argument("--scenes", default="clutter")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--validity", action="store_true",
+                    help="only time one validity check (StateChecker.valid, float32) of 1 and of 20 states per scene")
     args = ap.parse_args()
 
     import torch
@@ -44,6 +46,9 @@ def main():
     method = TeacherMethod(robot) if args.checkpoint is None else controller_from_checkpoint(args.checkpoint, robot)[0]
     print(f"load average before: {os.getloadavg()[0]:.2f}; method {method.name}; {cfg.algorithm}, "
           f"time limit {cfg.time_limit} CPU s, {cfg.starts} starts", flush=True)
+    if args.validity:
+        _validity(robot, world, ctrl, cfg, load_scene_set(args.scenes))
+        return
     rows = []
     for s in load_scene_set(args.scenes):
         t0 = time.perf_counter()
@@ -61,6 +66,30 @@ def main():
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"rows": rows, "median": med, "method": method.name}, f, indent=2)
+
+
+def _validity(robot, world, ctrl, cfg, scenes, reps: int = 50):
+    """Median ms of one :meth:`StateChecker.valid` call on 1 and on 20 random states, per scene and over all."""
+    import torch
+
+    from tric.runs.planning import StateChecker
+
+    gen = torch.Generator().manual_seed(0)
+    times = {1: [], 20: []}
+    for s in scenes:
+        checker = StateChecker(world, s, ctrl, cfg.margin_fraction, dtype=torch.float32)
+        for B in times:
+            q = robot.lower + torch.rand(B, robot.dof, generator=gen, dtype=torch.float64) * (robot.upper - robot.lower)
+            checker.valid(q)  # warm-up (the scene laid out for B)
+            t = []
+            for _ in range(reps):
+                t0 = time.perf_counter()
+                checker.valid(q)
+                t.append(time.perf_counter() - t0)
+            times[B].append(statistics.median(t) * 1e3)
+    for B, v in times.items():
+        print(f"validity check of {B} state(s): median {statistics.median(v):.2f} ms over {len(scenes)} scenes "
+              f"(per-scene medians {min(v):.2f}-{max(v):.2f} ms)")
 
 
 if __name__ == "__main__":
