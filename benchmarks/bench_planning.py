@@ -25,7 +25,8 @@ def main():
     ap.add_argument("--scenes", default="clutter")
     ap.add_argument("--json", default=None)
     ap.add_argument("--validity", action="store_true",
-                    help="only time one validity check (StateChecker.valid, float32) of 1 and of 20 states per scene")
+                    help="only time one validity check (StateChecker.valid) of 1 and of 20 states per scene, "
+                         "with each checker backend")
     args = ap.parse_args()
 
     import torch
@@ -74,22 +75,25 @@ def _validity(robot, world, ctrl, cfg, scenes, reps: int = 50):
 
     from tric.runs.planning import StateChecker
 
-    gen = torch.Generator().manual_seed(0)
-    times = {1: [], 20: []}
-    for s in scenes:
-        checker = StateChecker(world, s, ctrl, cfg.margin_fraction, dtype=torch.float32)
-        for B in times:
-            q = robot.lower + torch.rand(B, robot.dof, generator=gen, dtype=torch.float64) * (robot.upper - robot.lower)
-            checker.valid(q)  # warm-up (the scene laid out for B)
-            t = []
-            for _ in range(reps):
-                t0 = time.perf_counter()
-                checker.valid(q)
-                t.append(time.perf_counter() - t0)
-            times[B].append(statistics.median(t) * 1e3)
-    for B, v in times.items():
-        print(f"validity check of {B} state(s): median {statistics.median(v):.2f} ms over {len(scenes)} scenes "
-              f"(per-scene medians {min(v):.2f}-{max(v):.2f} ms)")
+    from tric.runs.planning import CHECKERS
+
+    for backend in CHECKERS:
+        gen = torch.Generator().manual_seed(0)  # the same states for each backend
+        times = {1: [], 20: []}
+        for s in scenes:
+            checker = StateChecker(world, s, ctrl, cfg.margin_fraction, dtype=torch.float32, backend=backend)
+            for B in times:
+                q = robot.lower + torch.rand(B, robot.dof, generator=gen, dtype=torch.float64) * (robot.upper - robot.lower)
+                checker.valid(q)  # warm-up (the scene laid out for B, or built in MuJoCo)
+                t = []
+                for _ in range(reps):
+                    t0 = time.perf_counter()
+                    checker.valid(q)
+                    t.append(time.perf_counter() - t0)
+                times[B].append(statistics.median(t) * 1e3)
+        for B, v in times.items():
+            print(f"{backend:>6}: validity check of {B} state(s): median {statistics.median(v):.3f} ms over "
+                  f"{len(scenes)} scenes (per-scene medians {min(v):.3f}-{max(v):.3f} ms)", flush=True)
 
 
 if __name__ == "__main__":

@@ -50,6 +50,7 @@ from tric.core.control import CONTACT, ControllerConfig, Plan, Rollout, Task, ma
 from tric.core.scenes import batch
 from tric.core.treefk import TreeFK
 
+CHECKERS = ("mujoco", "torch")  # who answers the planner's validity queries (StateChecker)
 PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM", "KPIECE1", "LBKPIECE1", "BKPIECE1")
 
 
@@ -71,6 +72,7 @@ class PlannerConfig:
     resolution: float = 0.03       # rad: max joint change between checked states along a motion
     range: float = 0.0             # rad: the planner's longest extension (setRange; 0: OMPL's default, a fifth of the space's extent)
     hand_space: str = "hull"       # hull: the hand's joints sampled between their start and pre-grasp values; limits: within their limits
+    checker: str = "mujoco"        # validity queries: mujoco (the collision model's capsules and pairs in MuJoCo) or torch
     simplify: float = 0.5          # s of path simplification (0: none)
     track_speed: float = 0.04      # rad per cycle of the reference along the path (max_step is 0.05)
     track_precision: float = 1e3
@@ -120,6 +122,8 @@ class PlannerConfig:
                 raise ValueError(f"planner.{k}={getattr(cfg, k)} must be >= 1")
         if cfg.hand_space not in ("hull", "limits"):
             raise ValueError(f"planner.hand_space={cfg.hand_space!r}: expected 'hull' or 'limits'")
+        if cfg.checker not in CHECKERS:
+            raise ValueError(f"planner.checker={cfg.checker!r}: expected one of {', '.join(CHECKERS)}")
         if cfg.starts > cfg.pool:
             raise ValueError(f"planner.starts={cfg.starts} exceeds planner.pool={cfg.pool}")
         return cfg
@@ -169,13 +173,25 @@ class StateChecker:
     ctrl : ControllerConfig
         For the margins of the pair kinds.
     margin_fraction : float
+    dtype : torch.dtype
+        Of the torch distances (:meth:`clearance`, and :meth:`valid` with ``backend="torch"``).
+    backend : {"torch", "mujoco"}
+        Who answers :meth:`valid`: the torch collision model (:meth:`tric.core.world.World.clearance`,
+        batched), or the same capsules, pairs and thresholds in MuJoCo's collision engine
+        (:class:`tric.core.geometry.mujoco_validity.MujocoValidity`, one C call per state, about
+        a hundred times faster for the planner's one-state queries; the answers agree, see
+        ``tests/test_mujoco_validity.py``). :meth:`clearance` and :meth:`slack` are always torch's.
     """
 
-    def __init__(self, world, scene, ctrl: ControllerConfig, margin_fraction: float, dtype=torch.float64):
-        self.world, self.scene, self.dtype = world, scene, dtype
+    def __init__(self, world, scene, ctrl: ControllerConfig, margin_fraction: float, dtype=torch.float64,
+                 backend: str = "torch"):
+        if backend not in CHECKERS:
+            raise ValueError(f"checker backend {backend!r}: expected one of {', '.join(CHECKERS)}")
+        self.world, self.scene, self.dtype, self.backend = world, scene, dtype, backend
         self.ctrl, self.fraction = ctrl, float(margin_fraction)
         self.lower, self.upper = world.robot.lower.to(torch.float64), world.robot.upper.to(torch.float64)
         self._fns: dict = {}   # batch size -> the world's clearance bound to that many copies of the scene
+        self._mj = None        # the MuJoCo model of the scene, built at the first valid() call
         self.calls = 0         # clearance calls
         self.states = 0        # states checked
 
@@ -198,9 +214,36 @@ class StateChecker:
 
     def valid(self, q: torch.Tensor) -> torch.Tensor:
         """(B,) bool: within the joint limits and every pair at least its (fractional) margin."""
-        q = q.to(torch.float64)
-        inside = ((q >= self.lower - 1e-12) & (q <= self.upper + 1e-12)).all(-1)
-        return inside & (self.slack(q) >= 0.0)
+        return self._valid(q, first=False)
+
+    def all_valid(self, q: torch.Tensor) -> bool:
+        """Whether every configuration of ``q`` (B, 14) is valid (MuJoCo stops at the first that is not)."""
+        return bool(self._valid(q, first=True).all())
+
+    def _valid(self, q: torch.Tensor, first: bool) -> torch.Tensor:
+        if self.backend == "torch":
+            q = q.to(torch.float64)
+            inside = ((q >= self.lower - 1e-12) & (q <= self.upper + 1e-12)).all(-1)
+            return inside & (self.slack(q) >= 0.0)
+        if self._mj is None:
+            from tric.core.geometry.mujoco_validity import MujocoValidity
+
+            c = self.ctrl
+            thr = [self.fraction * m for m in (c.collision_margin, c.target_margin, c.self_margin, c.contact_margin)]
+            self._mj = MujocoValidity(self.world, batch([self.scene], dtype=torch.float64), thr)
+            self._lim = (self.lower.numpy() - 1e-12, self.upper.numpy() + 1e-12)
+        # numpy throughout: one state costs tens of microseconds here, a torch op a few
+        qn = q.detach().to(torch.float64).reshape(-1, self.lower.numel()).numpy()
+        out = ((qn >= self._lim[0]) & (qn <= self._lim[1])).all(-1)
+        self.calls += 1
+        if first and not out.all():
+            return torch.from_numpy(out)
+        idx = np.flatnonzero(out)
+        if len(idx):
+            n0 = self._mj.states
+            out[idx] = self._mj.valid(qn[idx], first)
+            self.states += self._mj.states - n0
+        return torch.from_numpy(out)
 
 
 def interpolate(q0: torch.Tensor, q1: torch.Tensor, resolution: float, include_start: bool = True) -> torch.Tensor:
@@ -438,13 +481,13 @@ class JointPlanner:
         self.motions += 1
         qs = interpolate(q0, q1, self.cfg.resolution, include_start=False)
         if qs.shape[0] <= 4:
-            return bool(self.checker.valid(qs).all())
+            return self.checker.all_valid(qs)
         coarse = torch.zeros(qs.shape[0], dtype=torch.bool)
         coarse[3::4] = True
         coarse[-1] = True
-        if not bool(self.checker.valid(qs[coarse]).all()):
+        if not self.checker.all_valid(qs[coarse]):
             return False
-        return bool(self.checker.valid(qs[~coarse]).all())
+        return self.checker.all_valid(qs[~coarse])
 
     def _state(self, q: torch.Tensor):
         s = self.space.allocState()
@@ -543,8 +586,8 @@ def plan_scene(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConfig,
 def _plan_scene(method, scene, world, ctrl, cfg, q_start):
     _, _, ou = _ompl()
     ou.RNG.setSeed(int(cfg.seed) + 1)  # OMPL's seed must be positive
-    # float32 distances for the planner's checks: ~1e-7 m rounding, far below any margin
-    checker = StateChecker(world, scene, ctrl, cfg.margin_fraction, dtype=torch.float32)
+    # checker torch: float32 distances (~1e-7 m rounding, far below any margin)
+    checker = StateChecker(world, scene, ctrl, cfg.margin_fraction, dtype=torch.float32, backend=cfg.checker)
     gs = goal_postures(method, scene, world, ctrl, cfg, checker)
     if gs.q_goal.shape[0] == 0:
         why = "no collision-free random start near the target" if gs.starts == 0 else \

@@ -1,0 +1,118 @@
+"""MuJoCo's answer to the planner's validity queries (tric.core.geometry.mujoco_validity) against the torch model's."""
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from tric.core.control import CONTACT, ControllerConfig, margins
+from tric.core.geometry.mujoco_validity import MujocoValidity
+from tric.core.scenes import batch, load_scene_set
+from tric.core.world import World
+from tric.methods.teacher.controller import home_posture
+from tric.runs.planning import JointPlanner, PlannerConfig, StateChecker
+
+CTRL = ControllerConfig()
+SETS = ("clutter", "cylinder_test", "validation")  # boxes, cylinders, spheres
+
+
+@pytest.fixture(scope="module")
+def world(robot):
+    return World(robot)
+
+
+def _random(robot, n, seed):
+    g = torch.Generator().manual_seed(seed)
+    return robot.lower + torch.rand(n, robot.dof, generator=g, dtype=torch.float64) * (robot.upper - robot.lower)
+
+
+def _torch_distances(world, scene, q):
+    """(B, P) torch distances of the valid pairs (the pad allowance taken off contact pairs), (P,) kinds."""
+    sb = batch([scene] * q.shape[0], dtype=torch.float64)
+    d, _, kind = world.clearance(q, sb, jacobian=False)
+    valid = world._prepare(sb, q).scene.valid[0]
+    d, kind = d[:, valid], kind[valid]
+    return d - world.pad_allowance * (kind == CONTACT).to(d.dtype), kind
+
+
+def test_capsules_sit_where_the_torch_model_puts_them(robot, world):
+    """MuJoCo's FK of the URDF moves every capsule as the project's FK does (an independent FK check)."""
+    scene = load_scene_set("clutter")[0]
+    mv = MujocoValidity(world, batch([scene]), [0.0] * 4)
+    q = _random(robot, 20, 0)
+    ends = world.collision.capsules(robot.forward_kinematics(q))[0]                    # (B, C, 2, 3)
+    for b in range(q.shape[0]):
+        m = torch.from_numpy(mv.capsule_ends(q[b]))
+        err = torch.minimum((m - ends[b]).abs().amax((1, 2)), (m.flip(1) - ends[b]).abs().amax((1, 2)))
+        assert float(err.max()) < 1e-12
+
+
+@pytest.mark.parametrize("name", SETS)
+def test_pair_distances_agree_with_the_torch_model(robot, world, name):
+    """Every pair of the layout, one MuJoCo geom pair each: separated distances equal to 1e-9 m."""
+    for scene in load_scene_set(name)[:2]:
+        mv = MujocoValidity(world, batch([scene]), [0.0] * 4)
+        q = _random(robot, 40, 1)
+        d, kind = _torch_distances(world, scene, q)
+        assert d.shape[1] == mv.num_pairs and np.array_equal(mv.pair_kind, kind.numpy())
+        checked = 0
+        for b in range(q.shape[0]):
+            mv._forward(q[b].numpy())
+            for p, (g1, g2) in enumerate(mv.pair_geoms):
+                want = float(d[b, p])
+                if 0.0 < want < 0.1:
+                    got = mujoco.mj_geomDistance(mv.model, mv.data, int(g1), int(g2), 0.2, None)
+                    assert abs(got - want) < 1e-9, (scene.name, p, int(kind[p]), got, want)
+                    checked += 1
+        assert checked > 1000
+
+
+@pytest.mark.parametrize("name", SETS)
+def test_validity_agrees_near_the_boundary(robot, world, name):
+    """Random states and states along motions between valid and invalid ones (many within mm of a
+    threshold): MuJoCo's valid() equals the torch model's wherever the torch slack is beyond 1e-6 m."""
+    frac = 0.5
+    q_home = home_posture(robot=robot)
+    for scene in load_scene_set(name)[:3]:
+        ch = StateChecker(world, scene, CTRL, frac)
+        mj = StateChecker(world, scene, CTRL, frac, backend="mujoco")
+        q = torch.cat([_random(robot, 150, 2), q_home + 0.3 * torch.randn(150, robot.dof, generator=torch.Generator().manual_seed(4),
+                                                                          dtype=torch.float64)])
+        q = torch.minimum(torch.maximum(q, robot.lower), robot.upper)
+        ok = ch.valid(q)
+        assert 0 < int(ok.sum()) < q.shape[0]
+        good, bad = q[ok][:10], q[~ok][:10]
+        t = torch.linspace(0, 1, 21, dtype=torch.float64).view(1, -1, 1)
+        lines = (good.unsqueeze(1) + t * (bad[: good.shape[0]] - good).unsqueeze(1)).reshape(-1, robot.dof)
+        q = torch.cat([q, lines])
+        d, kind = ch.clearance(q)
+        slack = (d - frac * margins(kind, CTRL, d)).amin(-1)
+        want, got = ch.valid(q), mj.valid(q)
+        clear = slack.abs() > 1e-6
+        assert torch.equal(got[clear], want[clear])
+        assert int((slack.abs() < 5e-3).sum()) > 10  # the boundary was probed
+        assert mj.all_valid(q[want][:5]) and not mj.all_valid(q)
+
+
+def test_joint_limits_and_the_ompl_callback(robot, world):
+    scene = load_scene_set("clutter")[0]
+    mj = StateChecker(world, scene, CTRL, 0.5, backend="mujoco")
+    out = home_posture().clone()
+    out[1] = robot.upper[1] + 0.01
+    assert not bool(mj.valid(out.unsqueeze(0))[0]) and not mj.all_valid(out.unsqueeze(0))
+    jp = JointPlanner(mj, PlannerConfig(name="ompl"))
+    q = _random(robot, 10, 5)
+    for i in range(10):
+        assert jp._valid(jp._state(q[i])) == bool(mj.valid(q[i:i + 1])[0])
+
+
+def test_bad_input_gets_one_clear_error(robot, world):
+    scenes = load_scene_set("clutter")[:2]
+    with pytest.raises(ValueError, match="one scene"):
+        MujocoValidity(world, batch(scenes), [0.0] * 4)
+    with pytest.raises(ValueError, match="one per pair kind"):
+        MujocoValidity(world, batch(scenes[:1]), [0.0] * 3)
+    with pytest.raises(ValueError, match="checker backend 'ode'"):
+        StateChecker(world, scenes[0], CTRL, 0.5, backend="ode")
+    with pytest.raises(ValueError, match="planner.checker='ode'"):
+        PlannerConfig.from_dict({"name": "ompl", "checker": "ode"})
