@@ -1,6 +1,6 @@
 """Planning time of the global planner (tric.runs.planning) per clutter scene, on one core.
 
-    python benchmarks/bench_planning.py [--checkpoint RUN_DIR] [--scenes clutter] [--json out.json]
+    python benchmarks/bench_planning.py [--checkpoint RUN_DIR] [--scenes clutter] [--checker torch] [--json out.json]
 
 For each scene of the set: the goal postures (batched descents of the method's cost) and the
 OMPL search with simplification, as ``planner=ompl`` runs them (``conf/planner/ompl.yaml``),
@@ -13,6 +13,7 @@ scene. The method is the teacher, or a trained run with ``--checkpoint``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import statistics
@@ -24,6 +25,8 @@ def main():
     ap.add_argument("--checkpoint", default=None, help="a training run directory (default: the teacher)")
     ap.add_argument("--scenes", default="clutter")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--checker", default=None, choices=("mujoco", "torch"),
+                    help="the validity backend (default: conf/planner/ompl.yaml's); torch is the reference")
     ap.add_argument("--validity", action="store_true",
                     help="only time one validity check (StateChecker.valid) of 1 and of 20 states per scene, "
                          "with each checker backend")
@@ -44,9 +47,11 @@ def main():
     world = World(robot)
     ctrl = ControllerConfig()
     cfg = PlannerConfig.shipped("ompl")
+    if args.checker is not None:
+        cfg = dataclasses.replace(cfg, checker=args.checker)
     method = TeacherMethod(robot) if args.checkpoint is None else controller_from_checkpoint(args.checkpoint, robot)[0]
     print(f"load average before: {os.getloadavg()[0]:.2f}; method {method.name}; {cfg.algorithm}, "
-          f"time limit {cfg.time_limit} CPU s, {cfg.starts} starts", flush=True)
+          f"time limit {cfg.time_limit} CPU s, {cfg.starts} starts, checker {cfg.checker}", flush=True)
     if args.validity:
         _validity(robot, world, ctrl, cfg, load_scene_set(args.scenes))
         return
@@ -66,7 +71,7 @@ def main():
           f"paths {sum(r['found'] for r in rows)}/{len(rows)}; load average after: {os.getloadavg()[0]:.2f}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"rows": rows, "median": med, "method": method.name}, f, indent=2)
+            json.dump({"rows": rows, "median": med, "method": method.name, "checker": cfg.checker}, f, indent=2)
 
 
 def _validity(robot, world, ctrl, cfg, scenes, reps: int = 50):

@@ -1,5 +1,6 @@
-"""``train.threads``: TRIC's L-BFGS on more threads gives the same fit bit for bit, and the setting
-resolves to the available cores in a single run (1 in a sweep)."""
+"""``train.threads``: one thread by default; null resolves to the available cores in a single run (1 in a
+sweep); another thread count can change the fit (its products sum in another order), so it is part of
+the fit cache key."""
 
 from __future__ import annotations
 
@@ -7,31 +8,6 @@ import pytest
 import torch
 
 from tric.methods.base import TrainConfig, intra_op_threads
-from tric.methods.tric.fit import train_cost
-from tric.methods.tric.loss import Steps
-
-
-def _steps(S=540, M=120, D=60, n=14):
-    g = torch.Generator().manual_seed(0)
-    y = torch.rand(S, D, generator=g, dtype=torch.float64)
-    return Steps(y=y, J=0.1 * torch.randn(S, D, n, generator=g, dtype=torch.float64),
-                 dq=0.01 * torch.randn(S, n, generator=g, dtype=torch.float64),
-                 y_noise=y.unsqueeze(1) + 0.05 * torch.randn(S, M, D, generator=g, dtype=torch.float64),
-                 eps=torch.rand(S, M, generator=g, dtype=torch.float64),
-                 demo=torch.arange(S) // 20, t=torch.arange(S) % 20 + 1)
-
-
-def test_lbfgs_fit_is_the_same_bit_for_bit_on_two_threads():
-    steps = _steps()  # S * M = 64,800 samples: the products and sums take their parallel paths
-    fits = {}
-    for threads in (1, 2):
-        with intra_op_threads(threads):
-            assert torch.get_num_threads() == threads
-            fits[threads] = train_cost(steps, 10, iterations=8, seed=3)
-    (a, ha), (b, hb) = fits[1], fits[2]
-    for (name, p), q in zip(a.named_parameters(), b.parameters()):
-        assert torch.equal(p, q), name
-    assert ha["objective"] == hb["objective"]
 
 
 def test_intra_op_threads_restores_the_setting():
@@ -50,14 +26,15 @@ def test_intra_op_threads_restores_the_setting():
 def test_train_threads_resolution_and_checks():
     from tric.runs.settings import available_cores, training_threads
 
-    assert training_threads(TrainConfig()).threads == available_cores()  # a single run (no Hydra sweep here)
+    assert TrainConfig().threads == 1 and TrainConfig.from_dict({}).threads == 1
+    assert training_threads(TrainConfig(threads=None)).threads == available_cores()  # a single run (no Hydra sweep here)
     assert training_threads(TrainConfig(threads=1)).threads == 1
     assert training_threads(None) is None
     with pytest.raises(ValueError, match="train.threads"):
         TrainConfig.from_dict({"threads": 0})
 
 
-def test_threads_are_no_part_of_the_fit_cache_key(tmp_path):
+def test_threads_are_part_of_the_fit_cache_key(tmp_path):
     from hydra import compose, initialize_config_dir
 
     from tric.core.paths import conf_dir
@@ -66,8 +43,10 @@ def test_threads_are_no_part_of_the_fit_cache_key(tmp_path):
 
     robot = Robot.load()
     paths = []
-    for extra in ([], ["train.threads=1"], ["train.threads=2"]):
+    for extra in ([], ["train.threads=1"], ["train.threads=2"], ["train.threads=null"]):
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             cfg = compose("config", overrides=[f"data.cache_dir={tmp_path}", *extra])
+        assert cfg.train.threads == (1 if not extra else {"1": 1, "2": 2, "null": None}[extra[0].split("=")[1]])
         paths.append(fit_cache_path(cfg, robot))
-    assert paths[0] == paths[1] == paths[2]
+    assert paths[0] == paths[1]  # the default is one thread
+    assert len({paths[1], paths[2], paths[3]}) == 3

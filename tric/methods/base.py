@@ -67,7 +67,7 @@ class TrainConfig:
     offending_rounds: int = 0    # TRIC: retrain with the controller's rollouts as extra samples
     offending_states: int = 10   # rollout states per scene added in each round
     cache: bool = False          # reuse an identical earlier fit (tric.runs.fitting.fit_cache_path)
-    threads: int | None = None   # torch threads of the optimiser's large products (None: the run's; tric.runs.settings resolves null)
+    threads: int | None = 1      # torch threads of the optimiser's large products (None: the cores; tric.runs.settings resolves null)
 
     @classmethod
     def from_dict(cls, d) -> "TrainConfig":
@@ -85,9 +85,10 @@ class TrainConfig:
 def intra_op_threads(n: int | None):
     """torch's intra-op threads set to ``n`` (None: unchanged) inside the block, restored after.
 
-    For a method's optimiser: its large matrix products and reductions give the same numbers bit
-    for bit with any thread count (``tests/test_training_threads.py``), while the controller's
-    rollouts, many small batched steps, keep the run's own setting.
+    For a method's optimiser (``train.threads``), while the controller's rollouts, many small
+    batched steps, keep the run's own setting. A product split over more threads may sum in
+    another order: the fit can differ in its last bits, and an L-BFGS run amplifies that, so
+    ``train.threads`` is part of the fit cache key.
     """
     before = torch.get_num_threads()
     if n is not None and int(n) != before:

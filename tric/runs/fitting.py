@@ -112,7 +112,8 @@ def fit_cache_path(s, robot, dcfg=None, spec=None) -> Path:
     """Where ``train.cache`` keeps the fit of these settings: ``<data.cache_dir>/fit-<key>.pt``.
 
     The key hashes everything a fit depends on: the data set's cache key, the demonstrations
-    used and ``data.M``, the ``model``, ``features``, ``loss``, ``train`` and ``control`` settings, the
+    used and ``data.M``, the ``model``, ``features``, ``loss``, ``train`` (``train.threads`` included:
+    another thread count can give another fit) and ``control`` settings, the
     seed, every source file the training can reach (:data:`tric.runs.provenance.FIT_ROOTS`) and
     the torch version. Evaluation settings are not part of it: sweeps that train the same model
     and score it on different scenes (Fig. 7) train once. ``spec``: :func:`tric.runs.training_data.data_spec`
@@ -124,7 +125,7 @@ def fit_cache_path(s, robot, dcfg=None, spec=None) -> Path:
     dcfg = dcfg if dcfg is not None else s.data
     _, _, used, data_key, _ = spec if spec is not None else data_spec(s, robot)
     raw = s.raw
-    train_cfg = {k: v for k, v in raw["train"].items() if k not in ("cache", "threads")}  # neither changes the fit
+    train_cfg = {k: v for k, v in raw["train"].items() if k != "cache"}  # threads stay: they can change the fit
     parts = {"data": data_key, "used": [sc.name for sc in used], "M": dcfg.M, "model": raw["model"],
              "features": raw.get("features", {}),
              "loss": raw["loss"], "train": train_cfg, "control": raw["control"], "seed": int(s.seed),

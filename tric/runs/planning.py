@@ -19,9 +19,13 @@ might be used in a global planner to avoid local minima." This module is that pl
 2. **A joint-space path** (:class:`JointPlanner`) from the home posture to a pre-grasp with
    OMPL (LBKPIECE1 by default: lazy bi-directional KPIECE, which checks a motion only once it lies
    on a candidate path; any geometric planner by name), the project's collision model
-   (:class:`tric.core.world.World`) as the state-validity checker and a batched motion checker (all
-   states interpolated along a motion at ``resolution`` rad in one clearance call), then OMPL's
-   path simplification.
+   (:class:`tric.core.world.World`: its capsules, pairs and margins) as the state-validity
+   checker and a motion checker (the states interpolated along a motion at ``resolution`` rad,
+   every fourth first), then OMPL's path simplification. The validity queries go to MuJoCo's
+   collision engine by default (``planner.checker: mujoco``,
+   :mod:`tric.core.geometry.mujoco_validity`: the same capsules and pairs as MuJoCo geoms,
+   ~0.05 ms a state) or to the batched torch model (``torch``, ~5 ms a state); the two answer
+   alike (``tests/test_mujoco_validity.py``).
 3. **Execution** (:class:`PlannedMethod`): one rollout of the controller core per scene batch.
    Until a scene's switch cycle the controller tracks the path (a joint-space task towards a
    reference that moves along the densely interpolated path at ``track_speed`` rad per cycle);
@@ -437,8 +441,8 @@ class JointPlanner:
     Parameters
     ----------
     checker : StateChecker
-        State validity; the motion checker interpolates at ``cfg.resolution`` and checks all
-        states of a motion in one batched call.
+        State validity; the motion checker interpolates at ``cfg.resolution`` and checks the
+        states of a motion in two calls (every fourth state first).
     cfg : PlannerConfig
     lower, upper : (n,) tensors or None
         The sampled joint ranges (default: the joint limits); :func:`search_bounds` narrows the hand's.
@@ -475,8 +479,8 @@ class JointPlanner:
     def motion_valid(self, q0: torch.Tensor, q1: torch.Tensor) -> bool:
         """Every state interpolated from ``q0`` to ``q1`` (the end included, the start not) valid.
 
-        Checked in two batched calls: every fourth state first (a motion through an obstacle
-        is usually refused there), then the others.
+        Checked in two calls: every fourth state first (a motion through an obstacle is usually
+        refused there), then the others; the MuJoCo checker stops at the first invalid state.
         """
         self.motions += 1
         qs = interpolate(q0, q1, self.cfg.resolution, include_start=False)
