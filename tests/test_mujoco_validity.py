@@ -94,6 +94,28 @@ def test_validity_agrees_near_the_boundary(robot, world, name):
         assert mj.all_valid(q[want][:5]) and not mj.all_valid(q)
 
 
+def test_a_second_robot_with_a_mimic_finger():
+    """The Panda (8 joints, a mimicked finger): the same capsules and answers as its torch model."""
+    from tric.core.robot import Robot
+
+    panda = Robot.load(description="panda")
+    w = World(panda)
+    scene = load_scene_set("clutter")[0]
+    ch, mj = StateChecker(w, scene, CTRL, 0.5), StateChecker(w, scene, CTRL, 0.5, backend="mujoco")
+    q = _random(panda, 300, 6)
+    ends = w.collision.capsules(panda.forward_kinematics(q[:3]))[0]
+    d, kind = ch.clearance(q)
+    slack = (d - 0.5 * margins(kind, CTRL, d)).amin(-1)
+    want, got = ch.valid(q), mj.valid(q)
+    assert 0 < int(want.sum()) < q.shape[0]
+    assert torch.equal(got[slack.abs() > 1e-6], want[slack.abs() > 1e-6])
+    mv = MujocoValidity(w, batch([scene]), [0.0] * 4)
+    for b in range(3):
+        m = torch.from_numpy(mv.capsule_ends(q[b]))
+        err = torch.minimum((m - ends[b]).abs().amax((1, 2)), (m.flip(1) - ends[b]).abs().amax((1, 2)))
+        assert float(err.max()) < 1e-12
+
+
 def test_joint_limits_and_the_ompl_callback(robot, world):
     scene = load_scene_set("clutter")[0]
     mj = StateChecker(world, scene, CTRL, 0.5, backend="mujoco")

@@ -111,7 +111,6 @@ class MujocoValidity:
         eps = 1e-3  # report contacts a little beyond the threshold; the test below is exact
         for g1, g2, kind in pairs:
             spec.add_pair(geomname1=g1, geomname2=g2, margin=max(thr[kind], 0.0) + eps, gap=0.0)
-        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
         self.model = model = spec.compile()
         self.data = mujoco.MjData(model)
         G = model.ngeom
@@ -131,6 +130,7 @@ class MujocoValidity:
                 mimic.append((model.jnt_qposadr[j1], model.jnt_qposadr[j2], model.eq_data[e][0], model.eq_data[e][1]))
         self._mimic = mimic
         self._capsule_geoms = np.array([model.geom(n).id for n in caps])
+        self._full = int(mujoco.mjtWarning.mjWARN_CONTACTFULL)
         self.states = 0
 
     def _forward(self, q: np.ndarray) -> None:
@@ -153,6 +153,9 @@ class MujocoValidity:
         for b in range(q.shape[0]):  # one C call per state: MuJoCo has no batched collision query
             self._forward(q[b])
             collide(m, d)
+            if d.warning[self._full].number:  # contacts were dropped: an answer could be wrong
+                raise RuntimeError(f"MuJoCo validity: the contact buffer overflowed ({d.ncon} contacts); "
+                                   "use planner.checker=torch")
             self.states += 1
             n = d.ncon
             if n:
