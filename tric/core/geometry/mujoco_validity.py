@@ -19,8 +19,9 @@ One state costs ``mj_kinematics`` + ``mj_collision`` (tens of microseconds; a bo
 test discards far pairs before any narrow phase). The answers agree with the torch model's up to
 the engines' accuracy: capsule-capsule, -sphere and -plane distances are exact in both,
 capsule-box and -cylinder are MuJoCo's convex colliders against the torch model's line search
-(``tests/test_mujoco_validity.py`` measures the agreement on random states of every clutter
-scene). It has no gradient: the controllers keep the torch model.
+(``tests/test_mujoco_validity.py`` measures the agreement on random states and along motions
+across thresholds, in clutter, cylinder and sphere scenes, for both bundled robots). It has no
+gradient: the controllers keep the torch model.
 """
 
 from __future__ import annotations
