@@ -13,7 +13,7 @@ start_radius: 0.25       # m: starts have the palm between the nearest pre_dista
 margin_fraction: 0.5     # a valid state keeps every pair at this fraction of the controller's margin of its kind
 resolution: 0.03         # rad: the motion checker's largest joint change between checked states
 hand_space: hull         # hull: the search samples the hand's joints only between their start and pre-grasp values (+-0.05 rad); limits: the whole range
-checker: mujoco          # who answers the validity queries: mujoco (the collision model's capsules, pairs and thresholds in MuJoCo's engine, ~40 us a state) or torch (the batched torch model, ~5 ms a state)
+checker: mujoco          # who answers the validity queries: mujoco (the collision model's capsules, pairs and thresholds in MuJoCo's engine, ~0.09 ms a state) or torch (the batched torch model, ~5 ms a state)
 range: 0.0               # rad: the longest extension of the search (0: OMPL's default, a fifth of the space's extent)
 simplify: 0.5            # s of OMPL path simplification (0: none)
 track_speed: 0.04        # rad per cycle of the tracking reference along the path (the velocity limit is 0.05)

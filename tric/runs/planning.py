@@ -24,7 +24,7 @@ might be used in a global planner to avoid local minima." This module is that pl
    every fourth first), then OMPL's path simplification. The validity queries go to MuJoCo's
    collision engine by default (``planner.checker: mujoco``,
    :mod:`tric.core.geometry.mujoco_validity`: the same capsules and pairs as MuJoCo geoms,
-   ~0.05 ms a state) or to the batched torch model (``torch``, ~5 ms a state); the two answer
+   ~0.09 ms a state) or to the batched torch model (``torch``, ~5 ms a state); the two answer
    alike (``tests/test_mujoco_validity.py``).
 3. **Execution** (:class:`PlannedMethod`): one rollout of the controller core per scene batch.
    Until a scene's switch cycle the controller tracks the path (a joint-space task towards a
