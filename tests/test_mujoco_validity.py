@@ -138,3 +138,18 @@ def test_bad_input_gets_one_clear_error(robot, world):
         StateChecker(world, scenes[0], CTRL, 0.5, backend="ode")
     with pytest.raises(ValueError, match="planner.checker='ode'"):
         PlannerConfig.from_dict({"name": "ompl", "checker": "ode"})
+
+
+def test_a_urdf_mujoco_cannot_read_gets_one_clear_error(robot, tmp_path):
+    """The robot loads (yourdfpy), MuJoCo cannot read its file: one ValueError naming the file and the fallback."""
+    import shutil
+
+    from tric.core.robot import Robot
+
+    path = tmp_path / "robot.urdf"
+    shutil.copy(robot.path, path)
+    r = Robot.load(path)
+    w = World(r)
+    path.write_text("<robot name='broken'><link name='x'></robot>")  # MuJoCo reads the file when it builds
+    with pytest.raises(ValueError, match=r"MuJoCo cannot load .*robot\.urdf.*planner\.checker=torch"):
+        MujocoValidity(w, batch(load_scene_set("clutter")[:1]), [0.0] * 4)

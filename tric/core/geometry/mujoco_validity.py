@@ -34,6 +34,10 @@ import torch
 from tric.core.control import CONTACT, SCENE, SELF, TARGET
 
 
+def _one_line(exc: Exception) -> str:
+    return " ".join(str(exc).split())
+
+
 class MujocoValidity:
     """Validity of joint configurations in one scene, by MuJoCo, with the torch model's pairs and thresholds.
 
@@ -66,7 +70,11 @@ class MujocoValidity:
         if len(thr) != 4:
             raise ValueError(f"thresholds: one per pair kind (4), got {len(thr)}")
         thr[CONTACT] -= world.pad_allowance
-        spec = mujoco.MjSpec.from_file(str(path))
+        try:
+            spec = mujoco.MjSpec.from_file(str(path))
+        except Exception as exc:  # MuJoCo's own message, e.g. a mesh it cannot find
+            raise ValueError(f"MuJoCo validity: MuJoCo cannot load {path}: {_one_line(exc)} "
+                             "(planner.checker=torch answers the same queries without MuJoCo)") from None
         spec.compiler.fusestatic = False
         missing = [j for j in robot.joint_names if j not in [x.name for x in spec.joints]]
         if missing:
@@ -112,7 +120,11 @@ class MujocoValidity:
         eps = 1e-3  # report contacts a little beyond the threshold; the test below is exact
         for g1, g2, kind in pairs:
             spec.add_pair(geomname1=g1, geomname2=g2, margin=max(thr[kind], 0.0) + eps, gap=0.0)
-        self.model = model = spec.compile()
+        try:
+            self.model = model = spec.compile()
+        except Exception as exc:
+            raise ValueError(f"MuJoCo validity: the scene's MuJoCo model of {path} does not compile: {_one_line(exc)} "
+                             "(planner.checker=torch answers the same queries without MuJoCo)") from None
         self.data = mujoco.MjData(model)
         G = model.ngeom
         self._thr = np.full((G, G), np.inf)  # threshold of each geom pair (inf: no pair)
