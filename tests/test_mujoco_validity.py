@@ -1,13 +1,17 @@
 """MuJoCo's answer to the planner's validity queries (tric.core.geometry.mujoco_validity) against the torch model's."""
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
 import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from tric.core.control import CONTACT, ControllerConfig, margins
 from tric.core.geometry.mujoco_validity import MujocoValidity
-from tric.core.scenes import batch, load_scene_set
+from tric.core.scenes import Scene, Shape, batch, load_scene_set
 from tric.core.world import World
 from tric.methods.teacher.controller import home_posture
 from tric.runs.planning import JointPlanner, PlannerConfig, StateChecker
@@ -153,3 +157,43 @@ def test_a_urdf_mujoco_cannot_read_gets_one_clear_error(robot, tmp_path):
     path.write_text("<robot name='broken'><link name='x'></robot>")  # MuJoCo reads the file when it builds
     with pytest.raises(ValueError, match=r"MuJoCo cannot load .*robot\.urdf.*planner\.checker=torch"):
         MujocoValidity(w, batch(load_scene_set("clutter")[:1]), [0.0] * 4)
+
+
+_SHAPES = st.sampled_from(["sphere", "box", "cylinder"])
+_DIMS = st.tuples(*[st.floats(0.02, 0.25)] * 3)
+_POS = st.tuples(st.floats(0.2, 0.8), st.floats(-0.5, 0.5), st.floats(0.05, 0.8))
+_RPY = st.tuples(*[st.floats(-math.pi, math.pi)] * 3)
+
+
+def _shape(kind, dims, pos, rpy):
+    if kind == "sphere":
+        return Shape.sphere(dims[0], pos, rpy)
+    if kind == "box":
+        return Shape.box(dims, pos, rpy)
+    return Shape.cylinder(dims[0], dims[1], pos, rpy)
+
+
+@settings(max_examples=15, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(obstacles=st.lists(st.tuples(_SHAPES, _DIMS, _POS, _RPY), min_size=1, max_size=3),
+       target=st.tuples(_SHAPES, _DIMS, _POS, _RPY), seed=st.integers(0, 2**16))
+def test_random_scenes_agree(robot, world, obstacles, target, seed):
+    """Any sphere, box or cylinder, sized and turned at random (the size and pose conventions of the
+    conversion): every separated pair distance as the torch model's, validity as the torch model's."""
+    scene = Scene("random", _shape(*target), tuple(_shape(*o) for o in obstacles))
+    mv = MujocoValidity(world, batch([scene]), [0.0] * 4)
+    q = _random(robot, 8, seed)
+    d, kind = _torch_distances(world, scene, q)
+    assert d.shape[1] == mv.num_pairs
+    for b in range(q.shape[0]):
+        mv._forward(q[b].numpy())
+        for p, (g1, g2) in enumerate(mv.pair_geoms):
+            want = float(d[b, p])
+            if 1e-4 < want < 0.1:
+                got = mujoco.mj_geomDistance(mv.model, mv.data, int(g1), int(g2), 0.2, None)
+                assert abs(got - want) < 1e-6, (p, int(kind[p]), got, want)
+    ch, mj = StateChecker(world, scene, CTRL, 0.5), StateChecker(world, scene, CTRL, 0.5, backend="mujoco")
+    dd, kk = ch.clearance(q)
+    slack = (dd - 0.5 * margins(kk, CTRL, dd)).amin(-1)
+    clear = slack.abs() > 1e-6
+    assert torch.equal(mj.valid(q)[clear], ch.valid(q)[clear])
