@@ -183,7 +183,7 @@ class StateChecker:
         Who answers :meth:`valid`: the torch collision model (:meth:`tric.core.world.World.clearance`,
         batched), or the same capsules, pairs and thresholds in MuJoCo's collision engine
         (:class:`tric.core.geometry.mujoco_validity.MujocoValidity`, one C call per state, about
-        a hundred times faster for the planner's one-state queries; the answers agree, see
+        60 times faster for the planner's one-state queries (BENCHMARKS.md); the answers agree, see
         ``tests/test_mujoco_validity.py``). :meth:`clearance` and :meth:`slack` are always torch's.
     """
 
