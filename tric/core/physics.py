@@ -52,7 +52,7 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from tric.core.geometry import BOX, CYLINDER
+from tric.core import mujoco_scene as mjs
 
 PUSH_DIRECTIONS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
 
@@ -145,46 +145,14 @@ def closing_directions(robot, q: np.ndarray, eps: float = 1e-5) -> np.ndarray:
     return (sign * closing).numpy()
 
 
-def _quat(R: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    qv = np.zeros(4)
-    mujoco.mju_mat2Quat(qv, np.ascontiguousarray(R, dtype=np.float64).reshape(9))
-    return qv
-
-
-def _shape(code: int, size: np.ndarray):
-    """MuJoCo geom type and size from a project primitive (``tric.core.geometry`` conventions)."""
-    import mujoco
-
-    if code == BOX:
-        return mujoco.mjtGeom.mjGEOM_BOX, [size[0] / 2, size[1] / 2, size[2] / 2]
-    if code == CYLINDER:
-        return mujoco.mjtGeom.mjGEOM_CYLINDER, [size[0], size[1] / 2, 0.0]
-    return mujoco.mjtGeom.mjGEOM_SPHERE, [size[0], 0.0, 0.0]
-
-
 class HoldModel:
     """The robot's MuJoCo spec, compiled per scene with its target and obstacles."""
 
     def __init__(self, robot, cfg: PhysicsConfig = PhysicsConfig()):
-        import mujoco
-
         self.robot = robot
         self.cfg = cfg
         self.urdf_path = str(robot.path)
-        from pathlib import Path
-
-        if not Path(self.urdf_path).is_file():
-            raise ValueError(f"physics: the robot must be loaded from a URDF file (got {self.urdf_path!r})")
-        spec = mujoco.MjSpec.from_file(self.urdf_path)
-        self._check_spec(spec)
-
-    def _check_spec(self, spec):
-        names = [j.name for j in spec.joints]
-        missing = [j for j in self.robot.joint_names if j not in names]
-        if missing:
-            raise ValueError(f"physics: MuJoCo's model of {self.urdf_path} lacks the joints {missing}")
+        mjs.robot_spec(robot, "physics")  # the file's checks, once, before any scene
 
     def build(self, target_code: int, target_pose: np.ndarray, target_size: np.ndarray,
               obstacles: Sequence[tuple] = ()):
@@ -192,8 +160,7 @@ class HoldModel:
         import mujoco
 
         cfg = self.cfg
-        spec = mujoco.MjSpec.from_file(self.urdf_path)
-        spec.compiler.fusestatic = False  # keep the landmark bodies (palm centre, tips)
+        spec = mjs.robot_spec(self.robot, "physics")  # static bodies kept: the landmark bodies (palm centre, tips)
         spec.option.timestep = cfg.timestep
         spec.option.gravity = [0.0, 0.0, 0.0]  # switched on after closing
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -216,11 +183,11 @@ class HoldModel:
         table = world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2.0, 2.0, 0.01], pos=[0, 0, 0.0])
         table.contype, table.conaffinity, table.name = 0, 1, "table"
         for k, (code, pose, size) in enumerate(obstacles):
-            gt, gs = _shape(int(code), np.asarray(size, dtype=float))
-            og = world.add_geom(type=gt, size=gs, pos=pose[:3, 3].tolist(), quat=_quat(pose[:3, :3]).tolist())
+            gt, gs = mjs.geom(int(code), np.asarray(size, dtype=float))
+            og = world.add_geom(type=gt, size=gs, pos=pose[:3, 3].tolist(), quat=mjs.quat(pose[:3, :3]).tolist())
             og.contype, og.conaffinity, og.name = 0, 1, f"obstacle_{k}"
-        gt, gs = _shape(int(target_code), np.asarray(target_size, dtype=float))
-        body = world.add_body(name="target", pos=target_pose[:3, 3].tolist(), quat=_quat(target_pose[:3, :3]).tolist())
+        gt, gs = mjs.geom(int(target_code), np.asarray(target_size, dtype=float))
+        body = world.add_body(name="target", pos=target_pose[:3, 3].tolist(), quat=mjs.quat(target_pose[:3, :3]).tolist())
         body.add_freejoint(name="target_free")
         tg = body.add_geom(type=gt, size=gs, mass=cfg.object_mass, name="target_geom")
         tg.friction = [cfg.friction, cfg.torsion, 0.0001]
@@ -306,12 +273,7 @@ def initial_data(model, ids, q: np.ndarray):
     import mujoco
 
     data = mujoco.MjData(model)
-    data.qpos[ids["qadr"]] = q
-    for e in range(model.neq):  # q_mimic = c0 + c1 q_leader
-        if model.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT:
-            j1, j2 = model.eq_obj1id[e], model.eq_obj2id[e]
-            c = model.eq_data[e]
-            data.qpos[model.jnt_qposadr[j1]] = c[0] + c[1] * data.qpos[model.jnt_qposadr[j2]]
+    mjs.set_posture(data, ids["qadr"], mjs.mimic_joints(model), q)
     mujoco.mj_forward(model, data)
     return data
 
@@ -411,7 +373,7 @@ def hold_test(robot, q, sb, cfg: PhysicsConfig = PhysicsConfig(), record: bool =
     out = []
     for i in range(len(sb)):  # one MuJoCo scene each: scenes differ in their bodies
         model, ids = holder.build(int(sb.target_code[i]), sb.target_pose[i].detach().cpu().double().numpy(),
-                                  sb.target_size[i].detach().cpu().double().numpy(), _obstacles(sb, i))
+                                  sb.target_size[i].detach().cpu().double().numpy(), mjs.obstacles(sb, i))
         out.append(simulate(model, ids, qn[i], dirs[i], cfg, record))
     return out
 
@@ -438,7 +400,7 @@ def assess(robot, q, sb, cfg: PhysicsConfig = PhysicsConfig(), physics: bool = T
     size = sb.target_size.detach().cpu().double().numpy()
     out = []
     for i in range(len(sb)):  # one MuJoCo scene each: scenes differ in their bodies
-        model, ids = holder.build(int(code[i]), pose[i], size[i], _obstacles(sb, i))
+        model, ids = holder.build(int(code[i]), pose[i], size[i], mjs.obstacles(sb, i))
         data = initial_data(model, ids, qn[i])
         p, n, _ = gq.grasp_contacts(model, data, ids["finger_geoms"], ids["target_geom"], int(code[i]),
                                     pose[i], size[i])
@@ -452,11 +414,3 @@ def assess(robot, q, sb, cfg: PhysicsConfig = PhysicsConfig(), physics: bool = T
                 row["_hold"] = r
         out.append(row)
     return out
-
-
-def _obstacles(sb, i: int) -> list:
-    valid = sb.obstacle_valid[i].cpu().numpy()
-    code = sb.obstacle_code[i].cpu().numpy()
-    pose = sb.obstacle_pose[i].detach().cpu().double().numpy()
-    size = sb.obstacle_size[i].detach().cpu().double().numpy()
-    return [(code[k], pose[k], size[k]) for k in range(len(valid)) if valid[k]]

@@ -35,11 +35,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from tric.core import mujoco_scene as mjs
 from tric.core.control import CONTACT, SCENE, SELF, TARGET
-
-
-def _one_line(exc: Exception) -> str:
-    return " ".join(str(exc).split())
 
 
 class MujocoValidity:
@@ -60,29 +57,18 @@ class MujocoValidity:
     def __init__(self, world, sb, thresholds):
         import mujoco
 
-        from tric.core.physics import _obstacles, _quat, _shape
-
         if len(sb.names) != 1:
             raise ValueError(f"MujocoValidity holds one scene, got a batch of {len(sb.names)}")
         robot = world.robot
         path = Path(str(robot.path))
-        if not path.is_file():
-            raise ValueError(f"MuJoCo validity: the robot must be loaded from a URDF file (got {str(path)!r})")
         self._mj = mujoco
         cm = world.collision
         thr = [float(t) for t in thresholds]
         if len(thr) != 4:
             raise ValueError(f"thresholds: one per pair kind (4), got {len(thr)}")
         thr[CONTACT] -= world.pad_allowance
-        try:
-            spec = mujoco.MjSpec.from_file(str(path))
-        except Exception as exc:  # MuJoCo's own message, e.g. a mesh it cannot find
-            raise ValueError(f"MuJoCo validity: MuJoCo cannot load {path}: {_one_line(exc)} "
-                             "(planner.checker=torch answers the same queries without MuJoCo)") from None
-        spec.compiler.fusestatic = False
-        missing = [j for j in robot.joint_names if j not in [x.name for x in spec.joints]]
-        if missing:
-            raise ValueError(f"MuJoCo validity: MuJoCo's model of {path} lacks the joints {missing}")
+        fallback = " (planner.checker=torch answers the same queries without MuJoCo)"
+        spec = mjs.robot_spec(robot, "MuJoCo validity", hint=fallback)
         for g in spec.geoms:  # the URDF's own geometry: not part of the collision model
             g.contype, g.conaffinity = 0, 0
         ends = cm.ends_local64.numpy()
@@ -107,15 +93,15 @@ class MujocoValidity:
         table = world_body.add_geom(name="tric_table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0],
                                     contype=0, conaffinity=0)
         obstacles = []
-        for k, (code, pose, size) in enumerate(_obstacles(sb, 0)):
-            gt, gs = _shape(int(code), np.asarray(size, dtype=float))
+        for k, (code, pose, size) in enumerate(mjs.obstacles(sb, 0)):
+            gt, gs = mjs.geom(int(code), np.asarray(size, dtype=float))
             world_body.add_geom(name=f"tric_obstacle_{k}", type=gt, size=gs, pos=pose[:3, 3].tolist(),
-                                quat=_quat(pose[:3, :3]).tolist(), contype=0, conaffinity=0)
+                                quat=mjs.quat(pose[:3, :3]).tolist(), contype=0, conaffinity=0)
             obstacles.append(f"tric_obstacle_{k}")
         tpose = sb.target_pose[0].detach().double().numpy()
-        gt, gs = _shape(int(sb.target_code[0]), sb.target_size[0].detach().double().numpy())
+        gt, gs = mjs.geom(int(sb.target_code[0]), sb.target_size[0].detach().double().numpy())
         world_body.add_geom(name="tric_target", type=gt, size=gs, pos=tpose[:3, 3].tolist(),
-                            quat=_quat(tpose[:3, :3]).tolist(), contype=0, conaffinity=0)
+                            quat=mjs.quat(tpose[:3, :3]).tolist(), contype=0, conaffinity=0)
         pairs = [(caps[int(c)], table.name, SCENE) for c in cm.table_capsules]
         pairs += [(caps[c], o, SCENE) for c in range(len(caps)) for o in obstacles]
         pairs += [(caps[int(c)], "tric_target", TARGET) for c in cm.target_capsules]
@@ -127,8 +113,8 @@ class MujocoValidity:
         try:
             self.model = model = spec.compile()
         except Exception as exc:
-            raise ValueError(f"MuJoCo validity: the scene's MuJoCo model of {path} does not compile: {_one_line(exc)} "
-                             "(planner.checker=torch answers the same queries without MuJoCo)") from None
+            raise ValueError(f"MuJoCo validity: the scene's MuJoCo model of {path} does not compile: "
+                             f"{mjs.one_line(exc)}{fallback}") from None
         self.data = mujoco.MjData(model)
         G = model.ngeom
         self._thr = np.full((G, G), np.inf)  # threshold of each geom pair (inf: no pair)
@@ -140,22 +126,14 @@ class MujocoValidity:
         self.pair_geoms = np.array([[model.geom(g1).id, model.geom(g2).id] for g1, g2, _ in pairs], dtype=int)
         self.pair_kind = np.array([kind for _, _, kind in pairs], dtype=int)
         self._qadr = np.array([model.joint(n).qposadr[0] for n in robot.joint_names])
-        mimic = []
-        for e in range(model.neq):  # q_mimic = c0 + c1 q_leader
-            if model.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT:
-                j1, j2 = model.eq_obj1id[e], model.eq_obj2id[e]
-                mimic.append((model.jnt_qposadr[j1], model.jnt_qposadr[j2], model.eq_data[e][0], model.eq_data[e][1]))
-        self._mimic = mimic
+        self._mimic = mjs.mimic_joints(model)
         self._capsule_geoms = np.array([model.geom(n).id for n in caps])
         self._full = int(mujoco.mjtWarning.mjWARN_CONTACTFULL)
         self.states = 0
 
     def _forward(self, q: np.ndarray) -> None:
-        d = self.data
-        d.qpos[self._qadr] = q
-        for a, lead, c0, c1 in self._mimic:
-            d.qpos[a] = c0 + c1 * d.qpos[lead]
-        self._mj.mj_kinematics(self.model, d)
+        mjs.set_posture(self.data, self._qadr, self._mimic, q)
+        self._mj.mj_kinematics(self.model, self.data)
 
     def valid(self, q, first: bool = False) -> np.ndarray:
         """(B,) bool: no pair of configurations ``q`` (B, n) below its threshold (joint limits not checked).
