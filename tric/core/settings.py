@@ -29,9 +29,13 @@ def checked_fields(cls, d: Mapping | None, what: str, tuples: tuple = ()) -> dic
         raise ValueError(f"unknown {what} setting(s) {sorted(unknown)}; known: {sorted(known)}")
     for k in tuples:
         if d.get(k) is not None:  # None: the field's own default meaning (e.g. the robot description's value)
-            v = d[k]
-            if isinstance(v, (str, bytes)) or not hasattr(v, "__iter__") \
-                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
-                raise ValueError(f"{what}.{k}={v!r}: expected a list of numbers")
-            d[k] = tuple(float(x) for x in v)
+            d[k] = number_tuple(d[k], f"{what}.{k}")
     return d
+
+
+def number_tuple(v, where: str) -> tuple:
+    """``v`` (a list or tuple of numbers) as a tuple of floats, or one ValueError naming ``where``."""
+    if isinstance(v, (str, bytes)) or not hasattr(v, "__iter__") \
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
+        raise ValueError(f"{where}={v!r}: expected a list of numbers")
+    return tuple(float(x) for x in v)

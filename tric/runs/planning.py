@@ -84,13 +84,12 @@ class PlannerConfig:
     close_steps: int = 200         # cycles of the method's own controller after the switch
 
     def __post_init__(self):
+        from tric.core.settings import number_tuple
+
         pre = self.pre_distance
         if isinstance(pre, (int, float)) and not isinstance(pre, bool):  # one distance given as a number
             pre = (pre,)
-        if isinstance(pre, (str, bytes)) or not hasattr(pre, "__iter__") \
-                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in pre):
-            raise ValueError(f"planner.pre_distance={self.pre_distance!r}: expected a list of numbers")
-        self.pre_distance = tuple(float(v) for v in pre)
+        self.pre_distance = number_tuple(pre, "planner.pre_distance")
 
     @classmethod
     def shipped(cls, name: str = "ompl") -> "PlannerConfig":
