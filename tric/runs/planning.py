@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from tric.core.control import CONTACT, ControllerConfig, Plan, Rollout, Task, margins, rollout
+from tric.core.control import CONTACT, SCENE, SELF, TARGET, ControllerConfig, Plan, Rollout, Task, margins, rollout
 from tric.core.scenes import batch
 from tric.core.treefk import TreeFK
 
@@ -193,6 +193,7 @@ class StateChecker:
         self.world, self.scene, self.dtype, self.backend = world, scene, dtype, backend
         self.ctrl, self.fraction = ctrl, float(margin_fraction)
         self.lower, self.upper = world.robot.lower.to(torch.float64), world.robot.upper.to(torch.float64)
+        self._lim = (self.lower.numpy() - 1e-12, self.upper.numpy() + 1e-12)  # the MuJoCo path's limit test
         self._fns: dict = {}   # batch size -> the world's clearance bound to that many copies of the scene
         self._mj = None        # the MuJoCo model of the scene, built at the first valid() call
         self.calls = 0         # clearance calls
@@ -231,10 +232,9 @@ class StateChecker:
         if self._mj is None:
             from tric.core.geometry.mujoco_validity import MujocoValidity
 
-            c = self.ctrl
-            thr = [self.fraction * m for m in (c.collision_margin, c.target_margin, c.self_margin, c.contact_margin)]
-            self._mj = MujocoValidity(self.world, batch([self.scene], dtype=torch.float64), thr)
-            self._lim = (self.lower.numpy() - 1e-12, self.upper.numpy() + 1e-12)
+            kinds = torch.tensor([SCENE, TARGET, SELF, CONTACT])  # MujocoValidity's thresholds, indexed by kind
+            thr = self.fraction * margins(kinds, self.ctrl, self.lower)
+            self._mj = MujocoValidity(self.world, batch([self.scene], dtype=torch.float64), thr.tolist())
         # numpy throughout: one state costs tens of microseconds here, a torch op a few
         qn = q.detach().to(torch.float64).reshape(-1, self.lower.numel()).numpy()
         out = ((qn >= self._lim[0]) & (qn <= self._lim[1])).all(-1)
