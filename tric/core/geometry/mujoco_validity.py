@@ -21,8 +21,8 @@ the engines' accuracy: capsule-capsule, -sphere and -plane distances are exact i
 capsule-box and -cylinder are MuJoCo's convex colliders against the torch model's line search
 (``tests/test_mujoco_validity.py`` measures the agreement on random states and along motions
 across thresholds, in clutter, cylinder and sphere scenes, random scenes and both bundled robots).
-Penetration depths differ: by up to 5e-7 m for a capsule in a cylinder, and by up to centimetres
-for a capsule deep in a box. Every obstacle pair has a positive threshold, so both call such a
+Penetration depths differ: by up to 6e-7 m for a capsule in a cylinder, and by up to centimetres
+for a capsule deep in a box (``python benchmarks/mujoco_agreement.py`` measures both). Every obstacle pair has a positive threshold, so both call such a
 state invalid; a contact pair (a finger in a *box target* by more than a few millimetres, allowed
 up to the pad allowance) is where the two could disagree, and the planner's states keep the palm
 8 cm or more from the target. It has no gradient: the controllers keep the torch model.
