@@ -9,6 +9,7 @@ fingers_steps: 0   # recorded steps at the end of each demonstration with finger
 holdout: 0         # >= 2: leave every holdout-th demonstration out of training (eval.scenes=heldout scores them)
 holdout_fold: 0    # which of the holdout residues is left out
 seed: 0            # data seed (noisy samples); data.seed=${seed} ties it to the training seed (the cylinder and obstacle experiments do); scenes have their own seeds
+demo_steps: null   # control cycles of the teacher's demonstrations; null: control.steps (a longer evaluation horizon keeps the 5 s demonstrations)
 max_rounds: 200
 cache_dir: .cache/tric
 demonstrations: null   # an .npz of your own demonstrations (tric.runs.dataset.load_demonstrations)

@@ -102,6 +102,24 @@ def _read(p: Path) -> dict:
     return ckpt
 
 
+def trained_control(path, base: dict, given: dict) -> dict:
+    """The ``control`` group to evaluate a checkpoint with: the one its training run used
+    (``experiment=cylinder`` trains and selects with 600 cycles and its own contact prior), with
+    the keys ``given`` on the command line on top. ``base``: the evaluation config's group (used
+    for a checkpoint whose config has none).
+
+    Raises :class:`CheckpointError` for a config that does not parse.
+    """
+    import yaml
+
+    p = resolve_path(path)
+    try:
+        trained = (yaml.safe_load(_read(p).get("config") or "") or {}).get("control")
+    except yaml.YAMLError as e:
+        raise CheckpointError(p, f"its config does not parse: {e}") from None
+    return {**base, **(trained or {}), **given}
+
+
 def load_checkpoint(path, robot) -> dict:
     """Read and check a checkpoint against ``robot``.
 

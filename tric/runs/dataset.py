@@ -65,6 +65,7 @@ class DataConfig:
     holdout: int = 0            # > 1: leave every holdout-th used demonstration out (a split of the training scenes)
     holdout_fold: int = 0       # which residue is left out: demonstrations i with i % holdout == holdout_fold
     seed: int = 0
+    demo_steps: int | None = None   # control cycles of the teacher's demonstrations (None: control.steps, the rollouts' horizon)
     max_rounds: int = 200       # redraw rounds for the noisy samples
     cache_dir: str = ".cache/tric"
     demonstrations: str | None = None   # an .npz of users' demonstrations instead of the teacher
@@ -79,6 +80,8 @@ class DataConfig:
         if not 0.0 <= out.fingers_only <= 1.0 or out.fingers_steps < 0:
             raise ValueError(f"data.fingers_only={out.fingers_only} must be in [0, 1] and "
                              f"data.fingers_steps={out.fingers_steps} >= 0")
+        if out.demo_steps is not None and out.demo_steps < 1:
+            raise ValueError(f"data.demo_steps={out.demo_steps} must be >= 1 or null (control.steps)")
         if out.holdout < 0 or out.holdout == 1 or (out.holdout and not 0 <= out.holdout_fold < out.holdout):
             raise ValueError(f"data.holdout={out.holdout} must be 0 (off) or >= 2 and data.holdout_fold="
                              f"{out.holdout_fold} in [0, holdout)")

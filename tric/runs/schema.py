@@ -176,6 +176,7 @@ SCHEMA: dict[str, Key] = {
     "data.sigma": _POS,
     "data.single_joint": Key("float", 0, 1),
     "data.seed": _INT0,
+    "data.demo_steps": Key("int", 1, null=True),
     "data.max_rounds": _INT1,
     "data.cache_dir": Key("str"),
     "data.demonstrations": Key("str", null=True),

@@ -209,6 +209,24 @@ def with_robot_training(raw: dict, desc: RobotDescription, given: set) -> dict:
     return out
 
 
+def with_trained_control(raw: dict, given: set) -> dict:
+    """An ``evaluate.py checkpoint=RUN`` config with the training run's ``control`` group (its horizon,
+    margins, ...: the controller the checkpoint was selected with) where the command line did not set
+    the key (``given``)."""
+    from tric.runs.checkpoint import trained_control
+
+    base = dict(raw.get("control") or {})
+    mine = {k.partition(".")[2]: base[k.partition(".")[2]] for k in given
+            if k.startswith("control.") and k.partition(".")[2] in base}
+    ctrl = trained_control(raw["checkpoint"], base, mine)
+    changed = {k: v for k, v in ctrl.items() if base.get(k) != v}
+    if not changed:
+        return raw
+    log.info("control: %s from the checkpoint's training run (set control.KEY=... to override)",
+             ", ".join(f"{k}={v}" for k, v in sorted(changed.items())))
+    return {**raw, "control": ctrl}
+
+
 def parse(cfg, app: str | None = None) -> RunSettings:
     """The typed settings of a composed config (``app``: ``"train"`` or ``"evaluate"``; default: guessed
     from the config: ``model`` present means train)."""
@@ -218,7 +236,10 @@ def parse(cfg, app: str | None = None) -> RunSettings:
     raw = {k: v for k, v in raw.items() if k != "hydra"}
     app = app or ("train" if "model" in raw else "evaluate")
     robot = robot_settings(raw.get("robot", {}))
-    filled = with_robot_training(raw, robot, command_line_keys()) if app == "train" else raw
+    if app == "train":
+        filled = with_robot_training(raw, robot, command_line_keys())
+    else:
+        filled = with_trained_control(raw, command_line_keys()) if raw.get("checkpoint") else raw
     yaml = OmegaConf.to_yaml(cfg, resolve=True) if not isinstance(cfg, dict) and filled is raw \
         else OmegaConf.to_yaml(OmegaConf.create(filled))
     raw = filled

@@ -4,6 +4,7 @@ everything they depend on (:func:`data_spec`)."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import time
 from pathlib import Path
@@ -71,12 +72,20 @@ def data_spec(s, robot):
     else:
         scenes, used = training_scenes(s, dcfg)
         used = dcfg.split(used)[0]  # data.holdout: the left-out demonstrations are never trained on
-        key = {"scenes": [sc.to_dict() for sc in scenes], "teacher": raw["teacher"], "control": raw["control"]}
+        key = {"scenes": [sc.to_dict() for sc in scenes], "teacher": raw["teacher"],
+               "control": {**raw["control"], "steps": demo_control(s).steps}}
     key.update(robot=robot.fingerprint, M_build=dcfg.M_build, sigma=dcfg.sigma, seed=dcfg.seed, single_joint=dcfg.single_joint,
                source=source_hash(DATASET_ROOTS), version=tric.__version__)
     if dcfg.fingers_only > 0 and dcfg.fingers_steps > 0:  # only when on: the paper's data sets keep their keys
         key.update(fingers_only=dcfg.fingers_only, fingers_steps=dcfg.fingers_steps)
     return dcfg, scenes, used, key, demos
+
+
+def demo_control(s) -> ControllerConfig:
+    """The controller settings the teacher's demonstrations are made with: ``control`` with
+    ``data.demo_steps`` cycles when set (a longer evaluation horizon keeps the demonstrations)."""
+    ctrl = s.control
+    return ctrl if s.data.demo_steps is None else dataclasses.replace(ctrl, steps=s.data.demo_steps)
 
 
 def dataset(s, robot, world, progress=True, spec=None):
@@ -91,7 +100,7 @@ def dataset(s, robot, world, progress=True, spec=None):
     """
     s = as_settings(s, "train")
     dcfg, scenes, used, key, demos = spec if spec is not None else data_spec(s, robot)
-    ctrl = s.control
+    ctrl = demo_control(s)
 
     def build():
         if demos is not None:
