@@ -1,6 +1,7 @@
 """Why a trained TRIC cost does or does not grasp: features kept, f at the right and wrong postures.
 
     python benchmarks/diagnose_tric.py RUN_DIR [--scene cylinder_train] [--json out.json]
+    python benchmarks/diagnose_tric.py RUN_DIR --scene cylinder_train --pace 0.03:200:0.005 0.003:200:0.024
 
 For a checkpoint and a scene set (the training rotations of a cylinder run, the obstacle scenes,
 ...), with the one evaluator (:func:`tric.runs.evaluation.run_method`):
@@ -19,6 +20,11 @@ For a checkpoint and a scene set (the training rotations of a cylinder run, the 
 
 5. (``--continued``) the learned controller run for one more rollout (200 cycles) from its own
    final posture: f there and the grasp error (is it still descending, and to where?).
+
+6. (``--pace D2:STEPS:MARGIN ...``) the checkpoint's controller re-run with another Eq. (8) pace
+   ``delta2``, horizon ``control.steps`` and finger ``control.contact_margin`` (e.g. ``0.03:200:0.005``,
+   the defaults), scored as ``evaluate.py`` does (grasp error, geometric and physics success, the
+   fingertips' signed distances): no retraining, so the restart kept is the one the run selected.
 
 Verdict per scene: ``cost wrong`` when f(learned end) < f(teacher end) and the controller leaves
 the teacher's grasp; ``local minimum`` when f(teacher end) <= f(learned end) (a lower basin the
@@ -109,6 +115,40 @@ def diagnose(run, scene: str, continued: bool = False) -> dict:
             "dim": pre.dim, "rows": rows}
 
 
+def pace_scan(run, scene: str, specs) -> list[dict]:
+    """Item 6 of the module docstring: one row per ``D2:STEPS:MARGIN`` spec."""
+    import dataclasses
+
+    from tric.core.control import ControllerConfig
+    from tric.core.physics import PhysicsConfig
+    from tric.core.robot import Robot
+    from tric.core.scenes import load_scene_set
+    from tric.core.world import World
+    from tric.runs.checkpoint import controller_from_checkpoint
+    from tric.runs.evaluation import run_method, score
+
+    robot = Robot.load()
+    world = World(robot)
+    method, _ = controller_from_checkpoint(run, robot)
+    scenes = load_scene_set(scene)
+    rows = []
+    for spec in specs:
+        try:
+            d2, steps, margin = (float(x) for x in spec.split(":"))
+        except ValueError:
+            raise SystemExit(f"--pace {spec!r}: expected D2:STEPS:MARGIN, e.g. 0.003:200:0.024") from None
+        method.delta2 = d2
+        ctrl = dataclasses.replace(ControllerConfig(), steps=int(steps), contact_margin=margin)
+        ro, sb = run_method(method, scenes, world, ctrl)
+        sc = score(ro, sb, world, physics=PhysicsConfig(), success_criterion="both")
+        err = [r["grasp_error"] for r in sc]
+        rows.append({"delta2": d2, "steps": int(steps), "contact_margin": margin, "grasp_error_mean": sum(err) / len(err),
+                     "success": sum(r["success"] for r in sc), "geometric": sum(r["geometric_success"] for r in sc),
+                     "scenes": len(sc), "errors": err,
+                     "tip_mm_mean": [sum(r["tip_distance_mm"][k] for r in sc) / len(sc) for k in range(len(sc[0]["tip_distance_mm"]))]})
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("run")
@@ -116,8 +156,21 @@ def main():
     ap.add_argument("--json", default=None)
     ap.add_argument("--names", action="store_true", help="print the kept feature names")
     ap.add_argument("--continued", action="store_true", help="also run the learned controller on from its end")
+    ap.add_argument("--pace", nargs="+", default=None, metavar="D2:STEPS:MARGIN",
+                    help="only re-run the controller with these delta2, control.steps, control.contact_margin")
     args = ap.parse_args()
     torch.set_num_threads(1)
+    if args.pace:
+        rows = pace_scan(args.run, args.scene, args.pace)
+        for r in rows:
+            print(f"delta2 {r['delta2']:g}  steps {r['steps']}  contact_margin {r['contact_margin']:g}:  grasp error "
+                  f"{r['grasp_error_mean']:.3f}, success {r['success']}/{r['scenes']} (geometric {r['geometric']}), "
+                  f"mean fingertip distance (mm) " + ", ".join(f"{x:+.1f}" for x in r["tip_mm_mean"]))
+        if args.json:
+            from tric.runs.evaluation import write_json
+
+            write_json({"run": str(args.run), "scene": args.scene, "pace": rows}, args.json)
+        return
     out = diagnose(args.run, args.scene, args.continued)
     print(f"{out['dim']} features kept: {out['kinds']}")
     if args.names:

@@ -23,7 +23,7 @@ SIZES = {"grid": 27, "validation": 15, "perturbed_0": 30, "perturbed_2": 30, "pe
          "cylinder_train": 10, "cylinder_test": 10, "obstacle": 10, "clutter": 10,
          # issue 11: development sets (training targets + box), second layouts, final sets
          "grid_obstacle": 27, "grid_obstacle_large": 27, "obstacle_large": 10, "cylinder_shifted": 10,
-         "validation_final": 15, "cylinder_final": 10, "obstacle_final": 10,
+         "validation_final": 15, "cylinder_final": 10, "cylinder_final_2": 10, "obstacle_final": 10,
          "panda_grid": 27, "panda_validation": 15, "panda_final": 15,  # issue 13: the Panda's training, validation and final sets
          "clutter_dev": 10, "clutter_final": 10}  # issue 16: the planner's development and final sets
 TRAINING = ("grid", "cylinder_train")

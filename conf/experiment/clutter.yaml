@@ -17,5 +17,7 @@ data:
   seed: ${seed}
 model:
   prune_threshold: 0.9999
+control:
+  contact_margin: 0.024   # as experiment=obstacle; on clutter_dev, seeds 0 and 1: 10 and 10 of 10 against 9 and 8 (session 8)
 eval:
   scenes: clutter

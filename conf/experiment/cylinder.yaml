@@ -4,7 +4,8 @@
 #   python train.py experiment=cylinder          # K = 30, seed 0: the model the experiment uses
 #   python train.py -m experiment=cylinder       # K in {0, 30} x seeds 0, 1, 2
 # Chosen on training data only (issue 11, results/discussion/cylinder_obstacle.md): 3-fold
-# leave-demonstrations-out on cylinder_train (data.holdout=3, eval.scenes=heldout). The noisy
+# leave-demonstrations-out on cylinder_train (data.holdout=3, eval.scenes=heldout); the pace (model.delta2)
+# and the finger contact prior in session 8 (results/discussion/cylinder.md). The noisy
 # samples follow the training seed, so the +- over seeds includes sampling variance.
 defaults:
   - override /scene: cylinder_train
@@ -18,5 +19,10 @@ data:
   seed: ${seed}
 model:
   prune_threshold: 0.9999   # keep the object-frame coordinates that see the cylinder's axis (0.98 prunes them)
+  delta2: 0.003             # Eq. (8) pace: f o phi falls about 0.3 over a 200-cycle demonstration; the paper's
+                            # 0.03 per cycle asks for 20x that and descends past the demonstrated approach
+control:
+  contact_margin: 0.024     # the finger prior starts where the pads meet the surface (pad_allowance 0.03 m,
+                            # the capsules reach 6-7 mm beyond the pads): f o phi's minimum lies ~1 cm inside
 eval:
   scenes: cylinder_test

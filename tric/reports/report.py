@@ -57,6 +57,7 @@ class Picture:
     name: str          # its name in the report folder
     caption: str
     seed: str = "0"
+    where: tuple = ()  # ((override, value), ...) the job must also have; value "None": the override absent
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,7 @@ class Section:
         return {v: r for v, r in variants.items() if shows(v)}
 
 
-FINAL_SETS = ("validation_final", "cylinder_final", "obstacle_final", "clutter_final")
+FINAL_SETS = ("validation_final", "cylinder_final", "cylinder_final_2", "obstacle_final", "clutter_final")
 """Test sets drawn once with new seeds and scored once, after every choice was frozen (issues 11, 16)."""
 
 
@@ -151,7 +152,10 @@ SECTIONS: tuple[Section, ...] = (
             paper=(({"method": "teacher", "scene": "cylinder_test"}, "0.07 +- 0.01"),
                    ({"model.K": "30"}, "0.09 +- 0.02"), ({"model.K": "0"}, "0.19 +- 0.02")),
             pictures=(Picture("teacher_cylinder_test", "grasps_teacher.png", "teacher_cylinder_test.png",
-                              "the teacher on `cylinder_test`"),)),
+                              "the teacher on `cylinder_test`"),
+                      Picture("cylinder", "grasps_tric.png", "tric_cylinder_test_k30_seed0.png",
+                              "TRIC K = 30, seed 0, on `cylinder_test`",
+                              where=(("model.K", "30"), ("eval.scenes", "None"))))),
     Section("obstacle", "Obstacle (Fig. 8b)", ("obstacle", "obstacle_wide_noise"),
             intro="`python train.py -m experiment=obstacle` (trained without obstacles, tested with a box B in the "
                   "approach) and `experiment=obstacle_wide_noise` (the same with `tric_wide_noise`'s samples).",
@@ -166,7 +170,9 @@ SECTIONS: tuple[Section, ...] = (
     Section("cylinder_obstacle", "Cylinders and the obstacle: diagnosis"),
     Section("final", "Final test sets (drawn once, scored once)", ("validation", "cylinder", "obstacle", "clutter"),
             intro="`python train.py -m experiment=E eval.scenes=E_final` for E = validation, cylinder, obstacle, "
-                  "clutter (the same fits, `train.cache=true`), run after every default and setting was frozen.",
+                  "clutter (the same fits, `train.cache=true`), run after every default and setting was frozen; "
+                  "`cylinder_final_2` (`eval.scenes=cylinder_final_2`) was drawn after the cylinder settings of "
+                  "session 8 were chosen, since `cylinder_final` had been scored with the earlier ones.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
@@ -451,7 +457,8 @@ def _copy_pictures(section: Section, jobs: list[dict], out: Path) -> list[tuple[
             d = Path(j["dir"])
             is_teacher = pic.experiment.startswith("teacher_") and ov.get("method") == "teacher" and \
                 ov.get("scene") == pic.experiment[len("teacher_"):]
-            is_exp = ov.get("experiment") == pic.experiment and str(ov.get("seed", "0")) == pic.seed
+            is_exp = ov.get("experiment") == pic.experiment and str(ov.get("seed", "0")) == pic.seed and \
+                all(str(ov.get(k)) == v for k, v in pic.where)
             if (is_teacher or is_exp) and (d / pic.file).is_file():
                 if (d / pic.file).resolve() != (out / pic.name).resolve():
                     shutil.copyfile(d / pic.file, out / pic.name)
