@@ -46,11 +46,15 @@ def main():
     robot = Robot.load()
     world = World(robot)
     ctrl = ControllerConfig()
+    if args.checkpoint is not None:  # the controller the run was trained and selected with, as evaluate.py takes it
+        from tric.runs.checkpoint import trained_control
+
+        ctrl = ControllerConfig.from_dict(trained_control(args.checkpoint, dataclasses.asdict(ctrl), {}))
     cfg = PlannerConfig.shipped("ompl")
     if args.checker is not None:
         cfg = dataclasses.replace(cfg, checker=args.checker)
     method = TeacherMethod(robot) if args.checkpoint is None else controller_from_checkpoint(args.checkpoint, robot)[0]
-    print(f"load average before: {os.getloadavg()[0]:.2f}; method {method.name}; {cfg.algorithm}, "
+    print(f"load average before: {os.getloadavg()[0]:.2f}; method {method.name}; contact_margin {ctrl.contact_margin}; {cfg.algorithm}, "
           f"time limit {cfg.time_limit} CPU s, {cfg.starts} starts, checker {cfg.checker}", flush=True)
     if args.validity:
         _validity(robot, world, ctrl, cfg, load_scene_set(args.scenes))
