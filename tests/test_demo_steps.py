@@ -95,6 +95,8 @@ def test_evaluate_takes_the_checkpoints_control_unless_given(tmp_path):
     raw = OmegaConf.to_container(_evaluate_config(ckpt, ["control.steps=50"]), resolve=True)
     out = with_trained_control(raw, {"control.steps", "checkpoint"})   # what the command line gave wins
     assert out["control"]["steps"] == 50 and out["control"]["contact_margin"] == 0.024
+    old = _checkpoint_with_control(tmp_path, steps=300, retired_key=1.0)   # a key this version no longer has
+    assert parse(_evaluate_config(old), "evaluate").control.steps == 300
     plain = parse(_evaluate_config(Path(__file__).parent / "data" / "cycle_tric.pt"), "evaluate")
     assert plain.control.steps == 200 and plain.control.contact_margin == 0.005   # a default run: unchanged
 

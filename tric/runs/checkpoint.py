@@ -104,9 +104,10 @@ def _read(p: Path) -> dict:
 
 def trained_control(path, base: dict, given: dict) -> dict:
     """The ``control`` group to evaluate a checkpoint with: the one its training run used
-    (``experiment=cylinder`` trains and selects with 600 cycles and its own contact prior), with
+    (``experiment=cylinder`` trains and selects its restart with its own finger contact prior), with
     the keys ``given`` on the command line on top. ``base``: the evaluation config's group (used
-    for a checkpoint whose config has none).
+    for a checkpoint whose config has none, and for keys this version has that the run's config lacks;
+    keys of the run's config that this version no longer has are dropped).
 
     Raises :class:`CheckpointError` for a config that does not parse.
     """
@@ -117,7 +118,7 @@ def trained_control(path, base: dict, given: dict) -> dict:
         trained = (yaml.safe_load(_read(p).get("config") or "") or {}).get("control")
     except yaml.YAMLError as e:
         raise CheckpointError(p, f"its config does not parse: {e}") from None
-    return {**base, **(trained or {}), **given}
+    return {**base, **{k: v for k, v in (trained or {}).items() if k in base}, **given}
 
 
 def load_checkpoint(path, robot) -> dict:
