@@ -172,7 +172,9 @@ SECTIONS: tuple[Section, ...] = (
             intro="`python train.py -m experiment=E eval.scenes=E_final` for E = validation, cylinder, obstacle, "
                   "clutter (the same fits, `train.cache=true`), run after every default and setting was frozen; "
                   "`cylinder_final_2` (`eval.scenes=cylinder_final_2`) was drawn after the cylinder settings of "
-                  "session 8 were chosen, since `cylinder_final` had been scored with the earlier ones.",
+                  "session 8 were chosen, since `cylinder_final` had been scored with the earlier ones. "
+                  "`cylinder_final`, `obstacle_final` and `clutter_final` are therefore no longer sets scored once: "
+                  "session 8's settings (chosen on development data) were scored on them again.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
