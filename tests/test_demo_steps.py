@@ -107,3 +107,12 @@ def test_evaluate_with_a_missing_checkpoint_is_one_error(tmp_path):
 
     with pytest.raises(CheckpointError, match="no such checkpoint"):
         parse(_evaluate_config(tmp_path / "nope"), "evaluate")
+
+
+def test_evaluate_outside_a_hydra_app_keeps_a_composed_control_value(tmp_path):
+    """compose(overrides=[...]) has no command line to read: a value that differs from the default is the caller's."""
+    from tric.runs.settings import parse
+
+    ckpt = _checkpoint_with_control(tmp_path, steps=600, contact_margin=0.024)
+    s = parse(_evaluate_config(ckpt, ["control.steps=50"]), "evaluate")
+    assert s.control.steps == 50 and s.control.contact_margin == 0.024

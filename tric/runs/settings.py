@@ -211,13 +211,17 @@ def with_robot_training(raw: dict, desc: RobotDescription, given: set) -> dict:
 
 def with_trained_control(raw: dict, given: set) -> dict:
     """An ``evaluate.py checkpoint=RUN`` config with the training run's ``control`` group (its horizon,
-    margins, ...: the controller the checkpoint was selected with) where the command line did not set
-    the key (``given``)."""
+    margins, ...: the controller the checkpoint was selected with) for the keys the caller left at
+    their defaults: not given on the command line (``given``) and equal to
+    :class:`tric.core.control.ControllerConfig`'s default (a value set by ``compose(overrides=...)``
+    or a config file outside a Hydra app is kept too)."""
+    import dataclasses
+
     from tric.runs.checkpoint import trained_control
 
     base = dict(raw.get("control") or {})
-    mine = {k.partition(".")[2]: base[k.partition(".")[2]] for k in given
-            if k.startswith("control.") and k.partition(".")[2] in base}
+    ours, default = dataclasses.asdict(controller_config(base)), dataclasses.asdict(ControllerConfig())
+    mine = {k: base[k] for k in base if f"control.{k}" in given or ours.get(k) != default.get(k)}
     ctrl = trained_control(raw["checkpoint"], base, mine)
     changed = {k: v for k, v in ctrl.items() if base.get(k) != v}
     if not changed:
