@@ -5,7 +5,8 @@
 For random configurations (uniform within the joint limits) of the first ``--scenes`` scenes of
 each set, every pair of the collision model's layout is measured twice: by the torch model
 (:meth:`tric.core.world.World.clearance`, the pad allowance taken off contact pairs) and by
-``mujoco.mj_geomDistance`` on the same pair of :class:`tric.core.geometry.mujoco_validity.MujocoValidity`.
+``mujoco.mj_geomDistance`` on the same pair of :class:`tric.core.geometry.mujoco_validity.MujocoValidity`
+(:func:`~tric.core.geometry.mujoco_validity.torch_pair_distances` and ``MujocoValidity.pair_distances``).
 Prints, per pair kind, the largest difference among separated pairs (0 < d < 0.15 m) and among
 penetrating ones (d <= 0), with their counts.
 """
@@ -24,11 +25,9 @@ def main():
     ap.add_argument("--scenes", type=int, default=2)
     args = ap.parse_args()
 
-    import mujoco
     import torch
 
-    from tric.core.control import CONTACT
-    from tric.core.geometry.mujoco_validity import MujocoValidity
+    from tric.core.geometry.mujoco_validity import MujocoValidity, torch_pair_distances
     from tric.core.robot import Robot
     from tric.core.scenes import batch, load_scene_set
     from tric.core.world import World
@@ -42,20 +41,16 @@ def main():
             mv = MujocoValidity(world, batch([scene]), [0.0] * 4)
             q = robot.lower + torch.rand(args.states, robot.dof, generator=gen, dtype=torch.float64) * (
                 robot.upper - robot.lower)
-            sb = batch([scene] * q.shape[0], dtype=torch.float64)
-            d, _, kind = world.clearance(q, sb, jacobian=False)
-            keep = world._prepare(sb, q).scene.valid[0]
-            d, kind = d[:, keep], kind[keep]
-            d = d - world.pad_allowance * (kind == CONTACT).to(d.dtype)
+            d, kind = torch_pair_distances(world, scene, q)
+            m = mv.pair_distances(q)
             sep = {k: [0, 0.0] for k in range(4)}
             pen = {k: [0, 0.0] for k in range(4)}
             for b in range(q.shape[0]):
-                mv._forward(q[b].numpy())
-                for p, (g1, g2) in enumerate(mv.pair_geoms):
+                for p in range(mv.num_pairs):
                     want = float(d[b, p])
                     if want >= 0.15:
                         continue
-                    got = mujoco.mj_geomDistance(mv.model, mv.data, int(g1), int(g2), 0.2, None)
+                    got = m[b, p]
                     acc = sep if want > 0 else pen
                     k = int(kind[p])
                     acc[k][0] += 1

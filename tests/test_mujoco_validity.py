@@ -2,15 +2,14 @@
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tric.core.control import CONTACT, ControllerConfig, margins
-from tric.core.geometry.mujoco_validity import MujocoValidity
+from tric.core.control import ControllerConfig, margins
+from tric.core.geometry.mujoco_validity import MujocoValidity, torch_pair_distances
 from tric.core.scenes import Scene, Shape, batch, load_scene_set
 from tric.core.world import World
 from tric.methods.teacher.controller import home_posture
@@ -28,15 +27,6 @@ def world(robot):
 def _random(robot, n, seed):
     g = torch.Generator().manual_seed(seed)
     return robot.lower + torch.rand(n, robot.dof, generator=g, dtype=torch.float64) * (robot.upper - robot.lower)
-
-
-def _torch_distances(world, scene, q):
-    """(B, P) torch distances of the valid pairs (the pad allowance taken off contact pairs), (P,) kinds."""
-    sb = batch([scene] * q.shape[0], dtype=torch.float64)
-    d, _, kind = world.clearance(q, sb, jacobian=False)
-    valid = world._prepare(sb, q).scene.valid[0]
-    d, kind = d[:, valid], kind[valid]
-    return d - world.pad_allowance * (kind == CONTACT).to(d.dtype), kind
 
 
 def test_capsules_sit_where_the_torch_model_puts_them(robot, world):
@@ -57,15 +47,15 @@ def test_pair_distances_agree_with_the_torch_model(robot, world, name):
     for scene in load_scene_set(name)[:2]:
         mv = MujocoValidity(world, batch([scene]), [0.0] * 4)
         q = _random(robot, 40, 1)
-        d, kind = _torch_distances(world, scene, q)
+        d, kind = torch_pair_distances(world, scene, q)
         assert d.shape[1] == mv.num_pairs and np.array_equal(mv.pair_kind, kind.numpy())
+        m = mv.pair_distances(q)
         checked = 0
         for b in range(q.shape[0]):
-            mv._forward(q[b].numpy())
-            for p, (g1, g2) in enumerate(mv.pair_geoms):
+            for p in range(mv.num_pairs):
                 want = float(d[b, p])
                 if 0.0 < want < 0.1:
-                    got = mujoco.mj_geomDistance(mv.model, mv.data, int(g1), int(g2), 0.2, None)
+                    got = m[b, p]
                     assert abs(got - want) < 1e-9, (scene.name, p, int(kind[p]), got, want)
                     checked += 1
         assert checked > 1000
@@ -183,14 +173,14 @@ def test_random_scenes_agree(robot, world, obstacles, target, seed):
     scene = Scene("random", _shape(*target), tuple(_shape(*o) for o in obstacles))
     mv = MujocoValidity(world, batch([scene]), [0.0] * 4)
     q = _random(robot, 8, seed)
-    d, kind = _torch_distances(world, scene, q)
+    d, kind = torch_pair_distances(world, scene, q)
     assert d.shape[1] == mv.num_pairs
+    m = mv.pair_distances(q)
     for b in range(q.shape[0]):
-        mv._forward(q[b].numpy())
-        for p, (g1, g2) in enumerate(mv.pair_geoms):
+        for p in range(mv.num_pairs):
             want = float(d[b, p])
             if 1e-4 < want < 0.1:
-                got = mujoco.mj_geomDistance(mv.model, mv.data, int(g1), int(g2), 0.2, None)
+                got = m[b, p]
                 assert abs(got - want) < 1e-6, (p, int(kind[p]), got, want)
     ch, mj = StateChecker(world, scene, CTRL, 0.5), StateChecker(world, scene, CTRL, 0.5, backend="mujoco")
     dd, kk = ch.clearance(q)

@@ -160,6 +160,19 @@ class MujocoValidity:
                     break
         return out
 
+    def pair_distances(self, q, distmax: float = 0.2) -> np.ndarray:
+        """(B, P) MuJoCo's distance (``mj_geomDistance``) of every pair, in the layout order of
+        :attr:`pair_geoms`, at configurations ``q`` (B, n); pairs farther than ``distmax`` read ``distmax``.
+        For checking against :func:`torch_pair_distances`; :meth:`valid` is the fast query."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, len(self._qadr))
+        out = np.empty((q.shape[0], self.num_pairs))
+        distance = self._mj.mj_geomDistance
+        for b in range(q.shape[0]):
+            self._forward(q[b])
+            for p, (g1, g2) in enumerate(self.pair_geoms):
+                out[b, p] = distance(self.model, self.data, int(g1), int(g2), distmax, None)
+        return out
+
     def capsule_ends(self, q) -> np.ndarray:
         """(C, 2, 3) world segment ends of the capsules at one configuration ``q`` (n,), from MuJoCo's FK."""
         self._forward(np.asarray(torch.as_tensor(q, dtype=torch.float64).reshape(-1)))
@@ -169,3 +182,16 @@ class MujocoValidity:
             h = self.model.geom_size[g][1] if self.model.geom_type[g] == self._mj.mjtGeom.mjGEOM_CAPSULE else 0.0
             out[k, 0], out[k, 1] = p - h * R[:, 2], p + h * R[:, 2]
         return out
+
+
+def torch_pair_distances(world, scene, q: torch.Tensor):
+    """The torch model's distances of the pairs a :class:`MujocoValidity` of ``scene`` holds, in the same
+    order: (B, P) at configurations ``q`` (B, n), the pad allowance taken off contact pairs (as the
+    MuJoCo geoms are the bare capsules), and (P,) their kinds."""
+    from tric.core.scenes import batch
+
+    sb = batch([scene] * q.shape[0], dtype=q.dtype)
+    d, _, kind = world.clearance(q, sb, jacobian=False)
+    valid = world._prepare(sb, q).scene.valid[0]
+    d, kind = d[:, valid], kind[valid]
+    return d - world.pad_allowance * (kind == CONTACT).to(d.dtype), kind
