@@ -125,7 +125,7 @@ def pace_scan(run, scene: str, specs) -> list[dict]:
     from tric.core.scenes import load_scene_set
     from tric.core.world import World
     from tric.runs.checkpoint import controller_from_checkpoint
-    from tric.runs.evaluation import run_method, score
+    from tric.runs.evaluation import evaluate
 
     robot = Robot.load()
     world = World(robot)
@@ -139,12 +139,12 @@ def pace_scan(run, scene: str, specs) -> list[dict]:
             raise SystemExit(f"--pace {spec!r}: expected D2:STEPS:MARGIN, e.g. 0.003:200:0.024") from None
         method.delta2 = d2
         ctrl = dataclasses.replace(ControllerConfig(), steps=int(steps), contact_margin=margin)
-        ro, sb = run_method(method, scenes, world, ctrl)
-        sc = score(ro, sb, world, physics=PhysicsConfig(), success_criterion="both")
-        err = [r["grasp_error"] for r in sc]
-        rows.append({"delta2": d2, "steps": int(steps), "contact_margin": margin, "grasp_error_mean": sum(err) / len(err),
+        res, _, _ = evaluate(method, scenes, world, ctrl, physics=PhysicsConfig(), success_criterion="both")
+        sc = res["scenes"]
+        rows.append({"delta2": d2, "steps": int(steps), "contact_margin": margin,
+                     "grasp_error_mean": res["summary"]["grasp_error_mean"],
                      "success": sum(r["success"] for r in sc), "geometric": sum(r["geometric_success"] for r in sc),
-                     "scenes": len(sc), "errors": err,
+                     "scenes": len(sc), "errors": [r["grasp_error"] for r in sc],
                      "tip_mm_mean": [sum(r["tip_distance_mm"][k] for r in sc) / len(sc) for k in range(len(sc[0]["tip_distance_mm"]))]})
     return rows
 
