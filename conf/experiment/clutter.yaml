@@ -8,16 +8,8 @@
 # seeds 0 and 1, against the defaults (0.98), as were the planner's settings (conf/planner/ompl.yaml); the clutter
 # test set had been scored before the last choice (the algorithm): results/discussion/clutter.md says in which order.
 defaults:
+  - obstacle                # experiment=obstacle's model, data and finger prior (control.contact_margin: 0.024, also
+                            # chosen on clutter_dev, seeds 0 and 1: 10 and 10 of 10 against 9 and 8, session 8)
   - override /planner: ompl
-hydra:
-  sweeper:
-    params:
-      seed: 0,1,2
-data:
-  seed: ${seed}
-model:
-  prune_threshold: 0.9999
-control:
-  contact_margin: 0.024   # as experiment=obstacle; on clutter_dev, seeds 0 and 1: 10 and 10 of 10 against 9 and 8 (session 8)
 eval:
   scenes: clutter
