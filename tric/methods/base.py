@@ -68,6 +68,7 @@ class TrainConfig:
     offending_states: int = 10   # rollout states per scene added in each round
     cache: bool = False          # reuse an identical earlier fit (tric.runs.fitting.fit_cache_path)
     threads: int | None = 1      # torch threads of the optimiser's large products (None: the cores; tric.runs.settings resolves null)
+    workers: int | None = None   # restarts trained at a time (None: the cores in a single run; tric.runs.settings.restart_workers)
 
     @classmethod
     def from_dict(cls, d) -> "TrainConfig":
@@ -78,6 +79,8 @@ class TrainConfig:
             raise ValueError(f"train.restarts={out.restarts} must be >= 1")
         if out.threads is not None and int(out.threads) < 1:
             raise ValueError(f"train.threads={out.threads} must be >= 1 (or null)")
+        if out.workers is not None and int(out.workers) < 1:
+            raise ValueError(f"train.workers={out.workers} must be >= 1 (or null)")
         return out
 
 

@@ -16,7 +16,7 @@ from tric.core.features import FeaturePreprocessor
 from tric.methods.base import FitContext
 from tric.runs.dataset import cache_key
 from tric.runs.provenance import FIT_ROOTS, source_hash
-from tric.runs.settings import as_settings
+from tric.runs.settings import as_settings, restart_workers
 from tric.runs.setup import log
 
 
@@ -69,8 +69,15 @@ def fit_method(s, robot, world, ds, dcfg=None, progress=False, logger=None):
     log.info("training %s: %d restart(s), %d features after preprocessing", spec.name, restarts, pre.dim)
     outer = bar(restarts, "restarts") if restarts > 1 else None
     rollout = _rollout_fn(world, ds, ctrl)
-    for r, seed in enumerate(restart_seeds(int(s.seed), restarts)):
-        inner = bar(iters, f"L-BFGS (seed {seed})") if iters else None
+    seeds = restart_seeds(int(s.seed), restarts)
+    workers = restart_workers(s.train, restarts)
+    if workers > 1:
+        log.info("training the %d restarts %d at a time (train.workers; the same fits as one at a time)",
+                 restarts, workers)
+
+    def train_one(r: int, seed: int):
+        """Restart ``r``: its fit and imitation error (the progress bar only when restarts run one at a time)."""
+        inner = bar(iters, f"L-BFGS (seed {seed})") if iters and workers == 1 else None
         cb = logger.restart_callback(r, seed, restarts, inner) if logger is not None else (
             (lambda *a, _b=inner: _b.update()) if inner is not None else None)
         ctx = FitContext(robot=robot, world=world, ds=ds, pre=pre, M=dcfg.M, settings=m, loss=s.loss, train=s.train,
@@ -85,7 +92,18 @@ def fit_method(s, robot, world, ds, dcfg=None, progress=False, logger=None):
         finally:
             if inner is not None:
                 inner.close()
-        err = float(imitation_error(fit.controller, ds, world, ctrl).mean()) if restarts > 1 else None
+        return fit, (float(imitation_error(fit.controller, ds, world, ctrl).mean()) if restarts > 1 else None)
+
+    if workers > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="restart") as pool:
+            futures = [pool.submit(train_one, r, seed) for r, seed in enumerate(seeds)]
+            results = [f.result() for f in futures]  # in restart order; the first failure is raised
+    else:
+        results = None
+    for r, seed in enumerate(seeds):
+        fit, err = results[r] if results is not None else train_one(r, seed)
         h = fit.history
         table.append({"seed": seed, "final_loss": h["total"][-1] if "total" in h else h["final_loss"],
                       "imitation_error": err})
@@ -125,7 +143,8 @@ def fit_cache_path(s, robot, dcfg=None, spec=None) -> Path:
     dcfg = dcfg if dcfg is not None else s.data
     _, _, used, data_key, _ = spec if spec is not None else data_spec(s, robot)
     raw = s.raw
-    train_cfg = {k: v for k, v in raw["train"].items() if k != "cache"}  # threads stay: they can change the fit
+    # threads stay: they can change the fit; workers do not (tric.runs.settings.restart_workers)
+    train_cfg = {k: v for k, v in raw["train"].items() if k not in ("cache", "workers")}
     parts = {"data": data_key, "used": [sc.name for sc in used], "M": dcfg.M, "model": raw["model"],
              "features": raw.get("features", {}),
              "loss": raw["loss"], "train": train_cfg, "control": raw["control"], "seed": int(s.seed),

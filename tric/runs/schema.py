@@ -169,6 +169,7 @@ SCHEMA: dict[str, Key] = {
     "train.offending_states": _INT1,
     "train.cache": Key("bool"),
     "train.threads": Key("int", 1, null=True),
+    "train.workers": Key("int", 1, null=True),
     # data (tric.runs.dataset.DataConfig)
     "data.M": _INT1,
     "data.M_build": _INT1,

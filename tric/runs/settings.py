@@ -110,6 +110,24 @@ def training_threads(train: TrainConfig | None) -> TrainConfig | None:
     return dataclasses.replace(train, threads=1 if in_sweep() else available_cores())
 
 
+def restart_workers(train: TrainConfig | None, restarts: int) -> int:
+    """``train.workers`` resolved: how many of the ``restarts`` train at a time (threads of this process).
+
+    ``null`` (the default): one per available core, at most ``restarts``, in a single run; 1 in a
+    sweep (its jobs share the cores) or when torch or the optimiser already uses several threads.
+    The restarts are independent and each computes on one thread, so the fits are the same bit for
+    bit whatever the number (``tests/test_restart_workers.py``); it is not part of the fit cache key.
+    """
+    import torch
+
+    n = None if train is None else train.workers
+    if n is not None:
+        return max(1, min(int(n), int(restarts)))
+    if in_sweep() or torch.get_num_threads() != 1 or (train is not None and train.threads != 1):
+        return 1
+    return max(1, min(available_cores(), int(restarts)))
+
+
 def _group(what: str, fn, *args):
     """``fn(*args)``; its TypeError / ValueError as a ConfigError naming the group (unless it names a key of it)."""
     try:
