@@ -238,21 +238,22 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
         ("priors' part of the merit", lambda: prior_model(fr, dq, q, robot.lower, robot.upper, cl, cfg)),
     ]
     out = []
-    for name, fn in pieces:
-        fn()
-        times = []
-        for _ in range(runs):
-            t = time.perf_counter()
-            for _ in range(200):
-                fn()
-            times.append((time.perf_counter() - t) / 200 * 1e3)
-        with tp.profile() as prof:
+    with torch.inference_mode():  # as the rollout runs them (tric.core.control.rollout)
+        for name, fn in pieces:
             fn()
+            times = []
+            for _ in range(runs):
+                t = time.perf_counter()
+                for _ in range(200):
+                    fn()
+                times.append((time.perf_counter() - t) / 200 * 1e3)
+            with tp.profile() as prof:
+                fn()
+            ops = sum(e.count for e in prof.key_averages() if e.key.startswith("aten::"))
+            out.append((name, statistics.median(times), ops))
+        with tp.profile() as prof:
+            rollout(tasks, q0, robot, clearance, ControllerConfig(steps=10), merit)
         ops = sum(e.count for e in prof.key_averages() if e.key.startswith("aten::"))
-        out.append((name, statistics.median(times), ops))
-    with tp.profile() as prof:
-        rollout(tasks, q0, robot, clearance, ControllerConfig(steps=10), merit)
-    ops = sum(e.count for e in prof.key_averages() if e.key.startswith("aten::"))
     out.append(("whole cycle (10-cycle rollout / 10)", float("nan"), ops // 10))
     return out
 

@@ -9,7 +9,9 @@
 # test set had been scored before the last choice (the algorithm): results/discussion/clutter.md says in which order.
 defaults:
   - obstacle                # experiment=obstacle's model, data and finger prior (control.contact_margin: 0.024, also
-                            # chosen on clutter_dev, seeds 0 and 1: 10 and 10 of 10 against 9 and 8, session 8)
+                            # chosen on clutter_dev, seeds 0 and 1: 10 and 10 of 10 against 9 and 8, session 8) and
+                            # pace (model.delta2: 0.01; on clutter_dev 10 and 10 of 10, mean 0.069 and 0.075, against
+                            # 10 and 10, 0.073 and 0.075 with 0.03, session 9)
   - override /planner: ompl
 eval:
   scenes: clutter

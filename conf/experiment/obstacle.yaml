@@ -14,6 +14,8 @@ data:
   seed: ${seed}
 model:
   prune_threshold: 0.9999   # chosen on grid_obstacle (training targets + box): 16/27 against 2/27 with 0.98
+  delta2: 0.01              # Eq. (8) pace (the paper: 0.03); chosen on grid_obstacle + grid_obstacle_large, seed 0:
+                            # 47/54 against 45/54 with 0.03 and 42/54 with 0.003 (session 9)
 control:
   contact_margin: 0.024     # the finger prior starts where the pads meet the surface (as experiment=cylinder);
                             # chosen on grid_obstacle + grid_obstacle_large, seed 0: 45/54 against 39/54 (session 8)
