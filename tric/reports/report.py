@@ -174,7 +174,8 @@ SECTIONS: tuple[Section, ...] = (
                   "`cylinder_final_2` (`eval.scenes=cylinder_final_2`) was drawn after the cylinder settings of "
                   "session 8 were chosen, since `cylinder_final` had been scored with the earlier ones. "
                   "`cylinder_final`, `obstacle_final` and `clutter_final` are therefore no longer sets scored once: "
-                  "session 8's settings (chosen on development data) were scored on them again.",
+                  "session 8's settings, and for the obstacle and clutter session 9's pace (chosen on development "
+                  "data), were scored on them again.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
