@@ -22,6 +22,9 @@ def test_workers_resolution(monkeypatch):
     assert settings.restart_workers(dataclasses.replace(t, workers=3), 4) == 3    # explicit
     assert settings.restart_workers(dataclasses.replace(t, workers=9), 4) == 4    # never more than restarts
     assert settings.restart_workers(dataclasses.replace(t, threads=2), 4) == 1    # the optimiser uses the cores
+    with pytest.raises(settings.ConfigError, match="train.workers=2 .* needs threads: 1 and train.threads: 1"):
+        settings.restart_workers(dataclasses.replace(t, threads=2, workers=2), 4)
+    assert settings.restart_workers(dataclasses.replace(t, threads=2, workers=1), 4) == 1
     monkeypatch.setattr(settings, "available_cores", lambda: 2)
     assert settings.restart_workers(t, 4) == 2
     monkeypatch.setattr(settings, "in_sweep", lambda: True)
@@ -80,3 +83,26 @@ def test_rollout_returns_ordinary_tensors(robot_world):
     q = ro.q[:, -1].clone().requires_grad_(True)
     (q * q).sum().backward()
     ro.q[0, 0, 0] += 0.0
+
+
+@pytest.mark.slow
+def test_a_failing_restart_side_by_side_is_named(work, robot_world):  # noqa: F811
+    """A restart that fails while others train beside it stops the fit with that restart's error."""
+    from tric.methods.tric.fit import TrainingError
+    from tric.runs.jobs import dataset, fit_method
+    from tric.runs.settings import parse
+
+    robot, world = robot_world
+    cfg = _compose("config", _train_overrides(work, "train.restarts=3", "train.workers=2"))
+    s = parse(cfg, "train")
+    real = s.method.fit
+
+    def fit(ctx):
+        if ctx.seed == 1:
+            raise TrainingError("the value of L_n is not finite", iteration=3, term="L_n")
+        return real(ctx)
+
+    s = dataclasses.replace(s, method=dataclasses.replace(s.method, fit=fit))
+    ds, used, dcfg = dataset(cfg, robot, world, progress=False)
+    with pytest.raises(TrainingError, match=r"restart 2/3 \(seed 1\): the value of L_n is not finite"):
+        fit_method(s, robot, world, ds.subset(used), dcfg)

@@ -99,7 +99,12 @@ def fit_method(s, robot, world, ds, dcfg=None, progress=False, logger=None):
 
         with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="restart") as pool:
             futures = [pool.submit(train_one, r, seed) for r, seed in enumerate(seeds)]
-            results = [f.result() for f in futures]  # in restart order; the first failure is raised
+            try:
+                results = [f.result() for f in futures]  # in restart order; the first failure is raised
+            except BaseException:  # a failure or Ctrl-C: restarts not yet begun are dropped (running ones finish)
+                for f in futures:
+                    f.cancel()
+                raise
     else:
         results = None
     for r, seed in enumerate(seeds):

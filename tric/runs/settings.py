@@ -121,9 +121,14 @@ def restart_workers(train: TrainConfig | None, restarts: int) -> int:
     import torch
 
     n = None if train is None else train.workers
+    several = torch.get_num_threads() != 1 or (train is not None and train.threads != 1)
     if n is not None:
-        return max(1, min(int(n), int(restarts)))
-    if in_sweep() or torch.get_num_threads() != 1 or (train is not None and train.threads != 1):
+        n = max(1, min(int(n), int(restarts)))
+        if n > 1 and several:  # the restarts would set and restore the one torch-wide thread count under each other
+            raise ConfigError(f"train.workers={train.workers} trains restarts side by side on one thread each and needs "
+                              f"threads: 1 and train.threads: 1 (got {torch.get_num_threads()} and {train.threads})")
+        return n
+    if in_sweep() or several:
         return 1
     return max(1, min(available_cores(), int(restarts)))
 
