@@ -190,8 +190,7 @@ def torch_pair_distances(world, scene, q: torch.Tensor):
     MuJoCo geoms are the bare capsules), and (P,) their kinds."""
     from tric.core.scenes import batch
 
-    sb = batch([scene] * q.shape[0], dtype=q.dtype)
-    d, _, kind = world.clearance(q, sb, jacobian=False)
-    valid = world._prepare(sb, q).scene.valid[0]
+    d, _, kind = world.clearance(q, batch([scene] * q.shape[0], dtype=q.dtype), jacobian=False)
+    valid = torch.isfinite(d[0])  # the padded slots, +inf by World.clearance's contract, have no MuJoCo pair
     d, kind = d[:, valid], kind[valid]
     return d - world.pad_allowance * (kind == CONTACT).to(d.dtype), kind
