@@ -308,78 +308,85 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: ClearanceFn 
     -------
     Rollout
     """
-    with torch.inference_mode():  # no autograd bookkeeping in the loop: ~25 % of a one-scene cycle
-        lower, upper = robot.lower.to(q0), robot.upper.to(q0)
-        q = q0.clone()
-        B, n = q.shape
-        rows = torch.arange(B, device=q.device)
-        inf = torch.full((B,), float("inf"), dtype=q.dtype, device=q.device)
-        kin = robot.kinematics(q)
-        if clearance is not None:
-            kin = kin.with_clearance(clearance(kin, None, True))
-        d_now = kin.clearance.d.amin(-1) if clearance is not None else inf
-        margin = margins(kin.clearance.kind, cfg, q) if clearance is not None else None  # fixed for a scene batch
-        ones = torch.ones(B, dtype=q.dtype, device=q.device)  # the step fraction where the full step is admissible
-        qs, dmins, lms, fracs, acted = [q], [d_now], [limit_margin(q, lower, upper)], [], []
-        alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
-        fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
-        cycles = bar(cfg.steps, f"rollout ({B} scenes)")
-        for step in range(cfg.steps):
-            cycles.update()
-            plan = tasks_fn(kin, step)
-            tasks, state = (plan.tasks, plan.state) if isinstance(plan, Plan) else (plan, None)
-            # the prior terms, shared by the step and the priors' part of the merit
-            pr = _prior_terms(q, lower, upper, kin.clearance, cfg, margin)
-            dq = _step(q, tasks, pr, cfg)
-            if merit is not None:
-                trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
-                cand_all = robot.kinematics(trial.reshape(-1, n), axes=False)
-                best = (merit(cand_all, kin, state) + _prior_cost(fr, dq, pr, cfg)).argmin(0)
-                dq = dq * fr.index_select(0, best).unsqueeze(-1)
-                # clamp(q + dq): the chosen candidates themselves, with the FK the merit had
-                pick = best * B + rows
-                cq = cand_all.q.index_select(0, pick)
-                new = robot.kinematics(cq, None if cand_all.T is None else cand_all.T.index_select(1, pick))
-            else:
-                new = robot.kinematics(torch.clamp(q + dq, lower, upper))
-            raw = q + dq
-            clamped = ((raw < lower) | (raw > upper)).any(-1)  # the safety layer's clamp acts on these rows
-            frac = ones
-            if clearance is not None:
-                floor = d_now.clamp(max=0.0)
-                new = new.with_clearance(clearance(new, None, True))
-                d_new = new.clearance.d.amin(-1)
-                bad = d_new < floor
-                clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step
-                if bool(bad.any()):
-                    idx = rows[bad]
-                    q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper, robot)
-                    stuck = f_fix == 0
-                    if cfg.recover and bool(stuck.any()):
-                        # no fraction of the method's step is admissible: take the priors' own step
-                        # (out of the margins that the method's step pushed through), if that is
-                        j = idx[stuck]
-                        cl = kin.clearance
-                        dq_p = solve_step(q[j], [], lower, upper, (cl.d[j], cl.J[j], cl.kind), cfg)
-                        q_rec, _ = _backtrack(q[j], dq_p, j, floor[j], [1.0] + alphas, clearance, lower, upper, robot)
-                        q_fix = q_fix.clone()
-                        q_fix[stuck] = q_rec
-                    frac = frac.clone()
-                    frac[idx] = f_fix
-                    fix = robot.kinematics(q_fix)
-                    new = new.replace_rows(idx, fix.with_clearance(clearance(fix, idx, True)))
-                    d_new = new.clearance.d.amin(-1)
-                d_now = d_new
-            kin, q = new, new.q
-            qs.append(q)
-            dmins.append(d_now)
-            lms.append(limit_margin(q, lower, upper))
-            fracs.append(frac)
-            acted.append(clamped)
-        cycles.close()
+    qs, dmins, lms, fracs, acted = _cycles(tasks_fn, q0, robot, clearance, cfg, merit)
     # stacked outside inference mode: the caller gets ordinary tensors (usable with autograd, writable)
     return Rollout(torch.stack(qs, 1), torch.stack(dmins, 1), torch.stack(lms, 1), torch.stack(fracs, 1),
                    torch.stack(acted, 1))
+
+
+@torch.inference_mode()  # no autograd bookkeeping on the cycle's ~1,400 operator calls (nothing here needs autograd)
+def _cycles(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit):
+    """:func:`rollout`'s loop: the per-cycle lists of configurations, minimum clearances, limit
+    margins, step fractions and safety flags (inference tensors: :func:`rollout` stacks them)."""
+    lower, upper = robot.lower.to(q0), robot.upper.to(q0)
+    q = q0.clone()
+    B, n = q.shape
+    rows = torch.arange(B, device=q.device)
+    inf = torch.full((B,), float("inf"), dtype=q.dtype, device=q.device)
+    kin = robot.kinematics(q)
+    if clearance is not None:
+        kin = kin.with_clearance(clearance(kin, None, True))
+    d_now = kin.clearance.d.amin(-1) if clearance is not None else inf
+    margin = margins(kin.clearance.kind, cfg, q) if clearance is not None else None  # fixed for a scene batch
+    ones = torch.ones(B, dtype=q.dtype, device=q.device)  # the step fraction where the full step is admissible
+    qs, dmins, lms, fracs, acted = [q], [d_now], [limit_margin(q, lower, upper)], [], []
+    alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
+    fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
+    cycles = bar(cfg.steps, f"rollout ({B} scenes)")
+    for step in range(cfg.steps):
+        cycles.update()
+        plan = tasks_fn(kin, step)
+        tasks, state = (plan.tasks, plan.state) if isinstance(plan, Plan) else (plan, None)
+        # the prior terms, shared by the step and the priors' part of the merit
+        pr = _prior_terms(q, lower, upper, kin.clearance, cfg, margin)
+        dq = _step(q, tasks, pr, cfg)
+        if merit is not None:
+            trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
+            cand_all = robot.kinematics(trial.reshape(-1, n), axes=False)
+            best = (merit(cand_all, kin, state) + _prior_cost(fr, dq, pr, cfg)).argmin(0)
+            dq = dq * fr.index_select(0, best).unsqueeze(-1)
+            # clamp(q + dq): the chosen candidates themselves, with the FK the merit had
+            pick = best * B + rows
+            cq = cand_all.q.index_select(0, pick)
+            new = robot.kinematics(cq, None if cand_all.T is None else cand_all.T.index_select(1, pick))
+        else:
+            new = robot.kinematics(torch.clamp(q + dq, lower, upper))
+        raw = q + dq
+        clamped = ((raw < lower) | (raw > upper)).any(-1)  # the safety layer's clamp acts on these rows
+        frac = ones
+        if clearance is not None:
+            floor = d_now.clamp(max=0.0)
+            new = new.with_clearance(clearance(new, None, True))
+            d_new = new.clearance.d.amin(-1)
+            bad = d_new < floor
+            clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step
+            if bool(bad.any()):
+                idx = rows[bad]
+                q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper, robot)
+                stuck = f_fix == 0
+                if cfg.recover and bool(stuck.any()):
+                    # no fraction of the method's step is admissible: take the priors' own step
+                    # (out of the margins that the method's step pushed through), if that is
+                    j = idx[stuck]
+                    cl = kin.clearance
+                    dq_p = solve_step(q[j], [], lower, upper, (cl.d[j], cl.J[j], cl.kind), cfg)
+                    q_rec, _ = _backtrack(q[j], dq_p, j, floor[j], [1.0] + alphas, clearance, lower, upper, robot)
+                    q_fix = q_fix.clone()
+                    q_fix[stuck] = q_rec
+                frac = frac.clone()
+                frac[idx] = f_fix
+                fix = robot.kinematics(q_fix)
+                new = new.replace_rows(idx, fix.with_clearance(clearance(fix, idx, True)))
+                d_new = new.clearance.d.amin(-1)
+            d_now = d_new
+        kin, q = new, new.q
+        qs.append(q)
+        dmins.append(d_now)
+        lms.append(limit_margin(q, lower, upper))
+        fracs.append(frac)
+        acted.append(clamped)
+    cycles.close()
+    return qs, dmins, lms, fracs, acted
 
 
 def _backtrack(q, dq, idx, floor, alphas, clearance, lower, upper, robot):
