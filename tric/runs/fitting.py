@@ -106,9 +106,8 @@ def fit_method(s, robot, world, ds, dcfg=None, progress=False, logger=None):
                     f.cancel()
                 raise
     else:
-        results = None
-    for r, seed in enumerate(seeds):
-        fit, err = results[r] if results is not None else train_one(r, seed)
+        results = (train_one(r, seed) for r, seed in enumerate(seeds))  # one at a time, each logged as it ends
+    for r, (seed, (fit, err)) in enumerate(zip(seeds, results)):
         h = fit.history
         table.append({"seed": seed, "final_loss": h["total"][-1] if "total" in h else h["final_loss"],
                       "imitation_error": err})
