@@ -11,6 +11,7 @@ that rounds differently (a reordered sum, a fused kernel, ``torch.compile``) can
 1e-9 bound, and only arithmetic that is the same operation for operation keeps it.
 
     python benchmarks/cycle_sensitivity.py [--perturb 1e-13] [--json out.json]
+    python benchmarks/cycle_sensitivity.py --threads 2     # instead: the same start, 1 torch thread against 2
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ sys.path.insert(0, str(ROOT / "tests" / "data"))
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--perturb", type=float, default=1e-13, help="added to every joint of the start (rad)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="compare unperturbed rollouts on 1 torch thread and on this many instead of perturbing")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
 
@@ -47,7 +50,12 @@ def main():
         for scene_set in SETS:
             scenes = load_scene_set(scene_set)
             a, _ = run_method(method(name, robot), scenes, world, ctrl, home=home)
-            b, _ = run_method(method(name, robot), scenes, world, ctrl, home=home + args.perturb)
+            if args.threads is None:
+                b, _ = run_method(method(name, robot), scenes, world, ctrl, home=home + args.perturb)
+            else:
+                torch.set_num_threads(args.threads)
+                b, _ = run_method(method(name, robot), scenes, world, ctrl, home=home)
+                torch.set_num_threads(1)
             d = (a.q - b.q).abs()
             row = {"method": name, "scene_set": scene_set, "max_dq": float(d.max()), "end_dq": float(d[:, -1].max()),
                    "fractions_differ": int((a.step_fraction != b.step_fraction).sum()),
@@ -56,7 +64,7 @@ def main():
             print(f"{name:<9}{scene_set:<15}{row['max_dq']:>16.2e}{row['end_dq']:>12.2e}"
                   f"{row['fractions_differ']:>11} of {row['cycles']}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"perturb": args.perturb, "rows": rows}, indent=1))
+        args.json.write_text(json.dumps({"perturb": args.perturb, "threads": args.threads, "rows": rows}, indent=1))
 
 
 if __name__ == "__main__":

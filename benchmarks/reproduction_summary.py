@@ -1,0 +1,66 @@
+"""Where a reproduction's time went, and which of its runs equal another reproduction's (not a timing run).
+
+    python benchmarks/reproduction_summary.py OUT [--against OTHER_OUT]
+
+Reads every ``results.json`` under ``OUT`` (``bash benchmarks/reproduce.sh OUT``: sweep folders
+``OUT/<sweep>/<job>/`` and the teacher's ``OUT/teacher_<set>/``) and prints the number of jobs, the
+sum of their own seconds (``seconds``: the job after start-up), and the sum of ``training.seconds``
+(L-BFGS and the restarts' selection rollouts) over the fits not served by the cache
+(``training.from_cache``). With ``--against``, it also counts the jobs whose ``summary`` (timings
+left out, at any depth) equals that of the same folder under ``OTHER_OUT``, and lists the others.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+_TIMING = ("second", "time", "cpu")
+
+
+def _untimed(x):
+    """``x`` without the keys (at any depth) that hold timings."""
+    if isinstance(x, dict):
+        return {k: _untimed(v) for k, v in x.items() if not any(t in k for t in _TIMING)}
+    return x
+
+
+def _summary(path: Path) -> dict:
+    return _untimed(json.loads(path.read_text())["summary"])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--against", type=Path, default=None)
+    args = ap.parse_args()
+
+    files = sorted(args.out.glob("*/*/results.json")) + sorted(args.out.glob("teacher_*/results.json"))
+    jobs = fits = 0
+    job_s = fit_s = 0.0
+    for f in files:
+        r = json.loads(f.read_text())
+        jobs += 1
+        job_s += float(r.get("seconds") or 0.0)
+        t = r.get("training") or {}
+        if t and not t.get("from_cache") and t.get("seconds") is not None:
+            fits += 1
+            fit_s += float(t["seconds"])
+    print(f"{jobs} jobs under {args.out}: their own seconds sum to {job_s:.0f} s; "
+          f"{fits} fits not from the cache take {fit_s:.0f} s of it")
+    if args.against is not None:
+        same, other = 0, []
+        for f in files:
+            g = args.against / f.relative_to(args.out)
+            if g.is_file() and _summary(f) == _summary(g):
+                same += 1
+            else:
+                other.append(str(f.parent.relative_to(args.out)) + ("" if g.is_file() else " (absent there)"))
+        print(f"{same} of {jobs} jobs have the same summary as under {args.against}; the others:")
+        for o in other:
+            print(f"  {o}")
+
+
+if __name__ == "__main__":
+    main()
