@@ -17,7 +17,7 @@ f64 = torch.float64
 
 
 class _Hold:
-    """A method without tasks: away from every margin its rollout stays where it starts (home)."""
+    """A method without tasks: away from every margin its rollout stays where it starts."""
 
     name = "hold"
 
@@ -29,12 +29,12 @@ class _Hold:
 
 
 def _demos(robot):
-    """Two demonstrations of different lengths (padded); the first ends at the home posture."""
+    """Two demonstrations of different lengths (padded), from perturbed starts; the first ends where it started."""
     g = torch.Generator().manual_seed(3)
     N, T, M, n = 2, 5, 2, robot.dof
     q = robot.clamp(home_posture().expand(N, T + 1, n) + 0.2 * torch.randn(N, T + 1, n, generator=g, dtype=f64))
     lengths = torch.tensor([3, 5])
-    q[0, 3] = home_posture()
+    q[0, 3] = q[0, 0]
     q[0, 4:] = 0.7  # padding after the end: must not be read
     scenes = [Scene("a", Shape.sphere(0.05, (0.5, 0.0, 0.3))), Scene("b", Shape.sphere(0.05, (0.6, 0.1, 0.4)))]
     tf = TaskFeatures(robot)
@@ -53,11 +53,13 @@ def test_imitation_error_is_the_final_task_space_distance(robot):
     torch.testing.assert_close(final_features(ds), ds.y[[0, 1], [3, 5]], rtol=0, atol=0)
     err = imitation_error(_Hold(robot, pre), ds, World(robot), ControllerConfig(steps=3))
     assert err.shape == (2,)
-    # independent: the home posture's preprocessed features against each demonstration's end
-    y_home = pre.transform(tf(home_posture().expand(2, -1), obj))
-    expect = torch.linalg.vector_norm(y_home - pre.transform(ds.y[[0, 1], [3, 5]]), dim=-1)
+    # independent: each demonstration's start posture's preprocessed features against its end (the
+    # rollout starts where the demonstration started)
+    assert not torch.equal(ds.q[0, 0], ds.q[1, 0]) and not torch.equal(ds.q[0, 0], home_posture())
+    y_start = pre.transform(tf(ds.q[:, 0], obj))
+    expect = torch.linalg.vector_norm(y_start - pre.transform(ds.y[[0, 1], [3, 5]]), dim=-1)
     torch.testing.assert_close(err, expect, rtol=0, atol=1e-12)
-    assert float(err[0]) < 1e-12 < 0.1 < float(err[1])  # demonstration 0 ends at home
+    assert float(err[0]) < 1e-12 < 0.1 < float(err[1])  # demonstration 0 ends where it started
 
 
 def test_restart_seeds_are_disjoint_across_run_seeds():

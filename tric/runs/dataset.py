@@ -65,6 +65,8 @@ class DataConfig:
     holdout: int = 0            # > 1: leave every holdout-th used demonstration out (a split of the training scenes)
     holdout_fold: int = 0       # which residue is left out: demonstrations i with i % holdout == holdout_fold
     seed: int = 0
+    starts: int = 0             # extra teacher demonstrations per scene from perturbed home postures (an extension beyond the paper)
+    start_sigma: float = 0.3    # rad: the arm joints' perturbation of those starts (the hand stays at its home pre-shape)
     demo_steps: int | None = None   # control cycles of the teacher's demonstrations (None: control.steps, the rollouts' horizon)
     max_rounds: int = 200       # redraw rounds for the noisy samples
     cache_dir: str = ".cache/tric"
@@ -80,6 +82,10 @@ class DataConfig:
         if not 0.0 <= out.fingers_only <= 1.0 or out.fingers_steps < 0:
             raise ValueError(f"data.fingers_only={out.fingers_only} must be in [0, 1] and "
                              f"data.fingers_steps={out.fingers_steps} >= 0")
+        if out.starts < 0 or out.start_sigma < 0:
+            raise ValueError(f"data.starts={out.starts} and data.start_sigma={out.start_sigma} must be >= 0")
+        if out.starts and out.demonstrations:
+            raise ValueError("data.starts makes extra teacher demonstrations; it cannot be used with data.demonstrations")
         if out.demo_steps is not None and out.demo_steps < 1:
             raise ValueError(f"data.demo_steps={out.demo_steps} must be >= 1 or null (control.steps)")
         if out.holdout < 0 or out.holdout == 1 or (out.holdout and not 0 <= out.holdout_fold < out.holdout):

@@ -50,8 +50,9 @@ def run_method(method, scenes, world, ctrl: ControllerConfig, dtype=torch.float6
     scenes : list of Scene
     world : tric.core.world.World
     ctrl : ControllerConfig
-    home : (dof,) tensor, optional
-        Start posture (default :func:`tric.methods.teacher.controller.home_posture`).
+    home : (dof,) or (len(scenes), dof) tensor, optional
+        Start posture, one for all scenes or one per scene (default
+        :func:`tric.methods.teacher.controller.home_posture`).
 
     Returns
     -------
@@ -175,8 +176,8 @@ def summarize(method_name: str, rows: list[dict]) -> dict:
 
 
 def evaluate(method, scenes, world, ctrl: ControllerConfig, physics=None,
-             success_criterion: str = "geometric") -> tuple[dict, object, object]:
-    """Run and score a method (``physics``, ``success_criterion``: :func:`score`).
+             success_criterion: str = "geometric", home=None) -> tuple[dict, object, object]:
+    """Run and score a method (``physics``, ``success_criterion``: :func:`score`; ``home``: :func:`run_method`).
 
     Returns
     -------
@@ -185,7 +186,7 @@ def evaluate(method, scenes, world, ctrl: ControllerConfig, physics=None,
     rollout : Rollout
     scene_batch : SceneBatch
     """
-    ro, sb = run_method(method, scenes, world, ctrl)
+    ro, sb = run_method(method, scenes, world, ctrl, home=home)
     rows = score(ro, sb, world, physics, success_criterion)
     return {"summary": summarize(method.name, rows), "scenes": rows}, ro, sb
 

@@ -21,12 +21,13 @@ from tric.runs.setup import log
 
 
 def _rollout_fn(world, ds, ctrl):
-    """``rollout(controller) -> Rollout`` on the training scenes of ``ds`` (:attr:`FitContext.rollout`)."""
+    """``rollout(controller) -> Rollout`` on the training scenes of ``ds``, each from its demonstration's first
+    posture (:attr:`FitContext.rollout`)."""
     def rollout(controller):
         from tric.core.scenes import parse_scenes
         from tric.runs.evaluation import run_method
 
-        return run_method(controller, parse_scenes({"scenes": ds.scenes}), world, ctrl)[0]
+        return run_method(controller, parse_scenes({"scenes": ds.scenes}), world, ctrl, home=ds.q[:, 0])[0]
 
     return rollout
 

@@ -183,6 +183,8 @@ SCHEMA: dict[str, Key] = {
     "data.demonstrations": Key("str", null=True),
     "data.fingers_only": Key("float", 0, 1),
     "data.fingers_steps": _INT0,
+    "data.starts": _INT0,
+    "data.start_sigma": _NONNEG,
     "data.holdout": _INT0,
     "data.holdout_fold": _INT0,
     # features (tric.core.features.TaskFeatures)

@@ -4,7 +4,8 @@ Eq. (11) is not convex in the sigmoid weights: L-BFGS from different initialisat
 different local minima, and the training loss does not tell which of them drives the robot to
 the demonstrated grasp (over seven seeds on the default data set, the lowest final loss went
 with the sixth-best validation error). What does tell is the task the cost is learned for:
-started from the home posture in each *training* scene, the controller should end where the
+started where each *training* demonstration started (the home posture, unless ``data.starts``
+or a user's file gives others), in its scene, the controller should end where the
 demonstration ended. :func:`imitation_error` measures that in task space, the space the cost is
 defined on:
 
@@ -42,7 +43,8 @@ def imitation_error(method, ds, world, ctrl: ControllerConfig) -> torch.Tensor:
         A trained controller (:class:`tric.methods.tric.controller.CostController`,
         :class:`tric.methods.dpl.controller.PolicyController`).
     ds : tric.runs.dataset.DemoSet
-        The demonstrations it was trained on; each is rolled out in its own scene.
+        The demonstrations it was trained on; each is rolled out in its own scene from its own
+        first posture ``ds.q[:, 0]``.
     world : tric.core.world.World
     ctrl : ControllerConfig
 
@@ -54,7 +56,7 @@ def imitation_error(method, ds, world, ctrl: ControllerConfig) -> torch.Tensor:
     from tric.core.scenes import parse_scenes
 
     scenes = parse_scenes({"scenes": ds.scenes})
-    ro, sb = run_method(method, scenes, world, ctrl)
+    ro, sb = run_method(method, scenes, world, ctrl, home=ds.q[:, 0])
     y_end = method.pre.transform(method.features(ro.q[:, -1], sb.target_pose))
     y_demo = method.pre.transform(final_features(ds).to(y_end))
     return torch.linalg.vector_norm(y_end - y_demo, dim=-1)

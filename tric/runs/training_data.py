@@ -13,7 +13,7 @@ import torch
 
 import tric
 from tric.core.control import ControllerConfig
-from tric.runs.dataset import build_dataset, cached, load_demonstrations
+from tric.runs.dataset import build_dataset, cached, draw_noisy_samples, hand_joints, load_demonstrations
 from tric.runs.evaluation import evaluate as run_evaluation
 from tric.runs.provenance import DATASET_ROOTS, source_hash
 from tric.runs.scenesets import training_scenes
@@ -21,8 +21,10 @@ from tric.runs.settings import as_settings
 from tric.runs.setup import log
 
 
-def teacher_demonstrations(robot, world, scenes, tcfg, ctrl: ControllerConfig):
+def teacher_demonstrations(robot, world, scenes, tcfg, ctrl: ControllerConfig, home=None):
     """The teacher's demonstrations, recorded every ``ctrl.record_every`` cycles.
+
+    ``home``: start postures, (dof,) or one per scene (default: the robot's home posture).
 
     Returns
     -------
@@ -30,7 +32,7 @@ def teacher_demonstrations(robot, world, scenes, tcfg, ctrl: ControllerConfig):
     """
     from tric.methods import registry
 
-    res, ro, _ = run_evaluation(registry.get("teacher").build(robot, tcfg), scenes, world, ctrl)
+    res, ro, _ = run_evaluation(registry.get("teacher").build(robot, tcfg), scenes, world, ctrl, home=home)
     q = ro.recorded(ctrl.record_every)
     lengths = torch.full((q.shape[0],), q.shape[1] - 1, dtype=torch.long)
     return q, lengths, res
@@ -50,6 +52,59 @@ def valid_sample_fn(robot, world, scenes):
         return out
 
     return valid
+
+
+def start_postures(robot, world, scenes, dcfg) -> tuple[torch.Tensor, torch.Tensor]:
+    """``data.starts`` start postures per scene for extra demonstrations (an extension beyond the paper).
+
+    Each is the home posture with the arm's joints (those that move the palm) perturbed by
+    N(0, ``data.start_sigma``^2), redrawn until within the joint limits and collision-free in its
+    scene; the hand keeps its home pre-shape. Drawn from their own generator, seeded by
+    ``data.seed``, so the noisy samples of Eq. (12) are drawn as without extra starts.
+
+    Returns
+    -------
+    owner : (S,) long tensor, the scene of each start (scene-major); q0 : (S, dof) float64 tensor
+    """
+    from tric.methods.teacher.controller import home_posture
+
+    home = home_posture(torch.float64, robot=robot)
+    sigma = dcfg.start_sigma * (~hand_joints(robot)).to(torch.float64)
+    gen = torch.Generator().manual_seed(int(derived_seed(dcfg.seed, "starts")))
+    q0 = draw_noisy_samples(home.expand(len(scenes), -1), dcfg.starts, sigma, gen,
+                            valid_sample_fn(robot, world, scenes), dcfg.max_rounds)
+    owner = torch.arange(len(scenes)).repeat_interleave(dcfg.starts)
+    return owner, q0.reshape(-1, home.numel())
+
+
+def derived_seed(seed: int, purpose: str) -> int:
+    """A 63-bit generator seed derived from ``seed`` and ``purpose`` (independent streams per purpose)."""
+    return int(hashlib.sha256(f"{int(seed)}:{purpose}".encode()).hexdigest()[:15], 16)
+
+
+START_MARK = "/start"   # an extra demonstration's scene is its scene renamed <name>/start<k> (names are unique)
+
+
+def start_name(scene: str, k: int) -> str:
+    return f"{scene}{START_MARK}{k}"
+
+
+def base_scene_name(name: str) -> str:
+    """The scene an extra demonstration (:func:`start_name`) was made in; other names unchanged."""
+    return name.rsplit(START_MARK, 1)[0] if START_MARK in name else name
+
+
+def extra_demonstrations(robot, world, scenes, tcfg, ctrl: ControllerConfig, dcfg):
+    """The teacher from :func:`start_postures`: ``(q, lengths, owner, k)`` of the demonstrations it grasps
+    (geometric success; the others are dropped and counted in the log); ``k`` is each one's start index
+    within its scene."""
+    owner, q0 = start_postures(robot, world, scenes, dcfg)
+    index = torch.arange(dcfg.starts).repeat(len(scenes))
+    q, lengths, res = teacher_demonstrations(robot, world, [scenes[i] for i in owner.tolist()], tcfg, ctrl, home=q0)
+    keep = torch.tensor([r["success"] for r in res["scenes"]], dtype=torch.bool)
+    log.info("data.starts: the teacher grasps %d of %d extra starts (sigma %.2f rad); the others are dropped",
+             int(keep.sum()), keep.numel(), dcfg.start_sigma)
+    return q[keep], lengths[keep], owner[keep], index[keep]
 
 
 def data_spec(s, robot):
@@ -78,6 +133,8 @@ def data_spec(s, robot):
                source=source_hash(DATASET_ROOTS), version=tric.__version__)
     if dcfg.fingers_only > 0 and dcfg.fingers_steps > 0:  # only when on: the paper's data sets keep their keys
         key.update(fingers_only=dcfg.fingers_only, fingers_steps=dcfg.fingers_steps)
+    if dcfg.starts:
+        key.update(starts=dcfg.starts, start_sigma=dcfg.start_sigma, max_rounds=dcfg.max_rounds)
     return dcfg, scenes, used, key, demos
 
 
@@ -96,7 +153,8 @@ def dataset(s, robot, world, progress=True, spec=None):
 
     Returns
     -------
-    ds : DemoSet (all demonstrations of the set), subset : list of int (the ``data.N`` used), dcfg : DataConfig
+    ds : DemoSet (all demonstrations of the set: one per scene, then ``data.starts``' extra ones),
+    subset : list of int (the demonstrations of the ``data.N`` scenes used), dcfg : DataConfig
     """
     s = as_settings(s, "train")
     dcfg, scenes, used, key, demos = spec if spec is not None else data_spec(s, robot)
@@ -109,11 +167,20 @@ def dataset(s, robot, world, progress=True, spec=None):
             log.info("building the data set: teacher demonstrations on %d scenes (%d control cycles), then %d noisy "
                      "samples per step", len(scenes), ctrl.steps, dcfg.M_build)
             q, lengths, _ = teacher_demonstrations(robot, world, scenes, s.teacher, ctrl)
-        return build_dataset(robot, scenes, q, lengths, valid_sample_fn(robot, world, scenes), dcfg, progress)
+        demo_scenes = scenes
+        if dcfg.starts:
+            qx, lx, owner, index = extra_demonstrations(robot, world, scenes, s.teacher, ctrl, dcfg)
+            q, lengths = torch.cat([q, qx]), torch.cat([lengths, lx])
+            demo_scenes = scenes + [dataclasses.replace(scenes[i], name=start_name(scenes[i].name, k))
+                                    for i, k in zip(owner.tolist(), index.tolist())]
+        return build_dataset(robot, demo_scenes, q, lengths, valid_sample_fn(robot, world, demo_scenes), dcfg,
+                             progress)
 
     t0 = time.perf_counter()
     ds = cached(key, dcfg.cache_dir, build, progress)
     log.info("data set: %d demonstrations, %d noisy samples per step (%.1f s; cache %s)", ds.N, ds.q_noise.shape[2],
              time.perf_counter() - t0, dcfg.cache_dir)
     names = [sc.name for sc in scenes]
-    return ds, [names.index(sc.name) for sc in used], dcfg
+    used_names = {sc.name for sc in used}
+    extra = [i for i in range(len(scenes), ds.N) if base_scene_name(ds.scenes[i]["name"]) in used_names]  # data.starts
+    return ds, [names.index(sc.name) for sc in used] + extra, dcfg
