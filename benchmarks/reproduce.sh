@@ -10,7 +10,7 @@ OUT=${1:-multirun/reproduce}
 rm -rf "$OUT/cache"
 mkdir -p "$OUT"
 start=$(date +%s)
-for e in validation fig5_samples fig6_demos fig7_dpl cylinder obstacle features tric_wide_noise obstacle_wide_noise; do
+for e in validation fig5_samples fig6_demos fig7_dpl cylinder obstacle features tric_wide_noise obstacle_wide_noise obstacle_starts; do
   python train.py -m experiment=$e hydra.sweep.dir="$OUT/$e" train.cache=true data.cache_dir="$OUT/cache" \
     > "$OUT/$e.log" 2>&1 || echo "sweep $e: some jobs failed (see $OUT/$e.log)"
 done
@@ -18,11 +18,12 @@ done
 # (the same fits: train.cache=true), then the final sets drawn once (scored after every choice was frozen)
 python train.py -m experiment=cylinder eval.scenes=cylinder_shifted hydra.sweep.dir="$OUT/cylinder_shifted" train.cache=true \
   data.cache_dir="$OUT/cache" > "$OUT/cylinder_shifted.log" 2>&1 || echo "sweep cylinder_shifted: some jobs failed"
-python train.py -m experiment=obstacle eval.scenes=obstacle_large hydra.sweep.dir="$OUT/obstacle_large" train.cache=true \
-  data.cache_dir="$OUT/cache" > "$OUT/obstacle_large.log" 2>&1 || echo "sweep obstacle_large: some jobs failed"
-for e in validation:validation_final cylinder:cylinder_final cylinder:cylinder_final_2 obstacle:obstacle_final clutter:clutter_final; do
-  python train.py -m experiment=${e%%:*} eval.scenes=${e##*:} hydra.sweep.dir="$OUT/${e##*:}" train.cache=true \
-    data.cache_dir="$OUT/cache" > "$OUT/${e##*:}.log" 2>&1 || echo "sweep ${e##*:}: some jobs failed"
+for e in obstacle:obstacle_large obstacle_starts:obstacle_large validation:validation_final cylinder:cylinder_final \
+    cylinder:cylinder_final_2 obstacle:obstacle_final obstacle_starts:obstacle_final clutter:clutter_final; do
+  x=${e%%:*} d=${e##*:}
+  if [ "$x" = obstacle_starts ]; then d=${x}_$d; fi   # the extension's sweeps get folders of their own
+  python train.py -m experiment=$x eval.scenes=${e##*:} hydra.sweep.dir="$OUT/$d" train.cache=true \
+    data.cache_dir="$OUT/cache" > "$OUT/$d.log" 2>&1 || echo "sweep $d: some jobs failed"
 done
 # the Franka Panda (second robot): experiment=panda on panda_validation, then the final set drawn once (the same fits)
 python train.py -m experiment=panda hydra.sweep.dir="$OUT/panda" train.cache=true data.cache_dir="$OUT/cache" \
@@ -45,6 +46,6 @@ done
 python -m tric.reports.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
   "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise "$OUT"/cylinder_shifted "$OUT"/obstacle_large \
   "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/cylinder_final_2 "$OUT"/obstacle_final "$OUT"/panda "$OUT"/panda_final "$OUT"/clutter \
-  "$OUT"/clutter_final \
+  "$OUT"/clutter_final "$OUT"/obstacle_starts "$OUT"/obstacle_starts_obstacle_large "$OUT"/obstacle_starts_obstacle_final \
   "$OUT"/teacher_*/ --out results --results RESULTS.md > /dev/null
 echo "reproduction: $(( $(date +%s) - start )) s wall; RESULTS.md and results/report.csv from $OUT"

@@ -12,7 +12,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ("validation", "fig5_samples", "fig6_demos", "fig7_dpl", "cylinder", "obstacle", "features",
-               "tric_wide_noise", "obstacle_wide_noise", "panda", "clutter")
+               "tric_wide_noise", "obstacle_wide_noise", "obstacle_starts", "panda", "clutter")
 # one job each: every swept key pinned to one value
 PIN = {"fig5_samples": ["data.M=4", "model.K=0", "loss.alpha_g=0.4", "seed=0"],
        "fig6_demos": ["data.N=3", "model.K=0", "loss.alpha_g=0.0", "seed=0"],
@@ -23,6 +23,7 @@ PIN = {"fig5_samples": ["data.M=4", "model.K=0", "loss.alpha_g=0.4", "seed=0"],
        "validation": ["seed=0"],
        "tric_wide_noise": ["seed=0"],
        "obstacle_wide_noise": ["seed=0"],
+       "obstacle_starts": ["seed=0"],
        "panda": ["seed=0"],
        # train.py through the planner end to end (a small search: the smoke scene has no clutter)
        "clutter": ["seed=0", "planner.pool=2000", "planner.starts=8", "planner.descent_steps=10",

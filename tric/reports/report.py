@@ -156,9 +156,11 @@ SECTIONS: tuple[Section, ...] = (
                       Picture("cylinder", "grasps_tric.png", "tric_cylinder_test_k30_seed0.png",
                               "TRIC K = 30, seed 0, on `cylinder_test`",
                               where=(("model.K", "30"), ("eval.scenes", "None"))))),
-    Section("obstacle", "Obstacle (Fig. 8b)", ("obstacle", "obstacle_wide_noise"),
+    Section("obstacle", "Obstacle (Fig. 8b)", ("obstacle", "obstacle_wide_noise", "obstacle_starts"),
             intro="`python train.py -m experiment=obstacle` (trained without obstacles, tested with a box B in the "
-                  "approach) and `experiment=obstacle_wide_noise` (the same with `tric_wide_noise`'s samples).",
+                  "approach), `experiment=obstacle_wide_noise` (the same with `tric_wide_noise`'s samples) and "
+                  "`experiment=obstacle_starts` (an extension beyond the paper: one more demonstration per target "
+                  "from a perturbed start posture, `data.starts=1`).",
             teacher=("obstacle", "obstacle_large"),
             paper_text="\"TRIC is reasonably robust: the motion rate controller stays out of collisions ... the "
                        "grasping pose C ... can be found\" (a picture, no numbers).",
@@ -168,7 +170,8 @@ SECTIONS: tuple[Section, ...] = (
                       Picture("teacher_obstacle", "grasps_teacher.png", "fig8b_teacher_obstacle.png",
                               "the teacher behind B"))),
     Section("cylinder_obstacle", "Cylinders and the obstacle: diagnosis"),
-    Section("final", "Final test sets (drawn once, scored once)", ("validation", "cylinder", "obstacle", "clutter"),
+    Section("final", "Final test sets (drawn once, scored once)",
+            ("validation", "cylinder", "obstacle", "obstacle_starts", "clutter"),
             intro="`python train.py -m experiment=E eval.scenes=E_final` for E = validation, cylinder, obstacle, "
                   "clutter (the same fits, `train.cache=true`), run after every default and setting was frozen; "
                   "`cylinder_final_2` (`eval.scenes=cylinder_final_2`) was drawn after the cylinder settings of "
