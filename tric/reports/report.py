@@ -167,18 +167,22 @@ SECTIONS: tuple[Section, ...] = (
             pictures=(Picture("obstacle", "grasps_tric.png", "fig8b_tric_obstacle.png", "TRIC, seed 0, behind B"),
                       Picture("obstacle_wide_noise", "grasps_tric.png", "fig8b_tric_wide_noise_obstacle.png",
                               "TRIC with the wider noisy samples, seed 2, behind B", seed="2"),
+                      Picture("obstacle_starts", "grasps_tric.png", "fig8b_tric_obstacle_starts.png",
+                              "TRIC with demonstrations from varied starts (extension), seed 0, behind B"),
                       Picture("teacher_obstacle", "grasps_teacher.png", "fig8b_teacher_obstacle.png",
                               "the teacher behind B"))),
     Section("cylinder_obstacle", "Cylinders and the obstacle: diagnosis"),
     Section("final", "Final test sets (drawn once, scored once)",
             ("validation", "cylinder", "obstacle", "obstacle_starts", "clutter"),
             intro="`python train.py -m experiment=E eval.scenes=E_final` for E = validation, cylinder, obstacle, "
-                  "clutter (the same fits, `train.cache=true`), run after every default and setting was frozen; "
+                  "obstacle_starts, clutter (the same fits, `train.cache=true`), run after every default and setting "
+                  "was frozen; "
                   "`cylinder_final_2` (`eval.scenes=cylinder_final_2`) was drawn after the cylinder settings of "
                   "session 8 were chosen, since `cylinder_final` had been scored with the earlier ones. "
                   "`cylinder_final`, `obstacle_final` and `clutter_final` are therefore no longer sets scored once: "
                   "session 8's settings, and for the obstacle and clutter session 9's pace (chosen on development "
-                  "data), were scored on them again.",
+                  "data), were scored on them again. `experiment=obstacle_starts` (session 10) was scored on "
+                  "`obstacle_final` once, after its setting was chosen.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
