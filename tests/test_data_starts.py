@@ -11,33 +11,22 @@ demonstration out from its own first posture.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 import torch
 
 from tric.runs.dataset import DataConfig, hand_joints
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
-
-
-def _compose(overrides):
-    from hydra import compose, initialize_config_dir
-
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
+from test_cylinder_obstacle_settings import _compose
 
 
 @pytest.fixture(scope="module")
 def cylinder_setup():
     from tric.runs.jobs import setup
-    from tric.runs.scenesets import training_scenes
-    from tric.runs.settings import as_settings
 
-    s = as_settings(_compose(["scene=cylinder_train", "data.N=10"]), "train")
-    robot, world = setup(s)[:2]
-    scenes, _ = training_scenes(s, s.data)
-    return robot, world, scenes
+    cfg = _compose(["scene=cylinder_train", "data.N=10"])
+    robot, world = setup(cfg)[:2]
+    return robot, world, _training_scene_objects(cfg)
 
 
 def test_start_postures_are_valid_perturbed_homes(cylinder_setup):
@@ -131,9 +120,9 @@ def test_extra_demonstrations_end_to_end(tmp_path):
 
     robot, world = setup(cfg)[:2]
     ds, used, dcfg = dataset(cfg, robot, world, progress=False)
-    from tric.runs.training_data import base_scene_name
+    from tric.runs.training_data import parse_start_name
 
-    names = [base_scene_name(sc["name"]) for sc in ds.scenes]
+    names = [parse_start_name(sc["name"])[0] for sc in ds.scenes]
     scenes = _training_scene_objects(cfg)       # the whole set (10 rotations); data.N=3 trains on the first 3
     S = len(scenes)
     assert names[:S] == [sc.name for sc in scenes] and [sc["name"] for sc in ds.scenes[:S]] == names[:S]
@@ -146,7 +135,7 @@ def test_extra_demonstrations_end_to_end(tmp_path):
     assert torch.equal(ds.q[:S, 0], home.expand(S, -1))
     owner, q0 = start_postures(robot, world, scenes, dcfg)
     for i in range(S, ds.N):   # every extra demonstration starts at its own start posture, in its scene
-        k = int(ds.scenes[i]["name"].rsplit("/start", 1)[1])
+        k = parse_start_name(ds.scenes[i]["name"])[1]
         j = names.index(names[i]) * dcfg.starts + k
         assert scenes[int(owner[j])].name == names[i] and torch.equal(ds.q[i, 0], q0[j])
 

@@ -16,18 +16,16 @@ from tric.core.features import FeaturePreprocessor
 from tric.methods.base import FitContext
 from tric.runs.dataset import cache_key
 from tric.runs.provenance import FIT_ROOTS, source_hash
+from tric.runs.selection import demo_rollout
 from tric.runs.settings import as_settings, restart_workers
 from tric.runs.setup import log
 
 
 def _rollout_fn(world, ds, ctrl):
-    """``rollout(controller) -> Rollout`` on the training scenes of ``ds``, each from its demonstration's first
-    posture (:attr:`FitContext.rollout`)."""
+    """``rollout(controller) -> Rollout`` on the demonstrations of ``ds`` (:func:`tric.runs.selection.demo_rollout`;
+    :attr:`FitContext.rollout`)."""
     def rollout(controller):
-        from tric.core.scenes import parse_scenes
-        from tric.runs.evaluation import run_method
-
-        return run_method(controller, parse_scenes({"scenes": ds.scenes}), world, ctrl, home=ds.q[:, 0])[0]
+        return demo_rollout(controller, ds, world, ctrl)[0]
 
     return rollout
 

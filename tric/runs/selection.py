@@ -33,6 +33,20 @@ def final_features(ds) -> torch.Tensor:
     return ds.y[torch.arange(ds.N), ds.lengths]
 
 
+def demo_rollout(method, ds, world, ctrl: ControllerConfig):
+    """``method`` rolled out on every demonstration of ``ds``: in its scene, from its first posture
+    ``ds.q[:, 0]`` (the home posture, unless ``data.starts`` or a user's file gives others).
+
+    Returns
+    -------
+    Rollout, SceneBatch
+    """
+    from tric.runs.evaluation import run_method
+    from tric.core.scenes import parse_scenes
+
+    return run_method(method, parse_scenes({"scenes": ds.scenes}), world, ctrl, home=ds.q[:, 0])
+
+
 def imitation_error(method, ds, world, ctrl: ControllerConfig) -> torch.Tensor:
     """(N,) task-space distance between the method's rollout end and the demonstration end.
 
@@ -43,8 +57,7 @@ def imitation_error(method, ds, world, ctrl: ControllerConfig) -> torch.Tensor:
         A trained controller (:class:`tric.methods.tric.controller.CostController`,
         :class:`tric.methods.dpl.controller.PolicyController`).
     ds : tric.runs.dataset.DemoSet
-        The demonstrations it was trained on; each is rolled out in its own scene from its own
-        first posture ``ds.q[:, 0]``.
+        The demonstrations it was trained on, rolled out by :func:`demo_rollout`.
     world : tric.core.world.World
     ctrl : ControllerConfig
 
@@ -52,11 +65,7 @@ def imitation_error(method, ds, world, ctrl: ControllerConfig) -> torch.Tensor:
     -------
     (N,) float64 tensor
     """
-    from tric.runs.evaluation import run_method
-    from tric.core.scenes import parse_scenes
-
-    scenes = parse_scenes({"scenes": ds.scenes})
-    ro, sb = run_method(method, scenes, world, ctrl, home=ds.q[:, 0])
+    ro, sb = demo_rollout(method, ds, world, ctrl)
     y_end = method.pre.transform(method.features(ro.q[:, -1], sb.target_pose))
     y_demo = method.pre.transform(final_features(ds).to(y_end))
     return torch.linalg.vector_norm(y_end - y_demo, dim=-1)

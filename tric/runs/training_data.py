@@ -89,9 +89,10 @@ def start_name(scene: str, k: int) -> str:
     return f"{scene}{START_MARK}{k}"
 
 
-def base_scene_name(name: str) -> str:
-    """The scene an extra demonstration (:func:`start_name`) was made in; other names unchanged."""
-    return name.rsplit(START_MARK, 1)[0] if START_MARK in name else name
+def parse_start_name(name: str) -> tuple[str, int | None]:
+    """``(scene, k)`` of an extra demonstration's name (:func:`start_name`); ``(name, None)`` for any other."""
+    scene, mark, k = name.rpartition(START_MARK)
+    return (scene, int(k)) if mark and k.isdigit() else (name, None)
 
 
 def extra_demonstrations(robot, world, scenes, tcfg, ctrl: ControllerConfig, dcfg):
@@ -182,5 +183,5 @@ def dataset(s, robot, world, progress=True, spec=None):
              time.perf_counter() - t0, dcfg.cache_dir)
     names = [sc.name for sc in scenes]
     used_names = {sc.name for sc in used}
-    extra = [i for i in range(len(scenes), ds.N) if base_scene_name(ds.scenes[i]["name"]) in used_names]  # data.starts
+    extra = [i for i in range(len(scenes), ds.N) if parse_start_name(ds.scenes[i]["name"])[0] in used_names]  # data.starts
     return ds, [names.index(sc.name) for sc in used] + extra, dcfg
