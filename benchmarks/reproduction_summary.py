@@ -1,6 +1,6 @@
 """Where a reproduction's time went, and which of its runs equal another reproduction's (not a timing run).
 
-    python benchmarks/reproduction_summary.py OUT [--against OTHER_OUT]
+    python benchmarks/reproduction_summary.py OUT [--against OTHER_OUT] [--sweeps PREFIX ...]
 
 Reads every ``results.json`` under ``OUT`` (``bash benchmarks/reproduce.sh OUT``: sweep folders
 ``OUT/<sweep>/<job>/`` and the teacher's ``OUT/teacher_<set>/``) and prints the number of jobs, the
@@ -8,6 +8,8 @@ sum of their own seconds (``seconds``: the job after start-up), and the sum of `
 (L-BFGS and the restarts' selection rollouts) over the fits not served by the cache
 (``training.from_cache``). With ``--against``, it also counts the jobs whose ``summary`` (timings
 left out, at any depth) equals that of the same folder under ``OTHER_OUT``, and lists the others.
+``--sweeps`` keeps the folders whose names start with one of the prefixes (e.g. ``obstacle_starts``:
+that experiment's three sweeps).
 """
 
 from __future__ import annotations
@@ -34,9 +36,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", type=Path)
     ap.add_argument("--against", type=Path, default=None)
+    ap.add_argument("--sweeps", nargs="+", default=None, metavar="PREFIX", help="only folders OUT/PREFIX*")
     args = ap.parse_args()
 
     files = sorted(args.out.glob("*/*/results.json")) + sorted(args.out.glob("teacher_*/results.json"))
+    if args.sweeps:
+        files = [f for f in files if f.relative_to(args.out).parts[0].startswith(tuple(args.sweeps))]
     jobs = fits = 0
     job_s = fit_s = 0.0
     for f in files:
