@@ -5,7 +5,8 @@
 #   python train.py -m experiment=cylinder       # K in {0, 30} x seeds 0, 1, 2
 # Chosen on training data only (issue 11, results/discussion/cylinder_obstacle.md): 3-fold
 # leave-demonstrations-out on cylinder_train (data.holdout=3, eval.scenes=heldout); the pace (model.delta2)
-# and the finger contact prior in session 8 (results/discussion/cylinder.md). The noisy
+# and the finger contact prior in session 8 (results/discussion/cylinder.md); the learned controller's own
+# finger prior (model.contact_margin) in session 11 (results/discussion/cylinder_obstacle.md, "Session 11"). The noisy
 # samples follow the training seed, so the +- over seeds includes sampling variance.
 defaults:
   - override /scene: cylinder_train
@@ -21,8 +22,11 @@ model:
   prune_threshold: 0.9999   # keep the object-frame coordinates that see the cylinder's axis (0.98 prunes them)
   delta2: 0.003             # Eq. (8) pace: f o phi falls about 0.3 over a 200-cycle demonstration; the paper's
                             # 0.03 per cycle asks for 20x that and descends past the demonstrated approach
+  contact_margin: 0.025     # the learned controller's own finger prior, 1 mm earlier than the teacher's (below):
+                            # f o phi's minimum lies ~1 cm inside, and its fingers meet a lying cylinder with a
+                            # box edge, where the capsule reaches ~1 mm beyond the finger (session 11, the folds)
 control:
-  contact_margin: 0.024     # the finger prior starts where the pads meet the surface (pad_allowance 0.03 m,
-                            # the capsules reach 6-7 mm beyond the pads): f o phi's minimum lies ~1 cm inside
+  contact_margin: 0.024     # the teacher's finger prior (its demonstrations): it starts where the pads meet the
+                            # surface (pad_allowance 0.03 m, the capsules reach 6-7 mm beyond the pads)
 eval:
   scenes: cylinder_test

@@ -84,6 +84,14 @@ class TrainConfig:
         return out
 
 
+def method_control(method, ctrl):
+    """The controller settings ``method``'s rollouts run with: its ``control_for(ctrl)`` where it has
+    one (a learned controller with its own finger prior, ``model.contact_margin``), else ``ctrl``.
+    Every rollout of a method (the evaluator, the restart selection, the planner) goes through it."""
+    own = getattr(method, "control_for", None)
+    return ctrl if own is None else own(ctrl)
+
+
 @contextmanager
 def intra_op_threads(n: int | None):
     """torch's intra-op threads set to ``n`` (None: unchanged) inside the block, restored after.

@@ -38,6 +38,7 @@ from tric.core.control import ControllerConfig, rollout
 from tric.core.fileio import atomic_write
 from tric.core.metrics import SUCCESS_THRESHOLD, grasp_error
 from tric.core.scenes import batch
+from tric.methods.base import method_control
 from tric.methods.teacher.controller import home_posture
 
 
@@ -50,6 +51,9 @@ def run_method(method, scenes, world, ctrl: ControllerConfig, dtype=torch.float6
     scenes : list of Scene
     world : tric.core.world.World
     ctrl : ControllerConfig
+        The run's controller settings; a method with its own (``control_for``, e.g. a learned
+        controller's finger prior, ``model.contact_margin``) runs with those instead
+        (:func:`tric.methods.base.method_control`).
     home : (dof,) or (len(scenes), dof) tensor, optional
         Start posture, one for all scenes or one per scene (default
         :func:`tric.methods.teacher.controller.home_posture`).
@@ -61,6 +65,7 @@ def run_method(method, scenes, world, ctrl: ControllerConfig, dtype=torch.float6
     sb = batch(scenes, dtype=dtype)
     q0 = (home_posture(dtype, robot=world.robot) if home is None else home.to(dtype)).expand(len(sb), -1).clone()
     merit = method.merit_for(sb, world) if hasattr(method, "merit_for") else None
+    ctrl = method_control(method, ctrl)
     ro = rollout(method.tasks_for(sb, world), q0, world.robot, world.clearance_fn(sb), ctrl, merit)
     return ro, sb
 

@@ -683,8 +683,10 @@ def run_planned(method, scenes, world, ctrl: ControllerConfig, cfg: PlannerConfi
     -------
     Rollout, SceneBatch, list of PlanResult
     """
+    from tric.methods.base import method_control
     from tric.methods.teacher.controller import home_posture
 
+    ctrl = method_control(method, ctrl)  # the method's own settings (a learned controller's finger prior)
     q_home = (home_posture(dtype, robot=world.robot) if home is None else home.to(dtype))
     plans = [plan_scene(method, s, world, ctrl, cfg, q_home) for s in scenes]
     refs = [reference(p.path, cfg.track_speed) if p.path is not None else q_home.unsqueeze(0) for p in plans]

@@ -152,6 +152,7 @@ SCHEMA: dict[str, Key] = {
     "model.K": _INT0,
     "model.delta1": _POS,
     "model.delta2": _NONNEG,
+    "model.contact_margin": Key("float", 0, null=True),
     "model.prune_threshold": Key("float", 0, 1, gt=True),
     "model.range_floor": _NONNEG,
     "model.loss": Key("str", choices=("mse", "howard")),

@@ -11,9 +11,11 @@ is Eq. (9)'s pseudo-inverse step ``-delta_2 J / ||J||^2`` (damped by the step-le
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
-from tric.core.control import Plan, Task
+from tric.core.control import ControllerConfig, Plan, Task
 from tric.core.kinematics import Kinematics
 from tric.core.features import TaskFeatures
 
@@ -29,13 +31,25 @@ class CostController:
     pre : tric.core.features.FeaturePreprocessor
     delta1, delta2 : float
         Precision and per-cycle decrease of Eq. (8) (the paper: 1000 and 0.03).
+    contact_margin : float or None
+        This controller's finger prior in C_prior (m beyond the pad allowance, ``model.contact_margin``):
+        its rollouts run with it instead of the run's ``control.contact_margin``, which stays the
+        teacher's (:meth:`control_for`). None: the run's.
     name : str
     """
 
-    def __init__(self, robot, cost, pre, delta1: float = 1000.0, delta2: float = 0.03, name: str = "tric"):
+    def __init__(self, robot, cost, pre, delta1: float = 1000.0, delta2: float = 0.03, name: str = "tric",
+                 contact_margin: float | None = None):
         self.robot, self.cost, self.pre = robot, cost, pre
         self.delta1, self.delta2, self.name = float(delta1), float(delta2), name
+        self.contact_margin = None if contact_margin is None else float(contact_margin)
         self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints
+
+    def control_for(self, ctrl: ControllerConfig) -> ControllerConfig:
+        """The controller settings this method's rollouts run with: ``ctrl`` with its own finger prior, if set."""
+        if self.contact_margin is None:
+            return ctrl
+        return dataclasses.replace(ctrl, contact_margin=self.contact_margin)
 
     def gradient(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None = None):
         """f o phi and its gradient J of Eq. (10).

@@ -25,17 +25,22 @@ class TricSettings(ModelSettings):
     K: int = 30             # sigmoid units of Eq. (20); 0 is the linear model
     delta1: float = 1000.0  # Eq. (8) precision
     delta2: float = 0.03    # Eq. (8) decrease of f per control cycle
+    contact_margin: float | None = None  # m: the learned controller's finger prior (C_prior); None: control.contact_margin
 
 
 def _validate(s: TricSettings) -> None:
     if int(s.K) < 0:
         raise ValueError(f"model.K={s.K} must be >= 0")
+    if s.contact_margin is not None and float(s.contact_margin) < 0:
+        raise ValueError(f"model.contact_margin={s.contact_margin} must be >= 0 (or null)")
 
 
 def _controller(robot, cost, pre, s):
     from tric.methods.tric.controller import CostController
 
-    return CostController(robot, cost, pre, float(s["delta1"]), float(s["delta2"]))
+    margin = s.get("contact_margin")
+    return CostController(robot, cost, pre, float(s["delta1"]), float(s["delta2"]),
+                          contact_margin=None if margin is None else float(margin))
 
 
 def fit(ctx: FitContext) -> Fit:
@@ -47,6 +52,8 @@ def fit(ctx: FitContext) -> Fit:
     s = ctx.settings
     K = int(s.K)
     hp_ctrl = {"delta1": float(s.delta1), "delta2": float(s.delta2)}
+    if s.contact_margin is not None:  # only when set: a default checkpoint stays as it was
+        hp_ctrl["contact_margin"] = float(s.contact_margin)
     steps = ctx.ds.steps(ctx.pre, ctx.M, dtype=torch.float64)
     L = ctx.loss
     kw = dict(alpha_n=float(L.alpha_n), alpha_g=float(L.alpha_g), alpha_w=float(L.alpha_w),
