@@ -138,6 +138,7 @@ def pace_scan(run, scene: str, specs) -> list[dict]:
         except ValueError:
             raise SystemExit(f"--pace {spec!r}: expected D2:STEPS:MARGIN, e.g. 0.003:200:0.024") from None
         method.delta2 = d2
+        method.contact_margin = margin  # the controller's own prior (a model.contact_margin of the checkpoint too)
         ctrl = dataclasses.replace(ControllerConfig(), steps=int(steps), contact_margin=margin)
         res, _, _ = evaluate(method, scenes, world, ctrl, physics=PhysicsConfig(), success_criterion="both")
         sc = res["scenes"]

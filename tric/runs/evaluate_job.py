@@ -43,6 +43,10 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
     robot, world = setup(s, checkpoint_robot(s))
     if s.checkpoint:
         method, _ = controller_from_checkpoint(s.checkpoint, robot)
+        own = getattr(method, "contact_margin", None)
+        if own is not None and own != s.control.contact_margin:
+            log.info("the checkpoint's own finger prior model.contact_margin=%g replaces control.contact_margin=%g "
+                     "for this controller", own, s.control.contact_margin)
     else:
         method = s.method.build(robot, s.method.parse(s.raw.get(s.method.group)))
     scenes = eval_scenes(s, default=s.scene, robot=robot)
