@@ -15,7 +15,8 @@ one ``conf/model/NAME.yaml`` whose ``name:`` is the registered name. The runs
   the registered name).
 
 A controller is any object with ``name``, ``tasks_for(sb, world)`` and optionally
-``merit_for(sb, world)`` (:func:`tric.runs.evaluation.run_method`); a trained one also has ``pre``
+``merit_for(sb, world)`` (:func:`tric.runs.evaluation.run_method`) and ``control_for(ctrl)`` (its own
+controller settings, e.g. a finger prior: :func:`method_control`); a trained one also has ``pre``
 (its :class:`tric.core.features.FeaturePreprocessor`) and ``features`` (its
 :class:`tric.core.features.TaskFeatures`: the restarts are compared on them,
 :func:`tric.runs.selection.imitation_error`).
