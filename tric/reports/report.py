@@ -182,7 +182,9 @@ SECTIONS: tuple[Section, ...] = (
                   "`cylinder_final`, `obstacle_final` and `clutter_final` are therefore no longer sets scored once: "
                   "session 8's settings, and for the obstacle and clutter session 9's pace (chosen on development "
                   "data), were scored on them again. `experiment=obstacle_starts` (session 10) was scored on "
-                  "`obstacle_final` once, after its setting was chosen.",
+                  "`obstacle_final` once, after its setting was chosen. Session 11's `model.contact_margin` "
+                  "(the learned controller's finger prior, chosen on `cylinder_train`'s folds) scored both cylinder "
+                  "final sets again, `cylinder_final_2` included: neither is a set scored once any more.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
