@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+from tric.methods.base import method_control
 from tric.runs.evaluation import evaluate as run_evaluation
 from tric.runs.evaluation import format_table, write_json
 from tric.runs.scenesets import eval_scenes
@@ -43,10 +46,12 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
     robot, world = setup(s, checkpoint_robot(s))
     if s.checkpoint:
         method, _ = controller_from_checkpoint(s.checkpoint, robot)
-        own = getattr(method, "contact_margin", None)
-        if own is not None and own != s.control.contact_margin:
-            log.info("the checkpoint's own finger prior model.contact_margin=%g replaces control.contact_margin=%g "
-                     "for this controller", own, s.control.contact_margin)
+        own = method_control(method, s.control)  # e.g. TRIC's model.contact_margin
+        changed = {f.name: getattr(own, f.name) for f in dataclasses.fields(own)
+                   if getattr(own, f.name) != getattr(s.control, f.name)}
+        if changed:
+            log.info("the checkpoint's controller runs with its own settings instead of the run's control group: %s",
+                     ", ".join(f"control.{k}={v}" for k, v in changed.items()))
     else:
         method = s.method.build(robot, s.method.parse(s.raw.get(s.method.group)))
     scenes = eval_scenes(s, default=s.scene, robot=robot)

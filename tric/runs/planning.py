@@ -53,6 +53,7 @@ import torch
 from tric.core.control import CONTACT, SCENE, SELF, TARGET, ControllerConfig, Plan, Rollout, Task, margins, rollout
 from tric.core.scenes import batch
 from tric.core.treefk import TreeFK
+from tric.methods.base import method_control
 
 CHECKERS = ("mujoco", "torch")  # who answers the planner's validity queries (StateChecker)
 PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM", "KPIECE1", "LBKPIECE1", "BKPIECE1")
@@ -683,7 +684,6 @@ def run_planned(method, scenes, world, ctrl: ControllerConfig, cfg: PlannerConfi
     -------
     Rollout, SceneBatch, list of PlanResult
     """
-    from tric.methods.base import method_control
     from tric.methods.teacher.controller import home_posture
 
     ctrl = method_control(method, ctrl)  # the method's own settings (a learned controller's finger prior)

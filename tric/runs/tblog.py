@@ -43,7 +43,8 @@ HPARAMS = {  # HParams column -> config key (a swept or set key of conf/experime
     "fingers_only": "data.fingers_only", "fingers_steps": "data.fingers_steps", "holdout": "data.holdout",
     "holdout_fold": "data.holdout_fold", "physics": "eval.physics", "success": "eval.success",
     "planner": "planner.name", "delta2": "model.delta2", "steps": "control.steps", "demo_steps": "data.demo_steps",
-    "contact_margin": "control.contact_margin", "model_contact_margin": "model.contact_margin", "starts": "data.starts", "start_sigma": "data.start_sigma",
+    "contact_margin": "control.contact_margin", "model_contact_margin": "model.contact_margin",
+    "starts": "data.starts", "start_sigma": "data.start_sigma",
 }
 
 

@@ -38,9 +38,8 @@ def _validate(s: TricSettings) -> None:
 def _controller(robot, cost, pre, s):
     from tric.methods.tric.controller import CostController
 
-    margin = s.get("contact_margin")
     return CostController(robot, cost, pre, float(s["delta1"]), float(s["delta2"]),
-                          contact_margin=None if margin is None else float(margin))
+                          contact_margin=s.get("contact_margin"))
 
 
 def fit(ctx: FitContext) -> Fit:
