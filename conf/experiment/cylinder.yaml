@@ -6,7 +6,8 @@
 # Chosen on training data only (issue 11, results/discussion/cylinder_obstacle.md): 3-fold
 # leave-demonstrations-out on cylinder_train (data.holdout=3, eval.scenes=heldout); the pace (model.delta2)
 # and the finger contact prior in session 8 (results/discussion/cylinder.md); the learned controller's own
-# finger prior (model.contact_margin) in session 11 (results/discussion/cylinder_obstacle.md, "Session 11"). The noisy
+# finger prior (model.contact_margin) in session 11 and the rollouts' horizon (control.steps) in session 12
+# (results/discussion/cylinder_obstacle.md, "Session 11", "Session 12"). The noisy
 # samples follow the training seed, so the +- over seeds includes sampling variance.
 defaults:
   - override /scene: cylinder_train
@@ -18,6 +19,7 @@ hydra:
 data:
   N: 10
   seed: ${seed}
+  demo_steps: 200           # the teacher's demonstrations stay 200 cycles (control.steps below is the rollouts')
 model:
   prune_threshold: 0.9999   # keep the object-frame coordinates that see the cylinder's axis (0.98 prunes them)
   delta2: 0.003             # Eq. (8) pace: f o phi falls about 0.3 over a 200-cycle demonstration; the paper's
@@ -26,6 +28,8 @@ model:
                             # f o phi's minimum lies ~1 cm inside, and its fingers meet a lying cylinder with a
                             # box edge, where the capsule reaches ~1 mm beyond the finger (session 11, the folds)
 control:
+  steps: 400                # every method's rollout horizon on the cylinders: 2x the demonstrations' 200 cycles, so
+                            # the paced descent (delta2 0.003) reaches f o phi's floor (session 12, the folds)
   contact_margin: 0.024     # the teacher's finger prior (its demonstrations): it starts where the pads meet the
                             # surface (pad_allowance 0.03 m, the capsules reach 6-7 mm beyond the pads)
 eval:
