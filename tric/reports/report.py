@@ -184,7 +184,8 @@ SECTIONS: tuple[Section, ...] = (
                   "data), were scored on them again. `experiment=obstacle_starts` (session 10) was scored on "
                   "`obstacle_final` once, after its setting was chosen. Session 11's `model.contact_margin` "
                   "(the learned controller's finger prior, chosen on `cylinder_train`'s folds) scored both cylinder "
-                  "final sets again, `cylinder_final_2` included: neither is a set scored once any more.",
+                  "final sets again, `cylinder_final_2` included: neither is a set scored once any more, and session 12's "
+                  "cylinder horizon (`control.steps: 400`, chosen on the same folds) scored them a third time.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
