@@ -18,13 +18,16 @@ For a checkpoint and a scene set (the training rotations of a cylinder run, the 
    It stays when the teacher's grasp is a (local) minimum of f + C_prior; it leaves when f
    descends away from it (the cost is wrong there).
 
-5. (``--continued``) the learned controller run for one more rollout (200 cycles) from its own
+5. (``--continued``) the learned controller run for one more rollout (``control.steps``) from its own
    final posture: f there and the grasp error (is it still descending, and to where?).
 
 6. (``--pace D2:STEPS:MARGIN ...``) the checkpoint's controller re-run with another Eq. (8) pace
    ``delta2``, horizon ``control.steps`` and finger ``control.contact_margin`` (e.g. ``0.03:200:0.005``,
    the defaults), scored as ``evaluate.py`` does (grasp error, geometric and physics success, the
    fingertips' signed distances): no retraining, so the restart kept is the one the run selected.
+
+Every rollout runs with the run's own ``control`` group (the horizon, the margins; as ``evaluate.py
+checkpoint=RUN``), and the learned controller with its model's settings on top (``model.contact_margin``).
 
 Verdict per scene: ``cost wrong`` when f(learned end) < f(teacher end) and the controller leaves
 the teacher's grasp; ``local minimum`` when f(teacher end) <= f(learned end) (a lower basin the
@@ -58,9 +61,21 @@ def feature_kinds(names) -> dict:
     return kinds
 
 
+def run_control(run):
+    """The controller settings the run was trained and evaluated with (its ``control`` group, as
+    ``evaluate.py checkpoint=RUN`` uses them: e.g. ``experiment=cylinder``'s 400 cycles and the
+    teacher's finger prior), the defaults for keys its config lacks."""
+    import dataclasses
+
+    from tric.core.control import ControllerConfig
+    from tric.runs.checkpoint import trained_control
+    from tric.runs.settings import controller_config
+
+    return controller_config(trained_control(run, dataclasses.asdict(ControllerConfig()), {}))
+
+
 def diagnose(run, scene: str, continued: bool = False) -> dict:
     from tric.runs.checkpoint import controller_from_checkpoint
-    from tric.core.control import ControllerConfig
     from tric.runs.evaluation import run_method, score
     from tric.core.robot import Robot
     from tric.core.scenes import batch, load_scene_set
@@ -71,7 +86,7 @@ def diagnose(run, scene: str, continued: bool = False) -> dict:
     world = World(robot)
     method, _ = controller_from_checkpoint(run, robot)
     scenes = load_scene_set(scene)
-    ctrl = ControllerConfig()
+    ctrl = run_control(run)  # the learned controller's own settings on top (run_method: method_control)
     ro_l, sb = run_method(method, scenes, world, ctrl)
     ro_t, _ = run_method(TeacherMethod(robot), scenes, world, ctrl)
     q_l, q_t = ro_l.q[:, -1], ro_t.q[:, -1]
@@ -119,7 +134,6 @@ def pace_scan(run, scene: str, specs) -> list[dict]:
     """Item 6 of the module docstring: one row per ``D2:STEPS:MARGIN`` spec."""
     import dataclasses
 
-    from tric.core.control import ControllerConfig
     from tric.core.physics import PhysicsConfig
     from tric.core.robot import Robot
     from tric.core.scenes import load_scene_set
@@ -139,7 +153,7 @@ def pace_scan(run, scene: str, specs) -> list[dict]:
             raise SystemExit(f"--pace {spec!r}: expected D2:STEPS:MARGIN, e.g. 0.003:200:0.024") from None
         method.delta2 = d2
         method.contact_margin = margin  # the controller's own prior (a model.contact_margin of the checkpoint too)
-        ctrl = dataclasses.replace(ControllerConfig(), steps=int(steps), contact_margin=margin)
+        ctrl = dataclasses.replace(run_control(run), steps=int(steps), contact_margin=margin)
         res, _, _ = evaluate(method, scenes, world, ctrl, physics=PhysicsConfig(), success_criterion="both")
         sc = res["scenes"]
         rows.append({"delta2": d2, "steps": int(steps), "contact_margin": margin,
