@@ -58,9 +58,7 @@ def main():
         model, ids = holder.build(int(sb.target_code[i]), sb.target_pose[i].numpy(), sb.target_size[i].numpy(),
                                   mjs.obstacles(sb, i))
         data = ph.initial_data(model, ids, q[i].numpy())
-        tg = ids["target_geom"]
-        geoms = sorted((-1000.0 * c.dist, model.body(model.geom_bodyid[c.geom2 if c.geom1 == tg else c.geom1]).name)
-                       for c in data.contact[:data.ncon] if tg in (c.geom1, c.geom2))[::-1]
+        geoms = [(1000.0 * depth, model.body(model.geom_bodyid[g]).name) for depth, g in ph.target_contacts(data, ids)]
         caps = sorted(zip(depth_caps[i].tolist(), cap_links))[::-1]
         print(f"{name}: hand geoms (MuJoCo) " + ", ".join(f"{link} {mm:.2f} mm" for mm, link in geoms[:args.top])
               + " | capsules " + ", ".join(f"{link} {mm:.1f} mm" for mm, link in caps[:args.top]))

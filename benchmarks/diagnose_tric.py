@@ -145,6 +145,7 @@ def pace_scan(run, scene: str, specs) -> list[dict]:
     world = World(robot)
     method, _ = controller_from_checkpoint(run, robot)
     scenes = load_scene_set(scene)
+    base = run_control(run)
     rows = []
     for spec in specs:
         try:
@@ -153,7 +154,7 @@ def pace_scan(run, scene: str, specs) -> list[dict]:
             raise SystemExit(f"--pace {spec!r}: expected D2:STEPS:MARGIN, e.g. 0.003:200:0.024") from None
         method.delta2 = d2
         method.contact_margin = margin  # the controller's own prior (a model.contact_margin of the checkpoint too)
-        ctrl = dataclasses.replace(run_control(run), steps=int(steps), contact_margin=margin)
+        ctrl = dataclasses.replace(base, steps=int(steps), contact_margin=margin)
         res, _, _ = evaluate(method, scenes, world, ctrl, physics=PhysicsConfig(), success_criterion="both")
         sc = res["scenes"]
         rows.append({"delta2": d2, "steps": int(steps), "contact_margin": margin,

@@ -278,6 +278,14 @@ def initial_data(model, ids, q: np.ndarray):
     return data
 
 
+def target_contacts(data, ids) -> list:
+    """The contacts of the target's geom in ``data``: ``(depth m, other geom id)`` each, depth > 0 inside
+    (MuJoCo's ``dist`` negated), deepest first."""
+    tg = ids["target_geom"]
+    return sorted(((-float(c.dist), c.geom2 if c.geom1 == tg else c.geom1)
+                   for c in data.contact[:data.ncon] if tg in (c.geom1, c.geom2)), reverse=True)
+
+
 def simulate(model, ids, q: np.ndarray, close_dir: np.ndarray, cfg: PhysicsConfig, record: bool = False) -> HoldResult:
     """Run the test of the module docstring on one compiled scene.
 
@@ -301,9 +309,8 @@ def simulate(model, ids, q: np.ndarray, close_dir: np.ndarray, cfg: PhysicsConfi
         return R.T @ (data.xpos[tgt] - data.xpos[palm])
 
     r0 = rel()
-    tg = ids["target_geom"]
-    dists = [c.dist for c in data.contact[:data.ncon] if tg in (c.geom1, c.geom2)]
-    pen0 = float(max(0.0, -min(dists))) if dists else 0.0
+    contacts = target_contacts(data, ids)
+    pen0 = max(0.0, contacts[0][0]) if contacts else 0.0
     slide = ids.get("slide", np.zeros(len(q), dtype=bool))
     extra = np.where(slide, cfg.close_extra_m, math.radians(cfg.close_extra_deg)) * close_dir
     lo = model.jnt_range[model.actuator_trnid[:, 0], 0]

@@ -47,8 +47,8 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
     if s.checkpoint:
         method, _ = controller_from_checkpoint(s.checkpoint, robot)
         own = method_control(method, s.control)  # e.g. TRIC's model.contact_margin
-        changed = {f.name: getattr(own, f.name) for f in dataclasses.fields(own)
-                   if getattr(own, f.name) != getattr(s.control, f.name)}
+        run_ctrl = dataclasses.asdict(s.control)
+        changed = {k: v for k, v in dataclasses.asdict(own).items() if v != run_ctrl[k]}
         if changed:
             log.info("the checkpoint's controller runs with its own settings instead of the run's control group: %s",
                      ", ".join(f"control.{k}={v}" for k, v in changed.items()))
