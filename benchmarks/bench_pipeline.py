@@ -10,7 +10,10 @@ Prints, as the median of ``--runs`` runs (a fresh cache directory for the data s
 * TRIC training, K = 30, N = 27, M = 60, 100 L-BFGS iterations              (target <= 15 s)
 * TRIC training, K = 0                                                       (target <= 3 s)
 * one learned-controller cycle for one scene                                 (target <= 3 ms, goal 1 ms)
-* the same for a batch of the 15 validation scenes (goal 2 ms) and the teacher's cycle for one scene
+* the same for a batch of the 15 validation scenes (goal 2 ms) and the teacher's cycle for one scene;
+  each cycle as the rollouts run it (replayed from a TorchScript trace, tric.core.cycle_trace) and
+  eagerly (``trace=False``) in the same run, as (t(150 cycles) - t(50 cycles)) / 100, with what
+  recording the trace costs once per rollout
 * pinocchio FK + the 7 landmark Jacobians of one configuration, in the same process (the reference)
 * ``python train.py`` from an empty cache to the printed table (``--end-to-end``) (target <= 90 s)
 * with ``--cycle-breakdown``: the controller cycle's pieces, each timed alone, with their ATen call counts
@@ -18,7 +21,8 @@ Prints, as the median of ``--runs`` runs (a fresh cache directory for the data s
   (the default TRIC model) instead of a cost trained in the run
 
 ``--json OUT`` writes the rows and, at the top level, ``cycle_s`` (median seconds of one
-learned-controller cycle, one scene), ``cycle_batch15_s``, ``teacher_cycle_s`` and
+learned-controller cycle, one scene, traced), ``cycle_batch15_s``, ``teacher_cycle_s``, each also
+as ``*_eager_s`` and with ``*_record_s`` (the recording's cost per rollout), and
 ``pin_fk_jac_s`` (pinocchio FK plus the 7 landmark Jacobians of one configuration; null without
 pinocchio).
 
@@ -111,28 +115,41 @@ def main():
 
     from tric.core.control import rollout
 
-    def per_cycle(meth, scenes, n=50):
-        """Median over runs of one cycle's seconds in an n-cycle rollout (after a warm-up)."""
+    def per_cycle(meth, scenes, trace: bool, n=(50, 150)):
+        """One cycle's seconds: the median over runs of (t(n2 cycles) - t(n1 cycles)) / (n2 - n1), so
+        what a rollout pays once (the first kinematics, recording the trace) cancels; and the median
+        of that once-per-rollout cost, t(n1) - n1 * cycle."""
         sb = batch(scenes)
         tasks, merit, clearance = meth.tasks_for(sb, world), meth.merit_for(sb, world), world.clearance_fn(sb)
         q0 = home_posture().expand(len(scenes), -1).clone()
-        rollout(tasks, q0, robot, clearance, ControllerConfig(steps=2), merit)  # warm up
-        per = []
-        for _ in range(args.runs):
-            t = time.perf_counter()
-            rollout(tasks, q0, robot, clearance, ControllerConfig(steps=n), merit)
-            per.append((time.perf_counter() - t) / n)
-        return statistics.median(per), per
 
-    t, per = per_cycle(method, val[:1])
-    rows.append(("one learned-controller cycle, 1 scene", t, per, 3e-3, 1e-3))
-    top = {"cycle_s": t}
-    t, per = per_cycle(method, val)
-    rows.append(("one learned-controller cycle, 15 scenes", t, per, 6e-3, 2e-3))
-    top["cycle_batch15_s"] = t
-    t, per = per_cycle(TeacherMethod(robot), val[:1])
-    rows.append(("one teacher cycle, 1 scene", t, per, 3e-3, 1e-3))
-    top["teacher_cycle_s"] = t
+        def run(steps):
+            t = time.perf_counter()
+            rollout(tasks, q0, robot, clearance, ControllerConfig(steps=steps), merit, trace=trace)
+            return time.perf_counter() - t
+
+        run(2)  # warm up
+        per, once = [], []
+        for _ in range(args.runs):
+            t1, t2 = run(n[0]), run(n[1])
+            per.append((t2 - t1) / (n[1] - n[0]))
+            once.append(t1 - n[0] * per[-1])
+        return statistics.median(per), per, statistics.median(once)
+
+    top = {}
+    for key, label, meth, scenes, target, goal in (
+            ("cycle_s", "learned-controller cycle, 1 scene", method, val[:1], 3e-3, 1e-3),
+            ("cycle_batch15_s", "learned-controller cycle, 15 scenes", method, val, 6e-3, 2e-3),
+            ("teacher_cycle_s", "teacher cycle, 1 scene", TeacherMethod(robot), val[:1], 3e-3, 1e-3)):
+        te, per_e, once_e = per_cycle(meth, scenes, False)
+        t, per, once = per_cycle(meth, scenes, True)
+        rows.append((f"one {label}, eager", te, per_e, float("nan"), None))
+        rows.append((f"one {label} (traced)", t, per, target, goal))
+        base = key[:-2]  # e.g. cycle_batch15
+        top[key], top[f"{base}_eager_s"] = t, te
+        # what a rollout pays once beyond the eager one's: recording and checking the trace
+        top[f"{base}_record_s"] = once - once_e
+        rows.append((f"  recording its trace, once per rollout", once - once_e, [], float("nan"), None))
     top["pin_fk_jac_s"] = pin_fk_jac(robot, args.runs)
     if top["pin_fk_jac_s"] is not None:
         rows.append(("pinocchio FK + 7 landmark Jacobians, 1 q", top["pin_fk_jac_s"], [], float("nan"), None))

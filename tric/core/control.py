@@ -190,11 +190,20 @@ def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=N
     -------
     (B, n) tensor
     """
-    return _step(q, tasks, _prior_terms(q, lower, upper, clearance, cfg), cfg)
+    dq, info = _step(q, tasks, _prior_terms(q, lower, upper, clearance, cfg), cfg)
+    _check_factorised(info)
+    return dq
 
 
-def _step(q: torch.Tensor, tasks: Sequence[Task], pr: "_PriorTerms", cfg: ControllerConfig) -> torch.Tensor:
-    """:func:`solve_step` from the prior terms :func:`_prior_terms` at ``q``."""
+def _check_factorised(info: torch.Tensor) -> None:
+    """One clear error where the step's normal equations could not be factorised (``info`` of ``cholesky_ex``)."""
+    if bool(info.any()):  # H is damping * I + PSD terms: only non-finite input gets here
+        raise FloatingPointError("controller step: the normal equations are not positive definite (non-finite task?)")
+
+
+def _step(q: torch.Tensor, tasks: Sequence[Task], pr: "_PriorTerms", cfg: ControllerConfig):
+    """:func:`solve_step` from the prior terms :func:`_prior_terms` at ``q``: the step (B, n) and
+    ``cholesky_ex``'s ``info`` (B,), nonzero where ``H`` is not positive definite (checked by the caller)."""
     B, n = q.shape
     H = torch.diag_embed(q.new_full((B, n), cfg.damping))  # H0 = damping * I
     g = None
@@ -214,10 +223,8 @@ def _step(q: torch.Tensor, tasks: Sequence[Task], pr: "_PriorTerms", cfg: Contro
         g = g + torch.bmm(JwT, (cfg.prior_gain * pr.gap).unsqueeze(-1)).squeeze(-1)
     L, info = torch.linalg.cholesky_ex(H)
     dq = torch.cholesky_solve(g.unsqueeze(-1), L).squeeze(-1)
-    if bool(info.any()):  # H is damping * I + PSD terms: only non-finite input gets here
-        raise FloatingPointError("controller step: the normal equations are not positive definite (non-finite task?)")
     scale = (dq.abs().amax(-1, keepdim=True) / cfg.max_step).clamp_min(1.0)
-    return dq / scale
+    return dq / scale, info
 
 
 class _PriorTerms(NamedTuple):
@@ -272,7 +279,7 @@ def margins(kind: torch.Tensor, cfg: ControllerConfig, like: torch.Tensor) -> to
 
 
 def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: ClearanceFn | None = None,
-            cfg: ControllerConfig = ControllerConfig(), merit: Callable | None = None) -> Rollout:
+            cfg: ControllerConfig = ControllerConfig(), merit: Callable | None = None, trace: bool = False) -> Rollout:
     """Run the controller for ``cfg.steps`` cycles on a batch of scenes.
 
     Each cycle starts from one :class:`tric.core.kinematics.Kinematics` result at ``q`` (FK, joint
@@ -303,21 +310,81 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: ClearanceFn 
         cycle first takes the step fraction among ``cfg.merit_fractions`` and 0 with the lowest
         merit plus :func:`prior_model` (the priors' part of the step's quadratic model), then
         applies the safety check to it.
+    trace : bool
+        Run each cycle up to the safety check as a TorchScript trace recorded on the first cycle
+        (:mod:`tric.core.cycle_trace`): the same ATen kernels on the same tensors, so the same
+        numbers, with far less Python per cycle. For methods whose tasks and merit do not branch
+        on tensor values or on ``step`` (a method says so with ``traceable = True``;
+        :func:`tric.runs.evaluation.run_method` passes it). The trace is checked against the
+        eager cycle it was recorded from, and the rollout runs eagerly if they differ, if
+        recording fails, for rollouts shorter than ``tric.core.cycle_trace.MIN_STEPS`` cycles, or
+        with ``TRIC_TRACE=0``.
 
     Returns
     -------
     Rollout
     """
-    qs, dmins, lms, fracs, acted = _cycles(tasks_fn, q0, robot, clearance, cfg, merit)
+    qs, dmins, lms, fracs, acted = _cycles(tasks_fn, q0, robot, clearance, cfg, merit, trace)
     # stacked outside inference mode: the caller gets ordinary tensors (usable with autograd, writable)
     return Rollout(torch.stack(qs, 1), torch.stack(dmins, 1), torch.stack(lms, 1), torch.stack(fracs, 1),
                    torch.stack(acted, 1))
 
 
+class _CycleConsts(NamedTuple):
+    """What every cycle of one rollout shares: the method, the batch's limits and margins."""
+
+    tasks_fn: Callable
+    robot: object
+    clearance: ClearanceFn | None
+    cfg: ControllerConfig
+    merit: Callable | None
+    lower: torch.Tensor
+    upper: torch.Tensor
+    margin: torch.Tensor | None   # (P,) the pairs' margins (fixed for a scene batch)
+    fr: torch.Tensor              # (A,) the merit's step fractions, 0 last
+    rows: torch.Tensor            # (B,) 0 .. B-1
+
+
+def _advance(kin: Kinematics, step: int, c: _CycleConsts):
+    """A cycle up to the safety check: the method's tasks at ``kin``, the step, the merit's
+    fraction, and the candidate's kinematics with its distances.
+
+    Returns ``(dq, info, new)``: the step taken (B, n) before the clamp, ``cholesky_ex``'s
+    ``info`` (B,) and the :class:`Kinematics` of ``clamp(q + dq)`` (with its clearance when the
+    rollout has one). Nothing here branches on tensor values, so :mod:`tric.core.cycle_trace` can
+    record it once per rollout.
+    """
+    q = kin.q
+    B, n = q.shape
+    plan = c.tasks_fn(kin, step)
+    tasks, state = (plan.tasks, plan.state) if isinstance(plan, Plan) else (plan, None)
+    # the prior terms, shared by the step and the priors' part of the merit
+    pr = _prior_terms(q, c.lower, c.upper, kin.clearance, c.cfg, c.margin)
+    dq, info = _step(q, tasks, pr, c.cfg)
+    robot = c.robot
+    if c.merit is not None:
+        fr = c.fr
+        trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), c.lower, c.upper)
+        cand_all = robot.kinematics(trial.reshape(-1, n), axes=False)
+        best = (c.merit(cand_all, kin, state) + _prior_cost(fr, dq, pr, c.cfg)).argmin(0)
+        dq = dq * fr.index_select(0, best).unsqueeze(-1)
+        # clamp(q + dq): the chosen candidates themselves, with the FK the merit had
+        pick = best * B + c.rows
+        cq = cand_all.q.index_select(0, pick)
+        new = robot.kinematics(cq, None if cand_all.T is None else cand_all.T.index_select(1, pick))
+    else:
+        new = robot.kinematics(torch.clamp(q + dq, c.lower, c.upper))
+    if c.clearance is not None:
+        new = new.with_clearance(c.clearance(new, None, True))
+    return dq, info, new
+
+
 @torch.inference_mode()  # no autograd bookkeeping on the cycle's ~1,400 operator calls (nothing here needs autograd)
-def _cycles(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit):
+def _cycles(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit, trace: bool = False):
     """:func:`rollout`'s loop: the per-cycle lists of configurations, minimum clearances, limit
     margins, step fractions and safety flags (inference tensors: :func:`rollout` stacks them)."""
+    from tric.core.cycle_trace import traced_advance
+
     lower, upper = robot.lower.to(q0), robot.upper.to(q0)
     q = q0.clone()
     B, n = q.shape
@@ -332,31 +399,18 @@ def _cycles(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit):
     qs, dmins, lms, fracs, acted = [q], [d_now], [limit_margin(q, lower, upper)], [], []
     alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
+    consts = _CycleConsts(tasks_fn, robot, clearance, cfg, merit, lower, upper, margin, fr, rows)
+    advance = traced_advance(_advance, kin, consts) if trace else None
     cycles = bar(cfg.steps, f"rollout ({B} scenes)")
     for step in range(cfg.steps):
         cycles.update()
-        plan = tasks_fn(kin, step)
-        tasks, state = (plan.tasks, plan.state) if isinstance(plan, Plan) else (plan, None)
-        # the prior terms, shared by the step and the priors' part of the merit
-        pr = _prior_terms(q, lower, upper, kin.clearance, cfg, margin)
-        dq = _step(q, tasks, pr, cfg)
-        if merit is not None:
-            trial = torch.clamp(q.unsqueeze(0) + fr.view(-1, 1, 1) * dq.unsqueeze(0), lower, upper)
-            cand_all = robot.kinematics(trial.reshape(-1, n), axes=False)
-            best = (merit(cand_all, kin, state) + _prior_cost(fr, dq, pr, cfg)).argmin(0)
-            dq = dq * fr.index_select(0, best).unsqueeze(-1)
-            # clamp(q + dq): the chosen candidates themselves, with the FK the merit had
-            pick = best * B + rows
-            cq = cand_all.q.index_select(0, pick)
-            new = robot.kinematics(cq, None if cand_all.T is None else cand_all.T.index_select(1, pick))
-        else:
-            new = robot.kinematics(torch.clamp(q + dq, lower, upper))
+        dq, info, new = _advance(kin, step, consts) if advance is None else advance(kin, step)
+        _check_factorised(info)
         raw = q + dq
         clamped = ((raw < lower) | (raw > upper)).any(-1)  # the safety layer's clamp acts on these rows
         frac = ones
         if clearance is not None:
             floor = d_now.clamp(max=0.0)
-            new = new.with_clearance(clearance(new, None, True))
             d_new = new.clearance.d.amin(-1)
             bad = d_new < floor
             clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step

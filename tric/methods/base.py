@@ -19,11 +19,15 @@ A controller is any object with ``name``, ``tasks_for(sb, world)`` and optionall
 controller settings, e.g. a finger prior: :func:`method_control`); a trained one also has ``pre``
 (its :class:`tric.core.features.FeaturePreprocessor`) and ``features`` (its
 :class:`tric.core.features.TaskFeatures`: the restarts are compared on them,
-:func:`tric.runs.selection.imitation_error`).
+:func:`tric.runs.selection.imitation_error`). A controller whose tasks and merit are tensor
+functions of the cycle's kinematics alone (no branch on tensor values, no use of the cycle
+index) sets ``traceable = True``, and its rollouts replay each cycle from a TorchScript trace
+(:func:`traceable`, :mod:`tric.core.cycle_trace`).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -91,6 +95,18 @@ def method_control(method, ctrl):
     Every rollout of a method (the evaluator, the restart selection, the planner) goes through it."""
     own = getattr(method, "control_for", None)
     return ctrl if own is None else own(ctrl)
+
+
+def frozen_copy(module: torch.nn.Module) -> torch.nn.Module:
+    """A copy of a trained ``module`` whose parameters need no gradient: what a controller holds, so
+    that a traced cycle may record the weights as constants, and later changes to the trained
+    module (further training) do not reach a controller made from it."""
+    return copy.deepcopy(module).requires_grad_(False)
+
+
+def traceable(method) -> bool:
+    """Whether ``method``'s rollouts may run from a traced cycle (its ``traceable`` attribute, default False)."""
+    return bool(getattr(method, "traceable", False))
 
 
 @contextmanager

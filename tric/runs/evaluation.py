@@ -38,7 +38,7 @@ from tric.core.control import ControllerConfig, rollout
 from tric.core.fileio import atomic_write
 from tric.core.metrics import SUCCESS_THRESHOLD, grasp_error
 from tric.core.scenes import batch
-from tric.methods.base import method_control
+from tric.methods.base import method_control, traceable
 from tric.methods.teacher.controller import home_posture
 
 
@@ -66,7 +66,8 @@ def run_method(method, scenes, world, ctrl: ControllerConfig, dtype=torch.float6
     q0 = (home_posture(dtype, robot=world.robot) if home is None else home.to(dtype)).expand(len(sb), -1).clone()
     merit = method.merit_for(sb, world) if hasattr(method, "merit_for") else None
     ctrl = method_control(method, ctrl)
-    ro = rollout(method.tasks_for(sb, world), q0, world.robot, world.clearance_fn(sb), ctrl, merit)
+    ro = rollout(method.tasks_for(sb, world), q0, world.robot, world.clearance_fn(sb), ctrl, merit,
+                 trace=traceable(method))
     return ro, sb
 
 

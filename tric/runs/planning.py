@@ -53,7 +53,7 @@ import torch
 from tric.core.control import CONTACT, SCENE, SELF, TARGET, ControllerConfig, Plan, Rollout, Task, margins, rollout
 from tric.core.scenes import batch
 from tric.core.treefk import TreeFK
-from tric.methods.base import method_control
+from tric.methods.base import method_control, traceable
 
 CHECKERS = ("mujoco", "torch")  # who answers the planner's validity queries (StateChecker)
 PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM", "KPIECE1", "LBKPIECE1", "BKPIECE1")
@@ -386,7 +386,7 @@ def goal_postures(method, scene, world, ctrl: ControllerConfig, cfg: PlannerConf
     sb = batch([scene] * S, dtype=dt)
     dctrl = dataclasses.replace(ctrl, steps=int(cfg.descent_steps))
     merit = method.merit_for(sb, world) if hasattr(method, "merit_for") else None
-    ro = rollout(method.tasks_for(sb, world), q0, robot, world.clearance_fn(sb), dctrl, merit)
+    ro = rollout(method.tasks_for(sb, world), q0, robot, world.clearance_fn(sb), dctrl, merit, trace=traceable(method))
     qT = ro.q[:, -1]
     cost = method_cost(method, sb, world)(qT)
     free = ro.min_clearance.amin(-1) >= 0.0

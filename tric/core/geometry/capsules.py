@@ -258,7 +258,9 @@ def _capsule_capsule(a1, b1, r1, a2, b2, r2, witness: bool):
         return d, None, None, None
     with torch.no_grad():
         small = sq <= torch.finfo(sq.dtype).tiny
-        if bool(small.any()):  # intersecting axes: the common normal, else any normal of segment 1
+        # intersecting axes: the common normal, else any normal of segment 1 (a traced cycle,
+        # tric.core.cycle_trace, computes it always: where the axes do not meet, _unit keeps diff's own normal)
+        if torch.jit.is_tracing() or bool(small.any()):
             one, zero = torch.ones_like(sq), torch.zeros_like(sq)
             e = [torch.stack(v) for v in ((one, zero, zero), (zero, one, zero), (zero, zero, one))]
             d1n = d1.detach()

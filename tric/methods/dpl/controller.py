@@ -14,13 +14,16 @@ from tric.core.control import Task
 from tric.core.kinematics import Kinematics
 from tric.methods.dpl.policy import policy_step
 from tric.core.features import TaskFeatures
+from tric.methods.base import frozen_copy
 
 
 class PolicyController:
     """A trained policy and its feature map as a method for :func:`tric.runs.evaluation.run_method`."""
 
+    traceable = True  # its task is a tensor function of the cycle's kinematics (tric.methods.base.traceable)
+
     def __init__(self, robot, policy, pre, precision: float = 1000.0, record_every: int = 5, name: str = "dpl"):
-        self.robot, self.policy, self.pre = robot, policy, pre
+        self.robot, self.policy, self.pre = robot, frozen_copy(policy), pre  # a copy without gradients
         self.precision, self.record_every, self.name = float(precision), int(record_every), name
         self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints
 

@@ -313,6 +313,7 @@ class TeacherMethod:
     """The teacher as a method for :func:`tric.runs.evaluation.run_method`."""
 
     name = "teacher"
+    traceable = True  # tasks and merit: tensor functions of the cycle's kinematics (tric.methods.base.traceable)
 
     def __init__(self, robot, cfg: TeacherConfig = TeacherConfig()):
         if cfg.home is not None and len(cfg.home) != robot.dof:

@@ -18,6 +18,7 @@ import torch
 from tric.core.control import ControllerConfig, Plan, Task
 from tric.core.kinematics import Kinematics
 from tric.core.features import TaskFeatures
+from tric.methods.base import frozen_copy
 
 
 class CostController:
@@ -27,7 +28,8 @@ class CostController:
     ----------
     robot : Robot
     cost : tric.methods.tric.cost.Cost
-        Normalised (Sec. 4.1: W2, W3 divided by |W2| + |W3|).
+        Normalised (Sec. 4.1: W2, W3 divided by |W2| + |W3|); the controller keeps a copy without
+        gradients (:func:`tric.methods.base.frozen_copy`).
     pre : tric.core.features.FeaturePreprocessor
     delta1, delta2 : float
         Precision and per-cycle decrease of Eq. (8) (the paper: 1000 and 0.03).
@@ -38,9 +40,11 @@ class CostController:
     name : str
     """
 
+    traceable = True  # Eq. (8)'s task and merit: tensor functions of the cycle's kinematics (tric.methods.base.traceable)
+
     def __init__(self, robot, cost, pre, delta1: float = 1000.0, delta2: float = 0.03, name: str = "tric",
                  contact_margin: float | None = None):
-        self.robot, self.cost, self.pre = robot, cost, pre
+        self.robot, self.cost, self.pre = robot, frozen_copy(cost), pre
         self.delta1, self.delta2, self.name = float(delta1), float(delta2), name
         self.contact_margin = None if contact_margin is None else float(contact_margin)
         self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints

@@ -39,6 +39,16 @@ L1_PARAMETER_NAMES = ("W1", "W2", "W3")
 """The parameters that enter ``||w||_1`` of Eq. (11) (the bias ``b`` does not)."""
 
 
+def _sigmoid_linear(y, W1, b, W2, W3):
+    """:class:`_SigmoidLinear`'s forward: ``f`` (N,), the units ``z`` (K, N) and ``[W1; W3]`` (K+1, D)."""
+    K = W1.shape[0]
+    Wc = torch.cat([W1, W3.unsqueeze(0)])  # (K+1, D)
+    h = Wc @ y.T  # (K+1, N): the unit rows form one contiguous block
+    z = h[:K]
+    z.add_(b.unsqueeze(1)).sigmoid_()
+    return torch.addmv(h[K], z.T, W2), z, Wc
+
+
 class _SigmoidLinear(torch.autograd.Function):
     """``f = W2^T sigmoid(W1 y + b) + W3^T y`` for ``y`` (N, D) with a hand-written backward.
 
@@ -50,12 +60,7 @@ class _SigmoidLinear(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, y, W1, b, W2, W3):
-        K = W1.shape[0]
-        Wc = torch.cat([W1, W3.unsqueeze(0)])  # (K+1, D)
-        h = Wc @ y.T  # (K+1, N): the unit rows form one contiguous block
-        z = h[:K]
-        z.add_(b.unsqueeze(1)).sigmoid_()
-        f = torch.addmv(h[K], z.T, W2)
+        f, z, Wc = _sigmoid_linear(y, W1, b, W2, W3)
         ctx.save_for_backward(y, z, Wc, W2)
         return f
 
@@ -165,6 +170,8 @@ class Cost(nn.Module):
         if self.K == 0:
             return y @ self.W3
         flat = y.reshape(-1, self.D)
+        if not torch.is_grad_enabled():  # the same products without the autograd Function (a traced cycle records them)
+            return _sigmoid_linear(flat, self.W1, self.b, self.W2, self.W3)[0].reshape(y.shape[:-1])
         return _SigmoidLinear.apply(flat, self.W1, self.b, self.W2, self.W3).reshape(y.shape[:-1])
 
     def grad_y(self, y: torch.Tensor) -> torch.Tensor:

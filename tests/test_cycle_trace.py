@@ -1,0 +1,152 @@
+"""The traced control cycle (tric.core.cycle_trace): the same rollouts as the eager cycle, to the
+last bit, for every method; used where it should be; and the eager cycle wherever recording
+fails or the replay would differ."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import pytest
+import torch
+
+import tric.core.cycle_trace as ct
+from tric.core.control import Task, rollout
+from tric.core.scenes import batch, load_scene_set
+from tric.methods.base import traceable
+from tric.methods.teacher.controller import home_posture
+
+
+@pytest.fixture(scope="module")
+def env():
+    import sys
+    from pathlib import Path
+
+    data = Path(__file__).parent / "data"
+    sys.path.insert(0, str(data))
+    try:
+        from make_cycle_reference import method, setup
+    finally:
+        sys.path.remove(str(data))
+    robot, world, ctrl = setup()
+    return robot, world, ctrl, method
+
+
+def _roll(meth, scenes, world, ctrl, trace):
+    sb = batch(scenes)
+    merit = meth.merit_for(sb, world) if hasattr(meth, "merit_for") else None
+    cfg = meth.control_for(ctrl) if hasattr(meth, "control_for") else ctrl
+    q0 = home_posture().expand(len(scenes), -1).clone()
+    return rollout(meth.tasks_for(sb, world), q0, world.robot, world.clearance_fn(sb), cfg, merit, trace=trace)
+
+
+@pytest.fixture
+def recorded(monkeypatch):
+    """The results of every traced_advance call (None: the rollout ran eagerly)."""
+    out = []
+    real = ct.traced_advance
+
+    def spy(*a, **k):
+        r = real(*a, **k)
+        out.append(r)
+        return r
+
+    monkeypatch.setattr(ct, "traced_advance", spy)
+    return out
+
+
+@pytest.mark.parametrize("name", ["teacher", "tric", "dpl"])
+def test_traced_rollout_is_the_eager_rollout(env, recorded, name):
+    """Bit for bit, on obstacle and cylinder scenes where the learned controllers' steps are cut by
+    the safety layer (tests/data/cycle_reference.npz: the teacher's never are)."""
+    robot, world, ctrl, method = env
+    meth = method(name, robot)
+    assert traceable(meth)
+    obstacle, cylinder = load_scene_set("obstacle"), load_scene_set("cylinder_test")
+    scenes = [obstacle[i] for i in (1, 2, 4)] + [cylinder[i] for i in (0, 3)]
+    cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no fallback to the eager cycle
+        traced = _roll(meth, scenes, world, cfg, True)
+    assert len(recorded) == 1 and recorded[0] is not None
+    eager = _roll(meth, scenes, world, cfg, False)
+    for f in ("q", "min_clearance", "limit_margin", "step_fraction", "safety"):
+        assert torch.equal(getattr(traced, f), getattr(eager, f)), f
+    if name != "teacher":
+        assert bool((eager.step_fraction < 1).any()) and bool(eager.safety.any())  # the safety layer acted
+
+
+def test_short_rollouts_and_trace_off_run_eagerly(env, recorded, monkeypatch):
+    robot, world, ctrl, method = env
+    meth = method("teacher", robot)
+    scenes = load_scene_set("validation")[:1]
+    _roll(meth, scenes, world, dataclasses.replace(ctrl, steps=ct.MIN_STEPS - 1), True)
+    assert recorded == [None]
+    monkeypatch.setenv("TRIC_TRACE", "0")
+    _roll(meth, scenes, world, dataclasses.replace(ctrl, steps=ct.MIN_STEPS), True)
+    assert recorded == [None, None]
+
+
+def _joint_task_method(world, make_r):
+    """A method pulling every joint by ``make_r(q)`` (B, n) per cycle."""
+
+    class M:
+        traceable = True
+
+        def tasks_for(self, sb, w):
+            def tasks(kin, step):
+                q = kin.q
+                B, n = q.shape
+                eye = torch.eye(n, dtype=q.dtype).expand(B, n, n)
+                return [Task(eye, make_r(q), torch.full((B, 1), 10.0, dtype=q.dtype))]
+
+            return tasks
+
+    return M()
+
+
+def test_a_replay_that_differs_falls_back_to_the_eager_cycle(env, recorded):
+    """A task that draws random numbers each cycle replays other numbers: caught, run eagerly."""
+    robot, world, ctrl, _ = env
+    meth = _joint_task_method(world, lambda q: 0.01 * torch.rand(q.shape, dtype=q.dtype))
+    cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
+    with pytest.warns(RuntimeWarning, match="replay differs"):
+        ro = _roll(meth, load_scene_set("validation")[:2], world, cfg, True)
+    assert recorded == [None] and ro.q.shape[1] == ct.MIN_STEPS + 1
+
+
+def test_a_cycle_that_cannot_be_recorded_runs_eagerly(env, recorded):
+    robot, world, ctrl, _ = env
+
+    def r(q):
+        if torch.jit.is_tracing():
+            raise RuntimeError("this task cannot be traced")
+        return 0.01 * torch.ones_like(q)
+
+    cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
+    with pytest.warns(RuntimeWarning, match="cannot be traced"):
+        ro = _roll(_joint_task_method(world, r), load_scene_set("validation")[:1], world, cfg, True)
+    assert recorded == [None] and ro.q.shape[1] == ct.MIN_STEPS + 1
+
+
+def test_capsule_normal_for_intersecting_axes_survives_a_trace():
+    """A trace recorded where the capsule axes do not meet still gives the eager fallback normal
+    where they do (the geometry computes both under tracing)."""
+    from tric.core.geometry.capsules import _capsule_capsule
+
+    def normal(a1, b1, a2, b2):
+        return _capsule_capsule(a1, b1, 0.01, a2, b2, 0.02, True)[3]
+
+    z = torch.zeros(3, 2, dtype=torch.float64)
+    a1, b1 = z.clone(), z.clone()
+    a1[0], b1[0] = -1.0, 1.0                      # along x through the origin
+    a2, b2 = z.clone(), z.clone()
+    a2[1], b2[1] = -1.0, 1.0                      # along y
+    a2[2], b2[2] = 0.5, 0.5                       # above: no intersection while recording
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = torch.jit.trace(normal, (a1, b1, a2, b2), check_trace=False)
+    a2[2, 1] = b2[2, 1] = 0.0                     # second pair: the axes cross at the origin
+    got = g(a1, b1, a2, b2)
+    assert torch.equal(got, normal(a1, b1, a2, b2))
+    assert torch.allclose(got[:, 1].abs(), torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64))

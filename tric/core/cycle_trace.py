@@ -1,0 +1,125 @@
+"""The control cycle as a TorchScript trace: the same operator calls without the Python around them.
+
+A cycle of :func:`tric.core.control.rollout` up to its safety check (the method's tasks, the
+step, the merit over the step fractions, FK and the distances of the chosen candidate:
+:func:`tric.core.control._advance`) is about 700 small tensor operations for one scene. Run
+eagerly, each costs its Python call as well as its kernel. :func:`traced_advance` records the
+cycle once per rollout with :func:`torch.jit.trace` and replays the recorded graph in
+TorchScript's interpreter with its graph optimisations off (:func:`torch.jit.optimized_execution`),
+so every cycle calls the same ATen kernels with the same arguments as the eager code, which
+gives the same numbers to the last bit, not merely close ones. A rollout is discontinuous in
+rounding-size changes (``benchmarks/cycle_sensitivity.py``), so anything less would not be the
+same controller.
+
+What a trace cannot see, and how each is handled:
+
+* Branches on tensor values are frozen as they went during the recording. The cycle's code
+  has none on the common path (the safety check's backtracking stays outside, in Python); the
+  geometry computes both sides where it would branch (``torch.jit.is_tracing()``); a method
+  declares that its tasks and merit have none, and do not use the cycle index, with
+  ``traceable = True``.
+* The recording is checked: replayed on the inputs it was recorded from, it must give exactly
+  the tensors the eager cycle gave. If it does not, or if recording raises, the rollout runs
+  eagerly (with a warning naming the reason).
+* Constants (the scene batch, a cost's weights) are baked into the recording, which is why it is
+  made per rollout and never kept.
+
+Recording costs about 0.1 s per rollout on this project's 2-core machine and saves about 1 ms
+per cycle for one scene (``benchmarks/bench_pipeline.py``, BENCHMARKS.md), so rollouts shorter
+than :data:`MIN_STEPS` cycles run eagerly. ``TRIC_TRACE=0`` turns the trace off everywhere (the
+eager cycle is the reference). TorchScript is deprecated upstream; where a future torch cannot
+trace, recording fails and the rollouts run eagerly, with the same numbers.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from typing import Callable
+
+import torch
+
+from tric.core.kinematics import Clearance, Kinematics
+
+
+MIN_STEPS = 100
+"""Rollouts of fewer cycles run eagerly: recording would cost more than it saves."""
+
+
+def enabled() -> bool:
+    """False with ``TRIC_TRACE=0`` in the environment (the default: on)."""
+    return os.environ.get("TRIC_TRACE", "1").strip() not in ("0", "false", "no", "off")
+
+
+def _flat(kin: Kinematics) -> tuple:
+    """``kin``'s tensors in a fixed order, None where absent: q, T, z, o, d, J."""
+    cl = kin.clearance
+    return (kin.q, kin.T, kin.z, kin.o) + ((None, None) if cl is None else (cl.d, cl.J))
+
+
+def _kinematics(full, kind) -> Kinematics:
+    q, T, z, o, d, J = full
+    return Kinematics(q, T, z, o, None if d is None else Clearance(d, J, kind))
+
+
+class _Traced:
+    """``advance(kin, step) -> (dq, info, new)`` replayed from a recording made at ``kin``."""
+
+    def __init__(self, graph, pattern_in, pattern_out, kind, first):
+        self.graph, self.pattern_in, self.pattern_out, self.kind = graph, pattern_in, pattern_out, kind
+        self._first = first  # the recorded cycle's own (eager) results: cycle 0 needs no replay
+
+    def __call__(self, kin: Kinematics, step: int):
+        full = _flat(kin)
+        if tuple(x is not None for x in full) != self.pattern_in:
+            raise ValueError("traced control cycle: the kinematics' fields changed during the rollout")
+        if self._first is not None:
+            out, self._first = self._first, None
+        else:
+            with torch.jit.optimized_execution(False):
+                out = self.graph(*(x for x in full if x is not None))
+        dq, info, *rest = out
+        it = iter(rest)
+        return dq, info, _kinematics([next(it) if p else None for p in self.pattern_out], self.kind)
+
+
+def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | None:
+    """``advance(kin, step, consts)`` recorded at the rollout's first kinematics ``kin``.
+
+    Returns a callable ``(kin, step) -> (dq, info, new)``, or None (the caller runs the eager
+    cycle) when ``TRIC_TRACE=0``, when recording fails, or when the replay differs from the
+    eager cycle it was recorded from.
+    """
+    if not enabled() or consts.cfg.steps < MIN_STEPS:
+        return None
+    kind = None if kin.clearance is None else kin.clearance.kind
+    full = _flat(kin)
+    pattern_in = tuple(x is not None for x in full)
+    args = tuple(x for x in full if x is not None)
+    seen: dict = {}
+
+    def cycle(*xs):
+        it = iter(xs)
+        dq, info, new = advance(_kinematics([next(it) if p else None for p in pattern_in], kind), 0, consts)
+        out = _flat(new)
+        seen["pattern"] = tuple(x is not None for x in out)
+        seen["eager"] = (dq, info) + tuple(x for x in out if x is not None)
+        return seen["eager"]
+
+    try:
+        with warnings.catch_warnings():
+            # the shape checks on the way (``x.shape == (4, 4)``, ``len(pairs)``) hold for the whole rollout
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)
+            warnings.filterwarnings("ignore", message=r".*torch\.jit\.trace. is deprecated", category=DeprecationWarning)
+            graph = torch.jit.trace(cycle, args, check_trace=False)
+        with torch.jit.optimized_execution(False):
+            replay = graph(*args)
+    except Exception as exc:  # noqa: BLE001 - any failure to record means: run the eager cycle
+        warnings.warn(f"control cycle not traced ({type(exc).__name__}: {exc}); running it eagerly", RuntimeWarning)
+        return None
+    eager = seen["eager"]
+    if len(replay) != len(eager) or not all(a.shape == b.shape and torch.equal(a, b) for a, b in zip(replay, eager)):
+        warnings.warn("control cycle not traced: its replay differs from the eager cycle; running it eagerly",
+                      RuntimeWarning)
+        return None
+    return _Traced(graph, pattern_in, seen["pattern"], kind, eager)
