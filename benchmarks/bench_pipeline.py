@@ -149,7 +149,7 @@ def main():
         top[key], top[f"{base}_eager_s"] = t, te
         # what a rollout pays once beyond the eager one's: recording and checking the trace
         top[f"{base}_record_s"] = once - once_e
-        rows.append((f"  recording its trace, once per rollout", once - once_e, [], float("nan"), None))
+        rows.append(("  recording its trace, once per rollout", once - once_e, [], float("nan"), None))
     top["pin_fk_jac_s"] = pin_fk_jac(robot, args.runs)
     if top["pin_fk_jac_s"] is not None:
         rows.append(("pinocchio FK + 7 landmark Jacobians, 1 q", top["pin_fk_jac_s"], [], float("nan"), None))
