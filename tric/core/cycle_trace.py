@@ -4,10 +4,11 @@ A cycle of :func:`tric.core.control.rollout` up to its safety check (the method'
 step, the merit over the step fractions, FK and the distances of the chosen candidate:
 :func:`tric.core.control._advance`) is about 700 small tensor operations for one scene. Run
 eagerly, each costs its Python call as well as its kernel. :func:`traced_advance` records the
-cycle once per rollout with :func:`torch.jit.trace` and replays the recorded graph in
-TorchScript's interpreter with its graph optimisations off (:func:`torch.jit.optimized_execution`),
-so every cycle calls the same ATen kernels with the same arguments as the eager code, which
-gives the same numbers to the last bit, not merely close ones. A rollout is discontinuous in
+cycle once per rollout with :func:`torch.jit.trace`, drops the operators that recompute what is
+already computed or known (:data:`_PASSES`), and replays the graph in TorchScript's interpreter
+with its graph optimisations off (:func:`torch.jit.optimized_execution`). So every cycle calls
+the same ATen kernels with the same arguments as the eager code, which gives the same numbers to
+the last bit, not merely close ones. A rollout is discontinuous in
 rounding-size changes (``benchmarks/cycle_sensitivity.py``), so anything less would not be the
 same controller.
 
@@ -41,6 +42,12 @@ import torch
 
 from tric.core.kinematics import Clearance, Kinematics
 
+
+_PASSES = ("_jit_pass_cse", "_jit_pass_constant_propagation", "_jit_pass_dce")
+"""Graph passes that remove operators without changing a result: common subexpressions (the same
+operator on the same inputs computed twice), operators whose inputs are all constants (computed
+once, by the same kernels), and dead code. None of them reorders or fuses arithmetic, as the
+executor's own optimisations (off) and inductor would."""
 
 MIN_STEPS = 100
 """Rollouts of fewer cycles run eagerly: recording would cost more than it saves."""
@@ -112,6 +119,10 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
             warnings.simplefilter("ignore", torch.jit.TracerWarning)
             warnings.filterwarnings("ignore", message=r".*torch\.jit\.trace. is deprecated", category=DeprecationWarning)
             graph = torch.jit.trace(cycle, args, check_trace=False)
+        for name in _PASSES:  # before the first call: the executor plans the graph then
+            pass_ = getattr(torch._C, name, None)
+            if pass_ is not None:
+                pass_(graph.graph)
         with torch.jit.optimized_execution(False):
             replay = graph(*args)
     except Exception as exc:  # noqa: BLE001 - any failure to record means: run the eager cycle
