@@ -115,6 +115,30 @@ def test_a_replay_that_differs_falls_back_to_the_eager_cycle(env, recorded):
     assert recorded == [None] and ro.q.shape[1] == ct.MIN_STEPS + 1
 
 
+def test_a_value_branch_is_caught_by_an_audit_and_the_rollout_rerun_eagerly(env, recorded):
+    """A method that wrongly declares itself traceable: its task turns back once joint 0 passes
+    0.05 rad (a Python branch on a value, frozen in the recording). An audited cycle sees the
+    difference, and the rollout is run again with the eager cycle: the same result as eager."""
+    robot, world, ctrl, _ = env
+
+    def r(q):
+        sign = 1.0 if bool(q[0, 0] < 0.05) else -1.0
+        return sign * 0.01 * torch.ones_like(q)
+
+    meth = _joint_task_method(world, r)
+    cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
+    scenes = load_scene_set("validation")[:1]
+    with pytest.warns(RuntimeWarning, match="cycle 10 differs from the eager cycle"):
+        ro = _roll(meth, scenes, world, cfg, True)
+    assert len(recorded) == 1 and recorded[0] is not None  # it was traced, then caught
+    eager = _roll(meth, scenes, world, cfg, False)
+    assert torch.equal(ro.q, eager.q) and float(eager.q[0, :, 0].max()) < 0.07  # the branch did turn back
+
+
+def test_audited_cycles():
+    assert [s for s in range(401) if ct.audited(s)] == [1, 10, 100, 200, 300, 400]
+
+
 def test_a_cycle_that_cannot_be_recorded_runs_eagerly(env, recorded):
     robot, world, ctrl, _ = env
 

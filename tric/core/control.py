@@ -37,6 +37,7 @@ so no result depends on the order of the calls.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, NamedTuple, Protocol, Sequence
 
@@ -383,7 +384,7 @@ def _advance(kin: Kinematics, step: int, c: _CycleConsts):
 def _cycles(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit, trace: bool = False):
     """:func:`rollout`'s loop: the per-cycle lists of configurations, minimum clearances, limit
     margins, step fractions and safety flags (inference tensors: :func:`rollout` stacks them)."""
-    from tric.core.cycle_trace import traced_advance
+    from tric.core.cycle_trace import TraceMismatch, traced_advance  # looked up per rollout
 
     lower, upper = robot.lower.to(q0), robot.upper.to(q0)
     q = q0.clone()
@@ -395,51 +396,66 @@ def _cycles(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit, trace:
         kin = kin.with_clearance(clearance(kin, None, True))
     d_now = kin.clearance.d.amin(-1) if clearance is not None else inf
     margin = margins(kin.clearance.kind, cfg, q) if clearance is not None else None  # fixed for a scene batch
-    ones = torch.ones(B, dtype=q.dtype, device=q.device)  # the step fraction where the full step is admissible
-    qs, dmins, lms, fracs, acted = [q], [d_now], [limit_margin(q, lower, upper)], [], []
     alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
     consts = _CycleConsts(tasks_fn, robot, clearance, cfg, merit, lower, upper, margin, fr, rows)
     advance = traced_advance(_advance, kin, consts) if trace else None
+    if advance is not None:
+        try:
+            return _loop(kin, d_now, advance, consts, alphas)
+        except TraceMismatch as exc:  # a replayed cycle differed from the eager one: the whole rollout again, eagerly
+            warnings.warn(f"{exc}; running the rollout again with the eager cycle", RuntimeWarning)
+    return _loop(kin, d_now, None, consts, alphas)
+
+
+def _loop(kin: Kinematics, d_now: torch.Tensor, advance, c: _CycleConsts, alphas):
+    """The cycles of :func:`_cycles` from the start kinematics ``kin`` (with its minimum clearance
+    ``d_now``), through ``advance(kin, step)`` (a traced cycle) or, if None, :func:`_advance`."""
+    q, lower, upper, rows, robot, clearance, cfg = kin.q, c.lower, c.upper, c.rows, c.robot, c.clearance, c.cfg
+    B = q.shape[0]
+    ones = torch.ones(B, dtype=q.dtype, device=q.device)  # the step fraction where the full step is admissible
+    qs, dmins, lms, fracs, acted = [q], [d_now], [limit_margin(q, lower, upper)], [], []
     cycles = bar(cfg.steps, f"rollout ({B} scenes)")
-    for step in range(cfg.steps):
-        cycles.update()
-        dq, info, new = _advance(kin, step, consts) if advance is None else advance(kin, step)
-        _check_factorised(info)
-        raw = q + dq
-        clamped = ((raw < lower) | (raw > upper)).any(-1)  # the safety layer's clamp acts on these rows
-        frac = ones
-        if clearance is not None:
-            floor = d_now.clamp(max=0.0)
-            d_new = new.clearance.d.amin(-1)
-            bad = d_new < floor
-            clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step
-            if bool(bad.any()):
-                idx = rows[bad]
-                q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper, robot)
-                stuck = f_fix == 0
-                if cfg.recover and bool(stuck.any()):
-                    # no fraction of the method's step is admissible: take the priors' own step
-                    # (out of the margins that the method's step pushed through), if that is
-                    j = idx[stuck]
-                    cl = kin.clearance
-                    dq_p = solve_step(q[j], [], lower, upper, (cl.d[j], cl.J[j], cl.kind), cfg)
-                    q_rec, _ = _backtrack(q[j], dq_p, j, floor[j], [1.0] + alphas, clearance, lower, upper, robot)
-                    q_fix = q_fix.clone()
-                    q_fix[stuck] = q_rec
-                frac = frac.clone()
-                frac[idx] = f_fix
-                fix = robot.kinematics(q_fix)
-                new = new.replace_rows(idx, fix.with_clearance(clearance(fix, idx, True)))
+    try:
+        for step in range(cfg.steps):
+            cycles.update()
+            dq, info, new = _advance(kin, step, c) if advance is None else advance(kin, step)
+            _check_factorised(info)
+            raw = q + dq
+            clamped = ((raw < lower) | (raw > upper)).any(-1)  # the safety layer's clamp acts on these rows
+            frac = ones
+            if clearance is not None:
+                floor = d_now.clamp(max=0.0)
                 d_new = new.clearance.d.amin(-1)
-            d_now = d_new
-        kin, q = new, new.q
-        qs.append(q)
-        dmins.append(d_now)
-        lms.append(limit_margin(q, lower, upper))
-        fracs.append(frac)
-        acted.append(clamped)
-    cycles.close()
+                bad = d_new < floor
+                clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step
+                if bool(bad.any()):
+                    idx = rows[bad]
+                    q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper, robot)
+                    stuck = f_fix == 0
+                    if cfg.recover and bool(stuck.any()):
+                        # no fraction of the method's step is admissible: take the priors' own step
+                        # (out of the margins that the method's step pushed through), if that is
+                        j = idx[stuck]
+                        cl = kin.clearance
+                        dq_p = solve_step(q[j], [], lower, upper, (cl.d[j], cl.J[j], cl.kind), cfg)
+                        q_rec, _ = _backtrack(q[j], dq_p, j, floor[j], [1.0] + alphas, clearance, lower, upper, robot)
+                        q_fix = q_fix.clone()
+                        q_fix[stuck] = q_rec
+                    frac = frac.clone()
+                    frac[idx] = f_fix
+                    fix = robot.kinematics(q_fix)
+                    new = new.replace_rows(idx, fix.with_clearance(clearance(fix, idx, True)))
+                    d_new = new.clearance.d.amin(-1)
+                d_now = d_new
+            kin, q = new, new.q
+            qs.append(q)
+            dmins.append(d_now)
+            lms.append(limit_margin(q, lower, upper))
+            fracs.append(frac)
+            acted.append(clamped)
+    finally:
+        cycles.close()
     return qs, dmins, lms, fracs, acted
 
 

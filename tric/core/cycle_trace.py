@@ -22,6 +22,12 @@ What a trace cannot see, and how each is handled:
 * The recording is checked: replayed on the inputs it was recorded from, it must give exactly
   the tensors the eager cycle gave. If it does not, or if recording raises, the rollout runs
   eagerly (with a warning naming the reason).
+* The replay is audited: at the cycles of :func:`audited` (1, 10, 100, then every 100th) the
+  eager cycle runs beside it, and any difference in any bit raises :class:`TraceMismatch`, on
+  which :func:`tric.core.control.rollout` warns and runs the whole rollout again eagerly. A
+  method that declared itself traceable but branches on values is caught where a branch went
+  the other way by an audited cycle; between audits it is not, which is why ``traceable`` stays
+  a method's own declaration.
 * Constants (the scene batch, a cost's weights) are baked into the recording, which is why it is
   made per rollout and never kept.
 
@@ -53,6 +59,23 @@ MIN_STEPS = 100
 """Rollouts of fewer cycles run eagerly: recording would cost more than it saves."""
 
 
+class TraceMismatch(RuntimeError):
+    """A replayed cycle differed from the eager cycle on the same kinematics."""
+
+
+def audited(step: int) -> bool:
+    """Whether cycle ``step`` of a traced rollout is also run eagerly and compared: 1, 10, 100, 200, ..."""
+    return step in (1, 10) or (step > 0 and step % 100 == 0)
+
+
+def _equal(a, b) -> bool:
+    return len(a) == len(b) and all(x.shape == y.shape and torch.equal(x, y) for x, y in zip(a, b))
+
+
+def _outputs(dq, info, new) -> tuple:
+    return (dq, info) + tuple(x for x in _flat(new) if x is not None)
+
+
 def enabled() -> bool:
     """False with ``TRIC_TRACE=0`` in the environment (the default: on)."""
     return os.environ.get("TRIC_TRACE", "1").strip() not in ("0", "false", "no", "off")
@@ -70,11 +93,13 @@ def _kinematics(full, kind) -> Kinematics:
 
 
 class _Traced:
-    """``advance(kin, step) -> (dq, info, new)`` replayed from a recording made at ``kin``."""
+    """``advance(kin, step) -> (dq, info, new)`` replayed from a recording made at ``kin``;
+    ``eager(kin, step)`` is the cycle it replays, run beside it on the :func:`audited` cycles."""
 
-    def __init__(self, graph, pattern_in, pattern_out, kind, first):
+    def __init__(self, graph, pattern_in, pattern_out, kind, first, eager):
         self.graph, self.pattern_in, self.pattern_out, self.kind = graph, pattern_in, pattern_out, kind
         self._first = first  # the recorded cycle's own (eager) results: cycle 0 needs no replay
+        self.eager = eager
 
     def __call__(self, kin: Kinematics, step: int):
         full = _flat(kin)
@@ -85,6 +110,8 @@ class _Traced:
         else:
             with torch.jit.optimized_execution(False):
                 out = self.graph(*(x for x in full if x is not None))
+        if audited(step) and not _equal(out, _outputs(*self.eager(kin, step))):
+            raise TraceMismatch(f"traced control cycle {step} differs from the eager cycle")
         dq, info, *rest = out
         it = iter(rest)
         return dq, info, _kinematics([next(it) if p else None for p in self.pattern_out], self.kind)
@@ -108,9 +135,8 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
     def cycle(*xs):
         it = iter(xs)
         dq, info, new = advance(_kinematics([next(it) if p else None for p in pattern_in], kind), 0, consts)
-        out = _flat(new)
-        seen["pattern"] = tuple(x is not None for x in out)
-        seen["eager"] = (dq, info) + tuple(x for x in out if x is not None)
+        seen["pattern"] = tuple(x is not None for x in _flat(new))
+        seen["eager"] = _outputs(dq, info, new)
         return seen["eager"]
 
     try:
@@ -129,8 +155,8 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
         warnings.warn(f"control cycle not traced ({type(exc).__name__}: {exc}); running it eagerly", RuntimeWarning)
         return None
     eager = seen["eager"]
-    if len(replay) != len(eager) or not all(a.shape == b.shape and torch.equal(a, b) for a, b in zip(replay, eager)):
+    if not _equal(replay, eager):
         warnings.warn("control cycle not traced: its replay differs from the eager cycle; running it eagerly",
                       RuntimeWarning)
         return None
-    return _Traced(graph, pattern_in, seen["pattern"], kind, eager)
+    return _Traced(graph, pattern_in, seen["pattern"], kind, eager, lambda k, step: advance(k, step, consts))
