@@ -174,3 +174,19 @@ def test_capsule_normal_for_intersecting_axes_survives_a_trace():
     got = g(a1, b1, a2, b2)
     assert torch.equal(got, normal(a1, b1, a2, b2))
     assert torch.allclose(got[:, 1].abs(), torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64))
+
+
+def test_a_non_finite_task_is_the_controller_cores_error_not_a_trace_warning(env, recorded):
+    """NaN in a traced cycle: no fallback warning; the step's error as without the trace."""
+    robot, world, ctrl, _ = env
+    meth = _joint_task_method(world, lambda q: torch.full_like(q, float("nan")))
+    cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
+    errors = []
+    for trace in (True, False):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            with pytest.raises(FloatingPointError) as e:
+                _roll(meth, load_scene_set("validation")[:1], world, cfg, trace)
+        errors.append(str(e.value))
+    assert recorded and recorded[0] is not None
+    assert errors[0] == errors[1] and "not positive definite" in errors[0]

@@ -68,8 +68,21 @@ def audited(step: int) -> bool:
     return step in (1, 10) or (step > 0 and step % 100 == 0)
 
 
+def _same(x: torch.Tensor, y: torch.Tensor) -> bool:
+    """Equal in every element, NaN where the other is NaN (a non-finite cycle is the controller
+    core's error to report, not a difference between the traced and the eager cycle)."""
+    if x.shape != y.shape or x.dtype != y.dtype:
+        return False
+    if torch.equal(x, y):
+        return True
+    if not x.is_floating_point():
+        return False
+    nx = torch.isnan(x)
+    return torch.equal(nx, torch.isnan(y)) and torch.equal(x[~nx], y[~nx])
+
+
 def _equal(a, b) -> bool:
-    return len(a) == len(b) and all(x.shape == y.shape and torch.equal(x, y) for x, y in zip(a, b))
+    return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
 
 
 def _outputs(dq, info, new) -> tuple:
