@@ -134,8 +134,8 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
     """``advance(kin, step, consts)`` recorded at the rollout's first kinematics ``kin``.
 
     Returns a callable ``(kin, step) -> (dq, info, new)``, or None (the caller runs the eager
-    cycle) when ``TRIC_TRACE=0``, when recording fails, or when the replay differs from the
-    eager cycle it was recorded from.
+    cycle) when ``TRIC_TRACE=0``, for rollouts of fewer than :data:`MIN_STEPS` cycles, when
+    recording fails, or when the replay differs from the eager cycle it was recorded from.
     """
     if not enabled() or consts.cfg.steps < MIN_STEPS:
         return None
