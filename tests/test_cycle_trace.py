@@ -19,15 +19,8 @@ from tric.methods.teacher.controller import home_posture
 
 @pytest.fixture(scope="module")
 def env():
-    import sys
-    from pathlib import Path
+    from test_cycle_equivalence import method, setup  # the reference rollouts' robot, world, controller and methods
 
-    data = Path(__file__).parent / "data"
-    sys.path.insert(0, str(data))
-    try:
-        from make_cycle_reference import method, setup
-    finally:
-        sys.path.remove(str(data))
     robot, world, ctrl = setup()
     return robot, world, ctrl, method
 

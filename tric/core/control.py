@@ -388,7 +388,7 @@ def _cycles(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit, trace:
 
     lower, upper = robot.lower.to(q0), robot.upper.to(q0)
     q = q0.clone()
-    B, n = q.shape
+    B = q.shape[0]
     rows = torch.arange(B, device=q.device)
     inf = torch.full((B,), float("inf"), dtype=q.dtype, device=q.device)
     kin = robot.kinematics(q)
