@@ -230,7 +230,8 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
     import torch
     import torch.profiler as tp
 
-    from tric.core.control import ControllerConfig, Plan, prior_model, rollout, solve_step
+    from tric.core.control import ControllerConfig, Plan, _advance, _start, prior_model, rollout, solve_step
+    from tric.core.cycle_trace import MIN_STEPS, traced_advance
     from tric.methods.teacher.controller import home_posture
 
     cfg = ControllerConfig()
@@ -271,7 +272,20 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
         with tp.profile() as prof:
             rollout(tasks, q0, robot, clearance, ControllerConfig(steps=10), merit)
         ops = sum(e.count for e in prof.key_averages() if e.key.startswith("aten::"))
-    out.append(("whole cycle (10-cycle rollout / 10)", float("nan"), ops // 10))
+        out.append(("whole cycle (10-cycle rollout / 10)", float("nan"), ops // 10))
+        # the same cycle up to the safety check, as a traced rollout replays it (tric.core.cycle_trace)
+        kin0, _, consts, _ = _start(tasks, q0, robot, clearance, ControllerConfig(steps=MIN_STEPS), merit)
+        traced = traced_advance(_advance, kin0, consts)
+        if traced is not None:
+            traced(kin0, 0)  # the recorded cycle itself
+            times = []
+            for _ in range(runs):
+                t = time.perf_counter()
+                for _ in range(200):
+                    traced(kin0, 2)  # a cycle that is not audited
+                times.append((time.perf_counter() - t) / 200 * 1e3)
+            out.append(("traced cycle to the safety check (graph's ATen operators)", statistics.median(times),
+                        traced.operators))
     return out
 
 

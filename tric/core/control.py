@@ -386,6 +386,19 @@ def _cycles(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit, trace:
     margins, step fractions and safety flags (inference tensors: :func:`rollout` stacks them)."""
     from tric.core.cycle_trace import TraceMismatch, traced_advance  # looked up per rollout
 
+    kin, d_now, consts, alphas = _start(tasks_fn, q0, robot, clearance, cfg, merit)
+    advance = traced_advance(_advance, kin, consts) if trace else None
+    if advance is not None:
+        try:
+            return _loop(kin, d_now, advance, consts, alphas)
+        except TraceMismatch as exc:  # a replayed cycle differed from the eager one: the whole rollout again, eagerly
+            warnings.warn(f"{exc}; running the rollout again with the eager cycle", RuntimeWarning)
+    return _loop(kin, d_now, None, consts, alphas)
+
+
+def _start(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit):
+    """A rollout's start: the kinematics at ``q0`` (with its distances), their minimum clearance,
+    the :class:`_CycleConsts` and the backtracking's fractions below 1."""
     lower, upper = robot.lower.to(q0), robot.upper.to(q0)
     q = q0.clone()
     B = q.shape[0]
@@ -398,14 +411,7 @@ def _cycles(tasks_fn, q0, robot, clearance, cfg: ControllerConfig, merit, trace:
     margin = margins(kin.clearance.kind, cfg, q) if clearance is not None else None  # fixed for a scene batch
     alphas = [a for a in cfg.backtrack if 0.0 < a < 1.0]
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype, device=q.device)
-    consts = _CycleConsts(tasks_fn, robot, clearance, cfg, merit, lower, upper, margin, fr, rows)
-    advance = traced_advance(_advance, kin, consts) if trace else None
-    if advance is not None:
-        try:
-            return _loop(kin, d_now, advance, consts, alphas)
-        except TraceMismatch as exc:  # a replayed cycle differed from the eager one: the whole rollout again, eagerly
-            warnings.warn(f"{exc}; running the rollout again with the eager cycle", RuntimeWarning)
-    return _loop(kin, d_now, None, consts, alphas)
+    return kin, d_now, _CycleConsts(tasks_fn, robot, clearance, cfg, merit, lower, upper, margin, fr, rows), alphas
 
 
 def _loop(kin: Kinematics, d_now: torch.Tensor, advance, c: _CycleConsts, alphas):

@@ -114,6 +114,11 @@ class _Traced:
         self._first = first  # the recorded cycle's own (eager) results: cycle 0 needs no replay
         self.eager = eager
 
+    @property
+    def operators(self) -> int:
+        """ATen operators in the recorded graph (after :data:`_PASSES`): what each replay calls."""
+        return sum(1 for n in self.graph.graph.nodes() if n.kind().startswith("aten::"))
+
     def __call__(self, kin: Kinematics, step: int):
         full = _flat(kin)
         if tuple(x is not None for x in full) != self.pattern_in:
