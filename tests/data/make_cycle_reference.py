@@ -1,10 +1,17 @@
 """Write ``tests/data/cycle_reference.npz``: rollouts of the teacher and two trained checkpoints.
 
-The reference of ``tests/test_cycle_equivalence.py``, generated once from the code *before* the
-control cycle was restructured around one kinematics result per cycle (issue #13 item 3); run
-it again only to re-baseline deliberately::
+The reference of ``tests/test_cycle_equivalence.py``, generated from the code *before* the
+control cycle was restructured around one kinematics result per cycle (issue #13 item 3): commit
+``b0b9518``. Rollouts of the same code differ between machines in their last bits (BLAS and
+vector-math code paths chosen by the processor), and the chaotic ones (TRIC, the teacher on
+cylinders) grow that to 0.1 rad, so a reference holds for the floating-point platform it was made
+on. ``cycle_reference.npz`` is the first one (2026-12-17, its platform's fingerprint was not
+recorded); ``cycle_reference_<fingerprint>.npz`` are the platforms added since, named by
+:func:`platform_fingerprint`. To add the platform you are on, run the code of ``b0b9518`` (never
+today's code: the reference is what the test compares today's code against)::
 
-    python tests/data/make_cycle_reference.py
+    git worktree add /tmp/before-13 b0b9518
+    python tests/data/make_cycle_reference.py --code /tmp/before-13
 
 Checkpoints: ``cycle_tric.pt`` (``python train.py train.restarts=1``, the default TRIC model)
 and ``cycle_dpl.pt`` (the same with ``model=dpl_mse``), copied here from their run folders.
@@ -14,6 +21,8 @@ end included), the minimum clearance at the same cycles, the step fractions and 
 
 from __future__ import annotations
 
+import argparse
+import hashlib
 import sys
 from pathlib import Path
 
@@ -27,6 +36,46 @@ sys.path.insert(0, str(ROOT))
 SETS = ("validation", "obstacle", "cylinder_test")
 METHODS = ("teacher", "tric", "dpl")
 EVERY = 25
+DATA = Path(__file__).resolve().parent
+LEGACY = DATA / "cycle_reference.npz"
+"""The first reference (2026-12-17), made on a platform whose fingerprint was not recorded."""
+
+
+def platform_fingerprint() -> str:
+    """A name for this machine's floating-point results: a hash of the bits of the primitive operations
+    the control cycle is made of (small GEMMs, ``bmm``, the Cholesky factorisation and solve, the
+    elementwise functions, reductions) on fixed inputs, computed by torch alone on one thread. It
+    does not depend on tric's code, so a change of tric's arithmetic cannot pass for a new platform."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        g = torch.Generator().manual_seed(0)
+
+        def r(*shape):
+            return torch.rand(*shape, generator=g, dtype=torch.float64) * 2 - 1
+
+        a = r(1000)
+        A = r(14, 14)
+        spd = A @ A.T + 14 * torch.eye(14, dtype=torch.float64)
+        outs = [torch.addmm(r(26), r(8, 14), r(14, 26)), r(185, 14) @ r(14, 14), torch.bmm(r(120, 4, 4), r(120, 4, 4)),
+                r(31, 96) @ r(96, 120), torch.linalg.cholesky_ex(spd.expand(3, 14, 14))[0],
+                torch.cholesky_solve(r(3, 14, 1), torch.linalg.cholesky(spd).expand(3, 14, 14)),
+                a.sin(), a.cos(), a.exp(), (a.abs() + 1).log(), a.abs().sqrt(), a.tanh(), a.sigmoid(),
+                torch.nn.functional.softplus(a), r(3, 147, 15).sum(0), r(147, 3).sum(-1),
+                torch.linalg.vector_norm(r(120, 56, 3), dim=-1)]
+        h = hashlib.sha256()
+        for o in outs:
+            h.update(o.contiguous().numpy().tobytes())
+        return h.hexdigest()[:12]
+    finally:
+        torch.set_num_threads(threads)
+
+
+def reference_path(fingerprint: str) -> Path:
+    """Where the reference of the platform ``fingerprint`` is kept."""
+    return DATA / f"cycle_reference_{fingerprint}.npz"
 
 
 def setup():
@@ -71,8 +120,25 @@ def rollouts():
 
 
 if __name__ == "__main__":
-    ref = rollouts()
-    np.savez_compressed(Path(__file__).parent / "cycle_reference.npz", **ref)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--code", type=Path, default=ROOT,
+                    help="checkout of the code to roll out, by its own tests/data/make_cycle_reference.py, conf/ and "
+                         "checkpoints (the reference is the code before #13: b0b9518)")
+    code = ap.parse_args().code.resolve()
+    sys.path.insert(0, str(code))  # its tric, ahead of this checkout's
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_reference_code", code / "tests/data/make_cycle_reference.py")
+    generator = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = generator
+    spec.loader.exec_module(generator)
+    ref = generator.rollouts()
+    import tric
+
+    assert Path(tric.__file__).resolve().is_relative_to(code), f"rolled out {tric.__file__}, not the code in {code}"
+    out = reference_path(platform_fingerprint())
+    np.savez_compressed(out, **ref)
+    print("wrote", out, "from the code in", code)
     for k, v in ref.items():
         if k.endswith("/safety"):
             print(k, "safety cycles:", int(v.sum()), "cut steps:", int((ref[k[:-6] + "step_fraction"] < 1).sum()))
