@@ -649,3 +649,18 @@ def test_shape_specific_parts_match_the_mixed_formula():
         assert torch.equal(d1, d[m]) and torch.equal(n1, nrm[m])
         dc1, (s1, nc1) = capsule_primitive_distance(a[m], b[m], 0.01, code[m], pose[m], size[m], return_witness=True)
         assert torch.equal(dc1, dc[m]) and torch.equal(s1, s[m]) and torch.equal(nc1, nc[m])
+
+
+@pytest.mark.parametrize("shape", [(5, 147, 1), (5, 147, 15), (5, 3), (1, 4)])
+def test_first_minimum_index_is_argmin(shape):
+    """``_argmin0`` (the segment search's choice among its 5 candidates) is ``argmin(0)``: the first
+    minimum, ties included; a row with a NaN gets a valid index instead of one past the end."""
+    from tric.core.geometry.capsules import _argmin0
+
+    g = torch.Generator().manual_seed(3)
+    f = torch.randint(0, 3, shape, generator=g).to(torch.float64)  # many ties
+    f += torch.rand(shape, generator=g, dtype=torch.float64) * (torch.rand(shape, generator=g) < 0.5)
+    got = _argmin0(f)
+    assert got.dtype == torch.long and torch.equal(got, f.argmin(0))
+    f.view(shape[0], -1)[:, 0] = float("nan")
+    assert 0 <= int(_argmin0(f).view(-1)[0]) < shape[0]

@@ -101,11 +101,13 @@ class LevelFK:
     """Forward kinematics for the control cycle's small batches: the same products as
     pytorch-kinematics' ``_fk_impl`` in far fewer tensor operations.
 
-    One batched Rodrigues formula gives every frame's joint transform (fixed frames: identity;
-    prismatic: a translation along the axis), one batched product the local transforms
-    ``offset @ joint``, and each level of the frame tree one ``index_select`` and one ``bmm``
-    written in place. The rotation entries are computed as pytorch-kinematics computes them
-    (``c + k_x k_x (1 - c)``, ``k_x k_y (1 - c) - k_z s``, ...), so the poses agree with
+    One batched Rodrigues formula gives the joint transform of every moving frame (prismatic: a
+    translation along the axis), one batched product its local transform ``offset @ joint``, and
+    each level of the frame tree one ``index_select`` and one ``bmm`` written in place. A fixed
+    frame's joint transform is the identity for every configuration, so its local transform
+    ``offset @ identity`` is computed once, by the same ``bmm``, when the object is built. The
+    rotation entries are computed as pytorch-kinematics computes them (``c + k_x k_x (1 - c)``,
+    ``k_x k_y (1 - c) - k_z s``, ...), so the poses agree with
     :meth:`tric.core.robot.Robot.forward_kinematics` to rounding (about 1e-16).
 
     Parameters
@@ -120,35 +122,46 @@ class LevelFK:
         self.E_T, self.c = E.T.contiguous(), c
         F = int(ch._num_frames)
         jt = ch.joint_type_indices.tolist()
-        jidx = ch._joint_indices_clamped
-        ax = ch.axes.to(dtype=dtype, device=device)[jidx]                      # (F, 3) axis of each frame's joint
-        rev = torch.tensor([t == 1 for t in jt], dtype=dtype, device=device)
-        pri = torch.tensor([t == 2 for t in jt], dtype=dtype, device=device)
-        kx, ky, kz = ax.unbind(-1)
-        zero = torch.zeros_like(kx)
-        # rotation (revolute frames): R = c I + (1 - c) k k^T + s [k]x, entry by entry as pytorch-kinematics
-        kk = (ax.unsqueeze(-1) * ax.unsqueeze(-2)) * rev.view(F, 1, 1)          # (F, 3, 3)
-        skew = torch.stack([torch.stack([zero, -kz, ky], -1), torch.stack([kz, zero, -kx], -1),
-                            torch.stack([-ky, kx, zero], -1)], -2) * rev.view(F, 1, 1)
-        self.kk = torch.zeros(F, 4, 4, dtype=dtype, device=device)
-        self.kk[:, :3, :3] = kk
-        self.skew = torch.zeros(F, 4, 4, dtype=dtype, device=device)
-        self.skew[:, :3, :3] = skew
-        self.cI = torch.zeros(F, 4, 4, dtype=dtype, device=device)              # the c I part (revolute frames)
-        self.cI[:, :3, :3] = torch.eye(3, dtype=dtype, device=device) * rev.view(F, 1, 1)
-        base = torch.eye(4, dtype=dtype, device=device).repeat(F, 1, 1)
-        base[:, :3, :3] *= (1.0 - rev).view(F, 1, 1)                            # identity for fixed / prismatic
-        self.base = base
-        self.trans = torch.zeros(F, 4, 4, dtype=dtype, device=device)           # prismatic: d * axis in the last column
-        self.trans[:, :3, 3] = ax * pri.view(F, 1)
-        self.rev, self.pri = bool(rev.any()), bool(pri.any())
-        self.jidx = jidx.to(device)
-        self.offsets = ch._static_offsets.to(dtype=dtype, device=device).contiguous()
         # the tree by levels: frames renumbered in breadth-first order, each level a contiguous range
         levels = [lv.tolist() for lv in ch._bfs_levels]
         order = [f for lv in levels for f in lv]
         pos = {f: i for i, f in enumerate(order)}
         parent = ch._direct_parent_idx.tolist()
+        # the constants below are in breadth-first order; "moving" frames have a revolute or prismatic joint
+        moving = [i for i, f in enumerate(order) if jt[f] in (1, 2)]
+        fixed = [i for i, f in enumerate(order) if jt[f] not in (1, 2)]
+        frames = torch.tensor([order[i] for i in moving], dtype=torch.long, device=device)
+        ax = ch.axes.to(dtype=dtype, device=device)[ch._joint_indices_clamped[frames]]  # (Fm, 3) joint axes
+        rev = torch.tensor([jt[order[i]] == 1 for i in moving], dtype=dtype, device=device)
+        pri = torch.tensor([jt[order[i]] == 2 for i in moving], dtype=dtype, device=device)
+        Fm = len(moving)
+        kx, ky, kz = ax.unbind(-1)
+        zero = torch.zeros_like(kx)
+        # rotation (revolute frames): R = c I + (1 - c) k k^T + s [k]x, entry by entry as pytorch-kinematics
+        kk = (ax.unsqueeze(-1) * ax.unsqueeze(-2)) * rev.view(Fm, 1, 1)          # (Fm, 3, 3)
+        skew = torch.stack([torch.stack([zero, -kz, ky], -1), torch.stack([kz, zero, -kx], -1),
+                            torch.stack([-ky, kx, zero], -1)], -2) * rev.view(Fm, 1, 1)
+        self.kk = torch.zeros(Fm, 4, 4, dtype=dtype, device=device)
+        self.kk[:, :3, :3] = kk
+        self.skew = torch.zeros(Fm, 4, 4, dtype=dtype, device=device)
+        self.skew[:, :3, :3] = skew
+        self.cI = torch.zeros(Fm, 4, 4, dtype=dtype, device=device)             # the c I part (revolute frames)
+        self.cI[:, :3, :3] = torch.eye(3, dtype=dtype, device=device) * rev.view(Fm, 1, 1)
+        base = torch.eye(4, dtype=dtype, device=device).repeat(Fm, 1, 1)
+        base[:, :3, :3] *= (1.0 - rev).view(Fm, 1, 1)                           # identity for prismatic
+        self.base = base
+        self.trans = torch.zeros(Fm, 4, 4, dtype=dtype, device=device)          # prismatic: d * axis in the last column
+        self.trans[:, :3, 3] = ax * pri.view(Fm, 1)
+        self.rev, self.pri = bool(rev.any()), bool(pri.any())
+        self.jidx = ch._joint_indices_clamped.to(device)[frames]
+        offsets = ch._static_offsets.to(dtype=dtype, device=device)
+        self.offsets = offsets.index_select(0, frames).contiguous()              # (Fm, 4, 4)
+        # a fixed frame's local transform: offset @ identity, by the cycle's own bmm (row by row the same numbers)
+        fixed_frames = torch.tensor([order[i] for i in fixed], dtype=torch.long, device=device)
+        eye = torch.eye(4, dtype=dtype, device=device).expand(len(fixed), 4, 4)
+        self.fixed_local = torch.bmm(offsets.index_select(0, fixed_frames), eye.contiguous())  # (Ff, 4, 4)
+        self.moving = torch.tensor(moving, dtype=torch.long, device=device)
+        self.fixed = torch.tensor(fixed, dtype=torch.long, device=device)
         self.order = torch.tensor(order, dtype=torch.long, device=device)
         self.inverse = torch.empty_like(self.order)
         self.inverse[self.order] = torch.arange(F, device=device)
@@ -157,33 +170,44 @@ class LevelFK:
         start = 0
         for lv in levels:
             stop = start + len(lv)
-            par = [pos[parent[f]] for f in lv] if start else None
-            self.levels.append((start, stop, None if par is None else torch.tensor(par, dtype=torch.long, device=device)))
+            self.levels.append((start, stop, [pos[parent[f]] for f in lv] if start else None))
             start = stop
         self.num_frames = F
+        self._rows: dict = {}  # batch size -> each level's parent rows in the flat (F * B) layout
+
+    def _parent_rows(self, B: int, device) -> list:
+        """Per level, the rows ``parent * B + b`` of the flat (F * B, 4, 4) poses (None for the root level)."""
+        rows = self._rows.get(B)
+        if rows is None:
+            b = torch.arange(B, device=device)
+            rows = [None if par is None else (torch.tensor(par, dtype=torch.long, device=device).unsqueeze(1) * B
+                                              + b).reshape(-1) for _, _, par in self.levels]
+            self._rows[B] = rows
+        return rows
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
         """(F, B, 4, 4) world pose of every frame for actuated ``q`` (B, dof), as ``Robot.forward_kinematics``."""
         B = q.shape[0]
         F = self.num_frames
-        th = torch.addmm(self.c, q, self.E_T).index_select(1, self.jidx).T.reshape(F, B, 1, 1)  # (F, B, 1, 1)
+        Fm = self.offsets.shape[0]
+        th = torch.addmm(self.c, q, self.E_T).index_select(1, self.jidx).T.reshape(Fm, B, 1, 1)  # (Fm, B, 1, 1)
         J = self.base.unsqueeze(1)
         if self.rev:
             c = torch.cos(th)
             J = J + c * self.cI.unsqueeze(1) + (1 - c) * self.kk.unsqueeze(1) + torch.sin(th) * self.skew.unsqueeze(1)
         if self.pri:
             J = J + th * self.trans.unsqueeze(1)
-        order = None if self.identity_order else self.order
-        off = self.offsets if order is None else self.offsets.index_select(0, order)
-        J = J if order is None else J.index_select(0, order)
-        local = torch.bmm(off.unsqueeze(1).expand(F, B, 4, 4).reshape(F * B, 4, 4), J.reshape(F * B, 4, 4))
-        W = torch.empty(F, B, 4, 4, dtype=q.dtype, device=q.device)
-        Wf = W.view(F * B, 4, 4)
-        local = local.view(F, B, 4, 4)
-        for start, stop, par in self.levels:
-            if par is None:
-                W[start:stop] = local[start:stop]
+        local = torch.empty(F, B, 4, 4, dtype=q.dtype, device=q.device)         # breadth-first order
+        local.index_copy_(0, self.moving, torch.bmm(self.offsets.unsqueeze(1).expand(Fm, B, 4, 4).reshape(Fm * B, 4, 4),
+                                                    J.expand(Fm, B, 4, 4).reshape(Fm * B, 4, 4)).view(Fm, B, 4, 4))
+        if self.fixed.numel():
+            local.index_copy_(0, self.fixed, self.fixed_local.unsqueeze(1).expand(-1, B, 4, 4))
+        W = torch.empty(F * B, 4, 4, dtype=q.dtype, device=q.device)
+        local = local.view(F * B, 4, 4)
+        for (start, stop, _), rows in zip(self.levels, self._parent_rows(B, q.device)):
+            if rows is None:
+                W[start * B:stop * B] = local[start * B:stop * B]
             else:
-                torch.bmm(W.index_select(0, par).view(-1, 4, 4), local[start:stop].view(-1, 4, 4),
-                          out=Wf[start * B:stop * B])
-        return W if order is None else W.index_select(0, self.inverse)
+                torch.bmm(W.index_select(0, rows), local[start * B:stop * B], out=W[start * B:stop * B])
+        W = W.view(F, B, 4, 4)
+        return W if self.identity_order else W.index_select(0, self.inverse)
