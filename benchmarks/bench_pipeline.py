@@ -245,10 +245,12 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
     fr = torch.tensor(tuple(cfg.merit_fractions) + (0.0,), dtype=q.dtype)
     trial = (q.unsqueeze(0) + fr.view(-1, 1, 1) * dq).reshape(-1, q.shape[1])
     cand = robot.kinematics(trial, axes=False)
+    trial120 = trial.repeat(15, 1)
     pieces = [
         ("FK (pytorch-kinematics), 8 candidates", lambda: robot.forward_kinematics(trial)),
         ("the cycle's kinematics: LevelFK of 8, axes of 1",
          lambda: robot.kinematics(q, robot.kinematics(trial, axes=False).T[:, :1])),
+        ("LevelFK of 120 (the candidates of 15 scenes)", lambda: robot.kinematics(trial120, axes=False)),
         ("distances + Jacobian (given kinematics)", lambda: clearance(kin, None, True)),
         ("f o phi and its gradient (given kinematics)", lambda: method.gradient(q, sb.target_pose, kin)),
         ("exact Eq. (8) merit, 8 fractions (given FK)", lambda: merit(cand, kin, state)),
