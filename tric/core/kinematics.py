@@ -179,9 +179,10 @@ class LevelFK:
         """Per level, the rows ``parent * B + b`` of the flat (F * B, 4, 4) poses (None for the root level)."""
         rows = self._rows.get(B)
         if rows is None:
-            b = torch.arange(B, device=device)
-            rows = [None if par is None else (torch.tensor(par, dtype=torch.long, device=device).unsqueeze(1) * B
-                                              + b).reshape(-1) for _, _, par in self.levels]
+            with torch.inference_mode(False):  # normal tensors, like the other constants, even when first asked in a rollout
+                b = torch.arange(B, device=device)
+                rows = [None if par is None else (torch.tensor(par, dtype=torch.long, device=device).unsqueeze(1) * B
+                                                  + b).reshape(-1) for _, _, par in self.levels]
             self._rows[B] = rows
         return rows
 
