@@ -126,3 +126,15 @@ def test_features_batched_generic_fallback(robot, random_q):
     q = random_q(robot, 150, seed=9)
     obj = torch.eye(4, dtype=torch.float64)
     assert torch.equal(f.features_batched(q, obj, chunk=64, compile=False), f(q, obj.expand(150, 4, 4)))
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_features_batched_bits_do_not_depend_on_the_chunk(robot, random_q, dtype):
+    """Every operation of the default path is per configuration, so the chunk size (a speed setting,
+    ``EAGER_CHUNK``) cannot change a bit of the data set's features."""
+    f = TaskFeatures(robot)
+    q = random_q(robot, 1000, seed=11).to(dtype)
+    obj = torch.eye(4, dtype=dtype)
+    ref = f.features_batched(q, obj, chunk=1000, compile=False)
+    for chunk in (64, 333, 512):
+        assert torch.equal(f.features_batched(q, obj, chunk=chunk, compile=False), ref)

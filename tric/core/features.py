@@ -44,9 +44,10 @@ from tric.core.treefk import TreeFK
 
 COORDS = ("x", "y", "z", "n")
 
-EAGER_CHUNK = 4096
+EAGER_CHUNK = 2048
 """Default chunk of :meth:`TaskFeatures.features_batched` when eager (rows of a chunk stay in
-the L2 cache; see ``BENCHMARKS.md``)."""
+the L2 cache; see ``BENCHMARKS.md``: 4096 until session 14, whose machine is about 10 % faster at
+1536-2560). A speed setting only: the features do not depend on it to the last bit."""
 COMPILED_CHUNK = 2048
 """Default chunk when compiled (buffers stay in cache, few parallel regions; best of 512..16k)."""
 SMALL_EAGER = 64
@@ -302,7 +303,7 @@ class TaskFeatures:
             Same dtype/device as ``q``; a (4, 4) pose is shared by every configuration.
         chunk : int, optional
             Configurations per kernel call; default :data:`COMPILED_CHUNK` (2048) compiled,
-            :data:`EAGER_CHUNK` (4096) eager.
+            :data:`EAGER_CHUNK` (2048) eager.
         compile : bool, optional
             Default: the ``TRIC_COMPILE`` environment variable (``"1"``: compile), else eager.
 
