@@ -1,6 +1,6 @@
 """Speed of kinematics: FK + Eq. (18) features, feature Jacobians, one configuration.
 
-    python benchmarks/bench_kinematics.py [--runs 5] [--threads 2] [--json out.json] [--cold-cache]
+    python benchmarks/bench_kinematics.py [--runs 5] [--threads 2] [--json out.json] [--cold-cache] [--chunks N ...]
 
 Each row is the median wall-clock time of ``--runs`` runs (after one warm-up call, which for
 the compiled rows is the compilation and is reported separately), with the CPU time of the
@@ -22,6 +22,9 @@ runs of the pinocchio time over the tric time: above 1, tric is faster.
 the default path, ``features_batched()`` without opting in: eager, :class:`tric.core.treefk.TreeFK`,
 float32 as the data set uses it) and ``pin_fk_per_s`` (pinocchio's FK-only throughput in the same
 rows), their ratio ``features_over_pin_fk``, and the same for float64.
+
+``--chunks N ...`` adds a row per chunk size of the default path (float32), each checked to give
+the default chunk's features to the last bit (the chunk is a speed setting, ``EAGER_CHUNK``).
 
 ``--cold-cache`` points inductor at an empty cache directory, so the reported compile time is
 that of a first run on a fresh machine; without it, a warm cache from earlier runs is used.
@@ -139,6 +142,8 @@ def main():
     ap.add_argument("--json", default=None)
     ap.add_argument("--cold-cache", action="store_true", help="empty inductor cache: first-run compile time")
     ap.add_argument("--no-compile", action="store_true", help="skip the compiled rows")
+    ap.add_argument("--chunks", type=int, nargs="+", default=(), metavar="N",
+                    help="also time the default path (float32) with these chunk sizes")
     args = ap.parse_args()
     os.environ.pop("TRIC_COMPILE", None)  # the default rows measure what a user gets without opting in
     if args.cold_cache:
@@ -187,6 +192,13 @@ def main():
                 first = time.perf_counter() - t0
                 row("FK + 224 features", dtype, f"{mode}, chunks of {COMPILED_CHUNK if comp else EAGER_CHUNK}", N_FEATURES,
                     "features", lambda: tf.features_batched(qd, od, compile=comp), lambda: pin.fk(Qf), first=first)
+        qd, od = q.to(torch.float32), obj.to(torch.float32)
+        ref = tf.features_batched(qd, od) if args.chunks else None
+        for n in args.chunks:  # a speed setting only: the same bits for every chunk
+            if not torch.equal(tf.features_batched(qd, od, chunk=n), ref):
+                raise SystemExit(f"chunks of {n} change the features: the chunk is not a speed setting")
+            row("FK + 224 features", torch.float32, f"eager, TreeFK, chunks of {n} (--chunks)", N_FEATURES,
+                "features", lambda n=n: tf.features_batched(qd, od, chunk=n), lambda: pin.fk(Qf))
         for dtype in (torch.float32, torch.float64):
             qd, od = q[:N_JACOBIAN].to(dtype), obj[:N_JACOBIAN].to(dtype)
             row("features + Jacobians", dtype, "eager", N_JACOBIAN, "jacobian",

@@ -7,13 +7,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+from tric.reports.report import CSV_FIELDS
+
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "compare_reports.py"
-FIELDS = ("section", "experiment", "variant", "grasp_error_mean", "success_rate", "physics_success_rate", "per_seed")
 
 
 def _write(path, rows):
+    """A report.csv as ``python -m tric.reports.report`` writes it (its columns; those not given empty)."""
     with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        w = csv.DictWriter(fh, fieldnames=CSV_FIELDS, restval="")
         w.writeheader()
         w.writerows(rows)
 

@@ -27,7 +27,7 @@ import sys
 
 sys.path.insert(0, str(DATA))
 from make_cycle_reference import (  # noqa: E402
-    EVERY, LEGACY, METHODS, SETS, method, platform_fingerprint, reference_path, setup)
+    EVERY, METHODS, SETS, method, platform_fingerprint, reference_path, references as stored_references, setup)
 
 sys.path.remove(str(DATA))
 
@@ -37,25 +37,22 @@ PORTABLE = {("teacher", "validation"), ("teacher", "obstacle"), ("dpl", "validat
 """(method, scene set) whose rollouts agree across platforms to rounding (largest difference seen: 2.6e-11)."""
 
 
-def _load(path):
-    with np.load(path) as z:
-        return {k: z[k] for k in z.files}
-
-
 @pytest.fixture(scope="module")
 def references():
     """{platform fingerprint (None: the legacy reference's unrecorded one): reference}."""
-    out = {None: _load(LEGACY)}
-    for path in sorted(DATA.glob("cycle_reference_*.npz")):
-        out[path.stem.removeprefix("cycle_reference_")] = _load(path)
-    return out
+    return stored_references()
 
 
 @pytest.fixture(scope="module")
-def reference(references):
+def fingerprint():
+    return platform_fingerprint()
+
+
+@pytest.fixture(scope="module")
+def reference(references, fingerprint):
     """This platform's reference, or the legacy one where this platform has none (the PORTABLE rollouts
     and the coverage test need no more)."""
-    return references.get(platform_fingerprint(), references[None])
+    return references.get(fingerprint, references[None])
 
 
 @pytest.fixture(scope="module")
@@ -65,11 +62,10 @@ def env():
 
 @pytest.mark.parametrize("scene_set", SETS)
 @pytest.mark.parametrize("name", METHODS)
-def test_rollout_equals_the_reference(env, references, name, scene_set):
+def test_rollout_equals_the_reference(env, references, fingerprint, name, scene_set):
     from tric.core.scenes import load_scene_set
     from tric.runs.evaluation import run_method
 
-    fingerprint = platform_fingerprint()
     if (name, scene_set) in PORTABLE:
         against = references
     elif fingerprint in references:
@@ -91,9 +87,9 @@ def test_rollout_equals_the_reference(env, references, name, scene_set):
         np.testing.assert_array_equal(ro.safety.numpy(), reference[f"{key}/safety"], err_msg=where)
 
 
-def test_platform_fingerprint_is_stable_and_of_torch_alone():
+def test_platform_fingerprint_is_stable_and_of_torch_alone(fingerprint):
     """The same name on repeated calls and whatever tric has computed in between (it reads no tric state)."""
-    first = platform_fingerprint()
+    first = fingerprint
     import torch
 
     from tric.core.robot import Robot

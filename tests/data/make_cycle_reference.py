@@ -13,6 +13,9 @@ today's code: the reference is what the test compares today's code against)::
     git worktree add /tmp/before-13 b0b9518
     python tests/data/make_cycle_reference.py --code /tmp/before-13
 
+``python tests/data/make_cycle_reference.py --compare`` prints how far this checkout's rollouts are
+from every stored reference (the figures of ``tests/test_cycle_equivalence.py``'s docstring).
+
 Checkpoints: ``cycle_tric.pt`` (``python train.py train.restarts=1``, the default TRIC model)
 and ``cycle_dpl.pt`` (the same with ``model=dpl_mse``), copied here from their run folders.
 Stored per method and scene set: the configurations every ``EVERY`` cycles (the start and the
@@ -119,12 +122,45 @@ def rollouts():
     return out
 
 
+def references() -> dict:
+    """{platform fingerprint (None: the legacy reference's unrecorded one): {field: array}} of every stored reference."""
+    def load(path):
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+
+    out = {None: load(LEGACY)}
+    for path in sorted(DATA.glob("cycle_reference_*.npz")):
+        out[path.stem.removeprefix("cycle_reference_")] = load(path)
+    return out
+
+
+def compare():
+    """Print, per method and scene set, the largest joint difference between this checkout's rollouts and every
+    stored reference: over the whole rollout and at the first stored cycle (``EVERY``)."""
+    now = rollouts()
+    fp = platform_fingerprint()
+    for platform, ref in references().items():
+        print(f"against {'cycle_reference.npz (legacy)' if platform is None else reference_path(platform).name}"
+              f"{' (this platform)' if platform == fp else ''}:")
+        for m in METHODS:
+            for s in SETS:
+                d = np.abs(now[f"{m}/{s}/q"] - ref[f"{m}/{s}/q"])
+                print(f"  {m:8s} {s:14s} max {d.max():.3g} rad, at cycle {EVERY} {d[:, 1].max():.3g} rad")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--code", type=Path, default=ROOT,
-                    help="checkout of the code to roll out, by its own tests/data/make_cycle_reference.py, conf/ and "
-                         "checkpoints (the reference is the code before #13: b0b9518)")
-    code = ap.parse_args().code.resolve()
+    what = ap.add_mutually_exclusive_group(required=True)
+    what.add_argument("--code", type=Path,
+                      help="write this platform's reference from the code in this checkout, by its own "
+                           "tests/data/make_cycle_reference.py, conf/ and checkpoints (the code before #13: b0b9518)")
+    what.add_argument("--compare", action="store_true",
+                      help="print how far this checkout's rollouts are from every stored reference (writes nothing)")
+    args = ap.parse_args()
+    if args.compare:
+        compare()
+        sys.exit(0)
+    code = args.code.resolve()
     sys.path.insert(0, str(code))  # its tric, ahead of this checkout's
     import importlib.util
 
