@@ -12,6 +12,13 @@ that rounds differently (a reordered sum, a fused kernel, ``torch.compile``) can
 
     python benchmarks/cycle_sensitivity.py [--perturb 1e-13] [--json out.json]
     python benchmarks/cycle_sensitivity.py --threads 2     # instead: the same start, 1 torch thread against 2
+    python benchmarks/cycle_sensitivity.py --methods teacher --sets cylinder_train grid --contact-margin 0.024 \
+        --perturb 1e-13 -1e-13 --per-scene                 # the teacher's demonstrations, scene by scene
+
+``--per-scene`` prints, for every scene, the joint difference at the end of the rollout for each
+``--perturb`` and the joints (0-based) that moved by more than 1e-3 rad. ``--contact-margin``
+sets the controller's finger prior (``control.contact_margin``; ``experiment=cylinder``'s
+teacher uses 0.024).
 """
 
 from __future__ import annotations
@@ -28,43 +35,70 @@ sys.path.insert(0, str(ROOT / "tests" / "data"))
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--perturb", type=float, default=1e-13, help="added to every joint of the start (rad)")
+    from make_cycle_reference import METHODS, SETS
+
+    ap.add_argument("--perturb", type=float, action="append", default=None,
+                    help="added to every joint of the start (rad; default 1e-13); repeated: one comparison each")
     ap.add_argument("--threads", type=int, default=None,
                     help="compare unperturbed rollouts on 1 torch thread and on this many instead of perturbing")
+    ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    ap.add_argument("--sets", nargs="+", default=list(SETS), help="scene sets (conf/scene)")
+    ap.add_argument("--contact-margin", type=float, default=None, help="control.contact_margin (m)")
+    ap.add_argument("--per-scene", action="store_true", help="one line per scene as well")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
+    args.perturb = args.perturb or [1e-13]
+
+    import dataclasses
 
     import torch
 
-    from make_cycle_reference import METHODS, SETS, method, setup
+    from make_cycle_reference import method, setup
     from tric.core.scenes import load_scene_set
     from tric.methods.teacher.controller import home_posture
     from tric.runs.evaluation import run_method
 
     torch.set_num_threads(1)
     robot, world, ctrl = setup()
+    if args.contact_margin is not None:
+        ctrl = dataclasses.replace(ctrl, contact_margin=args.contact_margin)
     home = home_posture(torch.float64, robot=robot)
     rows = []
-    print(f"{'method':<9}{'scene set':<15}{'max |dq| (rad)':>16}{'at the end':>12}{'fractions differ':>18}")
-    for name in METHODS:
-        for scene_set in SETS:
+    print(f"{'method':<9}{'scene set':<15}{'perturb':>9}{'max |dq| (rad)':>16}{'at the end':>12}{'fractions differ':>18}")
+    for name in args.methods:
+        for scene_set in args.sets:
             scenes = load_scene_set(scene_set)
             a, _ = run_method(method(name, robot), scenes, world, ctrl, home=home)
-            if args.threads is None:
-                b, _ = run_method(method(name, robot), scenes, world, ctrl, home=home + args.perturb)
-            else:
-                torch.set_num_threads(args.threads)
-                b, _ = run_method(method(name, robot), scenes, world, ctrl, home=home)
-                torch.set_num_threads(1)
-            d = (a.q - b.q).abs()
-            row = {"method": name, "scene_set": scene_set, "max_dq": float(d.max()), "end_dq": float(d[:, -1].max()),
-                   "fractions_differ": int((a.step_fraction != b.step_fraction).sum()),
-                   "cycles": int(a.step_fraction.numel())}
-            rows.append(row)
-            print(f"{name:<9}{scene_set:<15}{row['max_dq']:>16.2e}{row['end_dq']:>12.2e}"
-                  f"{row['fractions_differ']:>11} of {row['cycles']}")
+            for perturb in ([None] if args.threads is not None else args.perturb):
+                rows.append(_compare(args, name, scene_set, scenes, a, perturb, run_method, method, robot, world, ctrl,
+                                     home, torch))
     if args.json is not None:
         args.json.write_text(json.dumps({"perturb": args.perturb, "threads": args.threads, "rows": rows}, indent=1))
+
+
+def _compare(args, name, scene_set, scenes, a, perturb, run_method, method, robot, world, ctrl, home, torch):
+    """One comparison of rollout ``a`` against the perturbed (or other-thread-count) rollout: its row."""
+    if perturb is not None:
+        b, _ = run_method(method(name, robot), scenes, world, ctrl, home=home + perturb)
+    else:
+        torch.set_num_threads(args.threads)
+        b, _ = run_method(method(name, robot), scenes, world, ctrl, home=home)
+        torch.set_num_threads(1)
+    d = (a.q - b.q).abs()
+    end = d[:, -1]
+    row = {"method": name, "scene_set": scene_set, "perturb": perturb, "max_dq": float(d.max()),
+           "end_dq": float(end.max()), "fractions_differ": int((a.step_fraction != b.step_fraction).sum()),
+           "cycles": int(a.step_fraction.numel()),
+           "scenes": [{"name": sc.name, "end_dq": float(end[k].max()),
+                       "joints_moved": [int(j) for j in torch.nonzero(end[k] > 1e-3).flatten()]}
+                      for k, sc in enumerate(scenes)]}
+    label = f"{perturb:.0e}" if perturb is not None else f"{args.threads} thr"
+    print(f"{name:<9}{scene_set:<15}{label:>9}{row['max_dq']:>16.2e}{row['end_dq']:>12.2e}"
+          f"{row['fractions_differ']:>11} of {row['cycles']}")
+    if args.per_scene:
+        for sc in row["scenes"]:
+            print(f"    {sc['name']:<24} at the end {sc['end_dq']:.1e} rad; joints moved > 1e-3: {sc['joints_moved']}")
+    return row
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import os
+import sys
 import zipfile
 from pathlib import Path
 
@@ -406,6 +407,30 @@ def test_main_guard_reports_a_bug_in_one_line(tmp_path, capsys):
     assert e.value.code == 1
     err = capsys.readouterr().err
     assert err.startswith("error: internal error: IndexError") and err.count("\n") == 1
+
+
+def test_unquoted_sweep_directory_override_gets_the_quoting_hint(monkeypatch):
+    """A ``-m`` job directory (``0_K=30,seed=0``) passed unquoted: the message names the override
+    and shows the quoted form, which Hydra then parses to the same path."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import OverrideParseException
+
+    from tric.runs.guard import _bad_override
+
+    path = "multirun/cyl/0_K=30,seed=0"
+    monkeypatch.setattr(sys, "argv", ["evaluate.py", f"checkpoint={path}", "scene=validation"])
+    with pytest.raises(OverrideParseException) as e:
+        OverridesParser.create().parse_overrides(sys.argv[1:])
+    msg = _bad_override(e.value)
+    assert msg.startswith(f"override 'checkpoint={path}' does not parse")
+    quoted = msg.split("e.g. ")[1]
+    assert quoted == f"checkpoint=\"'{path}'\""
+    as_the_shell_passes_it = "checkpoint=" + quoted[len("checkpoint="):].strip('"')
+    assert OverridesParser.create().parse_overrides([as_the_shell_passes_it])[0].value() == path
+    monkeypatch.setattr(sys, "argv", ["evaluate.py", "model.K=[1"])  # no '=' or ',' in the value: no hint
+    with pytest.raises(OverrideParseException) as e:
+        OverridesParser.create().parse_overrides(sys.argv[1:])
+    assert "quoted" not in _bad_override(e.value)
 
 
 # ----------------------------------------------------------------------------- files, locks, cache

@@ -25,7 +25,10 @@ SIZES = {"grid": 27, "validation": 15, "perturbed_0": 30, "perturbed_2": 30, "pe
          "grid_obstacle": 27, "grid_obstacle_large": 27, "obstacle_large": 10, "cylinder_shifted": 10,
          "validation_final": 15, "cylinder_final": 10, "cylinder_final_2": 10, "obstacle_final": 10,
          "panda_grid": 27, "panda_validation": 15, "panda_final": 15,  # issue 13: the Panda's training, validation and final sets
-         "clutter_dev": 10, "clutter_final": 10}  # issue 16: the planner's development and final sets
+         "clutter_dev": 10, "clutter_final": 10,  # issue 16: the planner's development and final sets
+         # session 15: cylinder training-set designs and their development sets (not defaults)
+         "cylinder_dev": 20, "cylinder_dev_offplane": 20, "cylinder_train_grid": 10, "cylinder_train_stratified": 10,
+         "cylinder_train_offplane": 10}
 TRAINING = ("grid", "cylinder_train")
 
 
@@ -178,6 +181,29 @@ def test_cylinders_rotate_about_y_and_stay_above_table(sets):
         assert mesh_low - 1e-5 <= c.lowest_z() <= mesh_low + 1e-12
     lowest = min(c.lowest_z() for c in sweep)
     assert lowest == pytest.approx(0.30 - math.hypot(0.15, 0.05), abs=1e-4) and lowest > 0.14
+
+
+def test_cylinder_draws_grid_and_strata():
+    """``draw: grid`` spans [low, high] evenly with both ends; ``draw: stratified`` puts the uniform
+    draw of the same seed into its ``count`` strata; an unknown draw is refused by name."""
+    angle = lambda scenes: np.array([s.target.rpy[1] for s in scenes])  # noqa: E731
+    cfg = set_cfg("cylinder_train")
+    u = np.random.default_rng(cfg["seed"]).random(10)
+    np.testing.assert_array_equal(angle(load_scene_set(cfg)), (math.pi / 2) * u)
+    strata = angle(load_scene_set({**cfg, "draw": "stratified"}))
+    np.testing.assert_allclose(strata, (math.pi / 2) * (np.arange(10) + u) / 10, rtol=0, atol=1e-15)
+    assert np.all((strata >= (math.pi / 20) * np.arange(10)) & (strata < (math.pi / 20) * np.arange(1, 11)))
+    grid = angle(load_scene_set("cylinder_train_grid"))
+    np.testing.assert_allclose(grid, np.linspace(0, math.pi / 2, 10), rtol=0, atol=1e-15)
+    assert grid[0] == 0.0 and grid[-1] == pytest.approx(math.pi / 2, abs=1e-15)
+    assert "seed" not in set_cfg("cylinder_train_grid")  # a grid needs no seed (unless it draws an offset)
+    with pytest.raises(SceneError, match="draw"):
+        load_scene_set({**cfg, "draw": "sobol"})
+    with pytest.raises(SceneError, match="seed"):
+        load_scene_set({**set_cfg("cylinder_train_grid"), "offset": {"low": 0.05, "high": 0.1}})
+    off = load_scene_set("cylinder_train_offplane")  # cylinder_train moved off the mirror plane, nothing else
+    np.testing.assert_array_equal(angle(off), angle(load_scene_set(cfg)))
+    assert {s.target.position for s in off} == {(0.55, 0.10, 0.30)}
 
 
 def test_lowest_point_of_boxes_matches_vertices():

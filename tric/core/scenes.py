@@ -63,7 +63,11 @@ parameters of that kind)
   rotated about its Y axis by ``count`` angles uniform in ``angle: {low, high}`` = [0, pi/2]
   (``rpy = (0, angle, 0)``): upright at 0, lying along x at pi/2. The lowest point is at
   ``0.30 - 0.15 cos a - 0.05 sin a >= 0.30 - sqrt(0.15^2 + 0.05^2) = 0.142`` m for every
-  angle. The two sets differ only in their seed (and the scene names).
+  angle. The two sets differ only in their seed (and the scene names). ``draw`` (default
+  ``uniform``) can instead put the seed's uniform draws into ``count`` equal strata of
+  ``[low, high]`` (``stratified``) or space the angles evenly with both ends included (``grid``,
+  which needs no ``seed`` unless it draws an ``offset``): the training-set designs of
+  ``cylinder_train_stratified`` and ``cylinder_train_grid`` (session 15, not defaults).
 * ``obstacle`` (kind ``obstacle``, Fig. 8b): ``count`` validation-like spheres (uniform in
   ``box``, own seed), each with one box B (``obstacle.size``, default a 6 cm cube) in the hand's
   direct approach path: its centre lies ``obstacle.fraction`` = 0.45 of the way from the target
@@ -652,17 +656,31 @@ def _build_perturbed(cfg, r: _Reader):
     return _spheres(cfg["name"], grid_points(low, high)[idx] + sigma * offsets, radius)
 
 
+CYLINDER_DRAWS = ("uniform", "stratified", "grid")
+"""How a cylinder set draws its ``count`` angles in ``[low, high]`` (key ``draw``, default ``uniform``)."""
+
+
 def _build_cylinder(cfg, r: _Reader):
-    r.mapping(cfg, "", ("name", "kind", "position", "radius", "length", "angle", "count", "seed", "offset"),
-              ("position", "radius", "length", "angle", "count", "seed"))
+    grid = cfg.get("draw") == "grid"
+    r.mapping(cfg, "", ("name", "kind", "position", "radius", "length", "angle", "count", "seed", "offset", "draw"),
+              ("position", "radius", "length", "angle", "count") + (() if grid and cfg.get("offset") is None else ("seed",)))
     position = r.vector(cfg["position"], "position")
     radius = r.number(cfg["radius"], "radius", positive=True)
     length = r.number(cfg["length"], "length", positive=True)
     r.mapping(cfg["angle"], "angle", ("low", "high"), ("low", "high"))
     lo, hi = r.number(cfg["angle"]["low"], "angle.low"), r.number(cfg["angle"]["high"], "angle.high")
-    rng = np.random.default_rng(r.integer(cfg["seed"], "seed"))
     count = r.integer(cfg["count"], "count", 1)
-    angles = lo + (hi - lo) * rng.random(count)
+    draw = cfg.get("draw", "uniform")
+    if draw not in CYLINDER_DRAWS:
+        r.fail("draw", f"expected one of {', '.join(map(repr, CYLINDER_DRAWS))}, got {draw!r}")
+    rng = np.random.default_rng(r.integer(cfg["seed"], "seed") if cfg.get("seed") is not None else None)
+    if draw == "grid":  # `count` evenly spaced angles, both ends included (the seed only draws an offset)
+        u = np.linspace(0.0, 1.0, count) if count > 1 else np.full(1, 0.5)
+    else:
+        u = rng.random(count)
+        if draw == "stratified":  # angle k uniform in the k-th of `count` equal bins of [low, high]
+            u = (np.arange(count) + u) / count
+    angles = lo + (hi - lo) * u
     positions = np.tile(np.asarray(position, dtype=float), (count, 1))
     if cfg.get("offset") is not None:  # moved horizontally by a distance uniform in [low, high], direction uniform
         r.mapping(cfg["offset"], "offset", ("low", "high"), ("low", "high"))

@@ -178,5 +178,13 @@ def _bad_override(exc) -> str | None:
         try:
             parser.parse_overrides([arg])
         except OverrideParseException as e:
-            return f"override {arg!r} does not parse: {one_line(e).split(' See https')[0]}"
+            return f"override {arg!r} does not parse: {one_line(e).split(' See https')[0]}" + _quote_hint(arg)
     return None
+
+
+def _quote_hint(arg: str) -> str:
+    """A hint for a value holding ``=`` or ``,`` (a ``-m`` sweep's job directory, ``0_K=30,seed=0``)."""
+    key, _, value = arg.partition("=")
+    if value and value[0] not in "'\"" and any(c in value for c in "=,"):
+        return f"; a value with '=' or ',' must be quoted for Hydra, e.g. {key}=\"'{value}'\""
+    return ""
