@@ -27,8 +27,8 @@ SIZES = {"grid": 27, "validation": 15, "perturbed_0": 30, "perturbed_2": 30, "pe
          "panda_grid": 27, "panda_validation": 15, "panda_final": 15,  # issue 13: the Panda's training, validation and final sets
          "clutter_dev": 10, "clutter_final": 10,  # issue 16: the planner's development and final sets
          # session 15: cylinder training-set designs and their development sets (not defaults)
-         "cylinder_dev": 20, "cylinder_dev_offplane": 20, "cylinder_train_grid": 10, "cylinder_train_stratified": 10,
-         "cylinder_train_offplane": 10}
+         "cylinder_dev": 20, "cylinder_dev_offplane": 20, "cylinder_train_grid": 10, "cylinder_train_uniform": 10,
+         "cylinder_train_offplane": 10, "cylinder_final_3": 10}
 TRAINING = ("grid", "cylinder_train")
 
 
@@ -184,13 +184,16 @@ def test_cylinders_rotate_about_y_and_stay_above_table(sets):
 
 
 def test_cylinder_draws_grid_and_strata():
-    """``draw: grid`` spans [low, high] evenly with both ends; ``draw: stratified`` puts the uniform
-    draw of the same seed into its ``count`` strata; an unknown draw is refused by name."""
+    """``draw: stratified`` (``cylinder_train``) puts the uniform draw of the same seed
+    (``cylinder_train_uniform``) into its ``count`` strata; ``draw: grid`` spans [low, high] evenly with
+    both ends; an unknown draw is refused by name."""
     angle = lambda scenes: np.array([s.target.rpy[1] for s in scenes])  # noqa: E731
-    cfg = set_cfg("cylinder_train")
+    cfg = set_cfg("cylinder_train_uniform")
+    assert {k: v for k, v in set_cfg("cylinder_train").items() if k not in ("name", "draw")} == \
+        {k: v for k, v in cfg.items() if k != "name"} and set_cfg("cylinder_train")["draw"] == "stratified"
     u = np.random.default_rng(cfg["seed"]).random(10)
     np.testing.assert_array_equal(angle(load_scene_set(cfg)), (math.pi / 2) * u)
-    strata = angle(load_scene_set({**cfg, "draw": "stratified"}))
+    strata = angle(load_scene_set("cylinder_train"))
     np.testing.assert_allclose(strata, (math.pi / 2) * (np.arange(10) + u) / 10, rtol=0, atol=1e-15)
     assert np.all((strata >= (math.pi / 20) * np.arange(10)) & (strata < (math.pi / 20) * np.arange(1, 11)))
     grid = angle(load_scene_set("cylinder_train_grid"))
@@ -201,7 +204,7 @@ def test_cylinder_draws_grid_and_strata():
         load_scene_set({**cfg, "draw": "sobol"})
     with pytest.raises(SceneError, match="seed"):
         load_scene_set({**set_cfg("cylinder_train_grid"), "offset": {"low": 0.05, "high": 0.1}})
-    off = load_scene_set("cylinder_train_offplane")  # cylinder_train moved off the mirror plane, nothing else
+    off = load_scene_set("cylinder_train_offplane")  # the uniform draw moved off the mirror plane, nothing else
     np.testing.assert_array_equal(angle(off), angle(load_scene_set(cfg)))
     assert {s.target.position for s in off} == {(0.55, 0.10, 0.30)}
 

@@ -3,6 +3,7 @@
 # (paper: 0.09 +- 0.02 vs 0.19 +- 0.02; teacher 0.07 +- 0.01: python evaluate.py method=teacher scene=cylinder_test).
 #   python train.py experiment=cylinder          # K = 30, seed 0: the model the experiment uses
 #   python train.py -m experiment=cylinder       # K in {0, 30} x seeds 0, 1, 2
+# The training set: cylinder_train, stratified rotations (session 15, chosen on the development set cylinder_dev).
 # Chosen on training data only (issue 11, results/discussion/cylinder_obstacle.md): 3-fold
 # leave-demonstrations-out on cylinder_train (data.holdout=3, eval.scenes=heldout); the pace (model.delta2)
 # and the finger contact prior in session 8 (results/discussion/cylinder.md); the learned controller's own

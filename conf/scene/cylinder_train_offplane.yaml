@@ -1,4 +1,4 @@
-# cylinder_train moved 10 cm off the robot's mirror plane y = 0, where the teacher's side of approach
+# cylinder_train_uniform (the draw before session 15) moved 10 cm off the robot's mirror plane y = 0, where the teacher's side of approach
 # is decided by rounding (session 15, results/discussion/cylinder_obstacle.md; not a default).
 name: cylinder_train_offplane
 kind: cylinder

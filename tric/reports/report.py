@@ -115,7 +115,8 @@ class Section:
         return {v: r for v, r in variants.items() if shows(v)}
 
 
-FINAL_SETS = ("validation_final", "cylinder_final", "cylinder_final_2", "obstacle_final", "clutter_final")
+FINAL_SETS = ("validation_final", "cylinder_final", "cylinder_final_2", "cylinder_final_3", "obstacle_final",
+              "clutter_final")
 """Test sets drawn once with new seeds and scored once, after every choice was frozen (issues 11, 16)."""
 
 
@@ -185,7 +186,9 @@ SECTIONS: tuple[Section, ...] = (
                   "`obstacle_final` once, after its setting was chosen. Session 11's `model.contact_margin` "
                   "(the learned controller's finger prior, chosen on `cylinder_train`'s folds) scored both cylinder "
                   "final sets again, `cylinder_final_2` included: neither is a set scored once any more, and session 12's "
-                  "cylinder horizon (`control.steps: 400`, chosen on the same folds) scored them a third time.",
+                  "cylinder horizon (`control.steps: 400`, chosen on the same folds) scored them a third time. "
+                  "`cylinder_final_3` (seed 107) was drawn in session 15 after the stratified `cylinder_train` was "
+                  "chosen on the development set `cylinder_dev`, and is scored once, by this reproduction.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
