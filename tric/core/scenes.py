@@ -66,8 +66,9 @@ parameters of that kind)
   angle. The two sets differ only in their seed (and the scene names). ``draw`` (default
   ``uniform``) can instead put the seed's uniform draws into ``count`` equal strata of
   ``[low, high]`` (``stratified``) or space the angles evenly with both ends included (``grid``,
-  which needs no ``seed`` unless it draws an ``offset``): the training-set designs of
-  ``cylinder_train_stratified`` and ``cylinder_train_grid`` (session 15, not defaults).
+  which needs no ``seed`` unless it draws an ``offset``). Since session 15 ``cylinder_train`` is
+  stratified (seed 101's draws; ``cylinder_train_uniform`` keeps them unstratified) and
+  ``cylinder_train_grid`` is the grid design it was compared with on ``cylinder_dev``.
 * ``obstacle`` (kind ``obstacle``, Fig. 8b): ``count`` validation-like spheres (uniform in
   ``box``, own seed), each with one box B (``obstacle.size``, default a 6 cm cube) in the hand's
   direct approach path: its centre lies ``obstacle.fraction`` = 0.45 of the way from the target
@@ -662,8 +663,9 @@ CYLINDER_DRAWS = ("uniform", "stratified", "grid")
 
 def _build_cylinder(cfg, r: _Reader):
     grid = cfg.get("draw") == "grid"
+    seed_needed = not grid or cfg.get("offset") is not None
     r.mapping(cfg, "", ("name", "kind", "position", "radius", "length", "angle", "count", "seed", "offset", "draw"),
-              ("position", "radius", "length", "angle", "count") + (() if grid and cfg.get("offset") is None else ("seed",)))
+              ("position", "radius", "length", "angle", "count") + (("seed",) if seed_needed else ()))
     position = r.vector(cfg["position"], "position")
     radius = r.number(cfg["radius"], "radius", positive=True)
     length = r.number(cfg["length"], "length", positive=True)
