@@ -13,7 +13,7 @@ that rounds differently (a reordered sum, a fused kernel, ``torch.compile``) can
     python benchmarks/cycle_sensitivity.py [--perturb 1e-13] [--json out.json]
     python benchmarks/cycle_sensitivity.py --threads 2     # instead: the same start, 1 torch thread against 2
     python benchmarks/cycle_sensitivity.py --methods teacher --sets cylinder_train grid --contact-margin 0.024 \
-        --perturb 1e-13 -1e-13 --per-scene                 # the teacher's demonstrations, scene by scene
+        --perturb=1e-13 --perturb=-1e-13 --per-scene       # the teacher's demonstrations, scene by scene
 
 ``--per-scene`` prints, for every scene, the joint difference at the end of the rollout for each
 ``--perturb`` and the joints (0-based) that moved by more than 1e-3 rad. ``--contact-margin``
