@@ -187,8 +187,9 @@ SECTIONS: tuple[Section, ...] = (
                   "(the learned controller's finger prior, chosen on `cylinder_train`'s folds) scored both cylinder "
                   "final sets again, `cylinder_final_2` included: neither is a set scored once any more, and session 12's "
                   "cylinder horizon (`control.steps: 400`, chosen on the same folds) scored them a third time. "
-                  "`cylinder_final_3` (seed 107) was drawn in session 15 after the stratified `cylinder_train` was "
-                  "chosen on the development set `cylinder_dev`, and is scored once, by this reproduction.",
+                  "Session 15's stratified `cylinder_train` scored them a fourth time; `cylinder_final_3` (seed 107) "
+                  "was drawn after that choice (made on the development set `cylinder_dev`) and is scored once, by "
+                  "this reproduction.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "
