@@ -22,26 +22,32 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-def _angles(scene_cfg) -> dict:
+def _angles(scene_cfg, cache: dict) -> dict:
+    """``{scene name: rotation about Y (deg)}`` of a scene set (a name or a config), built once per set name."""
     from tric.core.scenes import load_scene_set
 
-    return {s.name: math.degrees(s.target.rpy[1]) for s in load_scene_set(scene_cfg)}
+    key = scene_cfg if isinstance(scene_cfg, str) else scene_cfg.name
+    if key not in cache:
+        cache[key] = {s.name: math.degrees(s.target.rpy[1]) for s in load_scene_set(scene_cfg)}
+    return cache[key]
 
 
 def sweep_rows(sweep: Path) -> list[dict]:
     """The rows of one sweep folder, one per ``model.K``: successes and failures against the training range."""
     from omegaconf import OmegaConf
 
-    jobs = sorted((p.parent for p in sweep.glob("*/results.json")), key=lambda p: int(p.name.split("_")[0]))
+    from tric.reports.report import find_jobs
+
+    jobs = [j for j in find_jobs([sweep]) if (j / "results.json").is_file()]
     if not jobs:
         raise SystemExit(f"error: {sweep}: no job folder with a results.json")
-    rows = {}
-    for job in jobs:
+    rows, sets = {}, {}
+    for job in sorted(jobs, key=lambda p: int(p.name.split("_")[0])):
         cfg = OmegaConf.load(job / ".hydra" / "config.yaml")
-        train = _angles(cfg.scene)
+        train = _angles(cfg.scene, sets)
         lo, hi = min(train.values()), max(train.values())
         results = json.loads((job / "results.json").read_text())["scenes"]
-        scenes = _angles(cfg.eval.scenes) if cfg.eval.scenes else train
+        scenes = _angles(cfg.eval.scenes, sets) if cfg.eval.scenes else train
         row = rows.setdefault(int(cfg.model.K), {
             "K": int(cfg.model.K), "train_set": cfg.scene.name, "eval_set": cfg.eval.scenes or cfg.scene.name,
             "train_range": (lo, hi), "seeds": [], "successes": [], "errors": [], "below": [], "inside": [],

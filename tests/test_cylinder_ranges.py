@@ -17,12 +17,13 @@ SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "cylinder_ranges.p
 
 
 def _job(sweep: Path, num: int, seed: int, K: int, success: list[bool]):
-    """A job folder as ``train.py -m`` writes it: its config and a results.json with one entry per scene."""
+    """A job folder as ``train.py -m`` writes it: its config, overrides and a results.json with one entry per scene."""
     job = sweep / f"{num}_K={K},seed={seed}"
     (job / ".hydra").mkdir(parents=True)
     scene = yaml.safe_load((SCENE_CONF_DIR / "cylinder_train_uniform.yaml").read_text())
     OmegaConf.save(OmegaConf.create({"scene": scene, "eval": {"scenes": "cylinder_test"}, "model": {"K": K},
                                      "seed": seed}), job / ".hydra" / "config.yaml")
+    (job / ".hydra" / "overrides.yaml").write_text(f"- model.K={K}\n- seed={seed}\n")
     names = [s.name for s in load_scene_set("cylinder_test")]
     (job / "results.json").write_text(json.dumps({"scenes": [
         {"name": n, "grasp_error": 0.06 if ok else 0.9, "success": ok} for n, ok in zip(names, success)]}))
