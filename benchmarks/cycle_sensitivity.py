@@ -68,37 +68,40 @@ def main():
     for name in args.methods:
         for scene_set in args.sets:
             scenes = load_scene_set(scene_set)
-            a, _ = run_method(method(name, robot), scenes, world, ctrl, home=home)
-            for perturb in ([None] if args.threads is not None else args.perturb):
-                rows.append(_compare(args, name, scene_set, scenes, a, perturb, run_method, method, robot, world, ctrl,
-                                     home, torch))
+
+            def rollout(start, threads=1):
+                torch.set_num_threads(threads)
+                ro, _ = run_method(method(name, robot), scenes, world, ctrl, home=start)
+                torch.set_num_threads(1)
+                return ro
+
+            a = rollout(home)
+            others = ([(f"{args.threads} thr", None, rollout(home, args.threads))] if args.threads is not None else
+                      [(f"{p:.0e}", p, rollout(home + p)) for p in args.perturb])
+            for label, perturb, b in others:
+                rows.append(dict(method=name, scene_set=scene_set, perturb=perturb, **_difference(a, b, scenes)))
+                _print(rows[-1], label, args.per_scene)
     if args.json is not None:
         args.json.write_text(json.dumps({"perturb": args.perturb, "threads": args.threads, "rows": rows}, indent=1))
 
 
-def _compare(args, name, scene_set, scenes, a, perturb, run_method, method, robot, world, ctrl, home, torch):
-    """One comparison of rollout ``a`` against the perturbed (or other-thread-count) rollout: its row."""
-    if perturb is not None:
-        b, _ = run_method(method(name, robot), scenes, world, ctrl, home=home + perturb)
-    else:
-        torch.set_num_threads(args.threads)
-        b, _ = run_method(method(name, robot), scenes, world, ctrl, home=home)
-        torch.set_num_threads(1)
+def _difference(a, b, scenes) -> dict:
+    """How far rollout ``b`` is from ``a``: over the rollout, at its end, per scene, and in step fractions."""
     d = (a.q - b.q).abs()
     end = d[:, -1]
-    row = {"method": name, "scene_set": scene_set, "perturb": perturb, "max_dq": float(d.max()),
-           "end_dq": float(end.max()), "fractions_differ": int((a.step_fraction != b.step_fraction).sum()),
-           "cycles": int(a.step_fraction.numel()),
-           "scenes": [{"name": sc.name, "end_dq": float(end[k].max()),
-                       "joints_moved": [int(j) for j in torch.nonzero(end[k] > 1e-3).flatten()]}
-                      for k, sc in enumerate(scenes)]}
-    label = f"{perturb:.0e}" if perturb is not None else f"{args.threads} thr"
-    print(f"{name:<9}{scene_set:<15}{label:>9}{row['max_dq']:>16.2e}{row['end_dq']:>12.2e}"
+    return {"max_dq": float(d.max()), "end_dq": float(end.max()),
+            "fractions_differ": int((a.step_fraction != b.step_fraction).sum()), "cycles": int(a.step_fraction.numel()),
+            "scenes": [{"name": sc.name, "end_dq": float(end[k].max()),
+                        "joints_moved": [int(j) for j in (end[k] > 1e-3).nonzero().flatten()]}
+                       for k, sc in enumerate(scenes)]}
+
+
+def _print(row: dict, label: str, per_scene: bool) -> None:
+    print(f"{row['method']:<9}{row['scene_set']:<15}{label:>9}{row['max_dq']:>16.2e}{row['end_dq']:>12.2e}"
           f"{row['fractions_differ']:>11} of {row['cycles']}")
-    if args.per_scene:
+    if per_scene:
         for sc in row["scenes"]:
             print(f"    {sc['name']:<24} at the end {sc['end_dq']:.1e} rad; joints moved > 1e-3: {sc['joints_moved']}")
-    return row
 
 
 if __name__ == "__main__":
