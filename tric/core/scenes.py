@@ -675,7 +675,7 @@ def _build_cylinder(cfg, r: _Reader):
     draw = cfg.get("draw", "uniform")
     if draw not in CYLINDER_DRAWS:
         r.fail("draw", f"expected one of {', '.join(map(repr, CYLINDER_DRAWS))}, got {draw!r}")
-    rng = np.random.default_rng(r.integer(cfg["seed"], "seed") if cfg.get("seed") is not None else None)
+    rng = np.random.default_rng(r.integer(cfg["seed"], "seed")) if seed_needed else None
     if draw == "grid":  # `count` evenly spaced angles, both ends included (the seed only draws an offset)
         u = np.linspace(0.0, 1.0, count) if count > 1 else np.full(1, 0.5)
     else:
