@@ -15,8 +15,10 @@ that rounds differently (a reordered sum, a fused kernel, ``torch.compile``) can
     python benchmarks/cycle_sensitivity.py --methods teacher --sets cylinder_train grid --contact-margin 0.024 \
         --perturb=1e-13 --perturb=-1e-13 --per-scene       # the teacher's demonstrations, scene by scene
 
-``--per-scene`` prints, for every scene, the joint difference at the end of the rollout for each
-``--perturb`` and the joints (0-based) that moved by more than 1e-3 rad. ``--contact-margin``
+``--per-scene`` prints, for each ``--perturb``, the median over scenes of the joint difference at the end
+of the rollout and how many scenes moved by more than 1e-3 rad, then for every scene that difference,
+the joints (0-based) that moved by more than 1e-3 rad and those that end on the other side of 0
+(both ends more than 0.05 rad from it: a mirror image shows as the joints that mirror). ``--contact-margin``
 sets the controller's finger prior (``control.contact_margin``; ``experiment=cylinder``'s
 teacher uses 0.024).
 """
@@ -89,19 +91,26 @@ def _difference(a, b, scenes) -> dict:
     """How far rollout ``b`` is from ``a``: over the rollout, at its end, per scene, and in step fractions."""
     d = (a.q - b.q).abs()
     end = d[:, -1]
+    qa, qb = a.q[:, -1], b.q[:, -1]
+    flipped = (qa * qb < 0) & (qa.abs() > 0.05) & (qb.abs() > 0.05)  # a joint ends on the other side of 0
     return {"max_dq": float(d.max()), "end_dq": float(end.max()),
             "fractions_differ": int((a.step_fraction != b.step_fraction).sum()), "cycles": int(a.step_fraction.numel()),
             "scenes": [{"name": sc.name, "end_dq": float(end[k].max()),
-                        "joints_moved": [int(j) for j in (end[k] > 1e-3).nonzero().flatten()]}
-                       for k, sc in enumerate(scenes)]}
+                        "joints_moved": [int(j) for j in (end[k] > 1e-3).nonzero().flatten()],
+                        "sign_flipped": [int(j) for j in flipped[k].nonzero().flatten()]}
+                       for k, sc in enumerate(scenes)],
+            "median_end_dq": float(end.amax(-1).median()), "scenes_moved": int((end.amax(-1) > 1e-3).sum())}
 
 
 def _print(row: dict, label: str, per_scene: bool) -> None:
     print(f"{row['method']:<9}{row['scene_set']:<15}{label:>9}{row['max_dq']:>16.2e}{row['end_dq']:>12.2e}"
           f"{row['fractions_differ']:>11} of {row['cycles']}")
     if per_scene:
+        print(f"    median over scenes at the end {row['median_end_dq']:.1e} rad; scenes moved > 1e-3 rad: "
+              f"{row['scenes_moved']} of {len(row['scenes'])}")
         for sc in row["scenes"]:
-            print(f"    {sc['name']:<24} at the end {sc['end_dq']:.1e} rad; joints moved > 1e-3: {sc['joints_moved']}")
+            print(f"    {sc['name']:<24} at the end {sc['end_dq']:.1e} rad; joints moved > 1e-3: {sc['joints_moved']}; "
+                  f"ending on the other side of 0: {sc['sign_flipped']}")
 
 
 if __name__ == "__main__":
