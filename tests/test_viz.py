@@ -235,6 +235,21 @@ def test_figure_to_image_shape(robot, sphere_scene):
     assert img.std() > 10
 
 
+def test_figure_to_image_png_is_what_savefig_writes(robot, sphere_scene, tmp_path):
+    """One drawing serves the run's PNG and its TensorBoard image (tric.runs.tblog.RunLogger.figure):
+    the PNG has savefig's bytes at the figure's dpi, and the returned image is the PNG's pixels."""
+    import matplotlib.image as mimage
+
+    def fig():
+        return viz.grasp_figure(robot, home_posture()[None], [sphere_scene], panel_size=2.0, dpi=100)
+
+    fig().savefig(tmp_path / "savefig.png", dpi=100)
+    img = viz.figure_to_image(fig(), tmp_path / "once.png")
+    assert (tmp_path / "once.png").read_bytes() == (tmp_path / "savefig.png").read_bytes()
+    png = mimage.imread(tmp_path / "once.png")  # float RGBA in [0, 1]
+    assert np.array_equal(np.round(png[..., :3] * 255).astype(np.uint8), img)
+
+
 # ---------------------------------------------------------------------------------- plots
 @pytest.fixture(scope="module")
 def feature_names(robot):

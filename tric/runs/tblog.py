@@ -80,10 +80,10 @@ class RunLogger:
     def figure(self, tag: str, fig, png_name: str | None = None, step: int = 0) -> None:
         from tric.viz.render import figure_to_image
 
-        if png_name:
-            fig.savefig(self.out / png_name, dpi=fig.dpi)
-        if self.writer is not None:
-            self.writer.add_image(tag, figure_to_image(fig), int(step), dataformats="HWC")
+        if png_name or self.writer is not None:  # one drawing for the PNG and the event file
+            image = figure_to_image(fig, self.out / png_name if png_name else None)
+            if self.writer is not None:
+                self.writer.add_image(tag, image, int(step), dataformats="HWC")
         import matplotlib.pyplot as plt
 
         plt.close(fig)

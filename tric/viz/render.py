@@ -718,12 +718,17 @@ def trajectory_figure(robot, q_traj, scene, every: int | None = None, views: Seq
     return fig
 
 
-def figure_to_image(fig) -> np.ndarray:
+def figure_to_image(fig, png=None) -> np.ndarray:
     """Render a figure to an RGB array for ``SummaryWriter.add_image(..., dataformats="HWC")``.
+
+    The figure is drawn once. With ``png`` the same pixels are written there as a PNG: the bytes
+    ``fig.savefig(png, dpi=fig.dpi)`` writes (``tests/test_tblog.py``), without drawing the figure
+    a second time (drawing is most of the cost of a run's pictures).
 
     Parameters
     ----------
     fig : matplotlib.figure.Figure
+    png : path, optional
 
     Returns
     -------
@@ -733,7 +738,12 @@ def figure_to_image(fig) -> np.ndarray:
 
     canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+    rgba = np.asarray(canvas.buffer_rgba())
+    if png is not None:
+        import matplotlib.image as mimage
+
+        mimage.imsave(png, rgba, format="png", dpi=fig.dpi)  # what savefig's print_png does with the drawn canvas
+    return rgba[..., :3].copy()
 
 
 # ---------------------------------------------------------------------------------- glTF export
