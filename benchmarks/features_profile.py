@@ -10,7 +10,10 @@ operator, then by operator and input shape), and the median time of the chunks' 
 (``_RowsPlan.run``'s last step: batch-last (224, 2048) features into (2048, 224) rows) done four ways,
 each checked to give the same bits: into a fresh 64,800-row output as the path does ("direct"), through a
 cached (2048, 224) scratch buffer, by tiles of 256 rows, and into one chunk-sized buffer that stays in
-cache (the copy without the memory writes). ``--keep`` holds every call's output until the timing ends
+cache (the copy without the memory writes), and the chunks copied without transposing into a feature-major
+(224, 64,800) buffer (the layout a ``.T`` view of the output would have). Last, one plain write of a 64,800 x 224
+float32 output into fresh memory and into memory touched before: the difference is the kernel zeroing the
+output's new pages on first touch, which every call pays. ``--keep`` holds every call's output until the timing ends
 (as a data-set build keeps its features), so each call writes fresh memory; without it each output is
 freed before the next call.
 """
@@ -68,7 +71,26 @@ def _copies(torch, runs: int) -> dict:
         out[name] = _median_s(chunks(copy), runs)
     out["in cache (one chunk-sized buffer)"] = _median_s(
         lambda: [hot[:min(CHUNK, N - s)].copy_(Y[:, :min(CHUNK, N - s)].T) for s in range(0, N, CHUNK)], runs)
+
+    def feature_major():  # no transpose: the chunks side by side in a (224, N) buffer (the output would be its .T)
+        fm = torch.empty(224, N)
+        for s in range(0, N, CHUNK):
+            n = min(CHUNK, N - s)
+            fm[:, s:s + n].copy_(Y[:, :n])
+        return fm
+
+    assert torch.equal(feature_major().T, ref), "feature-major"
+    out["feature-major, no transpose (a (224, N) buffer)"] = _median_s(feature_major, runs)
     return out
+
+
+def _fresh_memory(torch, runs: int) -> dict:
+    """Median seconds to write a 64,800 x 224 float32 output that is freshly allocated (the kernel
+    zeroes every new page on first touch) and one whose pages were touched before."""
+    touched = torch.empty(N, 224)
+    touched.fill_(0.0)
+    return {"fresh (a new output, as each call makes)": _median_s(lambda: torch.empty(N, 224).fill_(1.0), runs),
+            "touched before (the same buffer again)": _median_s(lambda: touched.fill_(1.0), runs)}
 
 
 def main():
@@ -101,6 +123,8 @@ def main():
     print(prof.key_averages(group_by_input_shape=True).table(sort_by="self_cpu_time_total", row_limit=4))
     for name, s in _copies(torch, args.runs).items():
         print(f"transposed copies of one call, {name}: median {s * 1e3:.1f} ms")
+    for name, s in _fresh_memory(torch, args.runs).items():
+        print(f"writing the 58 MB output once, {name}: median {s * 1e3:.1f} ms")
 
 
 if __name__ == "__main__":
