@@ -28,7 +28,8 @@ SIZES = {"grid": 27, "validation": 15, "perturbed_0": 30, "perturbed_2": 30, "pe
          "clutter_dev": 10, "clutter_final": 10,  # issue 16: the planner's development and final sets
          # session 15: cylinder training-set designs and their development sets (not defaults)
          "cylinder_dev": 20, "cylinder_dev_offplane": 20, "cylinder_train_grid": 10, "cylinder_train_uniform": 10,
-         "cylinder_train_offplane": 10, "cylinder_final_3": 10}
+         "cylinder_train_offplane": 10, "cylinder_final_3": 10,
+         "cylinder_final_4": 10}  # session 16
 TRAINING = ("grid", "cylinder_train")
 
 

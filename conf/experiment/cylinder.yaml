@@ -4,6 +4,7 @@
 #   python train.py experiment=cylinder          # K = 30, seed 0: the model the experiment uses
 #   python train.py -m experiment=cylinder       # K in {0, 30} x seeds 0, 1, 2
 # The training set: cylinder_train, stratified rotations (session 15, chosen on the development set cylinder_dev).
+# model.prune_threshold: 1.0 (session 16, chosen on cylinder_dev: benchmarks/cylinder_checks.sh).
 # Chosen on training data only (issue 11, results/discussion/cylinder_obstacle.md): 3-fold
 # leave-demonstrations-out on cylinder_train (data.holdout=3, eval.scenes=heldout); the pace (model.delta2)
 # and the finger contact prior in session 8 (results/discussion/cylinder.md); the learned controller's own
@@ -22,7 +23,9 @@ data:
   seed: ${seed}
   demo_steps: 200           # the teacher's demonstrations stay 200 cycles (control.steps below is the rollouts')
 model:
-  prune_threshold: 0.9999   # keep the object-frame coordinates that see the cylinder's axis (0.98 prunes them)
+  prune_threshold: 1.0      # no correlation pruning (constant features still go): 214 features. Session 16, chosen on
+                            # cylinder_dev (134/140 against 131/140 with 0.9999, which session 8 chose on the folds
+                            # to keep the object-frame coordinates that see the cylinder's axis; 0.98 prunes them)
   delta2: 0.003             # Eq. (8) pace: f o phi falls about 0.3 over a 200-cycle demonstration; the paper's
                             # 0.03 per cycle asks for 20x that and descends past the demonstrated approach
   contact_margin: 0.025     # the learned controller's own finger prior, 1 mm earlier than the teacher's (below):
