@@ -115,8 +115,8 @@ class Section:
         return {v: r for v, r in variants.items() if shows(v)}
 
 
-FINAL_SETS = ("validation_final", "cylinder_final", "cylinder_final_2", "cylinder_final_3", "cylinder_final_4", "obstacle_final",
-              "clutter_final")
+FINAL_SETS = ("validation_final", "cylinder_final", "cylinder_final_2", "cylinder_final_3", "cylinder_final_4",
+              "obstacle_final", "clutter_final")
 """Test sets drawn once with new seeds and scored once, after every choice was frozen (issues 11, 16)."""
 
 
@@ -189,7 +189,7 @@ SECTIONS: tuple[Section, ...] = (
                   "cylinder horizon (`control.steps: 400`, chosen on the same folds) scored them a third time. "
                   "Session 15's stratified `cylinder_train` scored them a fourth time; `cylinder_final_3` (seed 107) "
                   "was drawn after that choice (made on the development set `cylinder_dev`). Session 16's "
-                  "`model.prune_threshold: 1.0` (chosen on `cylinder_dev` too) scored the four earlier cylinder final "
+                  "`model.prune_threshold: 1.0` (chosen on `cylinder_dev` too) scored the three earlier cylinder final "
                   "sets again, `cylinder_final_3` a second time; `cylinder_final_4` (seed 108) was drawn after "
                   "that choice and is scored once, by this reproduction.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),

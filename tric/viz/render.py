@@ -722,7 +722,7 @@ def figure_to_image(fig, png=None) -> np.ndarray:
     """Render a figure to an RGB array for ``SummaryWriter.add_image(..., dataformats="HWC")``.
 
     The figure is drawn once. With ``png`` the same pixels are written there as a PNG: the bytes
-    ``fig.savefig(png, dpi=fig.dpi)`` writes (``tests/test_tblog.py``), without drawing the figure
+    ``fig.savefig(png, dpi=fig.dpi)`` writes (``tests/test_viz.py``), without drawing the figure
     a second time (drawing is most of the cost of a run's pictures).
 
     Parameters
