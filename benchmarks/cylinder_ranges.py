@@ -1,13 +1,16 @@
 """Where the learned cylinder grasps fail, against the training set's range of rotations.
 
     python benchmarks/cylinder_ranges.py SWEEP [SWEEP ...]
+    python benchmarks/cylinder_ranges.py EVAL_RUN [EVAL_RUN ...]     # evaluate.py checkpoint=RUN runs
 
-Each SWEEP is a ``python train.py -m experiment=cylinder ...`` output folder. For every sweep the
-script prints one markdown row per K: the training scene set, the evaluation set, the successes per
-seed, their total, the mean grasp error over all its scenes, and how many failures lie below, inside
-and above the range of the training set's rotations (the angle about Y of ``rpy``), with the
-failures' angles (``x N``: N failures at that angle, one per seed). The scene sets are read from
-each job's own config (``.hydra/config.yaml``), so the script takes any cylinder sweep, the test
+Each SWEEP is a ``python train.py -m experiment=cylinder ...`` output folder, or the folder of one
+``python evaluate.py checkpoint=RUN scene=S [planner=ompl]`` run (its training set, K and seed are then
+read from RUN's config; the evaluated set is S, and a planner other than ``none`` is named beside it).
+For every sweep the script prints one markdown row per K: the training scene set, the evaluation set,
+the successes per seed, their total, the mean grasp error over all its scenes, and how many failures
+lie below, inside and above the range of the training set's rotations (the angle about Y of ``rpy``),
+with the failures' angles (``x N``: N failures at that angle, one per seed). The scene sets are read
+from each job's own config (``.hydra/config.yaml``), so the script takes any cylinder sweep, the test
 sets' included.
 """
 
@@ -23,33 +26,54 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 def _angles(scene_cfg, cache: dict) -> dict:
-    """``{scene name: rotation about Y (deg)}`` of a scene set (a name or a config), built once per set name."""
+    """``{scene name: rotation about Y (deg)}`` of a scene set (a name or a config), built once per set.
+
+    A config is keyed by its content, not its name: ``+scene.draw=stratified`` keeps the name."""
+    from omegaconf import OmegaConf
+
     from tric.core.scenes import load_scene_set
 
-    key = scene_cfg if isinstance(scene_cfg, str) else scene_cfg.name
+    key = scene_cfg if isinstance(scene_cfg, str) else OmegaConf.to_yaml(scene_cfg, sort_keys=True)
     if key not in cache:
         cache[key] = {s.name: math.degrees(s.target.rpy[1]) for s in load_scene_set(scene_cfg)}
     return cache[key]
 
 
-def sweep_rows(sweep: Path) -> list[dict]:
-    """The rows of one sweep folder, one per ``model.K``: successes and failures against the training range."""
+def _name(scene_set) -> str:
+    return scene_set if isinstance(scene_set, str) else scene_set.name
+
+
+def _configs(job: Path):
+    """(training config, evaluated scene set, label of the evaluation) of a ``train.py`` job, or of an
+    ``evaluate.py checkpoint=RUN`` job (the training config is RUN's own)."""
     from omegaconf import OmegaConf
 
+    cfg = OmegaConf.load(job / ".hydra" / "config.yaml")
+    if not cfg.get("checkpoint"):
+        evaluated = cfg.eval.scenes or cfg.scene
+        return cfg, evaluated, _name(evaluated)
+    run = Path(cfg.checkpoint)
+    train_cfg = OmegaConf.load((run if run.is_dir() else run.parent) / ".hydra" / "config.yaml")
+    planner = cfg.get("planner", {}).get("name", "none")
+    return train_cfg, cfg.scene, _name(cfg.scene) + ("" if planner == "none" else f"`, `planner={planner}")
+
+
+def sweep_rows(sweep: Path) -> list[dict]:
+    """The rows of one sweep folder, one per ``model.K``: successes and failures against the training range."""
     from tric.reports.report import find_jobs
 
     jobs = [j for j in find_jobs([sweep]) if (j / "results.json").is_file()]
     if not jobs:
         raise SystemExit(f"error: {sweep}: no job folder with a results.json")
     rows, sets = {}, {}
-    for job in sorted(jobs, key=lambda p: int(p.name.split("_")[0])):
-        cfg = OmegaConf.load(job / ".hydra" / "config.yaml")
+    for job in jobs:  # find_jobs' order: a sweep's jobs by name
+        cfg, evaluated, eval_label = _configs(job)
         train = _angles(cfg.scene, sets)
         lo, hi = min(train.values()), max(train.values())
         results = json.loads((job / "results.json").read_text())["scenes"]
-        scenes = _angles(cfg.eval.scenes, sets) if cfg.eval.scenes else train
+        scenes = _angles(evaluated, sets)
         row = rows.setdefault(int(cfg.model.K), {
-            "K": int(cfg.model.K), "train_set": cfg.scene.name, "eval_set": cfg.eval.scenes or cfg.scene.name,
+            "K": int(cfg.model.K), "train_set": cfg.scene.name, "eval_set": eval_label,
             "train_range": (lo, hi), "seeds": [], "successes": [], "errors": [], "below": [], "inside": [],
             "above": []})
         row["seeds"].append(int(cfg.seed))
