@@ -13,7 +13,9 @@ cached (2048, 224) scratch buffer, by tiles of 256 rows, and into one chunk-size
 cache (the copy without the memory writes), and the chunks copied without transposing into a feature-major
 (224, 64,800) buffer (the layout a ``.T`` view of the output would have). Last, one plain write of a 64,800 x 224
 float32 output into fresh memory and into memory touched before: the difference is the kernel zeroing the
-output's new pages on first touch, which every call pays. ``--keep`` holds every call's output until the timing ends
+output's new pages on first touch, which every call pays; on Linux also into a fresh ``mmap`` that the kernel
+pre-faults (``MAP_POPULATE``) and into fresh huge-page mappings (``madvise(MADV_HUGEPAGE)``, as
+``THP_MEM_ALLOC_ENABLE`` does), each kept until the timing ends. ``--keep`` holds every call's output until the timing ends
 (as a data-set build keeps its features), so each call writes fresh memory; without it each output is
 freed before the next call.
 """
@@ -87,10 +89,28 @@ def _copies(torch, runs: int) -> dict:
 def _fresh_memory(torch, runs: int) -> dict:
     """Median seconds to write a 64,800 x 224 float32 output that is freshly allocated (the kernel
     zeroes every new page on first touch) and one whose pages were touched before."""
+    import mmap
+
     touched = torch.empty(N, 224)
     touched.fill_(0.0)
-    return {"fresh (a new output, as each call makes)": _median_s(lambda: torch.empty(N, 224).fill_(1.0), runs),
-            "touched before (the same buffer again)": _median_s(lambda: touched.fill_(1.0), runs)}
+    out = {"fresh (a new output, as each call makes)": _median_s(lambda: torch.empty(N, 224).fill_(1.0), runs),
+           "touched before (the same buffer again)": _median_s(lambda: touched.fill_(1.0), runs)}
+    if not hasattr(mmap, "MAP_POPULATE"):  # Linux only
+        return out
+
+    def mapped(flags=0, advice=None):  # a fresh anonymous mapping as the output, written once
+        m = mmap.mmap(-1, N * 224 * 4, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | flags)
+        if advice is not None:
+            m.madvise(advice)
+        return torch.frombuffer(m, dtype=torch.float32).fill_(1.0)
+
+    kept = []
+    out["fresh, mmap with MAP_POPULATE (the kernel pre-faults it)"] = _median_s(
+        lambda: mapped(mmap.MAP_POPULATE), runs)
+    out["fresh, mmap madvise(MADV_HUGEPAGE), every output kept"] = _median_s(
+        lambda: kept.append(mapped(advice=mmap.MADV_HUGEPAGE)), runs)
+    kept.clear()
+    return out
 
 
 def main():
