@@ -6,7 +6,7 @@ clamps, backtracks and recovers).
 
 A reference holds for the floating-point platform it was made on (the processor picks the BLAS
 and vector-math code paths, and the last bits differ). The rollouts in :data:`PORTABLE` stay
-within 3e-11 of every platform's reference (measured on the two platforms so far), so they are
+within 3e-11 of every platform's reference (measured on the three platforms so far), so they are
 checked against all of them everywhere. The others are chaotic (TRIC, and the teacher on
 cylinders: 0.04-0.26 rad between platforms, 0 between the code before and after on one platform)
 and are checked against the reference of this platform, found by
