@@ -7,9 +7,9 @@ function is ``main_guard(fn, cfg)``:
   not in the config, an unknown config choice) into ``error: <one line>`` and exit code 2;
 * :func:`main_guard` validates the composed config (:func:`tric.runs.schema.validate`) before any
   work, removes the temporary files of killed writes (:func:`tric.core.fileio.clean_stale_temps`),
-  runs the job and turns every error into ``error: <one line>`` on stderr and exit code 2 (bad
-  input: the project's errors name the file or key and the problem) or 1 (anything else: a
-  bug, reported as ``internal error``). A failed run writes ``FAILED`` (the message) into its
+  tunes the allocator (:func:`tric.core.allocator.tune`), runs the job and turns every error into
+  ``error: <one line>`` on stderr and exit code 2 (bad input: the project's errors name the file
+  or key and the problem) or 1 (anything else: a bug, reported as ``internal error``). A failed run writes ``FAILED`` (the message) into its
   run directory; nothing written earlier is touched.
 
 ``TRIC_DEBUG=1`` in the environment shows the traceback instead.
@@ -110,8 +110,10 @@ def main_guard(fn, cfg, app: str | None = None, out_dir=None):
     What ``fn`` returns. Exits with code 2 on bad input, 1 on an internal error, 130 when
     interrupted; the run directory then holds ``FAILED``.
     """
+    from tric.core.allocator import tune
     from tric.runs.schema import validate
 
+    tune()  # freed large buffers kept for reuse: the same results with fewer page faults (tric.core.allocator)
     app = app or ("evaluate" if getattr(fn, "__name__", "") == "evaluate" else "train")
     out = _run_dir(out_dir)
     try:
