@@ -6,7 +6,8 @@
 
 The Hydra mains read the configs from :func:`tric.core.paths.conf_dir` (``tric/conf`` of a wheel,
 ``conf/`` of a checkout), so they work from any folder; run and sweep directories are made
-below the current folder, as with the scripts.
+below the current folder, as with the scripts. They run through :func:`tric.runs.guard.run_app`, as the
+scripts do: Hydra's refusals in one line with exit code 2, and the fast exit.
 """
 
 from __future__ import annotations
@@ -15,21 +16,30 @@ import hydra
 from omegaconf import DictConfig
 
 from tric.core.paths import conf_dir
+from tric.runs.guard import run_app
 from tric.runs.jobs import evaluate, main_guard, train
 
 _CONF = str(conf_dir())
 
 
 @hydra.main(config_path=_CONF, config_name="config", version_base="1.3")
-def train_main(cfg: DictConfig) -> float:
-    """``tric-train``: train a method, evaluate it, print the table (see ``train.py``)."""
+def _train(cfg: DictConfig) -> float:
     return main_guard(train, cfg)
 
 
 @hydra.main(config_path=_CONF, config_name="evaluate", version_base="1.3")
-def evaluate_main(cfg: DictConfig) -> float:
-    """``tric-evaluate``: score the teacher or a checkpoint (see ``evaluate.py``)."""
+def _evaluate(cfg: DictConfig) -> float:
     return main_guard(evaluate, cfg)
+
+
+def train_main() -> None:
+    """``tric-train``: train a method, evaluate it, print the table (see ``train.py``)."""
+    run_app(_train)
+
+
+def evaluate_main() -> None:
+    """``tric-evaluate``: score the teacher or a checkpoint (see ``evaluate.py``)."""
+    run_app(_evaluate)
 
 
 def report_main(argv=None) -> None:

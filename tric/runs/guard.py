@@ -14,6 +14,10 @@ function is ``main_guard(fn, cfg)``:
 
 ``TRIC_DEBUG=1`` in the environment shows the traceback instead.
 
+The scripts end through :func:`exit_now` (the exit code as before, the ``atexit`` handlers run, the
+output flushed, then ``os._exit``): the interpreter's teardown, 0.7 s of a ``train.py`` run, is
+skipped. ``TRIC_FAST_EXIT=0`` turns that off.
+
 Run directories never collide: ``hydra.run.dir`` and ``hydra.sweep.dir`` go through the
 ``unique_dir`` resolver (:func:`tric.core.paths.unique_dir`), which creates the directory exclusively and
 appends ``_2``, ``_3``, ... when a run started in the same second has it already.
@@ -28,11 +32,49 @@ from pathlib import Path
 from tric.core.paths import register_resolvers  # the run directories' resolvers (${unique_dir:...})
 
 DEBUG_ENV = "TRIC_DEBUG"
+FAST_EXIT_ENV = "TRIC_FAST_EXIT"
 
 
 def debug() -> bool:
     """Whether ``TRIC_DEBUG`` asks for tracebacks."""
     return os.environ.get(DEBUG_ENV, "").strip() not in ("", "0", "false", "no")
+
+
+def fast_exit_enabled() -> bool:
+    """Whether the scripts end through :func:`exit_now` (``TRIC_FAST_EXIT=0``: no, the interpreter's normal exit)."""
+    return os.environ.get(FAST_EXIT_ENV, "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def exit_now(code=0):
+    """End the process with ``code`` as ``sys.exit(code)`` would, skipping the interpreter's teardown.
+
+    After a run, Python's finalisation (freeing every module and object; ``import torch`` alone
+    costs 0.5 s of CPU there, a run of ``train.py`` about 0.7 s) does nothing the run needs. What
+    does matter still happens: the ``atexit`` handlers run (``logging.shutdown`` flushes and closes
+    the log files, ``weakref.finalize`` removes temporary folders, joblib stops its workers), and
+    Python's and the C library's output buffers are flushed. Then :func:`os._exit`.
+    ``code`` follows :class:`SystemExit`: None is 0, an int is itself, anything else is printed
+    to stderr and gives 1.
+    """
+    import atexit
+    import ctypes
+
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):
+        print(code, file=sys.stderr)
+        code = 1
+    atexit._run_exitfuncs()  # what the normal exit runs first (registered handlers, last registered first)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001 - a closed or broken stream has nothing left to flush
+            pass
+    try:
+        ctypes.CDLL(None).fflush(None)  # C-level stdio (extension modules' printf)
+    except (OSError, AttributeError):
+        pass
+    os._exit(code)
 
 
 def one_line(exc: BaseException, limit: int = 600) -> str:
@@ -138,8 +180,23 @@ def main_guard(fn, cfg, app: str | None = None, out_dir=None):
         sys.exit(2 if bad_input else 1)
 
 
-def run_app(main) -> None:
-    """Call a ``@hydra.main`` function, turning Hydra's refusals into one line and exit code 2."""
+def run_app(main, fast_exit: bool = True) -> None:
+    """Call a ``@hydra.main`` function, turning Hydra's refusals into one line and exit code 2.
+
+    With ``fast_exit`` (the scripts' way; ``TRIC_FAST_EXIT=0`` turns it off) the process then ends
+    through :func:`exit_now` instead of returning: the same exit code, without the interpreter's
+    teardown.
+    """
+    if not (fast_exit and fast_exit_enabled()):
+        return _run_app(main)
+    try:
+        _run_app(main)
+    except SystemExit as exc:
+        exit_now(exc.code)
+    exit_now(0)
+
+
+def _run_app(main) -> None:
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")  # Hydra raises instead of printing its own report
     try:
         main()
