@@ -28,6 +28,9 @@ def main():
     tmp = tempfile.TemporaryDirectory(dir=out)
     (out / "tmpdir").write_text(tmp.name)
     main.keep = tmp  # alive until the exit: only its finaliser removes it
+    # a non-daemon thread still at work: the normal exit joins it before the atexit handlers
+    import threading, time
+    threading.Thread(target=lambda: (time.sleep(0.3), (out / "thread").write_text("joined"))).start()
     sys.stdout.write("python-buffered")  # no newline, not flushed
     ctypes.CDLL(None).printf(b"c-buffered")  # C stdio, not flushed
     if how == "exit2":
@@ -55,6 +58,7 @@ def test_fast_exit_keeps_the_code_the_handlers_and_the_output(tmp_path, how, cod
     assert out.returncode == code, out.stderr
     assert "python-buffered" in out.stdout and "c-buffered" in out.stdout
     assert (tmp_path / "atexit").read_text() == "ran"
+    assert (tmp_path / "thread").read_text() == "joined"
     assert "the last record" in (tmp_path / "app.log").read_text()
     assert not Path((tmp_path / "tmpdir").read_text()).exists()  # the finaliser ran
     assert "not reached" not in out.stderr
@@ -79,3 +83,24 @@ def test_console_scripts_run_through_run_app(tmp_path, entry):
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "no_such_key" in lines[0], out.stderr
+
+
+_POOL = """
+import sys
+from tric.runs.guard import run_app
+def main():
+    from joblib.externals.loky import get_reusable_executor
+    # the joblib launcher's pool of a sweep (-m); its idle workers would live an hour
+    print(sum(get_reusable_executor(max_workers=2, timeout=3600).map(abs, [-1, -2, 3])))
+run_app(main)
+"""
+
+
+def test_a_sweeps_worker_pool_is_stopped_not_waited_for(tmp_path):
+    """The threading module's exit hooks run first, as in the normal exit: they stop the pool's workers. Without
+    them multiprocessing's atexit handler waits for the idle workers' hour (the subprocess timeout fails the test),
+    or the workers lose their semaphores and print tracebacks."""
+    out = subprocess.run([sys.executable, "-c", _POOL], capture_output=True, text=True, cwd=tmp_path, timeout=60,
+                         env={**os.environ, "PYTHONPATH": str(ROOT), "TRIC_FAST_EXIT": "1"})
+    assert out.returncode == 0 and out.stdout.strip() == "6", out.stderr
+    assert "Traceback" not in out.stderr, out.stderr

@@ -50,21 +50,28 @@ def exit_now(code=0):
 
     After a run, Python's finalisation (freeing every module and object; ``import torch`` alone
     costs 0.5 s of CPU there, a run of ``train.py`` about 0.7 s) does nothing the run needs. What
-    does matter still happens: the ``atexit`` handlers run (``logging.shutdown`` flushes and closes
-    the log files, ``weakref.finalize`` removes temporary folders, joblib stops its workers), and
-    Python's and the C library's output buffers are flushed. Then :func:`os._exit`.
+    does matter still happens, in the interpreter's order: the threading module's exit hooks
+    (concurrent.futures and joblib's loky stop their workers; a sweep's pool would otherwise keep
+    the process waiting for its idle workers) and the join of non-daemon threads, then the
+    ``atexit`` handlers (``logging.shutdown`` flushes and closes the log files, ``weakref.finalize``
+    removes temporary folders), and Python's and the C library's output buffers are flushed. Then
+    :func:`os._exit`.
     ``code`` follows :class:`SystemExit`: None is 0, an int is itself, anything else is printed
     to stderr and gives 1.
     """
     import atexit
     import ctypes
+    import threading
 
     if code is None:
         code = 0
     elif not isinstance(code, int):
         print(code, file=sys.stderr)
         code = 1
-    atexit._run_exitfuncs()  # what the normal exit runs first (registered handlers, last registered first)
+    # what the interpreter's exit runs first, in its order: the threading module's exit hooks (concurrent.futures and
+    # joblib's loky stop their executors there) and the join of non-daemon threads, then the atexit handlers
+    threading._shutdown()
+    atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
