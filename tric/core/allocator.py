@@ -5,8 +5,9 @@ activations and their gradient, ``(K + 1, S * M)`` float64, 16 MB each on the de
 (K = 30, 1,080 steps x 60 samples), about 400 evaluations per restart. glibc serves a block that
 large with a fresh ``mmap`` and returns it with ``munmap`` when freed (or, once its dynamic
 threshold has risen, trims it off the top of the heap), so the kernel zeroes every page of every
-temporary again on first touch. A default ``python train.py`` made 1.95 million minor page faults
-(7.6 GB of zeroed pages) and spent 3.6 s of its CPU time in the kernel for them.
+temporary again on first touch. A default ``python train.py`` made 1.4-2.0 million minor page
+faults (5-8 GB of zeroed pages) and spent 2.9-3.6 s of its CPU time in the kernel for them
+(BENCHMARKS.md, session 17: 0.65-0.72 million with :func:`tune`).
 
 :func:`tune` sets three of glibc's ``mallopt`` parameters for the process:
 
@@ -17,8 +18,9 @@ temporary again on first touch. A default ``python train.py`` made 1.95 million 
 
 Only where memory comes from changes; every operation, its inputs and its alignment (PyTorch
 aligns every buffer to 64 bytes either way) are the same, so the results are the same to the last
-bit (``tests/test_allocator.py``, and the summaries of the runs measured in BENCHMARKS.md). The
-price is that the process keeps up to its peak memory instead of returning freed blocks early.
+bit (``tests/test_allocator.py``, and the checkpoints and results of the runs measured in
+BENCHMARKS.md). The price is memory: freed blocks stay with the process (up to 1 GiB of free heap
+top, beside whatever else the allocator keeps) instead of going back to the system early.
 
 The entry points call it (:func:`tric.runs.guard.main_guard`: ``train.py``, ``evaluate.py`` and
 every job of a sweep); a library user may call it once at start-up. ``TRIC_MALLOC=0`` in the

@@ -9,14 +9,15 @@ function is ``main_guard(fn, cfg)``:
   work, removes the temporary files of killed writes (:func:`tric.core.fileio.clean_stale_temps`),
   tunes the allocator (:func:`tric.core.allocator.tune`), runs the job and turns every error into
   ``error: <one line>`` on stderr and exit code 2 (bad input: the project's errors name the file
-  or key and the problem) or 1 (anything else: a bug, reported as ``internal error``). A failed run writes ``FAILED`` (the message) into its
-  run directory; nothing written earlier is touched.
+  or key and the problem) or 1 (anything else: a bug, reported as ``internal error``). A failed
+  run writes ``FAILED`` (the message) into its run directory; nothing written earlier is touched.
 
 ``TRIC_DEBUG=1`` in the environment shows the traceback instead.
 
-The scripts end through :func:`exit_now` (the exit code as before, the ``atexit`` handlers run, the
-output flushed, then ``os._exit``): the interpreter's teardown, 0.7 s of a ``train.py`` run, is
-skipped. ``TRIC_FAST_EXIT=0`` turns that off.
+The scripts end through :func:`exit_now` (the exit code as before; the threading module's exit hooks,
+the join of non-daemon threads and the ``atexit`` handlers run, the output is flushed, then
+``os._exit``): the interpreter's teardown, 0.7 s of a ``train.py`` run, is skipped.
+``TRIC_FAST_EXIT=0`` turns that off.
 
 Run directories never collide: ``hydra.run.dir`` and ``hydra.sweep.dir`` go through the
 ``unique_dir`` resolver (:func:`tric.core.paths.unique_dir`), which creates the directory exclusively and
