@@ -188,14 +188,13 @@ def main_guard(fn, cfg, app: str | None = None, out_dir=None):
         sys.exit(2 if bad_input else 1)
 
 
-def run_app(main, fast_exit: bool = True) -> None:
+def run_app(main) -> None:
     """Call a ``@hydra.main`` function, turning Hydra's refusals into one line and exit code 2.
 
-    With ``fast_exit`` (the scripts' way; ``TRIC_FAST_EXIT=0`` turns it off) the process then ends
-    through :func:`exit_now` instead of returning: the same exit code, without the interpreter's
-    teardown.
+    The process then ends through :func:`exit_now` instead of returning: the same exit code,
+    without the interpreter's teardown (``TRIC_FAST_EXIT=0``: it returns, as before).
     """
-    if not (fast_exit and fast_exit_enabled()):
+    if not fast_exit_enabled():
         return _run_app(main)
     try:
         _run_app(main)
