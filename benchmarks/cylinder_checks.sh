@@ -11,21 +11,16 @@
 set -u
 OUT=${1:?usage: bash benchmarks/cylinder_checks.sh OUT}
 mkdir -p "$OUT"
-C="train.cache=true data.cache_dir=$OUT/cache"
-run() {  # run NAME SCENES PRUNE OVERRIDES...: one 7-seed sweep scored on SCENES, with model.prune_threshold=PRUNE
-  local name=$1 scenes=$2 prune=$3; shift 3
-  python train.py -m experiment=cylinder model.K=30 seed=0,1,2,3,4,5,6 eval.scenes=$scenes model.prune_threshold=$prune "$@" \
-    hydra.sweep.dir="$OUT/$name" $C > "$OUT/$name.log" 2>&1 || echo "sweep $name: some jobs failed"
-}
-run defaults cylinder_dev 0.9999
-run alpha_w_0.0003 cylinder_dev 0.9999 loss.alpha_w=0.0003
-run alpha_w_0.003 cylinder_dev 0.9999 loss.alpha_w=0.003
-run sigma_0.035 cylinder_dev 0.9999 data.sigma=0.035
-run sigma_0.07 cylinder_dev 0.9999 data.sigma=0.07
-run M_100 cylinder_dev 0.9999 data.M_build=100 data.M=100
-run offplane_stratified cylinder_dev_offplane 0.9999 scene=cylinder_train_offplane +scene.draw=stratified
-run prune_1.0 cylinder_dev 1.0
-run alpha_g_0.8 cylinder_dev 0.9999 loss.alpha_g=0.8
-run alpha_g_0.2 cylinder_dev 0.9999 loss.alpha_g=0.2
+. "$(dirname "$0")/cylinder_sweep.sh"  # run NAME SCENES OVERRIDES...
+run defaults cylinder_dev model.prune_threshold=0.9999
+run alpha_w_0.0003 cylinder_dev model.prune_threshold=0.9999 loss.alpha_w=0.0003
+run alpha_w_0.003 cylinder_dev model.prune_threshold=0.9999 loss.alpha_w=0.003
+run sigma_0.035 cylinder_dev model.prune_threshold=0.9999 data.sigma=0.035
+run sigma_0.07 cylinder_dev model.prune_threshold=0.9999 data.sigma=0.07
+run M_100 cylinder_dev model.prune_threshold=0.9999 data.M_build=100 data.M=100
+run offplane_stratified cylinder_dev_offplane model.prune_threshold=0.9999 scene=cylinder_train_offplane +scene.draw=stratified
+run prune_1.0 cylinder_dev model.prune_threshold=1.0
+run alpha_g_0.8 cylinder_dev model.prune_threshold=0.9999 loss.alpha_g=0.8
+run alpha_g_0.2 cylinder_dev model.prune_threshold=0.9999 loss.alpha_g=0.2
 python benchmarks/cylinder_ranges.py "$OUT"/defaults "$OUT"/alpha_w_0.0003 "$OUT"/alpha_w_0.003 "$OUT"/sigma_0.035 \
   "$OUT"/sigma_0.07 "$OUT"/M_100 "$OUT"/offplane_stratified "$OUT"/prune_1.0 "$OUT"/alpha_g_0.8 "$OUT"/alpha_g_0.2

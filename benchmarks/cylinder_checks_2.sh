@@ -10,17 +10,12 @@
 set -u
 OUT=${1:?usage: bash benchmarks/cylinder_checks_2.sh OUT}
 mkdir -p "$OUT"
-C="train.cache=true data.cache_dir=$OUT/cache"
-run() {  # run NAME OVERRIDES...: one 7-seed sweep scored on cylinder_dev
-  local name=$1; shift 1
-  python train.py -m experiment=cylinder model.K=30 seed=0,1,2,3,4,5,6 eval.scenes=cylinder_dev "$@" \
-    hydra.sweep.dir="$OUT/$name" $C > "$OUT/$name.log" 2>&1 || echo "sweep $name: some jobs failed"
-}
-run config
-run restarts_8 train.restarts=8
-run joints features.joints=true
-run lab_noise data.sigma=0.07 data.single_joint=0.3 data.fingers_only=0.3 data.fingers_steps=5
-run single_joint_0.3 data.single_joint=0.3
-run fingers_only_0.3 data.fingers_only=0.3 data.fingers_steps=5
+. "$(dirname "$0")/cylinder_sweep.sh"  # run NAME SCENES OVERRIDES...
+run config cylinder_dev
+run restarts_8 cylinder_dev train.restarts=8
+run joints cylinder_dev features.joints=true
+run lab_noise cylinder_dev data.sigma=0.07 data.single_joint=0.3 data.fingers_only=0.3 data.fingers_steps=5
+run single_joint_0.3 cylinder_dev data.single_joint=0.3
+run fingers_only_0.3 cylinder_dev data.fingers_only=0.3 data.fingers_steps=5
 python benchmarks/cylinder_ranges.py "$OUT"/config "$OUT"/restarts_8 "$OUT"/joints "$OUT"/lab_noise \
   "$OUT"/single_joint_0.3 "$OUT"/fingers_only_0.3
