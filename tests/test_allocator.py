@@ -54,8 +54,9 @@ print(float(hist["total"][-1]).hex())
 """
 
 
-def _run(code: str, malloc: str) -> list[str]:
-    env = {**os.environ, allocator.ENV: malloc, "PYTHONPATH": str(ROOT)}
+def _run(code: str, malloc: str, **glibc) -> list[str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}  # glibc's own settings: only ours
+    env.update({allocator.ENV: malloc, "PYTHONPATH": str(ROOT)}, **glibc)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT,
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
@@ -74,10 +75,12 @@ def test_switch_reads_the_environment(monkeypatch):
 @pytest.mark.skipif(allocator._glibc() is None, reason="tric.core.allocator tunes glibc only")
 def test_freed_large_buffers_are_reused():
     on = _run(_FAULTS, "1")
-    off = _run(_FAULTS, "0")
+    # untuned, at glibc's default threshold (128 KiB) held fixed: glibc raises it by itself after some frees, by how
+    # much depends on what the process freed before (30,744 to 89,958 faults here), so it is pinned for the reference
+    off = _run(_FAULTS, "0", MALLOC_MMAP_THRESHOLD_=str(128 << 10))
     assert on[0] == "True" and off[0] == "False"
     pages = (44 << 20) // os.sysconf("SC_PAGE_SIZE")  # one round's three blocks
-    # untuned, glibc maps the blocks afresh or trims them off the heap, and their pages fault again in every round
+    # untuned, glibc maps the blocks afresh, and their pages fault again in every round
     assert int(off[1]) >= 4 * pages, off
     # tuned, the first round's pages fault once and the next seven rounds reuse them
     assert int(on[1]) < 2.5 * pages, on
