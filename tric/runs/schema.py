@@ -168,6 +168,8 @@ SCHEMA: dict[str, Key] = {
     "train.restarts": _INT1,
     "train.offending_rounds": _INT0,
     "train.offending_states": _INT1,
+    "train.offending_at": Key("str", choices=("every_step", "final_step")),
+    "train.offending_weight": _NONNEG,
     "train.cache": Key("bool"),
     "train.threads": Key("int", 1, null=True),
     "train.workers": Key("int", 1, null=True),

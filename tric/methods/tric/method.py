@@ -68,7 +68,8 @@ def fit(ctx: FitContext) -> Fit:
             probe.normalize_()
             ro = ctx.rollout(_controller(ctx.robot, probe, ctx.pre, hp_ctrl))
             states = recorded_states(ro, ctx.ctrl.record_every, int(ctx.train.offending_states))
-            steps = augment(steps, ctx.ds, ctx.pre, states, features)
+            steps = augment(steps, ctx.ds, ctx.pre, states, features, at=str(ctx.train.offending_at),
+                            weight=float(ctx.train.offending_weight))
             with intra_op_threads(threads):
                 cost, hist = train_cost(steps, K, **kw)
         hist["offending_rounds"] = rounds

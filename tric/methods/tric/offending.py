@@ -25,14 +25,23 @@ from tric.methods.tric.loss import Steps, sample_weights
 
 
 def recorded_states(ro, record_every: int, count: int) -> torch.Tensor:
-    """(N, count, 14) states of a rollout ``ro`` (its recorded states every ``record_every`` cycles), evenly spread in time (end included)."""
+    """(N, count, 14) states of a rollout ``ro`` (its recorded states every ``record_every`` cycles), evenly spread in
+    time, the end included (``count = 1``: the end alone, where the controller came to rest)."""
     rec = ro.recorded(record_every)  # (N, T+1, 14)
-    idx = torch.linspace(1, rec.shape[1] - 1, count).round().long().unique()
+    last = rec.shape[1] - 1
+    idx = torch.linspace(1 if count > 1 else last, last, count).round().long().unique()
     return rec[:, idx]
 
 
-def augment(steps: Steps, ds, pre, states: torch.Tensor, features) -> Steps:
+def augment(steps: Steps, ds, pre, states: torch.Tensor, features, at: str = "every_step", weight: float = 1.0) -> Steps:
     """``steps`` with ``states`` (N, K, 14) of demonstration i's scene added to each of its steps.
+
+    ``at="every_step"``: every step of demonstration i gets the states, weighted by Eq. (14).
+    ``at="final_step"``: only its last step ``t = T_i`` weighs them (weight ``||q_{T_i} - q||``, Eq. (14) at
+    ``t = T_i``); the others carry them with weight 0. This is Eq. (6)-(7)'s comparison of the demonstrated answer
+    (the grasp) with the controller's: a rollout that ends on the grasp costs nothing, one that rests elsewhere is
+    pushed above the grasp, and no step of the approach is ranked below where the controller came to rest.
+    ``weight`` multiplies the added samples' weights.
 
     Parameters
     ----------
@@ -53,6 +62,12 @@ def augment(steps: Steps, ds, pre, states: torch.Tensor, features) -> Steps:
     T = ds.q.shape[1] - 1
     q_extra = states.unsqueeze(1).expand(N, T, K, n).to(ds.q.dtype)
     eps = sample_weights(ds.q, q_extra, ds.lengths).to(steps.eps.dtype)  # (N, T, K)
+    if at == "final_step":
+        last = torch.arange(1, T + 1)[None, :] == ds.lengths[:, None]  # (N, T): t = T_i
+        eps = torch.where(last[:, :, None], eps, torch.zeros((), dtype=eps.dtype))
+    elif at != "every_step":
+        raise ValueError(f"augment: at must be 'every_step' or 'final_step', got {at!r}")
+    eps = float(weight) * eps
     return Steps(steps.y, steps.J, steps.dq, torch.cat([steps.y_noise, y[steps.demo]], 1),
                  torch.cat([steps.eps, eps[steps.demo, steps.t - 1]], 1), steps.demo, steps.t)
 
