@@ -73,6 +73,7 @@ class TrainConfig:
     offending_states: int = 10   # rollout states per scene added in each round
     offending_at: str = "every_step"  # where they are weighed: every step (Eq. 14) or the final step only (Eq. 6-7)
     offending_weight: float = 1.0     # multiplies their weights
+    offending_keep: str = "last"      # last: the last round's fit; best: the round (0: no offending samples) whose controller ends closest to the demonstrations
     cache: bool = False          # reuse an identical earlier fit (tric.runs.fitting.fit_cache_path)
     threads: int | None = 1      # torch threads of the optimiser's large products (None: the cores; tric.runs.settings resolves null)
     workers: int | None = None   # restarts trained at a time (None: the cores in a single run; tric.runs.settings.restart_workers)

@@ -170,6 +170,7 @@ SCHEMA: dict[str, Key] = {
     "train.offending_states": _INT1,
     "train.offending_at": Key("str", choices=("every_step", "final_step")),
     "train.offending_weight": _NONNEG,
+    "train.offending_keep": Key("str", choices=("last", "best")),
     "train.cache": Key("bool"),
     "train.threads": Key("int", 1, null=True),
     "train.workers": Key("int", 1, null=True),

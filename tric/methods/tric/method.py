@@ -46,7 +46,7 @@ def fit(ctx: FitContext) -> Fit:
     """One training (one seed) of the cost on ``ctx.ds``; the offending rounds roll out through ``ctx.rollout``."""
     from tric.core.features import TaskFeatures
     from tric.methods.tric.fit import train_cost
-    from tric.methods.tric.offending import augment, recorded_states
+    from tric.methods.tric.offending import augment, end_distance, recorded_states
 
     s = ctx.settings
     K = int(s.K)
@@ -63,17 +63,28 @@ def fit(ctx: FitContext) -> Fit:
         cost, hist = train_cost(steps, K, callback=None if rounds else ctx.callback, **kw)  # retrained below: replayed
     if rounds:
         features = TaskFeatures(ctx.robot, joints=TaskFeatures.has_joints(ctx.ds.feature_names))
-        for _ in range(rounds):  # Eq. (6)'s offending answers from the learned controller (tric.methods.tric.offending)
+        keep_best = str(ctx.train.offending_keep) == "best"
+        fits, imitation = [(cost, hist, steps.M)], []
+        for r in range(rounds + keep_best):  # Eq. (6)'s offending answers from the learned controller (tric.methods.tric.offending)
             probe = copy.deepcopy(cost)
             probe.normalize_()
             ro = ctx.rollout(_controller(ctx.robot, probe, ctx.pre, hp_ctrl))
+            imitation.append(float(end_distance(ro, ctx.ds, ctx.pre, features).mean()))
+            if r == rounds:  # keep_best: the last round's fit rolled out too, to be compared
+                break
             states = recorded_states(ro, ctx.ctrl.record_every, int(ctx.train.offending_states))
             steps = augment(steps, ctx.ds, ctx.pre, states, features, at=str(ctx.train.offending_at),
                             weight=float(ctx.train.offending_weight))
             with intra_op_threads(threads):
                 cost, hist = train_cost(steps, K, **kw)
+            fits.append((cost, hist, steps.M))
+        kept = min(range(len(imitation)), key=imitation.__getitem__) if keep_best else rounds
+        cost, hist, m_kept = fits[kept]
         hist["offending_rounds"] = rounds
-        hist["samples_per_step"] = steps.M
+        hist["offending_kept"] = kept
+        if keep_best:
+            hist["offending_imitation"] = imitation
+        hist["samples_per_step"] = m_kept
     hist["normalisation_divisor"] = cost.normalize_()
     hp = {"K": K, "D": ctx.pre.dim, **hp_ctrl}
     return Fit(_controller(ctx.robot, cost, ctx.pre, hp), hp, cost.state_dict(), hist)
