@@ -44,7 +44,9 @@ HPARAMS = {  # HParams column -> config key (a swept or set key of conf/experime
     "holdout_fold": "data.holdout_fold", "physics": "eval.physics", "success": "eval.success",
     "planner": "planner.name", "delta2": "model.delta2", "steps": "control.steps", "demo_steps": "data.demo_steps",
     "contact_margin": "control.contact_margin", "model_contact_margin": "model.contact_margin",
-    "starts": "data.starts", "start_sigma": "data.start_sigma",
+    "starts": "data.starts", "start_sigma": "data.start_sigma", "offending_rounds": "train.offending_rounds",
+    "offending_states": "train.offending_states", "offending_at": "train.offending_at",
+    "offending_weight": "train.offending_weight", "offending_keep": "train.offending_keep",
 }
 
 
