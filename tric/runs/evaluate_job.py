@@ -13,7 +13,8 @@ from tric.runs.setup import checkpoint_robot, log, output_dir, say, setup
 
 
 def evaluate_method(s, method, scenes, world, ctrl):
-    """The one evaluator, through the global planner when ``planner=ompl`` (:mod:`tric.runs.planning`).
+    """The one evaluator, through the global planner when ``planner=ompl`` (:mod:`tric.runs.planning`), or through
+    several descents when ``planner=starts`` (:mod:`tric.runs.multistart`).
 
     ``s``: :class:`tric.runs.settings.RunSettings`, or a raw config (its ``planner`` and ``eval`` groups).
     """
@@ -25,6 +26,10 @@ def evaluate_method(s, method, scenes, world, ctrl):
         pcfg, ev = planner_config(s.get("planner")), eval_settings(s.get("eval") or {})
     if pcfg.name == "none":
         return run_evaluation(method, scenes, world, ctrl, **ev.physics_kwargs())
+    if pcfg.name == "starts":  # several descents, the lowest cost kept (tric.runs.multistart; beyond the paper)
+        from tric.runs.multistart import evaluate_multistart
+
+        return evaluate_multistart(method, scenes, world, ctrl, pcfg, **ev.physics_kwargs())
     from tric.runs.planning import evaluate_planned
 
     return evaluate_planned(method, scenes, world, ctrl, pcfg, **ev.physics_kwargs())

@@ -63,12 +63,13 @@ PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM",
 class PlannerConfig:
     """Settings of the global planner (``conf/planner/{none,ompl}.yaml``)."""
 
-    name: str = "none"             # none: today's local controller; ompl: this module
+    name: str = "none"             # none: today's local controller; ompl: this module; starts: tric.runs.multistart
     algorithm: str = "LBKPIECE1"   # an OMPL geometric planner (PLANNERS)
     time_limit: float = 10.0       # CPU s (one core) of OMPL search per scene, all goals together
     seed: int = 0                  # the random starts (per scene), OMPL's RNG (effective once per process)
     pool: int = 20000              # random configurations screened for starts
-    starts: int = 48               # descents run at once (one batch)
+    starts: int = 48               # descents run at once (one batch); planner=starts: candidates per scene, home included
+    start_sigma: float = 0.2       # rad: planner=starts, the arm joints' perturbation of the home posture
     descent_steps: int = 80        # control cycles of each descent
     goals: int = 4                 # lowest-cost goals kept (straight lines tried best first, then one search to all)
     pre_distance: tuple = (0.08, 0.12)  # m: pre-grasps = last descent cycles with the palm this far from the target, nearest first
@@ -106,8 +107,10 @@ class PlannerConfig:
         from tric.core.settings import checked_fields
 
         cfg = cls(**checked_fields(cls, d, "planner"))  # __post_init__ reads pre_distance
-        if cfg.name not in ("none", "ompl"):
-            raise ValueError(f"planner.name={cfg.name!r}: expected 'none' or 'ompl'")
+        if cfg.name not in ("none", "ompl", "starts"):
+            raise ValueError(f"planner.name={cfg.name!r}: expected 'none', 'ompl' or 'starts'")
+        if not cfg.start_sigma >= 0:
+            raise ValueError(f"planner.start_sigma={cfg.start_sigma} must be >= 0")
         if cfg.algorithm not in PLANNERS:
             raise ValueError(f"planner.algorithm={cfg.algorithm!r}: expected one of {', '.join(PLANNERS)}")
         for k in ("time_limit", "resolution", "track_speed"):

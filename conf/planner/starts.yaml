@@ -1,0 +1,11 @@
+# Several descents of the method's cost per scene, the lowest end kept (tric.runs.multistart; beyond the paper):
+# the home posture and starts - 1 draws of it with the arm's joints perturbed, each reached from home along a tracked
+# straight line, then the method's own controller for control.steps cycles; the end with the lowest cost of the
+# method (f o phi for TRIC) is kept. Only the keys below are read; the others keep PlannerConfig's defaults.
+name: starts
+starts: 8                # candidates per scene, the descent from home included
+start_sigma: 0.2         # rad: N(0, sigma^2) on the arm's joints (the hand keeps its pre-shape), redrawn until valid
+seed: 0                  # the draws' generator (one draw for all scenes of an evaluation, in their order)
+track_speed: 0.04        # rad per cycle along the line from home to a start (the velocity limit is 0.05)
+track_precision: 1000.0  # precision of the tracking task
+settle: 20               # cycles holding the start before the method takes over
