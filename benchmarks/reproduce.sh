@@ -14,6 +14,9 @@ for e in validation fig5_samples fig6_demos fig7_dpl cylinder obstacle features 
   python train.py -m experiment=$e hydra.sweep.dir="$OUT/$e" train.cache=true data.cache_dir="$OUT/cache" \
     > "$OUT/$e.log" 2>&1 || echo "sweep $e: some jobs failed (see $OUT/$e.log)"
 done
+# the paper's controller (one descent from home) on the cylinder fits, which experiment=cylinder evaluates with planner=starts
+python train.py -m experiment=cylinder planner=none hydra.sweep.dir="$OUT/cylinder_paper" train.cache=true \
+  data.cache_dir="$OUT/cache" > "$OUT/cylinder_paper.log" 2>&1 || echo "sweep cylinder_paper: some jobs failed"
 # issue 11: the cylinder models on cylinders moved 5-10 cm, the obstacle models on the second layout
 # (the same fits: train.cache=true), then the final sets drawn once (scored after every choice was frozen)
 python train.py -m experiment=cylinder eval.scenes=cylinder_shifted hydra.sweep.dir="$OUT/cylinder_shifted" train.cache=true \
@@ -43,7 +46,7 @@ for s in validation grid cylinder_test obstacle cylinder_shifted obstacle_large 
   python evaluate.py method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
 # RESULTS.md (with results/discussion/*.md merged), results/report.md, report.csv and the figures
-python -m tric.reports.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/obstacle \
+python -m tric.reports.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/cylinder_paper "$OUT"/obstacle \
   "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise "$OUT"/cylinder_shifted "$OUT"/obstacle_large \
   "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/cylinder_final_2 "$OUT"/cylinder_final_3 "$OUT"/cylinder_final_4 "$OUT"/obstacle_final "$OUT"/panda "$OUT"/panda_final "$OUT"/clutter \
   "$OUT"/clutter_final "$OUT"/obstacle_starts "$OUT"/obstacle_starts_obstacle_large "$OUT"/obstacle_starts_obstacle_final \

@@ -29,7 +29,7 @@ def test_shipped_config_and_bad_values():
     from tric.runs.planning import PlannerConfig
 
     cfg = PlannerConfig.shipped("starts")
-    assert cfg.name == "starts" and cfg.starts == 8 and cfg.start_sigma == 0.2
+    assert cfg.name == "starts" and cfg.starts == 8 and cfg.start_sigma == 0.3
     with pytest.raises(ValueError, match="start_sigma"):
         PlannerConfig.from_dict({"name": "starts", "start_sigma": -0.1})
     with pytest.raises(ValueError, match="'none', 'ompl' or 'starts'"):

@@ -11,8 +11,14 @@
 # finger prior (model.contact_margin) in session 11 and the rollouts' horizon (control.steps) in session 12
 # (results/discussion/cylinder_obstacle.md, "Session 11", "Session 12"). The noisy
 # samples follow the training seed, so the +- over seeds includes sampling variance.
+# The evaluation (beyond the paper, session 18): planner=starts (tric.runs.multistart), per scene the descent from
+# home and 7 descents from home postures with the arm's joints perturbed (sigma 0.3 rad), each reached from home
+# along a tracked line; the end with the lowest f o phi is kept. Chosen on cylinder_dev (benchmarks/cylinder_checks_5.sh:
+# 139/140, mean 0.070, against 127/140, 0.119 with the paper's one descent). planner=none is the paper's controller:
+#   python train.py -m experiment=cylinder planner=none   # the same fits (train.cache=true), one descent from home
 defaults:
   - override /scene: cylinder_train
+  - override /planner: starts
 hydra:
   sweeper:
     params:

@@ -148,7 +148,11 @@ SECTIONS: tuple[Section, ...] = (
                        "samples, whereas TRIC remains robust\" (curves only, no numbers)."),
     Section("cylinder", "Cylinders (Sec. 4.2, third experiment)", ("cylinder",),
             intro="`python train.py -m experiment=cylinder`: 10 demonstrations on `cylinder_train`, tested on the "
-                  "rotations of `cylinder_test`.",
+                  "rotations of `cylinder_test`. Its evaluation goes beyond the paper (session 18): `planner=starts` "
+                  "(`tric.runs.multistart`) runs the descent from home and 7 descents from perturbed home postures, "
+                  "each reached from home, and keeps the end with the lowest f o phi. The rows `planner = none` are "
+                  "the paper's controller, one descent from home, on the same fits "
+                  "(`python train.py -m experiment=cylinder planner=none`).",
             teacher=("cylinder_test", "cylinder_shifted"),
             paper=(({"method": "teacher", "scene": "cylinder_test"}, "0.07 +- 0.01"),
                    ({"model.K": "30"}, "0.09 +- 0.02"), ({"model.K": "0"}, "0.19 +- 0.02")),
@@ -156,7 +160,7 @@ SECTIONS: tuple[Section, ...] = (
                               "the teacher on `cylinder_test`"),
                       Picture("cylinder", "grasps_tric.png", "tric_cylinder_test_k30_seed0.png",
                               "TRIC K = 30, seed 0, on `cylinder_test`",
-                              where=(("model.K", "30"), ("eval.scenes", "None"))))),
+                              where=(("model.K", "30"), ("eval.scenes", "None"), ("planner", "None"))))),
     Section("obstacle", "Obstacle (Fig. 8b)", ("obstacle", "obstacle_wide_noise", "obstacle_starts"),
             intro="`python train.py -m experiment=obstacle` (trained without obstacles, tested with a box B in the "
                   "approach), `experiment=obstacle_wide_noise` (the same with `tric_wide_noise`'s samples) and "
@@ -233,6 +237,7 @@ LABELS = {
     "data.sigma": "sigma = {v} rad",
     "loss.alpha_n": "alpha_n = {v}",
     "train.restarts": "{v} restart(s)",
+    "planner": {"none": "planner = none (the paper's one descent)"},
 }
 
 

@@ -69,7 +69,7 @@ class PlannerConfig:
     seed: int = 0                  # the random starts (per scene), OMPL's RNG (effective once per process)
     pool: int = 20000              # random configurations screened for starts
     starts: int = 48               # descents run at once (one batch); planner=starts: candidates per scene, home included
-    start_sigma: float = 0.2       # rad: planner=starts, the arm joints' perturbation of the home posture
+    start_sigma: float = 0.3       # rad: planner=starts, the arm joints' perturbation of the home posture
     descent_steps: int = 80        # control cycles of each descent
     goals: int = 4                 # lowest-cost goals kept (straight lines tried best first, then one search to all)
     pre_distance: tuple = (0.08, 0.12)  # m: pre-grasps = last descent cycles with the palm this far from the target, nearest first

@@ -15,6 +15,14 @@ Measured (validation, seeds 0-2, defaults otherwise): one round with 10 states m
 (grasp error 0.98, 1.00, 0.97 against 0.144, 0.072, 0.049 without): rollout states far from the
 demonstrations get Eq. (14) weights several times those of the noisy samples and dominate L_n.
 An experiment, not a recommended setting.
+
+``train.offending_at=final_step`` (session 18) weighs each rollout state only at its demonstration's last step, by
+its distance from the demonstrated end (Eq. (6)-(7): the demonstrated answer against the controller's). With the
+rollout's end alone (``offending_states=1``), one round and weights 3, 10 or 30 (``offending_weight``), and two rounds
+at 10, ``experiment=cylinder`` grasps 94, 92, 98 and 88 of 140 development scenes (seeds 0-6 on ``cylinder_dev``)
+against 127 without (``benchmarks/cylinder_checks_3.sh``): the lying cylinders it was meant for fail less often,
+and the upright ones fail instead. ``offending_keep=best`` keeps, per restart, the round whose controller ends
+closest to the demonstrations (round 0, the paper's fit, included).
 """
 
 from __future__ import annotations
