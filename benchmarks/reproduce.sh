@@ -22,7 +22,7 @@ python train.py -m experiment=cylinder planner=none hydra.sweep.dir="$OUT/cylind
 python train.py -m experiment=cylinder eval.scenes=cylinder_shifted hydra.sweep.dir="$OUT/cylinder_shifted" train.cache=true \
   data.cache_dir="$OUT/cache" > "$OUT/cylinder_shifted.log" 2>&1 || echo "sweep cylinder_shifted: some jobs failed"
 for e in obstacle:obstacle_large obstacle_starts:obstacle_large validation:validation_final cylinder:cylinder_final \
-    cylinder:cylinder_final_2 cylinder:cylinder_final_3 cylinder:cylinder_final_4 obstacle:obstacle_final obstacle_starts:obstacle_final clutter:clutter_final; do
+    cylinder:cylinder_final_2 cylinder:cylinder_final_3 cylinder:cylinder_final_4 cylinder:cylinder_final_5 obstacle:obstacle_final obstacle_starts:obstacle_final clutter:clutter_final; do
   x=${e%%:*} d=${e##*:}
   if [ "$x" = obstacle_starts ]; then d=${x}_$d; fi   # the extension's sweeps get folders of their own
   python train.py -m experiment=$x eval.scenes=${e##*:} hydra.sweep.dir="$OUT/$d" train.cache=true \
@@ -42,13 +42,13 @@ python train.py -m experiment=clutter hydra.sweep.dir="$OUT/clutter" train.cache
 for s in clutter clutter_final; do
   python evaluate.py method=teacher planner=ompl scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
-for s in validation grid cylinder_test obstacle cylinder_shifted obstacle_large validation_final cylinder_final cylinder_final_2 cylinder_final_3 cylinder_final_4 obstacle_final; do
+for s in validation grid cylinder_test obstacle cylinder_shifted obstacle_large validation_final cylinder_final cylinder_final_2 cylinder_final_3 cylinder_final_4 cylinder_final_5 obstacle_final; do
   python evaluate.py method=teacher scene=$s hydra.run.dir="$OUT/teacher_$s" > "$OUT/teacher_$s.log" 2>&1
 done
 # RESULTS.md (with results/discussion/*.md merged), results/report.md, report.csv and the figures
 python -m tric.reports.report "$OUT"/validation "$OUT"/fig5_samples "$OUT"/fig6_demos "$OUT"/fig7_dpl "$OUT"/cylinder "$OUT"/cylinder_paper "$OUT"/obstacle \
   "$OUT"/features "$OUT"/tric_wide_noise "$OUT"/obstacle_wide_noise "$OUT"/cylinder_shifted "$OUT"/obstacle_large \
-  "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/cylinder_final_2 "$OUT"/cylinder_final_3 "$OUT"/cylinder_final_4 "$OUT"/obstacle_final "$OUT"/panda "$OUT"/panda_final "$OUT"/clutter \
+  "$OUT"/validation_final "$OUT"/cylinder_final "$OUT"/cylinder_final_2 "$OUT"/cylinder_final_3 "$OUT"/cylinder_final_4 "$OUT"/cylinder_final_5 "$OUT"/obstacle_final "$OUT"/panda "$OUT"/panda_final "$OUT"/clutter \
   "$OUT"/clutter_final "$OUT"/obstacle_starts "$OUT"/obstacle_starts_obstacle_large "$OUT"/obstacle_starts_obstacle_final \
   "$OUT"/teacher_*/ --out results --results RESULTS.md > /dev/null
 echo "reproduction: $(( $(date +%s) - start )) s wall; RESULTS.md and results/report.csv from $OUT"

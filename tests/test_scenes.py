@@ -29,7 +29,8 @@ SIZES = {"grid": 27, "validation": 15, "perturbed_0": 30, "perturbed_2": 30, "pe
          # session 15: cylinder training-set designs and their development sets (not defaults)
          "cylinder_dev": 20, "cylinder_dev_offplane": 20, "cylinder_train_grid": 10, "cylinder_train_uniform": 10,
          "cylinder_train_offplane": 10, "cylinder_final_3": 10,
-         "cylinder_final_4": 10}  # session 16
+         "cylinder_final_4": 10,  # session 16
+         "cylinder_final_5": 10}  # session 18
 TRAINING = ("grid", "cylinder_train")
 
 

@@ -115,7 +115,7 @@ class Section:
         return {v: r for v, r in variants.items() if shows(v)}
 
 
-FINAL_SETS = ("validation_final", "cylinder_final", "cylinder_final_2", "cylinder_final_3", "cylinder_final_4",
+FINAL_SETS = ("validation_final", "cylinder_final", "cylinder_final_2", "cylinder_final_3", "cylinder_final_4", "cylinder_final_5",
               "obstacle_final", "clutter_final")
 """Test sets drawn once with new seeds and scored once, after every choice was frozen (issues 11, 16)."""
 
@@ -195,7 +195,9 @@ SECTIONS: tuple[Section, ...] = (
                   "was drawn after that choice (made on the development set `cylinder_dev`). Session 16's "
                   "`model.prune_threshold: 1.0` (chosen on `cylinder_dev` too) scored the three earlier cylinder final "
                   "sets again, `cylinder_final_3` a second time; `cylinder_final_4` (seed 108) was drawn after "
-                  "that choice and is scored once, by this reproduction.",
+                  "that choice. Session 18's `planner=starts` (chosen on `cylinder_dev`) scored the four earlier "
+                  "cylinder final sets again, `cylinder_final_4` a second time; `cylinder_final_5` (seed 109) was drawn "
+                  "after that choice and is scored once, by this reproduction.",
             teacher=FINAL_SETS, scenes=FINAL_SETS),
     Section("panda", "Franka Panda (second robot)", ("panda",),
             intro="`python train.py -m experiment=panda` (TRIC on the Panda teacher's 27 demonstrations, seeds 0-2; "

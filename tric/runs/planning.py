@@ -61,7 +61,7 @@ PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM",
 
 @dataclass
 class PlannerConfig:
-    """Settings of the global planner (``conf/planner/{none,ompl}.yaml``)."""
+    """Settings of the planners (``conf/planner/{none,ompl,starts}.yaml``; ``starts``: :mod:`tric.runs.multistart`)."""
 
     name: str = "none"             # none: today's local controller; ompl: this module; starts: tric.runs.multistart
     algorithm: str = "LBKPIECE1"   # an OMPL geometric planner (PLANNERS)
