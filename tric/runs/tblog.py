@@ -47,6 +47,7 @@ HPARAMS = {  # HParams column -> config key (a swept or set key of conf/experime
     "starts": "data.starts", "start_sigma": "data.start_sigma", "offending_rounds": "train.offending_rounds",
     "offending_states": "train.offending_states", "offending_at": "train.offending_at",
     "offending_weight": "train.offending_weight", "offending_keep": "train.offending_keep",
+    "planner_starts": "planner.starts", "planner_start_sigma": "planner.start_sigma",
 }
 
 
