@@ -6,6 +6,8 @@
 # cylinder_train -> cylinder_dev. The rule, written down before the rows ran: a row replaces the config only with at
 # least 3 more development successes (of 140) than the config row of cylinder_checks_3.sh (127/140, mean 0.119) and
 # a lower mean error; among rows that pass, the most successes, then the lower mean error. About 25 minutes on 2 cores.
+# As run in session 18 (after 9b95940), experiment=cylinder evaluates with planner=starts, so these rows are scored
+# with it: compare them with cylinder_checks_5.sh's adopted row (139/140, 0.070), which none reaches.
 set -u
 OUT=${1:?usage: bash benchmarks/cylinder_checks_4.sh OUT}
 mkdir -p "$OUT"

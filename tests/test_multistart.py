@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 import torch
 
-from test_pipeline import _compose, robot_world, work  # noqa: F401  (fixtures)
+from test_pipeline import robot_world, work  # noqa: F401  (fixtures)
 
 f64 = torch.float64
 

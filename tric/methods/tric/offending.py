@@ -22,7 +22,8 @@ rollout's end alone (``offending_states=1``), one round and weights 3, 10 or 30 
 at 10, ``experiment=cylinder`` grasps 94, 92, 98 and 88 of 140 development scenes (seeds 0-6 on ``cylinder_dev``)
 against 127 without (``benchmarks/cylinder_checks_3.sh``): the lying cylinders it was meant for fail less often,
 and the upright ones fail instead. ``offending_keep=best`` keeps, per restart, the round whose controller ends
-closest to the demonstrations (round 0, the paper's fit, included).
+closest to the demonstrations (round 0, the paper's fit, included): with weights 3, 10 and 30 and ``planner=starts``
+it grasps 132, 138 and 138 of 140, against 139 with the planner alone (``benchmarks/cylinder_checks_4.sh``).
 """
 
 from __future__ import annotations
