@@ -81,7 +81,6 @@ def augment(steps: Steps, ds, pre, states: torch.Tensor, features, at: str = "ev
                  torch.cat([steps.eps, eps[steps.demo, steps.t - 1]], 1), steps.demo, steps.t)
 
 
-
 def end_distance(ro, ds, pre, features) -> torch.Tensor:
     """(N,) preprocessed task-space distance between where rollout ``ro`` ends on demonstration i's scene and that
     demonstration's last state: the imitation error the restarts are chosen by (:func:`tric.runs.selection.imitation_error`),
