@@ -1,4 +1,4 @@
-# Sourced by benchmarks/cylinder_checks.sh and cylinder_checks_2.sh (needs OUT): the one sweep each of their rows runs.
+# Sourced by benchmarks/cylinder_checks.sh and cylinder_checks_2.sh ... _5.sh (needs OUT): the one sweep each of their rows runs.
 C="train.cache=true data.cache_dir=$OUT/cache"
 run() {  # run NAME SCENES OVERRIDES...: experiment=cylinder, K = 30, seeds 0-6, scored on SCENES, into OUT/NAME
   local name=$1 scenes=$2; shift 2

@@ -7,7 +7,7 @@ import torch
 from tric.runs.dataset import DemoSet
 from tric.core.features import FeaturePreprocessor, TaskFeatures
 from tric.methods.tric.loss import sample_weights
-from tric.methods.tric.offending import augment, end_distance, recorded_states
+from tric.methods.tric.offending import augment, recorded_states
 from tric.core.scenes import Scene, Shape
 
 from test_pipeline import robot_world, work  # noqa: F401  (fixtures)
@@ -89,14 +89,16 @@ def test_one_recorded_state_is_the_end():
 
 
 def test_end_distance_is_zero_on_the_demonstrated_end(robot):
+    """:func:`tric.methods.base.end_distance`, which the restarts and ``train.offending_keep=best`` compare by."""
+    from types import SimpleNamespace
+
+    from tric.methods.base import end_distance
+
     ds, pre, tf, obj = _tiny(robot)
-
-    class _Ro:
-        q = ds.q  # a rollout that retraces the demonstrations: it ends where they end
-
-    torch.testing.assert_close(end_distance(_Ro, ds, pre, tf), torch.zeros(2, dtype=f64), rtol=0, atol=1e-9)
-    _Ro.q = ds.q.flip(1)  # one that ends where they start
-    far = end_distance(_Ro, ds, pre, tf)
+    method = SimpleNamespace(pre=pre, features=tf)
+    # a rollout that retraces the demonstrations ends where they end
+    torch.testing.assert_close(end_distance(method, ds.q[:, -1], obj, ds), torch.zeros(2, dtype=f64), rtol=0, atol=1e-9)
+    far = end_distance(method, ds.q[:, 0], obj, ds)  # one that ends where they start
     y0, yT = pre.transform(ds.y[:, 0]), pre.transform(ds.y[:, -1])
     torch.testing.assert_close(far, torch.linalg.vector_norm(y0 - yT, dim=-1))
     assert bool((far > 0).all())

@@ -9,7 +9,8 @@ from tric.runs.dataset import DemoSet
 from tric.core.features import FeaturePreprocessor, TaskFeatures
 from tric.methods.tric.loss import sample_weights
 from tric.core.scenes import Scene, Shape
-from tric.runs.selection import final_features, imitation_error, restart_seeds
+from tric.methods.base import final_features
+from tric.runs.selection import imitation_error, restart_seeds
 from tric.methods.teacher.controller import home_posture
 from tric.core.world import World
 

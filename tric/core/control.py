@@ -170,6 +170,11 @@ class Rollout:
         """(B, steps // every + 1, n): the samples a demonstration keeps (t = 0 included)."""
         return self.q[:, ::every]
 
+    def take(self, rows: torch.Tensor) -> "Rollout":
+        """The rollouts of the batch rows ``rows`` (a long index), every field alike."""
+        return Rollout(q=self.q[rows], min_clearance=self.min_clearance[rows], limit_margin=self.limit_margin[rows],
+                       step_fraction=self.step_fraction[rows], safety=None if self.safety is None else self.safety[rows])
+
 
 def limit_margin(q: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
     """(B,) smallest distance of any joint to its limits (negative if outside)."""

@@ -100,6 +100,25 @@ def method_control(method, ctrl):
     return ctrl if own is None else own(ctrl)
 
 
+def final_features(ds) -> torch.Tensor:
+    """(N, D) raw features of each demonstration's last recorded state (``ds``: a :class:`tric.runs.dataset.DemoSet`)."""
+    return ds.y[torch.arange(ds.N), ds.lengths]
+
+
+def end_distance(method, q_end: torch.Tensor, object_pose: torch.Tensor, ds) -> torch.Tensor:
+    """(N,) distance in the preprocessed task space between ``q_end`` (N, dof), where a trained controller's rollout
+    ended on each demonstration's scene (target poses ``object_pose``, (N, 4, 4)), and that demonstration's last
+    state: the imitation error the restarts are chosen by (:func:`tric.runs.selection.imitation_error`) and TRIC's
+    offending rounds are compared by (``train.offending_keep=best``).
+
+    ``method`` has ``features`` (:class:`tric.core.features.TaskFeatures`) and ``pre``
+    (:class:`tric.core.features.FeaturePreprocessor`); ``ds`` is the :class:`tric.runs.dataset.DemoSet` trained on.
+    """
+    y_end = method.pre.transform(method.features(q_end, object_pose))
+    y_demo = method.pre.transform(final_features(ds).to(y_end))
+    return torch.linalg.vector_norm(y_end - y_demo, dim=-1)
+
+
 def frozen_copy(module: torch.nn.Module) -> torch.nn.Module:
     """A copy of a trained ``module`` whose parameters need no gradient: what a controller holds, so
     that a traced cycle may record the weights as constants, and later changes to the trained

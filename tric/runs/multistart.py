@@ -10,8 +10,8 @@ such planner, local where ``planner=ompl`` (:mod:`tric.runs.planning`) is global
 1. **Candidates.** Per scene, ``planner.starts`` start postures: the home posture itself (candidate 0, the paper's
    descent) and ``starts - 1`` draws of it with the arm's joints (those that move the palm,
    :func:`tric.runs.dataset.hand_joints`) perturbed by N(0, ``planner.start_sigma``^2), redrawn until within the
-   limits and collision-free in the scene (:func:`tric.runs.dataset.draw_noisy_samples`), from a generator seeded by
-   ``planner.seed``. The hand keeps its pre-shape.
+   limits and collision-free in the scene (:func:`tric.runs.training_data.perturbed_homes`, as ``data.starts``
+   draws its starts), from a generator seeded by ``planner.seed``. The hand keeps its pre-shape.
 2. **Execution, from home.** The robot starts at home in every candidate. It tracks the straight joint-space line
    to its start at ``planner.track_speed`` rad per cycle, holds it ``planner.settle`` cycles (the tracking of
    :class:`tric.runs.planning.PlannedMethod`; C_prior and the safety check stay on), then the method's own
@@ -32,24 +32,21 @@ import time
 
 import torch
 
-from tric.core.control import ControllerConfig, Rollout, rollout
+from tric.core.control import ControllerConfig, rollout
 from tric.core.scenes import batch
 from tric.methods.base import method_control
 
 
 def start_candidates(robot, world, scenes, cfg, home: torch.Tensor) -> torch.Tensor:
     """(S, N, dof) start postures: ``[0]`` the home posture, ``[1:]`` its valid draws (module docstring, step 1)."""
-    from tric.runs.dataset import draw_noisy_samples, hand_joints
-    from tric.runs.training_data import valid_sample_fn
+    from tric.runs.training_data import perturbed_homes
 
     N, S = len(scenes), int(cfg.starts)
     q_home = home.to(torch.float64).expand(N, -1)
     if S == 1:
         return q_home.unsqueeze(0).clone()
-    sigma = float(cfg.start_sigma) * (~hand_joints(robot)).to(torch.float64)
-    gen = torch.Generator().manual_seed(int(cfg.seed))
-    draws = draw_noisy_samples(q_home, S - 1, sigma, gen, valid_sample_fn(robot, world, scenes))
-    return torch.cat([q_home.unsqueeze(0), draws.view(N, S - 1, -1).transpose(0, 1)])
+    draws = perturbed_homes(robot, world, scenes, home, S - 1, cfg.start_sigma, torch.Generator().manual_seed(int(cfg.seed)))
+    return torch.cat([q_home.unsqueeze(0), draws.transpose(0, 1)])
 
 
 def _tracking(starts: torch.Tensor, speed: float, settle: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -91,9 +88,7 @@ def run_multistart(method, scenes, world, ctrl: ControllerConfig, cfg, dtype=tor
     with torch.no_grad():
         costs = method_cost(method, sb_all, world)(ro.q[:, -1]).view(S, N)
     kept = costs.argmin(0)  # (N,)
-    rows = kept * N + torch.arange(N)
-    keep = Rollout(q=ro.q[rows], min_clearance=ro.min_clearance[rows], limit_margin=ro.limit_margin[rows],
-                   step_fraction=ro.step_fraction[rows], safety=None if ro.safety is None else ro.safety[rows])
+    keep = ro.take(kept * N + torch.arange(N))
     return keep, batch(list(scenes), dtype=dtype), {"kept": kept, "costs": costs}
 
 

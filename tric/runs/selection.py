@@ -26,11 +26,7 @@ from __future__ import annotations
 import torch
 
 from tric.core.control import ControllerConfig
-
-
-def final_features(ds) -> torch.Tensor:
-    """(N, 224) raw features of each demonstration's last recorded state."""
-    return ds.y[torch.arange(ds.N), ds.lengths]
+from tric.methods.base import end_distance
 
 
 def demo_rollout(method, ds, world, ctrl: ControllerConfig):
@@ -66,9 +62,7 @@ def imitation_error(method, ds, world, ctrl: ControllerConfig) -> torch.Tensor:
     (N,) float64 tensor
     """
     ro, sb = demo_rollout(method, ds, world, ctrl)
-    y_end = method.pre.transform(method.features(ro.q[:, -1], sb.target_pose))
-    y_demo = method.pre.transform(final_features(ds).to(y_end))
-    return torch.linalg.vector_norm(y_end - y_demo, dim=-1)
+    return end_distance(method, ro.q[:, -1], sb.target_pose, ds)
 
 
 def restart_seeds(seed: int, restarts: int) -> list[int]:

@@ -69,12 +69,20 @@ def start_postures(robot, world, scenes, dcfg) -> tuple[torch.Tensor, torch.Tens
     from tric.methods.teacher.controller import home_posture
 
     home = home_posture(torch.float64, robot=robot)
-    sigma = dcfg.start_sigma * (~hand_joints(robot)).to(torch.float64)
     gen = torch.Generator().manual_seed(int(derived_seed(dcfg.seed, "starts")))
-    q0 = draw_noisy_samples(home.expand(len(scenes), -1), dcfg.starts, sigma, gen,
-                            valid_sample_fn(robot, world, scenes), dcfg.max_rounds)
+    q0 = perturbed_homes(robot, world, scenes, home, dcfg.starts, dcfg.start_sigma, gen, dcfg.max_rounds)
     owner = torch.arange(len(scenes)).repeat_interleave(dcfg.starts)
     return owner, q0.reshape(-1, home.numel())
+
+
+def perturbed_homes(robot, world, scenes, home: torch.Tensor, count: int, sigma: float, generator: torch.Generator,
+                    max_rounds: int = 200) -> torch.Tensor:
+    """(N, count, dof) float64: per scene, ``count`` draws of ``home`` with the arm's joints (those that move the palm)
+    perturbed by N(0, ``sigma``^2), redrawn until within the limits and collision-free in the scene; the hand keeps
+    its pre-shape. :func:`start_postures` (``data.starts``) and ``planner=starts`` (:mod:`tric.runs.multistart`)."""
+    s = float(sigma) * (~hand_joints(robot)).to(torch.float64)
+    return draw_noisy_samples(home.to(torch.float64).expand(len(scenes), -1), int(count), s, generator,
+                              valid_sample_fn(robot, world, scenes), int(max_rounds))
 
 
 def derived_seed(seed: int, purpose: str) -> int:

@@ -46,7 +46,9 @@ def fit(ctx: FitContext) -> Fit:
     """One training (one seed) of the cost on ``ctx.ds``; the offending rounds roll out through ``ctx.rollout``."""
     from tric.core.features import TaskFeatures
     from tric.methods.tric.fit import train_cost
-    from tric.methods.tric.offending import augment, end_distance, recorded_states
+    from tric.core.scenes import batch, parse_scenes
+    from tric.methods.base import end_distance
+    from tric.methods.tric.offending import augment, recorded_states
 
     s = ctx.settings
     K = int(s.K)
@@ -64,12 +66,14 @@ def fit(ctx: FitContext) -> Fit:
     if rounds:
         features = TaskFeatures(ctx.robot, joints=TaskFeatures.has_joints(ctx.ds.feature_names))
         keep_best = str(ctx.train.offending_keep) == "best"
+        obj = batch(parse_scenes({"scenes": ctx.ds.scenes}), dtype=torch.float64).target_pose  # the rollouts' targets
         fits, imitation = [(cost, hist, steps.M)], []
         for r in range(rounds + keep_best):  # Eq. (6)'s offending answers from the learned controller (tric.methods.tric.offending)
             probe = copy.deepcopy(cost)
             probe.normalize_()
-            ro = ctx.rollout(_controller(ctx.robot, probe, ctx.pre, hp_ctrl))
-            imitation.append(float(end_distance(ro, ctx.ds, ctx.pre, features).mean()))
+            controller = _controller(ctx.robot, probe, ctx.pre, hp_ctrl)
+            ro = ctx.rollout(controller)
+            imitation.append(float(end_distance(controller, ro.q[:, -1], obj.to(ro.q), ctx.ds).mean()))
             if r == rounds:  # keep_best: the last round's fit rolled out too, to be compared
                 break
             states = recorded_states(ro, ctx.ctrl.record_every, int(ctx.train.offending_states))

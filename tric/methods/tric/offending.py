@@ -80,15 +80,3 @@ def augment(steps: Steps, ds, pre, states: torch.Tensor, features, at: str = "ev
     return Steps(steps.y, steps.J, steps.dq, torch.cat([steps.y_noise, y[steps.demo]], 1),
                  torch.cat([steps.eps, eps[steps.demo, steps.t - 1]], 1), steps.demo, steps.t)
 
-
-def end_distance(ro, ds, pre, features) -> torch.Tensor:
-    """(N,) preprocessed task-space distance between where rollout ``ro`` ends on demonstration i's scene and that
-    demonstration's last state: the imitation error the restarts are chosen by (:func:`tric.runs.selection.imitation_error`),
-    here for the offending rounds (``train.offending_keep=best``)."""
-    from tric.core.scenes import batch, parse_scenes
-
-    q_end = ro.q[:, -1]
-    obj = batch(parse_scenes({"scenes": ds.scenes}), dtype=q_end.dtype).target_pose
-    y_end = pre.transform(features.features_batched(q_end, obj))
-    y_demo = pre.transform(ds.y[torch.arange(ds.N), ds.lengths].to(y_end))
-    return torch.linalg.vector_norm(y_end - y_demo, dim=-1)
