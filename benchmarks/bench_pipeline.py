@@ -12,8 +12,11 @@ Prints, as the median of ``--runs`` runs (a fresh cache directory for the data s
 * one learned-controller cycle for one scene                                 (target <= 3 ms, goal 1 ms)
 * the same for a batch of the 15 validation scenes (goal 2 ms) and the teacher's cycle for one scene;
   each cycle as the rollouts run it (replayed from a TorchScript trace, tric.core.cycle_trace) and
-  eagerly (``trace=False``) in the same run, as (t(150 cycles) - t(50 cycles)) / 100, with what
-  recording the trace costs once per rollout
+  eagerly (``trace=False``) in the same run, as (t(200 cycles) - t(100 cycles)) / 100, with what
+  recording the trace costs once per rollout (both rollouts at least ``tric.core.cycle_trace.MIN_STEPS``
+  cycles long, so both are traced; the audited cycles, every 100th, are in the difference), and the
+  99th percentile and the longest of the single cycles of a 200-cycle rollout (a 1 kHz loop has a
+  deadline per cycle)
 * pinocchio FK + the 7 landmark Jacobians of one configuration, in the same process (the reference)
 * ``python train.py`` from an empty cache to the printed table (``--end-to-end``) (target <= 90 s)
 * with ``--cycle-breakdown``: the controller cycle's pieces, each timed alone, with their ATen call counts
@@ -22,7 +25,8 @@ Prints, as the median of ``--runs`` runs (a fresh cache directory for the data s
 
 ``--json OUT`` writes the rows and, at the top level, ``cycle_s`` (median seconds of one
 learned-controller cycle, one scene, traced), ``cycle_batch15_s``, ``teacher_cycle_s``, each also
-as ``*_eager_s`` and with ``*_record_s`` (the recording's cost per rollout), and
+as ``*_eager_s``, with ``*_record_s`` (the recording's cost per rollout), ``*_p99_s`` and ``*_max_s``
+(single cycles of the traced rollout), and
 ``pin_fk_jac_s`` (pinocchio FK plus the 7 landmark Jacobians of one configuration; null without
 pinocchio).
 
@@ -115,18 +119,46 @@ def main():
 
     from tric.core.control import rollout
 
-    def per_cycle(meth, scenes, trace: bool, n=(50, 150)):
+    import tric.core.control as control_core
+    from tric.core.cycle_trace import MIN_STEPS
+
+    class CycleClock:
+        """Stands in for the rollout's progress bar, whose ``update`` runs at the start of every
+        cycle: the times between updates are the single cycles (the last one ends at ``close``)."""
+
+        def __init__(self):
+            self.stamps = []
+
+        def update(self, n=1):
+            self.stamps.append(time.perf_counter())
+
+        def close(self):
+            self.stamps.append(time.perf_counter())
+
+    def per_cycle(meth, scenes, trace: bool, n=(MIN_STEPS, MIN_STEPS + 100)):
         """One cycle's seconds: the median over runs of (t(n2 cycles) - t(n1 cycles)) / (n2 - n1), so
-        what a rollout pays once (the first kinematics, recording the trace) cancels; and the median
-        of that once-per-rollout cost, t(n1) - n1 * cycle."""
+        what a rollout pays once (the first kinematics, recording the trace) cancels; the median
+        of that once-per-rollout cost, t(n1) - n1 * cycle; and the single cycles of the runs' n2-cycle
+        rollouts (after the first 10), for their 99th percentile and maximum. Both lengths are at least
+        ``MIN_STEPS``, so a traced run records and replays its trace in both."""
+        assert n[0] >= MIN_STEPS, "a rollout shorter than MIN_STEPS cycles runs eagerly"
         sb = batch(scenes)
         tasks, merit, clearance = meth.tasks_for(sb, world), meth.merit_for(sb, world), world.clearance_fn(sb)
         q0 = home_posture().expand(len(scenes), -1).clone()
+        singles = []
 
         def run(steps):
-            t = time.perf_counter()
-            rollout(tasks, q0, robot, clearance, ControllerConfig(steps=steps), merit, trace=trace)
-            return time.perf_counter() - t
+            clock = CycleClock()
+            bar, control_core.bar = control_core.bar, lambda *a, **k: clock
+            try:
+                t = time.perf_counter()
+                rollout(tasks, q0, robot, clearance, ControllerConfig(steps=steps), merit, trace=trace)
+                t = time.perf_counter() - t
+            finally:
+                control_core.bar = bar
+            if steps == n[1]:
+                singles.extend(b - a for a, b in zip(clock.stamps[10:-1], clock.stamps[11:]))
+            return t
 
         run(2)  # warm up
         per, once = [], []
@@ -134,22 +166,27 @@ def main():
             t1, t2 = run(n[0]), run(n[1])
             per.append((t2 - t1) / (n[1] - n[0]))
             once.append(t1 - n[0] * per[-1])
-        return statistics.median(per), per, statistics.median(once)
+        singles.sort()
+        p99 = singles[min(len(singles) - 1, int(0.99 * len(singles)))]
+        return statistics.median(per), per, statistics.median(once), p99, singles[-1]
 
     top = {}
     for key, label, meth, scenes, target, goal in (
             ("cycle_s", "learned-controller cycle, 1 scene", method, val[:1], 3e-3, 1e-3),
             ("cycle_batch15_s", "learned-controller cycle, 15 scenes", method, val, 6e-3, 2e-3),
             ("teacher_cycle_s", "teacher cycle, 1 scene", TeacherMethod(robot), val[:1], 3e-3, 1e-3)):
-        te, per_e, once_e = per_cycle(meth, scenes, False)
-        t, per, once = per_cycle(meth, scenes, True)
+        te, per_e, once_e, _, _ = per_cycle(meth, scenes, False)
+        t, per, once, p99, worst = per_cycle(meth, scenes, True)
         rows.append((f"one {label}, eager", te, per_e, float("nan"), None))
         rows.append((f"one {label} (traced)", t, per, target, goal))
         base = key[:-2]  # e.g. cycle_batch15
         top[key], top[f"{base}_eager_s"] = t, te
         # what a rollout pays once beyond the eager one's: recording and checking the trace
         top[f"{base}_record_s"] = once - once_e
+        top[f"{base}_p99_s"], top[f"{base}_max_s"] = p99, worst
         rows.append(("  recording its trace, once per rollout", once - once_e, [], float("nan"), None))
+        rows.append(("  single traced cycles: 99th percentile", p99, [], float("nan"), None))
+        rows.append(("  single traced cycles: longest (an audit)", worst, [], float("nan"), None))
     top["pin_fk_jac_s"] = pin_fk_jac(robot, args.runs)
     if top["pin_fk_jac_s"] is not None:
         rows.append(("pinocchio FK + 7 landmark Jacobians, 1 q", top["pin_fk_jac_s"], [], float("nan"), None))
