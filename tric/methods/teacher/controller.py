@@ -61,7 +61,7 @@ import torch
 
 from tric.core.control import Plan, Task
 from tric.core.kinematics import Kinematics
-from tric.core.robot import axis_jacobian, frame_jacobians
+from tric.core.robot import axis_jacobian, frame_jacobians, matrix_times_jacobian, row_times_jacobian
 
 def home_posture(dtype=torch.float64, device="cpu", robot=None) -> torch.Tensor:
     """(dof,) the fixed start posture of every method: the robot description's ``home``
@@ -239,21 +239,21 @@ class Teacher:
         add(s, dz.sum(1) if jacobian else None, torch.zeros_like(s), torch.full_like(s, c.opposition))
         # zero level: phi at the fingertips -> 0
         near = 1.0 - phi_tip.clamp_min(0)
-        A_zero = torch.einsum("bkc,bkcn->bkn", gphi[:, tips], Jv[:, tips]) if jacobian else None
+        A_zero = row_times_jacobian(gphi[:, tips], Jv[:, tips]) if jacobian else None
         add(phi[:, tips], A_zero, torch.zeros_like(phi[:, tips]), (c.zero_level * near).unsqueeze(-1))
         if jacobian:  # the normal's change along the surface: d n / dq = (d n / d p) Jv
-            dn = torch.einsum("bkcd,bkdn->bkcn", self._normal_jacobian(p, scenes=scenes), Jv)
+            dn = matrix_times_jacobian(self._normal_jacobian(p, scenes=scenes), Jv)
         # tip alignment: <n, z_tip> -> -1
         y_al = (normal[:, tips] * zt).sum(-1)
-        A_al = (torch.einsum("bkc,bkcn->bkn", normal[:, tips], dz)
-                + torch.einsum("bkc,bkcn->bkn", zt, dn[:, tips])) if jacobian else None
+        A_al = (row_times_jacobian(normal[:, tips], dz)
+                + row_times_jacobian(zt, dn[:, tips])) if jacobian else None
         add(y_al, A_al, torch.full_like(y_al, -1.0), (c.tip_alignment * near).unsqueeze(-1))
         if self._nd:  # digit alignment: <n, z_digit> -> -1
             phi_fing = phi[:, digs].mean(-1)
             zd = R[:, digs, :, 2]
             y_dg = (normal[:, digs] * zd).sum(-1)
-            A_dg = (torch.einsum("bkc,bkcn->bkn", normal[:, digs], axis_jacobian(Jw[:, digs], zd))
-                    + torch.einsum("bkc,bkcn->bkn", zd, dn[:, digs])) if jacobian else None
+            A_dg = (row_times_jacobian(normal[:, digs], axis_jacobian(Jw[:, digs], zd))
+                    + row_times_jacobian(zd, dn[:, digs])) if jacobian else None
             w_dg = (c.digit_alignment * torch.sin(math.pi * phi_fing)).clamp_min(0).unsqueeze(-1)
             add(y_dg, A_dg, torch.full_like(y_dg, -1.0), w_dg)
         # axis alignment (cylinders): the palm's z (approach) and x (closing) directions across the axis
@@ -262,14 +262,14 @@ class Teacher:
             on = (ax.abs().sum(-1, keepdim=True) > 0).to(q.dtype)
             Rp = R[:, 0]
             y_ax = torch.stack([(ax * Rp[..., k]).sum(-1) for k in (2, 0)], 1)
-            A_ax = torch.stack([torch.einsum("bc,bcn->bn", ax, axis_jacobian(Jw[:, 0], Rp[..., k])) for k in (2, 0)],
+            A_ax = torch.stack([row_times_jacobian(ax, axis_jacobian(Jw[:, 0], Rp[..., k])) for k in (2, 0)],
                                1) if jacobian else None
             add(y_ax, A_ax, torch.zeros_like(y_ax), c.axis_alignment * on.expand_as(y_ax))
         if self.target_axis is not None and self.target_center is not None:
             # axis centring (cylinders): the palm at the middle of the cylinder's length
             ctr = self._per_row(self.target_center.to(q), q.shape[0])
             y_c = (ax * (p[:, 0] - ctr)).sum(-1, keepdim=True)
-            A_c = torch.einsum("bc,bcn->bn", ax, Jv[:, 0]).unsqueeze(1) if jacobian else None
+            A_c = row_times_jacobian(ax, Jv[:, 0]).unsqueeze(1) if jacobian else None
             add(y_c, A_c, torch.zeros_like(y_c), c.axis_centering * on)
         # posture: q -> home
         home = torch.tensor(self.robot.description.home if c.home is None else c.home, dtype=q.dtype,
