@@ -176,13 +176,24 @@ class LevelFK:
         self._rows: dict = {}  # batch size -> each level's parent rows in the flat (F * B) layout
 
     def _parent_rows(self, B: int, device) -> list:
-        """Per level, the rows ``parent * B + b`` of the flat (F * B, 4, 4) poses (None for the root level)."""
+        """Per level, the rows ``parent * B + b`` of the flat (F * B, 4, 4) poses: None for the root
+        level, a ``slice`` where they are one contiguous range (a level of one frame whose parent is
+        the level before it, as along an arm), else a long tensor. Made from Python integers, so a
+        traced cycle (:mod:`tric.core.cycle_trace`) holds them as constants."""
+        B = int(B)
         rows = self._rows.get(B)
         if rows is None:
-            with torch.inference_mode(False):  # normal tensors, like the other constants, even when first asked in a rollout
-                b = torch.arange(B, device=device)
-                rows = [None if par is None else (torch.tensor(par, dtype=torch.long, device=device).unsqueeze(1) * B
-                                                  + b).reshape(-1) for _, _, par in self.levels]
+            rows = []
+            for _, _, par in self.levels:
+                if par is None:
+                    rows.append(None)
+                    continue
+                flat = [p * B + b for p in par for b in range(B)]
+                if flat == list(range(flat[0], flat[0] + len(flat))):
+                    rows.append(slice(flat[0], flat[0] + len(flat)))
+                else:
+                    with torch.inference_mode(False):  # a normal tensor, like the other constants
+                        rows.append(torch.tensor(flat, dtype=torch.long, device=device))
             self._rows[B] = rows
         return rows
 
@@ -208,7 +219,8 @@ class LevelFK:
         for (start, stop, _), rows in zip(self.levels, self._parent_rows(B, q.device)):
             if rows is None:
                 W[start * B:stop * B] = local[start * B:stop * B]
-            else:
-                torch.bmm(W.index_select(0, rows), local[start * B:stop * B], out=W[start * B:stop * B])
+            else:  # the parents' poses: a view of W's rows where contiguous, else gathered (the same numbers)
+                parents = W[rows] if isinstance(rows, slice) else W.index_select(0, rows)
+                torch.bmm(parents, local[start * B:stop * B], out=W[start * B:stop * B])
         W = W.view(F, B, 4, 4)
         return W if self.identity_order else W.index_select(0, self.inverse)
