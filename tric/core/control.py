@@ -201,9 +201,10 @@ def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=N
     return dq
 
 
-def _check_factorised(info: torch.Tensor) -> None:
-    """One clear error where the step's normal equations could not be factorised (``info`` of ``cholesky_ex``)."""
-    if bool(info.any()):  # H is damping * I + PSD terms: only non-finite input gets here
+def _check_factorised(info: torch.Tensor | bool) -> None:
+    """One clear error where the step's normal equations could not be factorised (``info`` of
+    ``cholesky_ex``, or whether any of it is nonzero)."""
+    if bool(info if isinstance(info, bool) else info.any()):  # H is damping * I + PSD terms: only non-finite input
         raise FloatingPointError("controller step: the normal equations are not positive definite (non-finite task?)")
 
 
@@ -336,6 +337,20 @@ def rollout(tasks_fn: Callable, q0: torch.Tensor, robot, clearance: ClearanceFn 
                    torch.stack(acted, 1))
 
 
+class CycleChecks(NamedTuple):
+    """What the safety layer reads of a cycle, computed with the cycle (so a traced cycle replays it too).
+
+    All from the cycle's kinematics ``kin`` at ``q``, the step ``dq`` and the candidate ``new`` at
+    ``clamp(q + dq)``; one ``flags.tolist()`` per cycle reads both branch conditions at once.
+    """
+
+    flags: torch.Tensor      # (2,) bool: any scene's candidate below its clearance floor; any step not factorised
+    d_new: torch.Tensor      # (B,) the candidate's minimum clearance (+inf without a clearance)
+    bad: torch.Tensor        # (B,) bool: below the floor min(minimum clearance at q, 0) (backtracked)
+    clamped: torch.Tensor    # (B,) bool: the clamp into the limits acts on q + dq, or bad
+    margin: torch.Tensor     # (B,) limit_margin of the candidate
+
+
 class _CycleConsts(NamedTuple):
     """What every cycle of one rollout shares: the method, the batch's limits and margins."""
 
@@ -355,10 +370,10 @@ def _advance(kin: Kinematics, step: int, c: _CycleConsts):
     """A cycle up to the safety check: the method's tasks at ``kin``, the step, the merit's
     fraction, and the candidate's kinematics with its distances.
 
-    Returns ``(dq, info, new)``: the step taken (B, n) before the clamp, ``cholesky_ex``'s
-    ``info`` (B,) and the :class:`Kinematics` of ``clamp(q + dq)`` (with its clearance when the
-    rollout has one). Nothing here branches on tensor values, so :mod:`tric.core.cycle_trace` can
-    record it once per rollout.
+    Returns ``(dq, checks, new)``: the step taken (B, n) before the clamp, the :class:`CycleChecks`
+    of the safety layer (from ``cholesky_ex``'s ``info`` and the clearances) and the
+    :class:`Kinematics` of ``clamp(q + dq)`` (with its clearance when the rollout has one). Nothing
+    here branches on tensor values, so :mod:`tric.core.cycle_trace` can record it once per rollout.
     """
     q = kin.q
     B, n = q.shape
@@ -382,7 +397,24 @@ def _advance(kin: Kinematics, step: int, c: _CycleConsts):
         new = robot.kinematics(torch.clamp(q + dq, c.lower, c.upper))
     if c.clearance is not None:
         new = new.with_clearance(c.clearance(new, None, True))
-    return dq, info, new
+    return dq, _checks(kin, dq, info, new, c), new
+
+
+def _checks(kin: Kinematics, dq: torch.Tensor, info: torch.Tensor, new: Kinematics, c: _CycleConsts) -> CycleChecks:
+    """:class:`CycleChecks` of a cycle. The floor is the minimum clearance at ``q``, which is the
+    rollout's current minimum clearance: each cycle's kinematics carry the distances it was admitted with."""
+    raw = kin.q + dq
+    clamped = ((raw < c.lower) | (raw > c.upper)).any(-1)  # the safety layer's clamp acts on these rows
+    if c.clearance is None:
+        d_new = torch.full_like(clamped, float("inf"), dtype=dq.dtype)
+        bad = torch.zeros_like(clamped)
+    else:
+        floor = kin.clearance.d.amin(-1).clamp(max=0.0)
+        d_new = new.clearance.d.amin(-1)
+        bad = d_new < floor
+        clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step
+    flags = torch.stack([bad.any(), info.ne(0).any()])
+    return CycleChecks(flags, d_new, bad, clamped, limit_margin(new.q, c.lower, c.upper))
 
 
 @torch.inference_mode()  # no autograd bookkeeping on the cycle's ~1,400 operator calls (nothing here needs autograd)
@@ -430,17 +462,15 @@ def _loop(kin: Kinematics, d_now: torch.Tensor, advance, c: _CycleConsts, alphas
     try:
         for step in range(cfg.steps):
             cycles.update()
-            dq, info, new = _advance(kin, step, c) if advance is None else advance(kin, step)
-            _check_factorised(info)
-            raw = q + dq
-            clamped = ((raw < lower) | (raw > upper)).any(-1)  # the safety layer's clamp acts on these rows
+            dq, ck, new = _advance(kin, step, c) if advance is None else advance(kin, step)
+            any_bad, not_factorised = ck.flags.tolist()  # the cycle's one synchronisation
+            _check_factorised(not_factorised)
+            clamped, margin = ck.clamped, ck.margin
             frac = ones
             if clearance is not None:
-                floor = d_now.clamp(max=0.0)
-                d_new = new.clearance.d.amin(-1)
-                bad = d_new < floor
-                clamped = clamped | bad  # cut by the backtracking or replaced by the priors' step
-                if bool(bad.any()):
+                d_new, bad = ck.d_new, ck.bad
+                if any_bad:
+                    floor = d_now.clamp(max=0.0)
                     idx = rows[bad]
                     q_fix, f_fix = _backtrack(q[idx], dq[idx], idx, floor[idx], alphas, clearance, lower, upper, robot)
                     stuck = f_fix == 0
@@ -458,11 +488,12 @@ def _loop(kin: Kinematics, d_now: torch.Tensor, advance, c: _CycleConsts, alphas
                     fix = robot.kinematics(q_fix)
                     new = new.replace_rows(idx, fix.with_clearance(clearance(fix, idx, True)))
                     d_new = new.clearance.d.amin(-1)
+                    margin = limit_margin(new.q, lower, upper)
                 d_now = d_new
             kin, q = new, new.q
             qs.append(q)
             dmins.append(d_now)
-            lms.append(limit_margin(q, lower, upper))
+            lms.append(margin)
             fracs.append(frac)
             acted.append(clamped)
     finally:

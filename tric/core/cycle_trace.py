@@ -85,8 +85,9 @@ def _equal(a, b) -> bool:
     return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
 
 
-def _outputs(dq, info, new) -> tuple:
-    return (dq, info) + tuple(x for x in _flat(new) if x is not None)
+def _outputs(dq, checks, new) -> tuple:
+    """The cycle's tensors in a fixed order: the step, the safety layer's checks, the new kinematics."""
+    return (dq,) + tuple(checks) + tuple(x for x in _flat(new) if x is not None)
 
 
 def enabled() -> bool:
@@ -106,11 +107,12 @@ def _kinematics(full, kind) -> Kinematics:
 
 
 class _Traced:
-    """``advance(kin, step) -> (dq, info, new)`` replayed from a recording made at ``kin``;
+    """``advance(kin, step) -> (dq, checks, new)`` replayed from a recording made at ``kin``;
     ``eager(kin, step)`` is the cycle it replays, run beside it on the :func:`audited` cycles."""
 
-    def __init__(self, graph, pattern_in, pattern_out, kind, first, eager):
+    def __init__(self, graph, pattern_in, pattern_out, kind, checks, first, eager):
         self.graph, self.pattern_in, self.pattern_out, self.kind = graph, pattern_in, pattern_out, kind
+        self.checks = checks  # the checks' tuple type (tric.core.control.CycleChecks)
         self._first = first  # the recorded cycle's own (eager) results: cycle 0 needs no replay
         self.eager = eager
 
@@ -130,15 +132,16 @@ class _Traced:
                 out = self.graph(*(x for x in full if x is not None))
         if audited(step) and not _equal(out, _outputs(*self.eager(kin, step))):
             raise TraceMismatch(f"traced control cycle {step} differs from the eager cycle")
-        dq, info, *rest = out
-        it = iter(rest)
-        return dq, info, _kinematics([next(it) if p else None for p in self.pattern_out], self.kind)
+        dq, *rest = out
+        n = len(self.checks._fields)
+        it = iter(rest[n:])
+        return dq, self.checks(*rest[:n]), _kinematics([next(it) if p else None for p in self.pattern_out], self.kind)
 
 
 def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | None:
     """``advance(kin, step, consts)`` recorded at the rollout's first kinematics ``kin``.
 
-    Returns a callable ``(kin, step) -> (dq, info, new)``, or None (the caller runs the eager
+    Returns a callable ``(kin, step) -> (dq, checks, new)``, or None (the caller runs the eager
     cycle) when ``TRIC_TRACE=0``, for rollouts of fewer than :data:`MIN_STEPS` cycles, when
     recording fails, or when the replay differs from the eager cycle it was recorded from.
     """
@@ -152,9 +155,10 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
 
     def cycle(*xs):
         it = iter(xs)
-        dq, info, new = advance(_kinematics([next(it) if p else None for p in pattern_in], kind), 0, consts)
+        dq, checks, new = advance(_kinematics([next(it) if p else None for p in pattern_in], kind), 0, consts)
         seen["pattern"] = tuple(x is not None for x in _flat(new))
-        seen["eager"] = _outputs(dq, info, new)
+        seen["checks"] = type(checks)
+        seen["eager"] = _outputs(dq, checks, new)
         return seen["eager"]
 
     try:
@@ -177,4 +181,5 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
         warnings.warn("control cycle not traced: its replay differs from the eager cycle; running it eagerly",
                       RuntimeWarning)
         return None
-    return _Traced(graph, pattern_in, seen["pattern"], kind, eager, lambda k, step: advance(k, step, consts))
+    return _Traced(graph, pattern_in, seen["pattern"], kind, seen["checks"], eager,
+                   lambda k, step: advance(k, step, consts))
