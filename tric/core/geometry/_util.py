@@ -40,8 +40,9 @@ def _cross(u, v):
 
 
 def _xyz(v):
-    """The three components of a (3, ...) tensor (views)."""
-    return v[0], v[1], v[2]
+    """The three components of a (3, ...) tensor (views; one ``unbind``, not three ``select``s)."""
+    x, y, z = v.unbind(0)
+    return x, y, z
 
 
 def _sqrt_safe(sq: torch.Tensor) -> torch.Tensor:
