@@ -525,3 +525,22 @@ def test_level_fk_equals_the_library_fk(robot, random_q):
     kin = robot.kinematics(q)
     kin.T[:, :, :3, 3].sum().backward()
     assert q.grad is not None and bool(torch.isfinite(q.grad).all())
+
+
+def test_jacobian_products_give_einsums_numbers():
+    """``row_times_jacobian`` and ``matrix_times_jacobian`` (the teacher's task Jacobians) compute
+    what the einsums they replace computed, to the last bit (the control cycle's rollouts must not
+    move; the frame Jacobians themselves are checked against finite differences in test_teacher.py)."""
+    from tric.core.robot import matrix_times_jacobian, row_times_jacobian
+
+    g = torch.Generator().manual_seed(3)
+    for dtype in (torch.float64, torch.float32):
+        for B in (1, 8, 120):
+            a = torch.randn(B, 3, 3, generator=g, dtype=torch.float64).to(dtype)
+            J = torch.randn(B, 3, 3, 14, generator=g, dtype=torch.float64).to(dtype)
+            assert torch.equal(row_times_jacobian(a, J), torch.einsum("bkc,bkcn->bkn", a, J))
+            assert torch.equal(row_times_jacobian(a[:, 0], J[:, 0]), torch.einsum("bc,bcn->bn", a[:, 0], J[:, 0]))
+            M = torch.randn(B, 7, 3, 3, generator=g, dtype=torch.float64).to(dtype)
+            Jv = torch.randn(B, 7, 3, 14, generator=g, dtype=torch.float64).to(dtype)
+            assert torch.equal(matrix_times_jacobian(M, Jv), torch.einsum("bkcd,bkdn->bkcn", M, Jv))
+
