@@ -179,16 +179,23 @@ class Teacher:
         return sdf.reshape(B, A, k).transpose(0, 1).reshape(A * B, k), \
             grad.reshape(B, A, k, 3).transpose(0, 1).reshape(A * B, k, 3)
 
-    def _normal_jacobian(self, p: torch.Tensor, h: float = 1e-5, scenes: int | None = None) -> torch.Tensor:
-        """(B, k, 3, 3) d n / d p of the target's unit normal at points ``p`` (B, k, 3).
+    @staticmethod
+    def _difference_points(p: torch.Tensor, h: float) -> torch.Tensor:
+        """(B, 6 k, 3): the points ``p`` (B, k, 3) moved by +h and -h along each axis, for
+        :meth:`_normal_jacobian`."""
+        B, k, _ = p.shape
+        e = h * torch.eye(3, dtype=p.dtype, device=p.device)
+        return torch.cat([p.unsqueeze(2) + e, p.unsqueeze(2) - e], 2).reshape(B, k * 6, 3)
+
+    @staticmethod
+    def _normal_jacobian(g: torch.Tensor, h: float) -> torch.Tensor:
+        """(B, k, 3, 3) d n / d p of the target's unit normal at k points, from the target's
+        gradients ``g`` (B, 6 k, 3) at their :meth:`_difference_points`.
 
         Central differences of the primitives' analytic normals (the surface curvature: zero on
         flat faces, ``(I - n n^T) / r`` on a sphere of radius r).
         """
-        B, k, _ = p.shape
-        e = h * torch.eye(3, dtype=p.dtype, device=p.device)
-        pts = torch.cat([p.unsqueeze(2) + e, p.unsqueeze(2) - e], 2).reshape(B, k * 6, 3)
-        _, g = self._target_sdf(pts, B if scenes is None else scenes)
+        B, k = g.shape[0], g.shape[1] // 6
         n = g / torch.linalg.vector_norm(g, dim=-1, keepdim=True).clamp_min(1e-12)
         n = n.reshape(B, k, 2, 3, 3)  # (B, k, +/-, d, c)
         return ((n[:, :, 0] - n[:, :, 1]) / (2.0 * h)).transpose(-1, -2)  # (B, k, c, d)
@@ -217,7 +224,13 @@ class Teacher:
         else:
             Tl = T[self._frames].transpose(0, 1)
             p, R, Jv, Jw = Tl[..., :3, 3], Tl[..., :3, :3], None, None
-        sdf, grad = self._target_sdf(p, scenes)
+        if jacobian:  # the target at the landmarks and at their difference points, in one evaluation
+            k, h = p.shape[1], 1e-5
+            sdf, grad = self._target_sdf(torch.cat([p, self._difference_points(p, h)], 1), scenes)
+            dndp = self._normal_jacobian(grad[:, k:], h)
+            sdf, grad = sdf[:, :k], grad[:, :k]
+        else:
+            sdf, grad = self._target_sdf(p, scenes)
         phi, dphi = potential(sdf, c.scale)
         gphi = dphi.unsqueeze(-1) * grad  # (B, 7, 3)
         normal = grad / torch.linalg.vector_norm(grad, dim=-1, keepdim=True).clamp_min(1e-12)
@@ -242,7 +255,7 @@ class Teacher:
         A_zero = row_times_jacobian(gphi[:, tips], Jv[:, tips]) if jacobian else None
         add(phi[:, tips], A_zero, torch.zeros_like(phi[:, tips]), (c.zero_level * near).unsqueeze(-1))
         if jacobian:  # the normal's change along the surface: d n / dq = (d n / d p) Jv
-            dn = matrix_times_jacobian(self._normal_jacobian(p, scenes=scenes), Jv)
+            dn = matrix_times_jacobian(dndp, Jv)
         # tip alignment: <n, z_tip> -> -1
         y_al = (normal[:, tips] * zt).sum(-1)
         A_al = (row_times_jacobian(normal[:, tips], dz)
