@@ -183,3 +183,24 @@ def test_a_non_finite_task_is_the_controller_cores_error_not_a_trace_warning(env
         errors.append(str(e.value))
     assert recorded and recorded[0] is not None
     assert errors[0] == errors[1] and "not positive definite" in errors[0]
+
+
+def test_the_recorded_shapes_are_constants_and_a_replay_of_other_shapes_is_refused(env, recorded):
+    """The shape arithmetic a trace records (``aten::size``, ``NumToTensor``, ``Int``) is folded
+    into constants (``_fix_shapes``), so the replay checks that its inputs have the recorded shapes."""
+    from tric.core.control import _start
+
+    robot, world, ctrl, method = env
+    meth = method("teacher", robot)
+    cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
+    _roll(meth, load_scene_set("validation")[:1], world, cfg, True)
+    traced = recorded[0]
+    assert traced is not None
+    kinds = {n.kind() for n in traced.graph.graph.nodes()}
+    assert not kinds & {"aten::size", "aten::Int", "prim::NumToTensor"}, kinds
+    scenes = load_scene_set("validation")[:2]
+    sb = batch(scenes)
+    q0 = home_posture().expand(2, -1).clone()
+    kin2 = _start(meth.tasks_for(sb, world), q0, robot, world.clearance_fn(sb), cfg, meth.merit_for(sb, world))[0]
+    with pytest.raises(ValueError, match="shapes changed"):
+        traced(kin2, 2)

@@ -29,7 +29,8 @@ What a trace cannot see, and how each is handled:
   the other way by an audited cycle; between audits it is not, which is why ``traceable`` stays
   a method's own declaration.
 * Constants (the scene batch, a cost's weights) are baked into the recording, which is why it is
-  made per rollout and never kept.
+  made per rollout and never kept. So are the shapes (:func:`_fix_shapes`): a rollout's tensors
+  keep theirs, and a replay is given inputs of the recorded shapes only.
 
 Recording costs about 0.1 s per rollout on this project's 2-core machine and saves about 1 ms
 per cycle for one scene (``benchmarks/bench_pipeline.py``, BENCHMARKS.md), so rollouts shorter
@@ -47,6 +48,28 @@ from typing import Callable
 import torch
 
 from tric.core.kinematics import Clearance, Kinematics
+
+
+def _fix_shapes(graph) -> None:
+    """Each ``aten::size`` of ``graph`` replaced by the size the trace recorded, so that constant
+    propagation folds the shape arithmetic a trace records on them (``size``, ``NumToTensor``,
+    0-dimensional products, ``Int``, the shape lists of ``reshape`` and ``view``) into constants."""
+    for node in list(graph.nodes()):
+        if node.kind() != "aten::size":
+            continue
+        args = list(node.inputs())
+        sizes = args[0].type().sizes() if isinstance(args[0].type(), torch._C.TensorType) else None
+        if sizes is None or any(s is None for s in sizes):
+            continue
+        if len(args) == 1:
+            value = [int(s) for s in sizes]
+        else:
+            dim = args[1].toIValue()
+            if not isinstance(dim, int):
+                continue
+            value = int(sizes[dim])
+        with graph.insert_point_guard(node):
+            node.output().replaceAllUsesWith(graph.insertConstant(value))
 
 
 _PASSES = ("_jit_pass_cse", "_jit_pass_constant_propagation", "_jit_pass_dce")
@@ -123,8 +146,8 @@ class _Traced:
 
     def __call__(self, kin: Kinematics, step: int):
         full = _flat(kin)
-        if tuple(x is not None for x in full) != self.pattern_in:
-            raise ValueError("traced control cycle: the kinematics' fields changed during the rollout")
+        if tuple(None if x is None else x.shape for x in full) != self.pattern_in:
+            raise ValueError("traced control cycle: the kinematics' fields or their shapes changed during the rollout")
         if self._first is not None:
             out, self._first = self._first, None
         else:
@@ -149,13 +172,13 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
         return None
     kind = None if kin.clearance is None else kin.clearance.kind
     full = _flat(kin)
-    pattern_in = tuple(x is not None for x in full)
+    pattern_in = tuple(None if x is None else x.shape for x in full)  # the fields present, and their shapes
     args = tuple(x for x in full if x is not None)
     seen: dict = {}
 
     def cycle(*xs):
         it = iter(xs)
-        dq, checks, new = advance(_kinematics([next(it) if p else None for p in pattern_in], kind), 0, consts)
+        dq, checks, new = advance(_kinematics([None if p is None else next(it) for p in pattern_in], kind), 0, consts)
         seen["pattern"] = tuple(x is not None for x in _flat(new))
         seen["checks"] = type(checks)
         seen["eager"] = _outputs(dq, checks, new)
@@ -167,6 +190,7 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
             warnings.simplefilter("ignore", torch.jit.TracerWarning)
             warnings.filterwarnings("ignore", message=r".*torch\.jit\.trace. is deprecated", category=DeprecationWarning)
             graph = torch.jit.trace(cycle, args, check_trace=False)
+        _fix_shapes(graph.graph)
         for name in _PASSES:  # before the first call: the executor plans the graph then
             pass_ = getattr(torch._C, name, None)
             if pass_ is not None:
