@@ -154,6 +154,9 @@ class Teacher:
     cfg : TeacherConfig
     """
 
+    normal_step = 1e-5
+    """The central differences' step (m) of :meth:`_normal_jacobian`."""
+
     def __init__(self, robot, target_sdf, cfg: TeacherConfig = TeacherConfig(), posture_target=None,
                  target_axis=None, target_center=None):
         self.robot = robot
@@ -225,7 +228,7 @@ class Teacher:
             Tl = T[self._frames].transpose(0, 1)
             p, R, Jv, Jw = Tl[..., :3, 3], Tl[..., :3, :3], None, None
         if jacobian:  # the target at the landmarks and at their difference points, in one evaluation
-            k, h = p.shape[1], 1e-5
+            k, h = p.shape[1], self.normal_step
             sdf, grad = self._target_sdf(torch.cat([p, self._difference_points(p, h)], 1), scenes)
             dndp = self._normal_jacobian(grad[:, k:], h)
             sdf, grad = sdf[:, :k], grad[:, :k]
