@@ -39,7 +39,7 @@ import torch
 
 from tric.core.fileio import atomic_torch_save
 from tric.core.kinematics import Kinematics
-from tric.core.robot import CompiledKernel, Robot, chain_fk, compile_requested
+from tric.core.robot import CompiledKernel, Robot, chain_fk, chain_to_actuated, compile_requested, row_times_jacobian
 from tric.core.treefk import TreeFK
 
 COORDS = ("x", "y", "z", "n")
@@ -396,12 +396,11 @@ class TaskFeatures:
         u = (u.reshape(B, 1, L * nj, 3) @ R).reshape(B, L * L, nj, 3)  # rows (R_b^T u_aj)^T, pair grid b * L + a
         dx = u.index_select(1, pidx) * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
         P = dx.shape[1]
-        # to the actuated joints: one (B P 3, nj) @ (nj, 14) product
-        dx = torch.mm(dx.transpose(2, 3).reshape(-1, nj), robot.coupling(T.dtype, T.device)).view(B * P, 3, -1)
+        dx = chain_to_actuated(dx, robot.coupling(T.dtype, T.device))  # (B, P, 3, 14)
         n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
         # d n = (x / n) . d x, per pair: one batch of (1 x 3) @ (3 x 14) products
-        dn = torch.bmm((x / n.clamp_min(1e-12)).reshape(B * P, 1, 3), dx)  # (B P, 1, 14)
-        J = torch.cat([dx.view(B, P, 3, -1).transpose(1, 2), dn.view(B, 1, P, -1)], dim=1).reshape(B, 4 * P, -1)
+        dn = row_times_jacobian(x / n.clamp_min(1e-12), dx)  # (B, P, 14)
+        J = torch.cat([dx.transpose(1, 2), dn.unsqueeze(1)], dim=1).reshape(B, 4 * P, -1)
         y = torch.cat([x, n], dim=-1).transpose(1, 2).reshape(B, -1)
         if self.joints:  # d q / d q = I
             J = torch.cat([J, torch.eye(J.shape[-1], dtype=J.dtype, device=J.device).expand(B, -1, -1)], dim=1)

@@ -575,11 +575,14 @@ def frame_jacobians(robot, T: torch.Tensor, names, axes=None):
         pri = robot.prismatic_mask(T.dtype, T.device).view(1, 1, -1, 1)
         v = torch.where(pri, zb.expand_as(lever) * m, v)
         w = torch.where(pri, torch.zeros_like(w), w)
-    # to the actuated joints: one (B L 3, nj) @ (nj, n) product each (the numbers of einsum "bljc,jk->blck")
-    B, L, nj, _ = v.shape
-    Jv = torch.mm(v.transpose(2, 3).reshape(-1, nj), E).view(B, L, 3, -1)
-    Jw = torch.mm(w.expand_as(v).transpose(2, 3).reshape(-1, nj), E).view(B, L, 3, -1)
-    return p, R, Jv, Jw
+    return p, R, chain_to_actuated(v, E), chain_to_actuated(w.expand_as(v), E)
+
+
+def chain_to_actuated(v: torch.Tensor, E: torch.Tensor) -> torch.Tensor:
+    """Per-chain-joint columns to actuated joints: (..., nj, c) and the coupling ``E`` (nj, n) ->
+    (..., c, n), as one (... c, nj) @ (nj, n) product (the numbers of einsum ``"...jc,jk->...ck"``)."""
+    nj, c = v.shape[-2:]
+    return torch.mm(v.transpose(-1, -2).reshape(-1, nj), E).view(*v.shape[:-2], c, E.shape[1])
 
 
 def row_times_jacobian(a: torch.Tensor, J: torch.Tensor) -> torch.Tensor:
