@@ -19,7 +19,8 @@ Prints, as the median of ``--runs`` runs (a fresh cache directory for the data s
   deadline per cycle)
 * pinocchio FK + the 7 landmark Jacobians of one configuration, in the same process (the reference)
 * ``python train.py`` from an empty cache to the printed table (``--end-to-end``) (target <= 90 s)
-* with ``--cycle-breakdown``: the controller cycle's pieces, each timed alone, with their ATen call counts
+* with ``--cycle-breakdown``: the controller cycle's pieces, each timed alone, with their ATen call counts,
+  and the learned and the teacher's traced cycles alone with their graphs' ATen operators
 * with ``--cycle-only``: only the cycle rows, with the trained checkpoint ``tests/data/cycle_tric.pt``
   (the default TRIC model) instead of a cost trained in the run
 
@@ -269,7 +270,7 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
 
     from tric.core.control import ControllerConfig, Plan, _advance, _start, prior_model, rollout, solve_step
     from tric.core.cycle_trace import MIN_STEPS, traced_advance
-    from tric.methods.teacher.controller import home_posture
+    from tric.methods.teacher.controller import TeacherMethod, home_posture
 
     cfg = ControllerConfig()
     q0 = home_posture().unsqueeze(0)
@@ -312,10 +313,16 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
             rollout(tasks, q0, robot, clearance, ControllerConfig(steps=10), merit)
         ops = sum(e.count for e in prof.key_averages() if e.key.startswith("aten::"))
         out.append(("whole cycle (10-cycle rollout / 10)", float("nan"), ops // 10))
-        # the same cycle up to the safety check, as a traced rollout replays it (tric.core.cycle_trace)
-        kin0, _, consts, _ = _start(tasks, q0, robot, clearance, ControllerConfig(steps=MIN_STEPS), merit)
-        traced = traced_advance(_advance, kin0, consts)
-        if traced is not None:
+        # the same cycle up to the safety check, as a traced rollout replays it (tric.core.cycle_trace), and the teacher's
+        teacher = TeacherMethod(robot)
+        for name, tasks_fn, merit_fn in (
+                ("traced cycle to the safety check (graph's ATen operators)", tasks, merit),
+                ("the teacher's traced cycle (graph's ATen operators)", teacher.tasks_for(sb, world),
+                 teacher.merit_for(sb, world))):
+            kin0, _, consts, _ = _start(tasks_fn, q0, robot, clearance, ControllerConfig(steps=MIN_STEPS), merit_fn)
+            traced = traced_advance(_advance, kin0, consts)
+            if traced is None:
+                continue
             traced(kin0, 0)  # the recorded cycle itself
             times = []
             for _ in range(runs):
@@ -323,8 +330,7 @@ def cycle_breakdown(robot, world, method, sb, tasks, merit, clearance, runs: int
                 for _ in range(200):
                     traced(kin0, 2)  # a cycle that is not audited
                 times.append((time.perf_counter() - t) / 200 * 1e3)
-            out.append(("traced cycle to the safety check (graph's ATen operators)", statistics.median(times),
-                        traced.operators))
+            out.append((name, statistics.median(times), traced.operators))
     return out
 
 

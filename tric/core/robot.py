@@ -589,7 +589,7 @@ def row_times_jacobian(a: torch.Tensor, J: torch.Tensor) -> torch.Tensor:
     """``sum_c a[..., c] J[..., c, n]``: (..., c) and (..., c, n) -> (..., n), as one ``bmm``.
 
     The numbers ``torch.einsum("...c,...cn->...n", a, J)`` gives (the same batched product), without
-    einsum's equation parsing and operand permutations: 5-8 us less per call in the control cycle.
+    einsum's equation parsing and operand permutations.
     """
     c, n = J.shape[-2], J.shape[-1]
     return torch.bmm(a.reshape(-1, 1, c), J.reshape(-1, c, n)).view(*a.shape[:-1], n)
