@@ -204,3 +204,48 @@ def test_the_recorded_shapes_are_constants_and_a_replay_of_other_shapes_is_refus
     kin2 = _start(meth.tasks_for(sb, world), q0, robot, world.clearance_fn(sb), cfg, meth.merit_for(sb, world))[0]
     with pytest.raises(ValueError, match="shapes changed"):
         traced(kin2, 2)
+
+
+def test_recordings_in_two_threads_keep_the_tracers_warnings_silenced(env, monkeypatch):
+    """The restarts' rollouts record in threads (train.workers). ``warnings.catch_warnings`` swaps the process's
+    filters, so a recording that ended first restored the filters under the other's trace and its TracerWarnings
+    came through (seen in ``python train.py``'s output). The recordings are made one at a time; here the first
+    thread's trace ends while the second's is under way, which let the second's warning through before."""
+    import threading
+    import time
+
+    robot, world, ctrl, method = env
+    real = torch.jit.trace
+    order = []
+
+    def slow_trace(*a, **k):  # a long trace that warns at its end, as a real one warns on its way
+        order.append(threading.current_thread().name)
+        time.sleep(0.1 if len(order) == 1 else 0.8)  # the second warns after the first ended
+        warnings.warn("a shape check frozen by the trace", torch.jit.TracerWarning)
+        return real(*a, **k)
+
+    monkeypatch.setattr(torch.jit, "trace", slow_trace)
+    meth = method("teacher", robot)
+    scenes = load_scene_set("validation")[:1]
+    cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
+    errors = []
+
+    def run():
+        try:
+            _roll(meth, scenes, world, cfg, True)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the main thread
+            errors.append(exc)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        first = threading.Thread(target=run, name="first")
+        second = threading.Thread(target=run, name="second")
+        first.start()
+        time.sleep(0.05)  # the second starts while the first is recording
+        second.start()
+        first.join()
+        second.join()
+    assert not errors, errors
+    assert len(order) == 2  # both recorded
+    leaked = [str(w.message) for w in caught if issubclass(w.category, torch.jit.TracerWarning)]
+    assert leaked == []

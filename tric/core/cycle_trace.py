@@ -42,6 +42,7 @@ trace, recording fails and the rollouts run eagerly, with the same numbers.
 from __future__ import annotations
 
 import os
+import threading
 import warnings
 from typing import Callable
 
@@ -80,6 +81,9 @@ executor's own optimisations (off) and inductor would."""
 
 MIN_STEPS = 100
 """Rollouts of fewer cycles run eagerly: recording would cost more than it saves."""
+
+_RECORDING = threading.Lock()
+"""Held while a cycle is recorded (:func:`traced_advance`): ``warnings.catch_warnings`` is not thread-safe."""
 
 
 class TraceMismatch(RuntimeError):
@@ -185,7 +189,9 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
         return seen["eager"]
 
     try:
-        with warnings.catch_warnings():
+        # one recording at a time: catch_warnings swaps the process's filters, so two threads' recordings
+        # (train.workers) would restore each other's and let the tracer's warnings through
+        with _RECORDING, warnings.catch_warnings():
             # the shape checks on the way (``x.shape == (4, 4)``, ``len(pairs)``) hold for the whole rollout
             warnings.simplefilter("ignore", torch.jit.TracerWarning)
             warnings.filterwarnings("ignore", message=r".*torch\.jit\.trace. is deprecated", category=DeprecationWarning)
