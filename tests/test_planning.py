@@ -200,6 +200,12 @@ def test_planner_none_reproduces_todays_rollout(robot, world):
         planner_config(OmegaConf.create({"planner": {"name": "ompl", "algorithm": "Dijkstra"}}))
     with pytest.raises(ConfigError, match="unknown planner setting"):
         planner_config(OmegaConf.create({"planner": {"name": "ompl", "speed": 3}}))
+    # a setting of planner=ompl's given to a planner that does not read it (+planner.descent_steps=50 was accepted)
+    with pytest.raises(ConfigError, match=r"planner=starts does not read planner\.descent_steps"):
+        planner_config(OmegaConf.create({"planner": {"name": "starts", "starts": 4, "descent_steps": 50}}))
+    with pytest.raises(ConfigError, match=r"planner=none does not read planner\.starts"):
+        planner_config(OmegaConf.create({"planner": {"name": "none", "starts": 4}}))
+    assert planner_config(OmegaConf.create({"planner": {"name": "starts", "starts": 4}})).starts == 4
 
 
 def test_evaluate_config_defaults_to_no_planner():
@@ -258,3 +264,19 @@ def test_palm_positions_match_the_reference_fk(robot):
     q = robot.lower + torch.rand(64, robot.dof, generator=g, dtype=torch.float64) * (robot.upper - robot.lower)
     ref = robot.link_poses(q, [robot.description.palm])[:, 0, :3, 3]
     assert torch.allclose(palm_positions(robot, q), ref, atol=1e-12, rtol=0)
+
+
+def test_every_shipped_planner_config_reads_all_its_keys():
+    """conf/planner/*.yaml and the experiments that pick a planner parse (planner.READ names every key they set)."""
+    import yaml
+    from hydra import compose, initialize_config_dir
+
+    from tric.core.paths import conf_dir
+    from tric.runs.settings import planner_config
+
+    for f in sorted((conf_dir() / "planner").glob("*.yaml")):
+        assert planner_config(yaml.safe_load(f.read_text())).name == f.stem
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        for f in sorted((conf_dir() / "experiment").glob("*.yaml")):
+            cfg = compose("config", overrides=[f"experiment={f.stem}"])
+            planner_config(cfg.get("planner"))

@@ -1,7 +1,7 @@
 # Several descents of the method's cost per scene, the lowest end kept (tric.runs.multistart; beyond the paper):
 # the home posture and starts - 1 draws of it with the arm's joints perturbed, each reached from home along a tracked
 # straight line, then the method's own controller for control.steps cycles; the end with the lowest cost of the
-# method (f o phi for TRIC) is kept. Only the keys below are read; the others keep PlannerConfig's defaults.
+# method (f o phi for TRIC) is kept. Only the keys below are read; another planner setting given with it is an error.
 name: starts
 starts: 8                # candidates per scene, the descent from home included
 start_sigma: 0.3         # rad: N(0, sigma^2) on the arm's joints (the hand keeps its pre-shape), redrawn until valid;

@@ -59,6 +59,12 @@ CHECKERS = ("mujoco", "torch")  # who answers the planner's validity queries (St
 PLANNERS = ("RRTConnect", "RRT", "BITstar", "RRTstar", "InformedRRTstar", "PRM", "KPIECE1", "LBKPIECE1", "BKPIECE1")
 
 
+READ = {"none": ("name",), "ompl": None,
+        "starts": ("name", "starts", "start_sigma", "seed", "track_speed", "track_precision", "settle")}
+"""The settings each planner reads (``None``: all of :class:`PlannerConfig`'s); another key given to it is an error.
+``starts``: :func:`tric.runs.multistart.start_candidates`, its tracking and :class:`PlannedMethod`'s tracking task."""
+
+
 @dataclass
 class PlannerConfig:
     """Settings of the planners (``conf/planner/{none,ompl,starts}.yaml``; ``starts``: :mod:`tric.runs.multistart`)."""
@@ -107,8 +113,13 @@ class PlannerConfig:
         from tric.core.settings import checked_fields
 
         cfg = cls(**checked_fields(cls, d, "planner"))  # __post_init__ reads pre_distance
-        if cfg.name not in ("none", "ompl", "starts"):
+        if cfg.name not in READ:
             raise ValueError(f"planner.name={cfg.name!r}: expected 'none', 'ompl' or 'starts'")
+        unread = sorted(set(d) - set(READ[cfg.name])) if READ[cfg.name] is not None else []
+        if unread:  # e.g. +planner.descent_steps=50 with planner=starts: accepted, and without effect
+            reads = ", ".join(f"planner.{k}" for k in READ[cfg.name][1:]) or "nothing but planner.name"
+            raise ValueError(f"planner={cfg.name} does not read {', '.join(f'planner.{k}' for k in unread)}: it reads "
+                             f"{reads} (the others are planner=ompl's)")
         if not cfg.start_sigma >= 0:
             raise ValueError(f"planner.start_sigma={cfg.start_sigma} must be >= 0")
         if cfg.algorithm not in PLANNERS:
