@@ -26,7 +26,7 @@ Prints, as the median of ``--runs`` runs (a fresh cache directory for the data s
 
 ``--json OUT`` writes the rows and, at the top level, ``cycle_s`` (median seconds of one
 learned-controller cycle, one scene, traced), ``cycle_batch15_s``, ``teacher_cycle_s``, each also
-as ``*_eager_s``, with ``*_record_s`` (the recording's cost per rollout), ``*_p99_s`` and ``*_max_s``
+as ``*_eager_s``, with ``*_record_s`` (the recording's own seconds per rollout, timed around ``traced_advance``), ``*_p99_s`` and ``*_max_s``
 (single cycles of the traced rollout), and
 ``pin_fk_jac_s`` (pinocchio FK plus the 7 landmark Jacobians of one configuration; null without
 pinocchio).
@@ -121,6 +121,7 @@ def main():
     from tric.core.control import rollout
 
     import tric.core.control as control_core
+    import tric.core.cycle_trace as cycle_trace
     from tric.core.cycle_trace import MIN_STEPS
 
     class CycleClock:
@@ -138,54 +139,65 @@ def main():
 
     def per_cycle(meth, scenes, trace: bool, n=(MIN_STEPS, MIN_STEPS + 100)):
         """One cycle's seconds: the median over runs of (t(n2 cycles) - t(n1 cycles)) / (n2 - n1), so
-        what a rollout pays once (the first kinematics, recording the trace) cancels; the median
-        of that once-per-rollout cost, t(n1) - n1 * cycle; and the single cycles of the runs' n2-cycle
-        rollouts (after the first 10), for their 99th percentile and maximum. Both lengths are at least
-        ``MIN_STEPS``, so a traced run records and replays its trace in both."""
+        what a rollout pays once (the first kinematics, recording the trace) cancels; the median of the
+        recordings' own seconds (the ``traced_advance`` call: record, replay once, compare; NaN eagerly);
+        and the single cycles of the runs' n2-cycle rollouts (after the first 10), for their 99th
+        percentile and maximum. Both lengths are at least ``MIN_STEPS``, so a traced run records and
+        replays its trace in both."""
         assert n[0] >= MIN_STEPS, "a rollout shorter than MIN_STEPS cycles runs eagerly"
         sb = batch(scenes)
         tasks, merit, clearance = meth.tasks_for(sb, world), meth.merit_for(sb, world), world.clearance_fn(sb)
         q0 = home_posture().expand(len(scenes), -1).clone()
-        singles = []
+        singles, recordings = [], []
+        record = cycle_trace.traced_advance
+
+        def timed_record(*a, **k):  # the rollout records its trace here, once
+            t = time.perf_counter()
+            try:
+                return record(*a, **k)
+            finally:
+                recordings.append(time.perf_counter() - t)
 
         def run(steps):
             clock = CycleClock()
             bar, control_core.bar = control_core.bar, lambda *a, **k: clock
+            cycle_trace.traced_advance = timed_record
             try:
                 t = time.perf_counter()
                 rollout(tasks, q0, robot, clearance, ControllerConfig(steps=steps), merit, trace=trace)
                 t = time.perf_counter() - t
             finally:
-                control_core.bar = bar
+                control_core.bar, cycle_trace.traced_advance = bar, record
             if steps == n[1]:
                 singles.extend(b - a for a, b in zip(clock.stamps[10:-1], clock.stamps[11:]))
             return t
 
         run(2)  # warm up
-        per, once = [], []
+        per = []
+        recordings.clear()
         for _ in range(args.runs):
             t1, t2 = run(n[0]), run(n[1])
             per.append((t2 - t1) / (n[1] - n[0]))
-            once.append(t1 - n[0] * per[-1])
         singles.sort()
         p99 = singles[min(len(singles) - 1, int(0.99 * len(singles)))]
-        return statistics.median(per), per, statistics.median(once), p99, singles[-1]
+        return (statistics.median(per), per, statistics.median(recordings) if trace else float("nan"), p99,
+                singles[-1])
 
     top = {}
     for key, label, meth, scenes, target, goal in (
             ("cycle_s", "learned-controller cycle, 1 scene", method, val[:1], 3e-3, 1e-3),
             ("cycle_batch15_s", "learned-controller cycle, 15 scenes", method, val, 6e-3, 2e-3),
             ("teacher_cycle_s", "teacher cycle, 1 scene", TeacherMethod(robot), val[:1], 3e-3, 1e-3)):
-        te, per_e, once_e, _, _ = per_cycle(meth, scenes, False)
-        t, per, once, p99, worst = per_cycle(meth, scenes, True)
+        te, per_e, _, _, _ = per_cycle(meth, scenes, False)
+        t, per, recording, p99, worst = per_cycle(meth, scenes, True)
         rows.append((f"one {label}, eager", te, per_e, float("nan"), None))
         rows.append((f"one {label} (traced)", t, per, target, goal))
         base = key[:-2]  # e.g. cycle_batch15
         top[key], top[f"{base}_eager_s"] = t, te
-        # what a rollout pays once beyond the eager one's: recording and checking the trace
-        top[f"{base}_record_s"] = once - once_e
+        # what a traced rollout pays once: recording the trace and checking its replay (timed where it happens)
+        top[f"{base}_record_s"] = recording
         top[f"{base}_p99_s"], top[f"{base}_max_s"] = p99, worst
-        rows.append(("  recording its trace, once per rollout", once - once_e, [], float("nan"), None))
+        rows.append(("  recording its trace, once per rollout", recording, [], float("nan"), None))
         rows.append(("  single traced cycles: 99th percentile", p99, [], float("nan"), None))
         rows.append(("  single traced cycles: longest (an audit)", worst, [], float("nan"), None))
     top["pin_fk_jac_s"] = pin_fk_jac(robot, args.runs)
