@@ -26,8 +26,8 @@ Prints, as the median of ``--runs`` runs (a fresh cache directory for the data s
 
 ``--json OUT`` writes the rows and, at the top level, ``cycle_s`` (median seconds of one
 learned-controller cycle, one scene, traced), ``cycle_batch15_s``, ``teacher_cycle_s``, each also
-as ``*_eager_s``, with ``*_record_s`` (the recording's own seconds per rollout, timed around ``traced_advance``), ``*_p99_s`` and ``*_max_s``
-(single cycles of the traced rollout), and
+as ``*_eager_s``, with ``*_record_s`` (the recording's own seconds per rollout, timed around
+``traced_advance``), ``*_p99_s`` and ``*_max_s`` (single cycles of the traced rollout), and
 ``pin_fk_jac_s`` (pinocchio FK plus the 7 landmark Jacobians of one configuration; null without
 pinocchio).
 

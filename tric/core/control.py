@@ -197,14 +197,14 @@ def solve_step(q: torch.Tensor, tasks: Sequence[Task], lower, upper, clearance=N
     (B, n) tensor
     """
     dq, info = _step(q, tasks, _prior_terms(q, lower, upper, clearance, cfg), cfg)
-    _check_factorised(info)
+    _check_factorised(bool(info.any()))
     return dq
 
 
-def _check_factorised(info: torch.Tensor | bool) -> None:
-    """One clear error where the step's normal equations could not be factorised (``info`` of
-    ``cholesky_ex``, or whether any of it is nonzero)."""
-    if bool(info if isinstance(info, bool) else info.any()):  # H is damping * I + PSD terms: only non-finite input
+def _check_factorised(not_factorised: bool) -> None:
+    """One clear error where the step's normal equations could not be factorised (any nonzero ``info`` of
+    ``cholesky_ex``)."""
+    if not_factorised:  # H is damping * I + PSD terms: only non-finite input gets here
         raise FloatingPointError("controller step: the normal equations are not positive definite (non-finite task?)")
 
 

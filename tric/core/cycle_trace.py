@@ -140,6 +140,7 @@ class _Traced:
     def __init__(self, graph, pattern_in, pattern_out, kind, checks, first, eager):
         self.graph, self.pattern_in, self.pattern_out, self.kind = graph, pattern_in, pattern_out, kind
         self.checks = checks  # the checks' tuple type (tric.core.control.CycleChecks)
+        self._n_checks = len(checks._fields)
         self._first = first  # the recorded cycle's own (eager) results: cycle 0 needs no replay
         self.eager = eager
 
@@ -160,7 +161,7 @@ class _Traced:
         if audited(step) and not _equal(out, _outputs(*self.eager(kin, step))):
             raise TraceMismatch(f"traced control cycle {step} differs from the eager cycle")
         dq, *rest = out
-        n = len(self.checks._fields)
+        n = self._n_checks
         it = iter(rest[n:])
         return dq, self.checks(*rest[:n]), _kinematics([next(it) if p else None for p in self.pattern_out], self.kind)
 

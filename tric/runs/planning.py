@@ -117,7 +117,7 @@ class PlannerConfig:
             raise ValueError(f"planner.name={cfg.name!r}: expected 'none', 'ompl' or 'starts'")
         unread = sorted(set(d) - set(READ[cfg.name])) if READ[cfg.name] is not None else []
         if unread:  # e.g. +planner.descent_steps=50 with planner=starts: accepted, and without effect
-            reads = ", ".join(f"planner.{k}" for k in READ[cfg.name][1:]) or "nothing but planner.name"
+            reads = ", ".join(f"planner.{k}" for k in READ[cfg.name] if k != "name") or "nothing but planner.name"
             raise ValueError(f"planner={cfg.name} does not read {', '.join(f'planner.{k}' for k in unread)}: it reads "
                              f"{reads} (the others are planner=ompl's)")
         if not cfg.start_sigma >= 0:
