@@ -115,6 +115,30 @@ def test_sdf_broadcasts_over_batch_dims():
     np.testing.assert_allclose(d[2].numpy(), sdf_sphere(x[2], T[2], 0.08).numpy(), atol=1e-12)
 
 
+def test_broadcast_shape_is_torchs_without_its_imports():
+    """The distance modules' broadcast_shape gives torch.broadcast_shapes' shapes and refuses what it refuses; building
+    a World and evaluating distances in a fresh process does not import sympy (torch.broadcast_shapes' first eager
+    call does, 0.4 s)."""
+    import subprocess
+    import sys
+
+    from tric.core.geometry._util import broadcast_shape
+
+    for shapes in [((3, 1), (1, 4)), ((), (2, 3)), ((5, 1, 3), (4, 1), (3,)), (torch.Size([2, 1]), (2, 7)), ((0, 1), (1, 5))]:
+        assert broadcast_shape(*shapes) == tuple(torch.broadcast_shapes(*shapes))
+    with pytest.raises(RuntimeError):
+        torch.broadcast_shapes((3,), (4,))
+    with pytest.raises(ValueError, match="cannot be broadcast"):
+        broadcast_shape((3,), (4,))
+    code = ("import sys, torch; from tric.core.robot import Robot; from tric.core.world import World; "
+            "from tric.core.geometry import sdf_primitive; w = World(Robot.load()); "
+            "sdf_primitive(torch.zeros(4, 3, dtype=torch.float64), 'box', torch.eye(4, dtype=torch.float64), "
+            "torch.ones(3, dtype=torch.float64)); print('sympy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "False"
+
+
 @pytest.mark.parametrize("shape", ["box", "cylinder", "sphere", "plane"])
 def test_sdf_gradient_wrt_points(shape):
     """Autograd gradient = central differences = the analytic normal (float64)."""

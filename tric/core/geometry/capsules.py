@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from tric.core.geometry._util import BOX, CYLINDER, SPHERE, _Shapes, _as, _boxcyl_sdf_fast, _cross, _dot, _first, _half_dims, _last, _local_sdf, _pose_b, _rotate, _shapes, _sqrt_safe, _to_local, _unit, shape_code
+from tric.core.geometry._util import BOX, CYLINDER, SPHERE, _Shapes, _as, broadcast_shape, _boxcyl_sdf_fast, _cross, _dot, _first, _half_dims, _last, _local_sdf, _pose_b, _rotate, _shapes, _sqrt_safe, _to_local, _unit, shape_code
 from tric.core.geometry.sdf import sdf_plane
 def _argmin0(f: torch.Tensor) -> torch.Tensor:
     """Index of the first minimum along dim 0: the smallest index where ``f`` equals its ``amin``, as
@@ -151,7 +151,7 @@ def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, 
     if not isinstance(shape, torch.Tensor):
         shape = torch.tensor(shape_code(shape), device=a.device)
     size, radius = _as(size, a), _as(radius, a)
-    batch = torch.broadcast_shapes(a.shape[:-1], b.shape[:-1], radius.shape, shape.shape, pose.shape[:-2],
+    batch = broadcast_shape(a.shape[:-1], b.shape[:-1], radius.shape, shape.shape, pose.shape[:-2],
                                    size.shape[:-1])
     R, tr = _pose_b(pose, batch)
     sh = _shapes(shape.expand(batch))
@@ -247,7 +247,7 @@ def segment_closest_params(a1, b1, a2, b2):
     -------
     s, t : (...) tensor
     """
-    batch = torch.broadcast_shapes(a1.shape, b1.shape, a2.shape, b2.shape)[:-1]
+    batch = broadcast_shape(a1.shape, b1.shape, a2.shape, b2.shape)[:-1]
     a1, b1, a2, b2 = (_first(x, batch) for x in (a1, b1, a2, b2))
     return _segment_params(a1, b1 - a1, a2, b2 - a2)
 
@@ -299,7 +299,7 @@ def capsule_capsule_distance(a1, b1, r1, a2, b2, r2, return_witness: bool = Fals
     -------
     d : (...) tensor, and ``(p1, p2, n)`` when ``return_witness``
     """
-    batch = torch.broadcast_shapes(a1.shape[:-1], b1.shape[:-1], a2.shape[:-1], b2.shape[:-1],
+    batch = broadcast_shape(a1.shape[:-1], b1.shape[:-1], a2.shape[:-1], b2.shape[:-1],
                                    torch.as_tensor(r1).shape, torch.as_tensor(r2).shape)
     a1, b1, a2, b2 = (_first(x, batch) for x in (a1, b1, a2, b2))
     d, p1, p2, n = _capsule_capsule(a1, b1, _as(r1, a1), a2, b2, _as(r2, a1), return_witness)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from tric.core.geometry._util import _as, _dot, _first, _half_dims, _last, _local_sdf, _pose_b, _rotate, _shapes, _sqrt_safe, _to_local, shape_code
+from tric.core.geometry._util import _as, broadcast_shape, _dot, _first, _half_dims, _last, _local_sdf, _pose_b, _rotate, _shapes, _sqrt_safe, _to_local, shape_code
 def sdf_sphere(x: torch.Tensor, pose: torch.Tensor, radius) -> torch.Tensor:
     """Signed distance to a sphere.
 
@@ -41,7 +41,7 @@ def sdf_box(x: torch.Tensor, pose: torch.Tensor, size) -> torch.Tensor:
     (...) tensor
     """
     size = _as(size, x)
-    batch = torch.broadcast_shapes(x.shape[:-1], pose.shape[:-2], size.shape[:-1])
+    batch = broadcast_shape(x.shape[:-1], pose.shape[:-2], size.shape[:-1])
     R, t = _pose_b(pose, batch)
     q = _to_local(_first(x, batch), R, t).abs() - 0.5 * _first(size, batch)
     o = q.clamp(min=0)
@@ -63,7 +63,7 @@ def sdf_cylinder(x: torch.Tensor, pose: torch.Tensor, radius, length) -> torch.T
     -------
     (...) tensor
     """
-    batch = torch.broadcast_shapes(x.shape[:-1], pose.shape[:-2])
+    batch = broadcast_shape(x.shape[:-1], pose.shape[:-2])
     R, t = _pose_b(pose, batch)
     p = _to_local(_first(x, batch), R, t)
     q1 = _sqrt_safe(p[0] * p[0] + p[1] * p[1]) - _as(radius, x)
@@ -112,7 +112,7 @@ def sdf_primitive(x: torch.Tensor, shape, pose: torch.Tensor, size, return_norma
     if not isinstance(shape, torch.Tensor):
         shape = torch.tensor(shape_code(shape), device=x.device)
     size = _as(size, x)
-    batch = torch.broadcast_shapes(x.shape[:-1], pose.shape[:-2], shape.shape, size.shape[:-1])
+    batch = broadcast_shape(x.shape[:-1], pose.shape[:-2], shape.shape, size.shape[:-1])
     R, t = _pose_b(pose, batch)
     p = _to_local(_first(x, batch), R, t)
     sh = _shapes(shape.expand(batch))
