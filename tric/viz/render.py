@@ -464,12 +464,13 @@ def render_scene(ax, robot, q, scene, view: str = "overview", landmarks: bool = 
             ax.add_collection3d(tab, autolim=False)
     if verts or clipped:
         polys = list(np.concatenate(verts)) if verts else []
-        fc = list(np.concatenate(face_rgba)) if verts else []
-        ec = list(np.concatenate(edge_rgba)) if verts else []
-        for poly, rgba in clipped:
-            polys.append(poly)
-            fc.append(rgba)
-            ec.append((*rgba[:3], 0.0))
+        fc = np.concatenate(face_rgba) if verts else np.zeros((0, 4))
+        ec = np.concatenate(edge_rgba) if verts else np.zeros((0, 4))
+        if clipped:
+            polys += [poly for poly, _ in clipped]
+            fc = np.vstack([fc, [rgba for _, rgba in clipped]])
+            ec = np.vstack([ec, [(*rgba[:3], 0.0) for _, rgba in clipped]])
+        # (N, 4) arrays, not lists of rows: matplotlib takes an RGBA array as it is instead of converting row by row
         coll = Poly3DCollection(polys, facecolors=fc, edgecolors=ec, linewidths=0.35, zorder=1)
         ax.add_collection3d(coll, autolim=False)
     for segs, edge in obstacle_edges:
