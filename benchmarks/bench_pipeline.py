@@ -102,7 +102,7 @@ def main():
         dcfg = DataConfig()
 
         def build():
-            q, lengths, _ = teacher_demonstrations(robot, world, grid, TeacherConfig(), ctrl)
+            q, lengths, _ = teacher_demonstrations(robot, world, grid, TeacherConfig(), ctrl, scored=False)
             return build_dataset(robot, grid, q, lengths, valid_sample_fn(robot, world, grid), dcfg, progress=False)
 
         t, ts, ds = median_time(build, args.runs)

@@ -60,6 +60,25 @@ def test_noisy_samples_give_up_after_max_rounds():
                            lambda q, owner: torch.zeros(q.shape[0], dtype=torch.bool), max_rounds=3)
 
 
+def test_teacher_demonstrations_unscored_are_the_scored_motions(robot):
+    """A data set's build asks for the teacher's motions only (``scored=False``): bit for bit the motions of the
+    scored call, without its scores (the grasp metric and the physics judge: a third of the scored call, 3.2 -> 2.2 s on
+    the 27 grid scenes here)."""
+    from tric.core.control import ControllerConfig
+    from tric.core.scenes import Scene, Shape
+    from tric.core.world import World
+    from tric.methods.teacher.controller import TeacherConfig
+    from tric.runs.training_data import teacher_demonstrations
+
+    world = World(robot)
+    scenes = [Scene("a", Shape.sphere(0.05, (0.5, 0.1, 0.3))), Scene("b", Shape.sphere(0.05, (0.45, -0.1, 0.4)))]
+    ctrl = ControllerConfig(steps=40, record_every=4)
+    q, lengths, res = teacher_demonstrations(robot, world, scenes, TeacherConfig(), ctrl)
+    q2, lengths2, res2 = teacher_demonstrations(robot, world, scenes, TeacherConfig(), ctrl, scored=False)
+    assert q.shape == (2, 11, 14) and torch.equal(q, q2) and torch.equal(lengths, lengths2)
+    assert [r["name"] for r in res["scenes"]] == ["a", "b"] and res2 is None
+
+
 # ------------------------------------------------------------------------------------ build_dataset
 @pytest.fixture(scope="module")
 def tiny(robot):

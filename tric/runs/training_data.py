@@ -15,24 +15,31 @@ import tric
 from tric.core.control import ControllerConfig
 from tric.runs.dataset import build_dataset, cached, draw_noisy_samples, hand_joints, load_demonstrations
 from tric.runs.evaluation import evaluate as run_evaluation
+from tric.runs.evaluation import run_method
 from tric.runs.provenance import DATASET_ROOTS, source_hash
 from tric.runs.scenesets import training_scenes
 from tric.runs.settings import as_settings
 from tric.runs.setup import log
 
 
-def teacher_demonstrations(robot, world, scenes, tcfg, ctrl: ControllerConfig, home=None):
+def teacher_demonstrations(robot, world, scenes, tcfg, ctrl: ControllerConfig, home=None, scored: bool = True):
     """The teacher's demonstrations, recorded every ``ctrl.record_every`` cycles.
 
-    ``home``: start postures, (dof,) or one per scene (default: the robot's home posture).
+    ``home``: start postures, (dof,) or one per scene (default: the robot's home posture). ``scored``: score
+    the motions too (:func:`tric.runs.evaluation.evaluate`: the grasp metric and the physics judge); a data set's
+    build needs only the motions, which are the same either way.
 
     Returns
     -------
-    q : (N, T+1, 14) tensor, lengths : (N,) long tensor, results : dict (the teacher's scores)
+    q : (N, T+1, 14) tensor, lengths : (N,) long tensor, results : dict (the teacher's scores; None unless ``scored``)
     """
     from tric.methods import registry
 
-    res, ro, _ = run_evaluation(registry.get("teacher").build(robot, tcfg), scenes, world, ctrl, home=home)
+    teacher = registry.get("teacher").build(robot, tcfg)
+    if scored:
+        res, ro, _ = run_evaluation(teacher, scenes, world, ctrl, home=home)
+    else:
+        res, (ro, _) = None, run_method(teacher, scenes, world, ctrl, home=home)
     q = ro.recorded(ctrl.record_every)
     lengths = torch.full((q.shape[0],), q.shape[1] - 1, dtype=torch.long)
     return q, lengths, res
@@ -175,7 +182,7 @@ def dataset(s, robot, world, progress=True, spec=None):
         else:
             log.info("building the data set: teacher demonstrations on %d scenes (%d control cycles), then %d noisy "
                      "samples per step", len(scenes), ctrl.steps, dcfg.M_build)
-            q, lengths, _ = teacher_demonstrations(robot, world, scenes, s.teacher, ctrl)
+            q, lengths, _ = teacher_demonstrations(robot, world, scenes, s.teacher, ctrl, scored=False)
         demo_scenes = scenes
         if dcfg.starts:
             qx, lx, owner, index = extra_demonstrations(robot, world, scenes, s.teacher, ctrl, dcfg)
