@@ -30,6 +30,22 @@ def _rollout_fn(world, ds, ctrl):
     return rollout
 
 
+def _import_optimiser_machinery() -> None:
+    """Import ``torch._dynamo`` on a daemon thread while the preprocessing is fitted, unless it is imported already.
+
+    The first ``torch.optim`` optimiser of a process imports it (``Optimizer.add_param_group`` is wrapped by
+    ``torch._disable_dynamo``), about 1 s of Python that holds the interpreter lock, and every restart waits for
+    it. :meth:`FeaturePreprocessor.fit` is mostly large tensor products, which release the lock, so the import runs
+    beside them (``BENCHMARKS.md``, session 22: ``fit_method`` of the default run with one restart 7.75 -> 7.44 s).
+    Nothing else changes: the optimiser finds the module imported, or waits on Python's import lock until it is.
+    """
+    import sys
+    import threading
+
+    if "torch._dynamo" not in sys.modules:
+        threading.Thread(target=__import__, args=("torch._dynamo",), name="import-torch._dynamo", daemon=True).start()
+
+
 def fit_method(s, robot, world, ds, dcfg=None, progress=False, logger=None):
     """Fit preprocessing and the method on the data set, over ``train.restarts`` initialisations.
 
@@ -61,6 +77,7 @@ def fit_method(s, robot, world, ds, dcfg=None, progress=False, logger=None):
     s = as_settings(s, "train")
     dcfg = dcfg if dcfg is not None else s.data
     spec, m, ctrl, restarts = s.method, s.model, s.control, s.train.restarts
+    _import_optimiser_machinery()
     pre = FeaturePreprocessor.fit(ds.raw_training_features(dcfg.M), ds.feature_names, float(m.prune_threshold),
                                   range_floor=float(m.range_floor))
     best, table = None, []
