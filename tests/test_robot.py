@@ -512,15 +512,20 @@ def test_joint_axes_follow_the_fk_result(robot):
 
 def test_level_fk_equals_the_library_fk(robot, random_q):
     """The cycle's FK (:class:`tric.core.kinematics.LevelFK`, behind ``Robot.kinematics``) gives
-    pytorch-kinematics' poses for every frame, in float64 and float32, for batches of 1 and 100;
-    under autograd ``Robot.kinematics`` takes the library's FK (LevelFK writes in place)."""
+    pytorch-kinematics' poses for every frame bit for bit, in float64 and float32, for batches of 1, 100 and 16,384
+    (a validity chunk of the data set's noisy samples), for the bundled robot and the Panda: the noisy samples' collision
+    check (``RobotCollisionModel.clear``) takes its FK from it, and the data sets must not move. Under
+    autograd ``Robot.kinematics`` takes the library's FK (LevelFK writes in place)."""
     from tric.core.kinematics import LevelFK
+    from tric.core.robot import Robot
 
-    for dtype, tol in ((torch.float64, 1e-15), (torch.float32, 1e-6)):
-        fk = LevelFK(robot, dtype)
-        for n in (1, 100):
-            q = random_q(robot, n, 17 + n).to(dtype)
-            torch.testing.assert_close(fk(q), robot.forward_kinematics(q), rtol=0, atol=tol)
+    for rob in (robot, Robot.load(description="panda")):
+        for dtype in (torch.float64, torch.float32):
+            fk = LevelFK(rob, dtype)
+            for n in (1, 100, 16384):
+                q = random_q(rob, n, 17 + n).to(dtype)
+                assert torch.equal(fk(q), rob.forward_kinematics(q)), (rob.description.name, dtype, n)
+                assert torch.equal(rob.kinematics(q, axes=False).T, rob.forward_kinematics(q))
     q = random_q(robot, 3, 5).requires_grad_(True)
     kin = robot.kinematics(q)
     kin.T[:, :, :3, 3].sum().backward()
