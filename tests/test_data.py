@@ -62,8 +62,8 @@ def test_noisy_samples_give_up_after_max_rounds():
 
 def test_teacher_demonstrations_unscored_are_the_scored_motions(robot):
     """A data set's build asks for the teacher's motions only (``scored=False``): bit for bit the motions of the
-    scored call, without its scores (the grasp metric and the physics judge: a third of the scored call, 3.2 -> 2.2 s on
-    the 27 grid scenes here)."""
+    scored call, without its scores (the grasp metric, the epsilon quality, the penetration of every cycle: a third of
+    the scored call, 3.2 -> 2.2 s on the 27 grid scenes here)."""
     from tric.core.control import ControllerConfig
     from tric.core.scenes import Scene, Shape
     from tric.core.world import World

@@ -124,7 +124,8 @@ def test_broadcast_shape_is_torchs_without_its_imports():
 
     from tric.core.geometry._util import broadcast_shape
 
-    for shapes in [((3, 1), (1, 4)), ((), (2, 3)), ((5, 1, 3), (4, 1), (3,)), (torch.Size([2, 1]), (2, 7)), ((0, 1), (1, 5))]:
+    for shapes in [((3, 1), (1, 4)), ((), (2, 3)), ((5, 1, 3), (4, 1), (3,)), (torch.Size([2, 1]), (2, 7)),
+                   ((0, 1), (1, 5))]:
         assert broadcast_shape(*shapes) == tuple(torch.broadcast_shapes(*shapes))
     with pytest.raises(RuntimeError):
         torch.broadcast_shapes((3,), (4,))

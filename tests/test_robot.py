@@ -513,8 +513,8 @@ def test_joint_axes_follow_the_fk_result(robot):
 def test_level_fk_equals_the_library_fk(robot, random_q):
     """The cycle's FK (:class:`tric.core.kinematics.LevelFK`, behind ``Robot.kinematics``) gives
     pytorch-kinematics' poses for every frame bit for bit, in float64 and float32, for batches of 1, 100 and 16,384
-    (a validity chunk of the data set's noisy samples), for the bundled robot and the Panda: the noisy samples' collision
-    check (``RobotCollisionModel.clear``) takes its FK from it, and the data sets must not move. Under
+    (a validity chunk of the data set's noisy samples), for the bundled robot and the Panda: the noisy samples'
+    collision check (``RobotCollisionModel.clear``) takes its FK from it, and the data sets must not move. Under
     autograd ``Robot.kinematics`` takes the library's FK (LevelFK writes in place)."""
     from tric.core.kinematics import LevelFK
     from tric.core.robot import Robot

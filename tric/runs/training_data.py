@@ -14,8 +14,7 @@ import torch
 import tric
 from tric.core.control import ControllerConfig
 from tric.runs.dataset import build_dataset, cached, draw_noisy_samples, hand_joints, load_demonstrations
-from tric.runs.evaluation import evaluate as run_evaluation
-from tric.runs.evaluation import run_method
+from tric.runs.evaluation import evaluate as run_evaluation, run_method
 from tric.runs.provenance import DATASET_ROOTS, source_hash
 from tric.runs.scenesets import training_scenes
 from tric.runs.settings import as_settings
@@ -26,8 +25,8 @@ def teacher_demonstrations(robot, world, scenes, tcfg, ctrl: ControllerConfig, h
     """The teacher's demonstrations, recorded every ``ctrl.record_every`` cycles.
 
     ``home``: start postures, (dof,) or one per scene (default: the robot's home posture). ``scored``: score
-    the motions too (:func:`tric.runs.evaluation.evaluate`: the grasp metric and the physics judge); a data set's
-    build needs only the motions, which are the same either way.
+    the motions too (:func:`tric.runs.evaluation.evaluate`: the grasp metric, the epsilon quality, the penetration
+    of every cycle); a data set's build needs only the motions, which are the same either way.
 
     Returns
     -------

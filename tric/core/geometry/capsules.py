@@ -151,8 +151,7 @@ def capsule_primitive_distance(a: torch.Tensor, b: torch.Tensor, radius, shape, 
     if not isinstance(shape, torch.Tensor):
         shape = torch.tensor(shape_code(shape), device=a.device)
     size, radius = _as(size, a), _as(radius, a)
-    batch = broadcast_shape(a.shape[:-1], b.shape[:-1], radius.shape, shape.shape, pose.shape[:-2],
-                                   size.shape[:-1])
+    batch = broadcast_shape(a.shape[:-1], b.shape[:-1], radius.shape, shape.shape, pose.shape[:-2], size.shape[:-1])
     R, tr = _pose_b(pose, batch)
     sh = _shapes(shape.expand(batch))
     d, s, n = _capsule_primitive(_first(a, batch), _first(b, batch), radius.expand(batch), sh,
@@ -300,7 +299,7 @@ def capsule_capsule_distance(a1, b1, r1, a2, b2, r2, return_witness: bool = Fals
     d : (...) tensor, and ``(p1, p2, n)`` when ``return_witness``
     """
     batch = broadcast_shape(a1.shape[:-1], b1.shape[:-1], a2.shape[:-1], b2.shape[:-1],
-                                   torch.as_tensor(r1).shape, torch.as_tensor(r2).shape)
+                            torch.as_tensor(r1).shape, torch.as_tensor(r2).shape)
     a1, b1, a2, b2 = (_first(x, batch) for x in (a1, b1, a2, b2))
     d, p1, p2, n = _capsule_capsule(a1, b1, _as(r1, a1), a2, b2, _as(r2, a1), return_witness)
     if not return_witness:

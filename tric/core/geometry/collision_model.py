@@ -653,7 +653,7 @@ class RobotCollisionModel:
         (B,) bool tensor
         """
         q = self.robot.check_q(q)
-        T = self.robot.kinematics(q, axes=False).T  # LevelFK: the library's poses bit for bit, in less time (no autograd here)
+        T = self.robot.kinematics(q, axes=False).T  # LevelFK: the library's poses, bit for bit, faster
         B = q.shape[0]
         _check_prepared(scene, B, T)
         k = self._consts(T.dtype, T.device)
