@@ -652,9 +652,8 @@ class RobotCollisionModel:
         -------
         (B,) bool tensor
         """
-        q = self.robot.check_q(q)
-        T = self.robot.kinematics(q, axes=False).T  # LevelFK: the library's poses, bit for bit, faster
-        B = q.shape[0]
+        T = self.robot.kinematics(q, axes=False).T  # checks q; LevelFK: the library's poses, bit for bit, faster
+        B = T.shape[1]
         _check_prepared(scene, B, T)
         k = self._consts(T.dtype, T.device)
         lay = scene.layout
