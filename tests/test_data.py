@@ -63,7 +63,7 @@ def test_noisy_samples_give_up_after_max_rounds():
 def test_teacher_demonstrations_unscored_are_the_scored_motions(robot):
     """A data set's build asks for the teacher's motions only (``scored=False``): bit for bit the motions of the
     scored call, without its scores (the grasp metric, the epsilon quality, the penetration of every cycle: a third of
-    the scored call, 3.2 -> 2.2 s on the 27 grid scenes here)."""
+    the scored call, 1.76 -> 1.17 s on the 27 grid scenes here, benchmarks/train_parts.py)."""
     from tric.core.control import ControllerConfig
     from tric.core.scenes import Scene, Shape
     from tric.core.world import World

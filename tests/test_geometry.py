@@ -118,7 +118,7 @@ def test_sdf_broadcasts_over_batch_dims():
 def test_broadcast_shape_is_torchs_without_its_imports():
     """The distance modules' broadcast_shape gives torch.broadcast_shapes' shapes and refuses what it refuses; building
     a World and evaluating distances in a fresh process does not import sympy (torch.broadcast_shapes' first eager
-    call does, 0.4 s)."""
+    call does, 0.2-0.4 s)."""
     import subprocess
     import sys
 

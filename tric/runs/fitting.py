@@ -36,7 +36,7 @@ def _import_optimiser_machinery() -> None:
     The first ``torch.optim`` optimiser of a process imports it (``Optimizer.add_param_group`` is wrapped by
     ``torch._disable_dynamo``), about 1 s of Python that holds the interpreter lock, and every restart waits for
     it. :meth:`FeaturePreprocessor.fit` is mostly large tensor products, which release the lock, so the import runs
-    beside them (``BENCHMARKS.md``, session 22: ``fit_method`` of the default run with one restart 7.75 -> 7.44 s).
+    beside them (``benchmarks/train_parts.py``: fit and import 1.76-1.80 -> 1.20-1.37 s, BENCHMARKS.md, session 22).
     Nothing else changes: the optimiser finds the module imported, or waits on Python's import lock until it is.
     """
     import sys

@@ -18,9 +18,9 @@ _BIG = 1.0e6  # a size that never binds (unused q-components of spheres and cyli
 def broadcast_shape(*shapes) -> tuple:
     """The shape the given shapes broadcast to (``numpy.broadcast_shapes``; a ``ValueError`` naming the two that clash).
 
-    Not ``torch.broadcast_shapes``: in eager mode it is pure Python over ``torch._refs`` (about 30 us a call
+    Not ``torch.broadcast_shapes``: in eager mode it is pure Python over ``torch._refs`` (about 13 us a call
     against about 2 here) and its first call imports sympy through ``torch.fx.experimental.symbolic_shapes``
-    (0.4 s of every process that builds a :class:`tric.core.world.World`). The shape is the same.
+    (0.2-0.4 s of every process that builds a :class:`tric.core.world.World`). The shape is the same.
     """
     return tuple(np.broadcast_shapes(*(tuple(s) for s in shapes)))
 
