@@ -512,20 +512,26 @@ def test_joint_axes_follow_the_fk_result(robot):
 
 def test_level_fk_equals_the_library_fk(robot, random_q):
     """The cycle's FK (:class:`tric.core.kinematics.LevelFK`, behind ``Robot.kinematics``) gives
-    pytorch-kinematics' poses for every frame bit for bit, in float64 and float32, for batches of 1, 100 and 16,384
-    (a validity chunk of the data set's noisy samples), for the bundled robot and the Panda: the noisy samples'
-    collision check (``RobotCollisionModel.clear``) takes its FK from it, and the data sets must not move. Under
-    autograd ``Robot.kinematics`` takes the library's FK (LevelFK writes in place)."""
-    from tric.core.kinematics import LevelFK
+    pytorch-kinematics' poses for every frame bit for bit, in float64 and float32, for batches of 1, 8 (one scene's
+    merit candidates), either side of its switch to the batch-last layout (``BATCH_LAST_MIN``), 120 (15 scenes'
+    candidates) and 16,384 (a validity chunk of the data set's noisy samples), for the bundled robot and the Panda
+    (whose fingers are prismatic): the noisy samples' collision check (``RobotCollisionModel.clear``) takes its FK
+    from it, and the data sets and rollouts must not move. Both layouts give the same bits, signs of zeros
+    included. Under autograd ``Robot.kinematics`` takes the library's FK (LevelFK writes in place)."""
+    from tric.core.kinematics import BATCH_LAST_MIN, LevelFK
     from tric.core.robot import Robot
 
     for rob in (robot, Robot.load(description="panda")):
         for dtype in (torch.float64, torch.float32):
             fk = LevelFK(rob, dtype)
-            for n in (1, 100, 16384):
+            for n in (1, 8, BATCH_LAST_MIN - 1, BATCH_LAST_MIN, 120, 16384):
                 q = random_q(rob, n, 17 + n).to(dtype)
-                assert torch.equal(fk(q), rob.forward_kinematics(q)), (rob.description.name, dtype, n)
-                assert torch.equal(rob.kinematics(q, axes=False).T, rob.forward_kinematics(q))
+                ref = rob.forward_kinematics(q)
+                assert torch.equal(fk(q), ref), (rob.description.name, dtype, n)
+                assert torch.equal(rob.kinematics(q, axes=False).T, ref)
+                if n <= 120:  # the other layout on the same batch
+                    other = fk._batch_first(q) if n >= BATCH_LAST_MIN else fk._batch_last(q)
+                    assert torch.equal(other, ref) and torch.equal(torch.signbit(other), torch.signbit(fk(q)))
     q = random_q(robot, 3, 5).requires_grad_(True)
     kin = robot.kinematics(q)
     kin.T[:, :, :3, 3].sum().backward()

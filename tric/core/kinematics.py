@@ -110,6 +110,10 @@ class LevelFK:
     ``k_x k_y (1 - c) - k_z s``, ...), so the poses agree with
     :meth:`tric.core.robot.Robot.forward_kinematics` to rounding (about 1e-16).
 
+    Batches of :data:`BATCH_LAST_MIN` configurations or more (the merit's candidates of a batch of
+    scenes, the data set's validity chunks) take a batch-last layout instead (:meth:`_batch_last`):
+    the same arithmetic as whole-row products, with the same bits.
+
     Parameters
     ----------
     robot : Robot
@@ -174,6 +178,25 @@ class LevelFK:
             start = stop
         self.num_frames = F
         self._rows: dict = {}  # batch size -> each level's parent rows in the flat (F * B) layout
+        self._batch_last_constants(Fm)
+
+    def _batch_last_constants(self, Fm: int) -> None:
+        """The constants of :meth:`_batch_last`, batch last: the Rodrigues terms' 3 x 3 blocks
+        (Fm, 3, 3, 1), the offsets' columns (Fm, 3, 1, 1), the fixed frames' top rows (Ff, 3, 4, 1)
+        and, per level whose parents are not one contiguous range, their frames as an index."""
+        def block(M):
+            return M[:, :3, :3].unsqueeze(-1).contiguous()
+
+        self._bl_terms = tuple(block(M) for M in (self.base, self.cI, self.kk, self.skew))
+        self._bl_trans = self.trans[:, :3, 3].unsqueeze(-1).contiguous()                 # (Fm, 3, 1)
+        self._bl_offset_cols = tuple(self.offsets[:, :3, k].reshape(Fm, 3, 1, 1).contiguous() for k in range(4))
+        # a revolute frame's translation: what bmm sums from zero, (0 + O_i0 0 + O_i1 0 + O_i2 0) + O_i3
+        self._bl_offset_t = (self.offsets[:, :3, 3] + 0.0).unsqueeze(-1).contiguous()    # (Fm, 3, 1)
+        self._bl_fixed = self.fixed_local[:, :3, :].unsqueeze(-1).contiguous()           # (Ff, 3, 4, 1)
+        self._bl_last_row = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=self.base.dtype, device=self.base.device)
+        self._bl_parents = [None if par is None or par == list(range(par[0], par[0] + stop - start))
+                            else torch.tensor(par, dtype=torch.long, device=self.base.device)
+                            for start, stop, par in self.levels]
 
     def _parent_rows(self, B: int, device) -> list:
         """Per level, the rows ``parent * B + b`` of the flat (F * B, 4, 4) poses: None for the root
@@ -199,6 +222,12 @@ class LevelFK:
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
         """(F, B, 4, 4) world pose of every frame for actuated ``q`` (B, dof), as ``Robot.forward_kinematics``."""
+        if q.shape[0] >= BATCH_LAST_MIN:
+            return self._batch_last(q)
+        return self._batch_first(q)
+
+    def _batch_first(self, q: torch.Tensor) -> torch.Tensor:
+        """:meth:`__call__` with each level's products as one ``bmm`` of (rows, 4, 4) matrices."""
         B = q.shape[0]
         F = self.num_frames
         Fm = self.offsets.shape[0]
@@ -224,3 +253,67 @@ class LevelFK:
                 torch.bmm(parents, local[start * B:stop * B], out=W[start * B:stop * B])
         W = W.view(F, B, 4, 4)
         return W if self.identity_order else W.index_select(0, self.inverse)
+
+    def _batch_last(self, q: torch.Tensor) -> torch.Tensor:
+        """:meth:`__call__` batch last: poses as (frames, 3, 4, B), each product as whole-row operations.
+
+        ``bmm`` of 4 x 4 matrices (fewer than 400 multiply-adds each) runs ATen's plain loop, which
+        sums ``0 + a_i0 b_0j + a_i1 b_1j + a_i2 b_2j + a_i3 b_3j`` from left to right, one rounding
+        per operation. With the bottom rows ``[0 0 0 1]`` of both factors the last term adds a
+        zero (columns 0-2) or ``a_i3`` (column 3), so three multiplications, two additions and one
+        for the translation give the same numbers, each over whole rows of B contiguous values:
+        fewer loops of four where the levels and the batch are large. The joint transforms are
+        the same elementwise operations as :meth:`_batch_first`'s, on the same ``cos``/``sin`` of
+        the same contiguous joint values.
+        """
+        B = q.shape[0]
+        F = self.num_frames
+        Fm = self.offsets.shape[0]
+        opts = dict(dtype=q.dtype, device=q.device)
+        th = torch.addmm(self.c, q, self.E_T).index_select(1, self.jidx).T.reshape(Fm, B)
+        base, cI, kk, skew = self._bl_terms
+        R = base                                                                   # (Fm, 3, 3, B) joint rotations
+        if self.rev:
+            c = torch.cos(th).view(Fm, 1, 1, B)
+            R = R + c * cI + (1 - c) * kk + torch.sin(th).view(Fm, 1, 1, B) * skew
+        O0, O1, O2, O3 = self._bl_offset_cols
+        # views by narrow/select: a traced cycle records every index of a subscript, ``:`` included
+        moving = torch.empty(Fm, 3, 4, B, **opts)                                  # offset @ joint transform
+        rot = moving.narrow(2, 0, 3)
+        torch.mul(O0, R.narrow(1, 0, 1), out=rot)
+        rot.add_(O1 * R.narrow(1, 1, 1)).add_(O2 * R.narrow(1, 2, 1))
+        if self.pri:
+            t = th.view(Fm, 1, B) * self._bl_trans                                 # (Fm, 3, B): the joints' translations
+            o0, o1, o2, o3 = (o.squeeze(-1) for o in (O0, O1, O2, O3))
+            moving.select(2, 3).copy_(((o0 * t.narrow(1, 0, 1) + o1 * t.narrow(1, 1, 1)) + o2 * t.narrow(1, 2, 1)) + o3)
+        else:
+            moving.select(2, 3).copy_(self._bl_offset_t)
+        local = torch.empty(F, 3, 4, B, **opts)                                    # breadth-first order
+        local.index_copy_(0, self.moving, moving)
+        if self.fixed.numel():
+            local.index_copy_(0, self.fixed, self._bl_fixed.expand(-1, 3, 4, B))
+        W = torch.empty(F, 3, 4, B, **opts)
+        for (start, stop, par), index in zip(self.levels, self._bl_parents):
+            k = stop - start
+            L, dst = local.narrow(0, start, k), W.narrow(0, start, k)
+            if par is None:
+                dst.copy_(L)
+                continue
+            P = W.narrow(0, par[0], k) if index is None else W.index_select(0, index)
+            torch.mul(P.narrow(2, 0, 1), L.narrow(1, 0, 1), out=dst)               # [R | p] L + [0 | p]
+            dst.add_(P.narrow(2, 1, 1) * L.narrow(1, 1, 1)).add_(P.narrow(2, 2, 1) * L.narrow(1, 2, 1))
+            dst.select(2, 3).add_(P.select(2, 3))
+        if not self.identity_order:
+            W = W.index_select(0, self.inverse)
+        T = torch.empty(F, B, 4, 4, **opts)
+        T.narrow(2, 0, 3).copy_(W.permute(0, 3, 1, 2))
+        T.select(2, 3).copy_(self._bl_last_row)
+        return T
+
+
+BATCH_LAST_MIN = 48
+"""Batches from which :class:`LevelFK` takes its batch-last layout. Below, one ``bmm`` per level
+costs less than its six whole-row operations and their views; above, more. As a traced cycle
+replays them on this project's 2-core machine, the two cross between 32 and 48 configurations of
+the bundled robot and between 48 and 64 of the Panda (``benchmarks/fk_layouts.py``, BENCHMARKS.md
+session 23). Either layout gives the same numbers, so the choice moves no result."""
