@@ -30,7 +30,7 @@ import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 import torch
@@ -254,6 +254,8 @@ class Robot:
                 c[r] = 0.0 if j.mimic.offset is None else j.mimic.offset
         self._E = torch.tensor(E, dtype=torch.float64)
         self._c = torch.tensor(c, dtype=torch.float64)
+        self._columns = ActuatedColumns.of(self._E)
+        self._columns_on: dict = {}  # device -> self._columns with its index there
 
         # rebuild static offsets and axes in float64 from the URDF numbers
         chain = chain.to(dtype=torch.float64)
@@ -526,6 +528,16 @@ class Robot:
         """(n_chain, dof) matrix E with d(th)/d(q) = E."""
         return self._E.to(dtype=dtype, device=device)
 
+    def actuated_columns(self, device="cpu") -> "ActuatedColumns | None":
+        """:meth:`coupling` as column picks (:class:`ActuatedColumns`), or None where E is not one."""
+        if self._columns is None:
+            return None
+        key = torch.device(device)
+        if key not in self._columns_on:
+            with torch.inference_mode(False):
+                self._columns_on[key] = self._columns._replace(first=self._columns.first.to(key))
+        return self._columns_on[key]
+
     def clamp(self, q: torch.Tensor) -> torch.Tensor:
         """Clamp ``q`` (B, dof) into the joint limits."""
         return torch.clamp(q, self.lower.to(q), self.upper.to(q))
@@ -575,14 +587,49 @@ def frame_jacobians(robot, T: torch.Tensor, names, axes=None):
         pri = robot.prismatic_mask(T.dtype, T.device).view(1, 1, -1, 1)
         v = torch.where(pri, zb.expand_as(lever) * m, v)
         w = torch.where(pri, torch.zeros_like(w), w)
-    return p, R, chain_to_actuated(v, E), chain_to_actuated(w.expand_as(v), E)
+    cols = robot.actuated_columns(T.device)
+    return p, R, chain_to_actuated(v, E, cols), chain_to_actuated(w.expand_as(v), E, cols)
 
 
-def chain_to_actuated(v: torch.Tensor, E: torch.Tensor) -> torch.Tensor:
+class ActuatedColumns(NamedTuple):
+    """A coupling ``E`` (nj, n) whose entries are 0 or 1, with one or two ones per column (every
+    actuated joint drives one chain joint, or two where a ``<mimic>`` joint of multiplier 1 follows
+    it), as the chain joints it picks: ``v @ E`` is ``v[..., first]`` plus, for each ``(j, k)`` of
+    ``second``, ``v[..., k]`` added to column j.
+
+    That is the product's numbers, not merely close ones: each output is a sum of at most two
+    nonzero exact products (``x * 1``) and exact zeros, whose one rounding no summation order
+    changes. The zeros' signs are those of the product too once ``+ 0.0`` is added, as
+    :func:`chain_to_actuated` does (``tests/test_robot.py``).
+    """
+
+    first: torch.Tensor              # (n,) long: the chain joint of each actuated joint's first one
+    second: tuple                    # ((j, k), ...): actuated joint j's second chain joint k
+
+    @classmethod
+    def of(cls, E: torch.Tensor) -> "ActuatedColumns | None":
+        """The picks of ``E``, or None where it is not of that form (the product is used then)."""
+        if not bool(((E == 0) | (E == 1)).all()):
+            return None
+        rows = [torch.nonzero(E[:, j]).flatten().tolist() for j in range(E.shape[1])]
+        if any(len(r) not in (1, 2) for r in rows):
+            return None
+        return cls(torch.tensor([r[0] for r in rows], dtype=torch.long),
+                   tuple((j, r[1]) for j, r in enumerate(rows) if len(r) == 2))
+
+
+def chain_to_actuated(v: torch.Tensor, E: torch.Tensor, columns: ActuatedColumns | None = None) -> torch.Tensor:
     """Per-chain-joint columns to actuated joints: (..., nj, c) and the coupling ``E`` (nj, n) ->
-    (..., c, n), as one (... c, nj) @ (nj, n) product (the numbers of einsum ``"...jc,jk->...ck"``)."""
+    (..., c, n), the numbers of einsum ``"...jc,jk->...ck"``: as one (... c, nj) @ (nj, n) product,
+    or, given ``columns`` (:meth:`Robot.actuated_columns`), as its column picks without the transposed
+    copy the product needs (the same numbers, zeros' signs included: :class:`ActuatedColumns`)."""
     nj, c = v.shape[-2:]
-    return torch.mm(v.transpose(-1, -2).reshape(-1, nj), E).view(*v.shape[:-2], c, E.shape[1])
+    if columns is None:
+        return torch.mm(v.transpose(-1, -2).reshape(-1, nj), E).view(*v.shape[:-2], c, E.shape[1])
+    out = v.transpose(-1, -2).index_select(-1, columns.first)
+    for j, k in columns.second:
+        out.select(-1, j).add_(v.select(-2, k))
+    return out.add_(0.0)
 
 
 def row_times_jacobian(a: torch.Tensor, J: torch.Tensor) -> torch.Tensor:
