@@ -555,3 +555,33 @@ def test_jacobian_products_give_einsums_numbers():
             Jv = torch.randn(B, 7, 3, 14, generator=g, dtype=torch.float64).to(dtype)
             assert torch.equal(matrix_times_jacobian(M, Jv), torch.einsum("bkcd,bkdn->bkcn", M, Jv))
 
+
+
+def test_actuated_columns_give_the_couplings_product(robot):
+    """``chain_to_actuated`` by the coupling's column picks (:class:`tric.core.robot.ActuatedColumns`) gives the
+    (... x nj) @ (nj x n) product's numbers bit for bit, zeros' signs included, for both robots (the Panda's fingers
+    and the hand's knuckles are mimic pairs), on values with exact and negative zeros as the Jacobians' masks make
+    them; a coupling with another multiplier, or a column with three ones or none, is not taken for picks."""
+    from tric.core.robot import ActuatedColumns, Robot, chain_to_actuated
+
+    g = torch.Generator().manual_seed(4)
+    for rob in (robot, Robot.load(description="panda")):
+        cols = rob.actuated_columns()
+        assert cols is not None and len(cols.second) == 1, rob.description.name
+        for dtype in (torch.float64, torch.float32):
+            E = rob.coupling(dtype)
+            for shape in ((1, 8), (15, 56), (120,)):
+                v = torch.randn(*shape, E.shape[0], 3, generator=g, dtype=torch.float64).to(dtype)
+                v[..., ::3, :] = 0.0
+                v[..., 1::4, 1] = -0.0
+                ref = chain_to_actuated(v, E)
+                out = chain_to_actuated(v, E, cols)
+                assert torch.equal(out, ref) and torch.equal(torch.signbit(out), torch.signbit(ref)), (shape, dtype)
+                w = v[..., :1, :].expand_as(v)  # an expanded operand, as frame_jacobians passes w
+                assert torch.equal(chain_to_actuated(w, E, cols), chain_to_actuated(w, E))
+    E = robot.coupling()
+    assert ActuatedColumns.of(E * 0.5) is None
+    E3 = E.clone()
+    E3[0, 7] = 1.0  # a third chain joint on the mimic column
+    assert ActuatedColumns.of(E3) is None
+    assert ActuatedColumns.of(E[:, :-1].clone().index_fill_(1, torch.tensor([0]), 0.0)) is None  # an empty column
