@@ -558,11 +558,12 @@ def test_jacobian_products_give_einsums_numbers():
 
 
 def test_actuated_columns_give_the_couplings_product(robot):
-    """``chain_to_actuated`` by the coupling's column picks (:class:`tric.core.robot.ActuatedColumns`) gives the
+    """``chain_to_actuated`` by the coupling's column picks (:class:`tric.core.robot.ActuatedColumns`, taken from
+    ``PICKS_MIN_ROWS`` rows; tested here at every batch) gives the
     (... x nj) @ (nj x n) product's numbers bit for bit, zeros' signs included, for both robots (the Panda's fingers
     and the hand's knuckles are mimic pairs), on values with exact and negative zeros as the Jacobians' masks make
     them; a coupling with another multiplier, or a column with three ones or none, is not taken for picks."""
-    from tric.core.robot import ActuatedColumns, Robot, chain_to_actuated
+    from tric.core.robot import ActuatedColumns, Robot, _picks, chain_to_actuated
 
     g = torch.Generator().manual_seed(4)
     for rob in (robot, Robot.load(description="panda")):
@@ -575,10 +576,10 @@ def test_actuated_columns_give_the_couplings_product(robot):
                 v[..., ::3, :] = 0.0
                 v[..., 1::4, 1] = -0.0
                 ref = chain_to_actuated(v, E)
-                out = chain_to_actuated(v, E, cols)
-                assert torch.equal(out, ref) and torch.equal(torch.signbit(out), torch.signbit(ref)), (shape, dtype)
+                for out in (chain_to_actuated(v, E, cols), _picks(v, cols)):  # the picks at any batch
+                    assert torch.equal(out, ref) and torch.equal(torch.signbit(out), torch.signbit(ref)), (shape, dtype)
                 w = v[..., :1, :].expand_as(v)  # an expanded operand, as frame_jacobians passes w
-                assert torch.equal(chain_to_actuated(w, E, cols), chain_to_actuated(w, E))
+                assert torch.equal(_picks(w, cols), chain_to_actuated(w, E))
     E = robot.coupling()
     assert ActuatedColumns.of(E * 0.5) is None
     E3 = E.clone()

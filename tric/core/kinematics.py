@@ -315,5 +315,5 @@ BATCH_LAST_MIN = 48
 """Batches from which :class:`LevelFK` takes its batch-last layout. Below, one ``bmm`` per level
 costs less than its six whole-row operations and their views; above, more. As a traced cycle
 replays them on this project's 2-core machine, the two cross between 32 and 48 configurations of
-the bundled robot and between 48 and 64 of the Panda (``benchmarks/fk_layouts.py``, BENCHMARKS.md
+the bundled robot and between 48 and 64 of the Panda (``benchmarks/cycle_products.py``, BENCHMARKS.md
 session 23). Either layout gives the same numbers, so the choice moves no result."""

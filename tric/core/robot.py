@@ -618,14 +618,26 @@ class ActuatedColumns(NamedTuple):
                    tuple((j, r[1]) for j, r in enumerate(rows) if len(r) == 2))
 
 
+PICKS_MIN_ROWS = 64
+""":func:`chain_to_actuated` takes the column picks from this many rows (the product of ``v``'s leading
+dimensions): below, the product's four operations cost less than the picks' six or more
+(``benchmarks/cycle_products.py``: one scene's 8 landmarks, 8 rows; 15 scenes' 56 pairs, 840)."""
+
+
 def chain_to_actuated(v: torch.Tensor, E: torch.Tensor, columns: ActuatedColumns | None = None) -> torch.Tensor:
     """Per-chain-joint columns to actuated joints: (..., nj, c) and the coupling ``E`` (nj, n) ->
     (..., c, n), the numbers of einsum ``"...jc,jk->...ck"``: as one (... c, nj) @ (nj, n) product,
-    or, given ``columns`` (:meth:`Robot.actuated_columns`), as its column picks without the transposed
-    copy the product needs (the same numbers, zeros' signs included: :class:`ActuatedColumns`)."""
+    or, given ``columns`` (:meth:`Robot.actuated_columns`) and at least :data:`PICKS_MIN_ROWS` rows,
+    as its column picks without the transposed copy the product needs (the same numbers, zeros'
+    signs included: :class:`ActuatedColumns`)."""
     nj, c = v.shape[-2:]
-    if columns is None:
+    if columns is None or v.numel() < PICKS_MIN_ROWS * nj * c:
         return torch.mm(v.transpose(-1, -2).reshape(-1, nj), E).view(*v.shape[:-2], c, E.shape[1])
+    return _picks(v, columns)
+
+
+def _picks(v: torch.Tensor, columns: ActuatedColumns) -> torch.Tensor:
+    """:func:`chain_to_actuated` by ``columns``: the first picks, the mimic columns' second added, ``+ 0.0``."""
     out = v.transpose(-1, -2).index_select(-1, columns.first)
     for j, k in columns.second:
         out.select(-1, j).add_(v.select(-2, k))

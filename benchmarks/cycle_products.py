@@ -1,0 +1,214 @@
+"""Session 23's rewrites of the control cycle's products, each against what it replaced, alternating in one
+process, one torch thread:
+
+* **FK layouts**, per robot (the bundled one, the Panda) and batch size: ``LevelFK._batch_first`` (one ``bmm`` of
+  (rows, 4, 4) matrices per level of the frame tree, what every batch took before) and ``LevelFK._batch_last``
+  (the same products as whole-row operations over (frames, 3, 4, B) poses, what batches of ``BATCH_LAST_MIN`` or
+  more take now), eager and as a traced cycle replays them (``torch.jit.trace`` with ``tric.core.cycle_trace``'s
+  passes, graph optimisations off); whether both give pytorch-kinematics' poses bit for bit (``torch.equal``)
+  and the same signs of zeros. ``BATCH_LAST_MIN`` is where the traced times cross;
+* **the coupling**, per robot: ``chain_to_actuated`` as the (... x nj) @ (nj x n) product (before) and as the
+  coupling's column picks (``ActuatedColumns``, now from ``PICKS_MIN_ROWS`` rows), on the shapes the cycle gives
+  it (the features' 56 landmark pairs, the 8 landmarks' frame Jacobians; 1 and 15 scenes), and whether the picks
+  give the product's bits;
+* **the cycle**: the learned controller (``tests/data/cycle_tric.pt``) on 15 and on 1 validation scene and the
+  teacher on 1, each recorded three times at the same kinematics (both rewrites off, as session 22's code; the
+  FK layout only; both, as now) and replayed alternately; whether the three recordings give the same cycle
+  outputs bit for bit.
+
+Usage::
+
+    python benchmarks/cycle_products.py [--runs 7] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # run from anywhere: tric from this checkout
+
+BATCHES = (1, 8, 16, 32, 48, 64, 120, 240, 1000)
+
+
+def _traced(fn, q):
+    """``fn`` recorded as a cycle's pieces are (``tric.core.cycle_trace``: shapes fixed, the same passes)."""
+    import torch
+
+    from tric.core.cycle_trace import _PASSES, _fix_shapes
+
+    def f(x):
+        return fn(x)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = torch.jit.trace(f, (q,), check_trace=False)
+    _fix_shapes(g.graph)
+    for name in _PASSES:
+        getattr(torch._C, name)(g.graph)
+
+    def replay(x):
+        with torch.jit.optimized_execution(False):
+            return g(x)
+    return replay
+
+
+def _alternate(fns: dict, runs: int, reps: int) -> dict:
+    """Median seconds per call of each function, the functions taking turns within every run."""
+    out = {k: [] for k in fns}
+    for _ in range(runs):
+        for k, fn in fns.items():
+            fn()
+            t = time.perf_counter()
+            for _ in range(reps):
+                fn()
+            out[k].append((time.perf_counter() - t) / reps)
+    return {k: statistics.median(v) for k, v in out.items()}
+
+
+def fk_rows(runs: int, batches=BATCHES) -> list:
+    import torch
+
+    from tric.core.kinematics import LevelFK
+    from tric.core.robot import Robot
+
+    rows = []
+    for name in ("lwa3_sdh", "panda"):
+        robot = Robot.load(description=name)
+        fk = LevelFK(robot, torch.float64)
+        g = torch.Generator().manual_seed(0)
+        for B in batches:
+            q = robot.lower + (robot.upper - robot.lower) * torch.rand(B, robot.dof, generator=g, dtype=torch.float64)
+            with torch.inference_mode():
+                ref = robot.forward_kinematics(q)
+                first, last = fk._batch_first(q), fk._batch_last(q)
+                same = (torch.equal(first, ref) and torch.equal(last, ref)
+                        and torch.equal(torch.signbit(first), torch.signbit(last)))
+                reps = max(3, 20000 // (B + 50))
+                eager = _alternate({"first": lambda: fk._batch_first(q), "last": lambda: fk._batch_last(q)}, runs, reps)
+                tf, tl = _traced(fk._batch_first, q), _traced(fk._batch_last, q)
+                same = same and torch.equal(tf(q), ref) and torch.equal(tl(q), ref)
+                traced = _alternate({"first": lambda: tf(q), "last": lambda: tl(q)}, runs, reps)
+            rows.append({"robot": name, "batch": B, "eager_first_s": eager["first"], "eager_last_s": eager["last"],
+                         "traced_first_s": traced["first"], "traced_last_s": traced["last"], "same_bits": bool(same)})
+    return rows
+
+
+def coupling_rows(runs: int) -> list:
+    import torch
+
+    from tric.core.robot import Robot, _picks, chain_to_actuated
+
+    rows = []
+    g = torch.Generator().manual_seed(0)
+    for name in ("lwa3_sdh", "panda"):
+        robot = Robot.load(description=name)
+        E, cols = robot.coupling(), robot.actuated_columns()
+        for B, k in ((1, 56), (15, 56), (1, 8), (15, 8)):
+            v = torch.randn(B, k, E.shape[0], 3, generator=g, dtype=torch.float64)
+            v[..., ::3, :] = 0.0  # the masks' zeros (joints that do not move a landmark), some negative
+            v[..., 1::4, 1] = -0.0
+            a, b = chain_to_actuated(v, E), _picks(v, cols)
+            same = torch.equal(a, b) and torch.equal(torch.signbit(a), torch.signbit(b))
+            t = _alternate({"product": lambda: chain_to_actuated(v, E), "picks": lambda: _picks(v, cols)}, runs, 300)
+            rows.append({"robot": name, "shape": [B, k, E.shape[0], 3], "product_s": t["product"],
+                         "picks_s": t["picks"], "same_bits": bool(same)})
+    return rows
+
+
+VARIANTS = (("session 22", False, False), ("FK layout", True, False), ("both (now)", True, True))
+"""The cycle's recordings: (name, batch-last FK from ``BATCH_LAST_MIN``, the coupling's column picks)."""
+
+
+def cycle_rows(runs: int) -> list:
+    """Each case's traced cycle recorded with each of :data:`VARIANTS` (``BATCH_LAST_MIN`` and
+    ``Robot.actuated_columns`` patched while recording), replayed alternately at the same kinematics."""
+    import torch
+
+    import tric.core.kinematics as kinematics
+    from tric.core.control import ControllerConfig, _advance, _start
+    from tric.core.cycle_trace import MIN_STEPS, _equal, _outputs, traced_advance
+    from tric.core.robot import Robot
+    from tric.core.scenes import batch, load_scene_set
+    from tric.core.world import World
+    from tric.methods.teacher.controller import TeacherMethod, home_posture
+    from tric.runs.checkpoint import controller_from_checkpoint
+
+    robot = Robot.load()
+    world = World(robot)
+    learned = controller_from_checkpoint(ROOT / "tests/data/cycle_tric.pt", robot)[0]
+    scenes = load_scene_set("validation")
+    keep_min, keep_cols = kinematics.BATCH_LAST_MIN, robot.actuated_columns
+    out = []
+    for case, method, n in (("learned, 15 scenes", learned, 15), ("learned, 1 scene", learned, 1),
+                            ("teacher, 1 scene", TeacherMethod(robot), 1)):
+        sb = batch(scenes[:n])
+        tasks, merit, clearance = method.tasks_for(sb, world), method.merit_for(sb, world), world.clearance_fn(sb)
+        q0 = home_posture().expand(n, -1).clone()
+        traced = {}
+        with torch.inference_mode():
+            kin0, _, consts, _ = _start(tasks, q0, robot, clearance, ControllerConfig(steps=MIN_STEPS), merit)
+            try:
+                for name, layout, picks in VARIANTS:
+                    kinematics.BATCH_LAST_MIN = keep_min if layout else 1 << 62
+                    robot.actuated_columns = keep_cols if picks else (lambda device="cpu": None)
+                    t = traced_advance(_advance, kin0, consts)
+                    if t is None:
+                        raise RuntimeError(f"{case}: the cycle was not traced")
+                    t(kin0, 0)  # the recorded cycle's own results
+                    traced[name] = t
+            finally:
+                kinematics.BATCH_LAST_MIN, robot.actuated_columns = keep_min, keep_cols
+            ref = _outputs(*traced[VARIANTS[0][0]](kin0, 2))
+            same = all(_equal(ref, _outputs(*t(kin0, 2))) for t in traced.values())
+            times = _alternate({k: (lambda t=t: t(kin0, 2)) for k, t in traced.items()}, runs, 100)
+        out.append({"case": case, "seconds": times, "operators": {k: t.operators for k, t in traced.items()},
+                    "same_bits": bool(same)})
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--batches", type=int, nargs="*", default=list(BATCHES))
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+
+    import torch
+
+    from tric.core.kinematics import BATCH_LAST_MIN
+
+    torch.set_num_threads(1)
+    rows = fk_rows(args.runs, tuple(args.batches))
+    print(f"{'robot':<10}{'batch':>7}{'eager first':>13}{'eager last':>12}{'traced first':>14}{'traced last':>13}"
+          f"{'last/first':>12}  same bits")
+    for r in rows:
+        print(f"{r['robot']:<10}{r['batch']:>7}{r['eager_first_s'] * 1e6:>11.1f}us{r['eager_last_s'] * 1e6:>10.1f}us"
+              f"{r['traced_first_s'] * 1e6:>12.1f}us{r['traced_last_s'] * 1e6:>11.1f}us"
+              f"{r['traced_last_s'] / r['traced_first_s']:>12.3f}  {r['same_bits']}")
+    print(f"BATCH_LAST_MIN = {BATCH_LAST_MIN}")
+    coupling = coupling_rows(args.runs)
+    print(f"\n{'robot':<10}{'chain_to_actuated on':>22}{'product':>10}{'picks':>10}{'picks/product':>15}  same bits")
+    for r in coupling:
+        print(f"{r['robot']:<10}{str(tuple(r['shape'])):>22}{r['product_s'] * 1e6:>8.1f}us{r['picks_s'] * 1e6:>8.1f}us"
+              f"{r['picks_s'] / r['product_s']:>15.3f}  {r['same_bits']}")
+    cycles = cycle_rows(args.runs)
+    names = [v[0] for v in VARIANTS]
+    print(f"\n{'traced cycle':<20}" + "".join(f"{n:>22}" for n in names) + f"{'now/session 22':>16}  same bits")
+    for c in cycles:
+        cells = "".join(f"{c['seconds'][n] * 1e3:>10.3f} ms ({c['operators'][n]:>4})" for n in names)
+        print(f"{c['case']:<20}{cells}{c['seconds'][names[-1]] / c['seconds'][names[0]]:>16.3f}  {c['same_bits']}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"threads": 1, "torch": torch.__version__, "batch_last_min": BATCH_LAST_MIN, "fk": rows,
+                       "coupling": coupling, "cycle": cycles}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,32 @@
+"""benchmarks/cycle_products.py runs, and each of session 23's rewrites gives what it replaced bit for bit: LevelFK's
+two layouts pytorch-kinematics' poses, the coupling's column picks its product, the three recordings of each cycle
+the same outputs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "cycle_products.py"
+
+
+def test_cycle_products_runs_and_each_rewrite_is_exact(tmp_path):
+    out = tmp_path / "products.json"
+    subprocess.run([sys.executable, str(SCRIPT), "--runs", "1", "--batches", "8", "120", "--json", str(out)],
+                   capture_output=True, text=True, check=True)
+    res = json.loads(out.read_text())
+    assert [(r["robot"], r["batch"]) for r in res["fk"]] == [("lwa3_sdh", 8), ("lwa3_sdh", 120), ("panda", 8),
+                                                              ("panda", 120)]
+    for r in res["fk"]:
+        assert r["same_bits"], r
+        assert all(r[k] > 0 for k in ("eager_first_s", "eager_last_s", "traced_first_s", "traced_last_s")), r
+    assert len(res["coupling"]) == 8 and all(r["same_bits"] and r["picks_s"] > 0 for r in res["coupling"]), res
+    cases = {c["case"]: c for c in res["cycle"]}
+    assert set(cases) == {"learned, 15 scenes", "learned, 1 scene", "teacher, 1 scene"}
+    for c in cases.values():
+        assert c["same_bits"] and all(t > 0 for t in c["seconds"].values()), c
+    ops = cases["learned, 15 scenes"]["operators"]  # the three recordings took different paths
+    assert len(set(ops.values())) == 3, ops
+    assert cases["learned, 1 scene"]["operators"]["session 22"] == cases["learned, 1 scene"]["operators"]["FK layout"]
