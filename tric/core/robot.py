@@ -598,9 +598,10 @@ class ActuatedColumns(NamedTuple):
     ``second``, ``v[..., k]`` added to column j.
 
     That is the product's numbers, not merely close ones: each output is a sum of at most two
-    nonzero exact products (``x * 1``) and exact zeros, whose one rounding no summation order
-    changes. The zeros' signs are those of the product too once ``+ 0.0`` is added, as
-    :func:`chain_to_actuated` does (``tests/test_robot.py``).
+    nonzero exact products (``x * 1``) and exact zeros, whose one rounding no summation order (and
+    no fused multiply-add) changes. The product's sums start from zero, so an output that is zero is
+    +0 there; ``+ 0.0`` gives the picks the same signs (:func:`_picks`; ``tests/test_robot.py``
+    compares both, signs included).
     """
 
     first: torch.Tensor              # (n,) long: the chain joint of each actuated joint's first one
