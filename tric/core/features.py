@@ -39,7 +39,7 @@ import torch
 
 from tric.core.fileio import atomic_torch_save
 from tric.core.kinematics import Kinematics
-from tric.core.robot import CompiledKernel, Robot, chain_fk, chain_to_actuated, compile_requested, row_times_jacobian
+from tric.core.robot import CompiledKernel, Robot, chain_fk, compile_requested, row_times_jacobian
 from tric.core.treefk import TreeFK
 
 COORDS = ("x", "y", "z", "n")
@@ -396,7 +396,7 @@ class TaskFeatures:
         u = (u.reshape(B, 1, L * nj, 3) @ R).reshape(B, L * L, nj, 3)  # rows (R_b^T u_aj)^T, pair grid b * L + a
         dx = u.index_select(1, pidx) * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
         P = dx.shape[1]
-        dx = chain_to_actuated(dx, robot.coupling(T.dtype, T.device), robot.actuated_columns(T.device))  # (B, P, 3, 14)
+        dx = robot.to_actuated(dx)  # (B, P, 3, 14)
         n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
         # d n = (x / n) . d x, per pair: one batch of (1 x 3) @ (3 x 14) products
         dn = row_times_jacobian(x / n.clamp_min(1e-12), dx)  # (B, P, 14)

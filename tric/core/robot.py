@@ -528,6 +528,11 @@ class Robot:
         """(n_chain, dof) matrix E with d(th)/d(q) = E."""
         return self._E.to(dtype=dtype, device=device)
 
+    def to_actuated(self, v: torch.Tensor) -> torch.Tensor:
+        """Per-chain-joint columns to actuated joints, (..., n_chain, c) -> (..., c, dof), through the coupling:
+        :func:`chain_to_actuated` with :meth:`coupling` and, where E allows, :meth:`actuated_columns`."""
+        return chain_to_actuated(v, self.coupling(v.dtype, v.device), self.actuated_columns(v.device))
+
     def actuated_columns(self, device="cpu") -> "ActuatedColumns | None":
         """:meth:`coupling` as column picks (:class:`ActuatedColumns`), or None where E is not one."""
         if self._columns is None:
@@ -580,15 +585,13 @@ def frame_jacobians(robot, T: torch.Tensor, names, axes=None):
     zb = z.transpose(0, 1).unsqueeze(1)  # (B, 1, nj, 3)
     lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3)
     m = mask.unsqueeze(0).unsqueeze(-1)
-    E = robot.coupling(T.dtype, T.device)  # (nj, n)
     v = torch.cross(zb.expand_as(lever), lever, dim=-1) * m
     w = zb * m
     if robot.has_prismatic:
         pri = robot.prismatic_mask(T.dtype, T.device).view(1, 1, -1, 1)
         v = torch.where(pri, zb.expand_as(lever) * m, v)
         w = torch.where(pri, torch.zeros_like(w), w)
-    cols = robot.actuated_columns(T.device)
-    return p, R, chain_to_actuated(v, E, cols), chain_to_actuated(w.expand_as(v), E, cols)
+    return p, R, robot.to_actuated(v), robot.to_actuated(w.expand_as(v))
 
 
 class ActuatedColumns(NamedTuple):
@@ -628,7 +631,8 @@ dimensions): below, the product's four operations cost less than the picks' six 
 def chain_to_actuated(v: torch.Tensor, E: torch.Tensor, columns: ActuatedColumns | None = None) -> torch.Tensor:
     """Per-chain-joint columns to actuated joints: (..., nj, c) and the coupling ``E`` (nj, n) ->
     (..., c, n), the numbers of einsum ``"...jc,jk->...ck"``: as one (... c, nj) @ (nj, n) product,
-    or, given ``columns`` (:meth:`Robot.actuated_columns`) and at least :data:`PICKS_MIN_ROWS` rows,
+    or, given ``columns`` (:meth:`Robot.actuated_columns`; :meth:`Robot.to_actuated` passes both) and at
+    least :data:`PICKS_MIN_ROWS` rows,
     as its column picks without the transposed copy the product needs (the same numbers, zeros'
     signs included: :class:`ActuatedColumns`)."""
     nj, c = v.shape[-2:]
