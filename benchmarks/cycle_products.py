@@ -28,7 +28,6 @@ import json
 import statistics
 import sys
 import time
-import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,25 +37,14 @@ BATCHES = (1, 8, 16, 32, 48, 64, 120, 240, 1000)
 
 
 def _traced(fn, q):
-    """``fn`` recorded as a cycle's pieces are (``tric.core.cycle_trace``: shapes fixed, the same passes)."""
-    import torch
-
-    from tric.core.cycle_trace import _PASSES, _fix_shapes
+    """``fn`` recorded and replayed as the cycle is (``tric.core.cycle_trace.record`` and ``play``)."""
+    from tric.core.cycle_trace import play, record
 
     def f(x):
         return fn(x)
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        g = torch.jit.trace(f, (q,), check_trace=False)
-    _fix_shapes(g.graph)
-    for name in _PASSES:
-        getattr(torch._C, name)(g.graph)
-
-    def replay(x):
-        with torch.jit.optimized_execution(False):
-            return g(x)
-    return replay
+    graph = record(f, (q,))
+    return lambda x: play(graph, (x,))
 
 
 def _alternate(fns: dict, runs: int, reps: int) -> dict:

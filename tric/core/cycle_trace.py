@@ -156,14 +156,40 @@ class _Traced:
         if self._first is not None:
             out, self._first = self._first, None
         else:
-            with torch.jit.optimized_execution(False):
-                out = self.graph(*(x for x in full if x is not None))
+            out = play(self.graph, tuple(x for x in full if x is not None))
         if audited(step) and not _equal(out, _outputs(*self.eager(kin, step))):
             raise TraceMismatch(f"traced control cycle {step} differs from the eager cycle")
         dq, *rest = out
         n = self._n_checks
         it = iter(rest[n:])
         return dq, self.checks(*rest[:n]), _kinematics([next(it) if p else None for p in self.pattern_out], self.kind)
+
+
+def record(fn: Callable, args: tuple):
+    """``fn(*args)`` recorded by :func:`torch.jit.trace`, its shapes fixed (:func:`_fix_shapes`) and
+    :data:`_PASSES` run: a graph that :func:`play` replays with the same kernels and arguments.
+
+    The shape checks on the way (``x.shape == (4, 4)``, ``len(pairs)``) hold for the inputs'
+    shapes, which a replay keeps, so the tracer's warnings about them are silenced.
+    """
+    # one recording at a time: catch_warnings swaps the process's filters, so two threads' recordings
+    # (train.workers) would restore each other's and let the tracer's warnings through
+    with _RECORDING, warnings.catch_warnings():
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        warnings.filterwarnings("ignore", message=r".*torch\.jit\.trace. is deprecated", category=DeprecationWarning)
+        graph = torch.jit.trace(fn, args, check_trace=False)
+    _fix_shapes(graph.graph)
+    for name in _PASSES:  # before the first call: the executor plans the graph then
+        pass_ = getattr(torch._C, name, None)
+        if pass_ is not None:
+            pass_(graph.graph)
+    return graph
+
+
+def play(graph, args: tuple):
+    """A :func:`record`-ed graph on ``args``, with the executor's graph optimisations off."""
+    with torch.jit.optimized_execution(False):
+        return graph(*args)
 
 
 def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | None:
@@ -190,20 +216,8 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
         return seen["eager"]
 
     try:
-        # one recording at a time: catch_warnings swaps the process's filters, so two threads' recordings
-        # (train.workers) would restore each other's and let the tracer's warnings through
-        with _RECORDING, warnings.catch_warnings():
-            # the shape checks on the way (``x.shape == (4, 4)``, ``len(pairs)``) hold for the whole rollout
-            warnings.simplefilter("ignore", torch.jit.TracerWarning)
-            warnings.filterwarnings("ignore", message=r".*torch\.jit\.trace. is deprecated", category=DeprecationWarning)
-            graph = torch.jit.trace(cycle, args, check_trace=False)
-        _fix_shapes(graph.graph)
-        for name in _PASSES:  # before the first call: the executor plans the graph then
-            pass_ = getattr(torch._C, name, None)
-            if pass_ is not None:
-                pass_(graph.graph)
-        with torch.jit.optimized_execution(False):
-            replay = graph(*args)
+        graph = record(cycle, args)
+        replay = play(graph, args)
     except Exception as exc:  # noqa: BLE001 - any failure to record means: run the eager cycle
         warnings.warn(f"control cycle not traced ({type(exc).__name__}: {exc}); running it eagerly", RuntimeWarning)
         return None
