@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
-import time
 from pathlib import Path
+
+from timing import alternating_medians  # benchmarks/timing.py, beside this script
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # run from anywhere: tric from this checkout
@@ -45,19 +45,6 @@ def _traced(fn, q):
 
     graph = record(f, (q,))
     return lambda x: play(graph, (x,))
-
-
-def _alternate(fns: dict, runs: int, reps: int) -> dict:
-    """Median seconds per call of each function, the functions taking turns within every run."""
-    out = {k: [] for k in fns}
-    for _ in range(runs):
-        for k, fn in fns.items():
-            fn()
-            t = time.perf_counter()
-            for _ in range(reps):
-                fn()
-            out[k].append((time.perf_counter() - t) / reps)
-    return {k: statistics.median(v) for k, v in out.items()}
 
 
 def fk_rows(runs: int, batches=BATCHES) -> list:
@@ -79,10 +66,11 @@ def fk_rows(runs: int, batches=BATCHES) -> list:
                 same = (torch.equal(first, ref) and torch.equal(last, ref)
                         and torch.equal(torch.signbit(first), torch.signbit(last)))
                 reps = max(3, 20000 // (B + 50))
-                eager = _alternate({"first": lambda: fk._batch_first(q), "last": lambda: fk._batch_last(q)}, runs, reps)
+                eager = alternating_medians({"first": lambda: fk._batch_first(q), "last": lambda: fk._batch_last(q)},
+                                            runs, reps, warm_up=True)
                 tf, tl = _traced(fk._batch_first, q), _traced(fk._batch_last, q)
                 same = same and torch.equal(tf(q), ref) and torch.equal(tl(q), ref)
-                traced = _alternate({"first": lambda: tf(q), "last": lambda: tl(q)}, runs, reps)
+                traced = alternating_medians({"first": lambda: tf(q), "last": lambda: tl(q)}, runs, reps, warm_up=True)
             rows.append({"robot": name, "batch": B, "eager_first_s": eager["first"], "eager_last_s": eager["last"],
                          "traced_first_s": traced["first"], "traced_last_s": traced["last"], "same_bits": bool(same)})
     return rows
@@ -104,7 +92,8 @@ def coupling_rows(runs: int) -> list:
             v[..., 1::4, 1] = -0.0
             a, b = chain_to_actuated(v, E), _picks(v, cols)
             same = torch.equal(a, b) and torch.equal(torch.signbit(a), torch.signbit(b))
-            t = _alternate({"product": lambda: chain_to_actuated(v, E), "picks": lambda: _picks(v, cols)}, runs, 300)
+            t = alternating_medians({"product": lambda: chain_to_actuated(v, E), "picks": lambda: _picks(v, cols)},
+                                    runs, 300, warm_up=True)
             rows.append({"robot": name, "shape": [B, k, E.shape[0], 3], "product_s": t["product"],
                          "picks_s": t["picks"], "same_bits": bool(same)})
     return rows
@@ -155,7 +144,7 @@ def cycle_rows(runs: int) -> list:
                 kinematics.BATCH_LAST_MIN, robot.actuated_columns = keep_min, keep_cols
             ref = _outputs(*traced[VARIANTS[0][0]](kin0, 2))
             same = all(_equal(ref, _outputs(*t(kin0, 2))) for t in traced.values())
-            times = _alternate({k: (lambda t=t: t(kin0, 2)) for k, t in traced.items()}, runs, 100)
+            times = alternating_medians({k: (lambda t=t: t(kin0, 2)) for k, t in traced.items()}, runs, 100, warm_up=True)
         out.append({"case": case, "seconds": times, "operators": {k: t.operators for k, t in traced.items()},
                     "same_bits": bool(same)})
     return out

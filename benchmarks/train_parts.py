@@ -23,7 +23,8 @@ import argparse
 import statistics
 import subprocess
 import sys
-import time
+
+from timing import alternating_medians  # benchmarks/timing.py, beside this script
 
 _PREPROCESS_THEN_DYNAMO = r"""
 import sys, threading, time, torch
@@ -46,16 +47,6 @@ from tric.core.world import World
 t = time.perf_counter(); World(Robot.load()); built = time.perf_counter() - t
 t = time.perf_counter(); torch.broadcast_shapes((2, 1), (1, 3)); print(built, time.perf_counter() - t)
 """
-
-
-def _median_alternating(fns: dict, runs: int) -> dict:
-    times = {k: [] for k in fns}
-    for _ in range(runs):
-        for k, fn in fns.items():
-            t = time.perf_counter()
-            fn()
-            times[k].append(time.perf_counter() - t)
-    return {k: statistics.median(v) for k, v in times.items()}
 
 
 def _subprocess_seconds(code: str, *args: str) -> list[float]:
@@ -93,7 +84,7 @@ def main(argv=None) -> None:
 
     teacher(False)()  # warm up (the trace's recording, the physics models' first build)
     same = torch.equal(teacher(True)()[0], teacher(False)()[0])
-    m = _median_alternating({"scored": teacher(True), "unscored": teacher(False)}, args.runs)
+    m = alternating_medians({"scored": teacher(True), "unscored": teacher(False)}, args.runs)
     rows += [(f"teacher, {len(scenes)} demonstrations, scored (before)", m["scored"], ""),
              (f"teacher, {len(scenes)} demonstrations, unscored (now)", m["unscored"], f"same motions: {same}")]
 
@@ -101,18 +92,18 @@ def main(argv=None) -> None:
     q = (robot.lower + (robot.upper - robot.lower) * torch.rand(16384, robot.dof, generator=g, dtype=torch.float64))
     q32 = q.to(torch.float32)
     same = torch.equal(robot.forward_kinematics(q32), robot.kinematics(q32, axes=False).T)
-    m = _median_alternating({"library": lambda: robot.forward_kinematics(q32),
+    m = alternating_medians({"library": lambda: robot.forward_kinematics(q32),
                              "level": lambda: robot.kinematics(q32, axes=False).T}, args.runs)
     valid = valid_sample_fn(robot, world, scenes)
     owner = torch.arange(16384) % len(scenes)
-    check = _median_alternating({"check": lambda: valid(q, owner)}, args.runs)["check"]
+    check = alternating_medians({"check": lambda: valid(q, owner)}, args.runs)["check"]
     rows += [("FK of 16,384 rows, float32: pytorch-kinematics (before)", m["library"], ""),
              ("FK of 16,384 rows, float32: LevelFK (now)", m["level"], f"same poses: {same}"),
              ("the collision check of those rows, as it is now", check, "")]
 
     shapes = ((5, 1, 3), (4, 1), (3,))
     n = 2000
-    m = _median_alternating({"torch": lambda: [torch.broadcast_shapes(*shapes) for _ in range(n)],
+    m = alternating_medians({"torch": lambda: [torch.broadcast_shapes(*shapes) for _ in range(n)],
                              "numpy": lambda: [broadcast_shape(*shapes) for _ in range(n)]}, args.runs)
     built, first = zip(*(_subprocess_seconds(_FIRST_BROADCAST) for _ in range(args.runs)))
     rows += [("one torch.broadcast_shapes call (before)", m["torch"] / n, ""),
