@@ -178,12 +178,14 @@ class LevelFK:
             start = stop
         self.num_frames = F
         self._rows: dict = {}  # batch size -> each level's parent rows in the flat (F * B) layout
-        self._batch_last_constants(Fm)
+        self._batch_last_constants()
 
-    def _batch_last_constants(self, Fm: int) -> None:
+    def _batch_last_constants(self) -> None:
         """The constants of :meth:`_batch_last`, batch last: the Rodrigues terms' 3 x 3 blocks
         (Fm, 3, 3, 1), the offsets' columns (Fm, 3, 1, 1), the fixed frames' top rows (Ff, 3, 4, 1)
         and, per level whose parents are not one contiguous range, their frames as an index."""
+        Fm = self.offsets.shape[0]
+
         def block(M):
             return M[:, :3, :3].unsqueeze(-1).contiguous()
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from tric.core.geometry._util import BOX, CYLINDER, SPHERE, _Shapes, _as, broadcast_shape, _boxcyl_sdf_fast, _cross, _dot, _first, _half_dims, _last, _local_sdf, _pose_b, _rotate, _shapes, _sqrt_safe, _to_local, _unit, shape_code
+from tric.core.geometry._util import BOX, CYLINDER, SPHERE, _Shapes, _as, _boxcyl_sdf_fast, _cross, _dot, _first, _half_dims, _last, _local_sdf, _pose_b, _rotate, _shapes, _sqrt_safe, _to_local, _unit, broadcast_shape, shape_code
 from tric.core.geometry.sdf import sdf_plane
 def _argmin0(f: torch.Tensor) -> torch.Tensor:
     """Index of the first minimum along dim 0: the smallest index where ``f`` equals its ``amin``, as

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from tric.core.geometry._util import _as, broadcast_shape, _dot, _first, _half_dims, _last, _local_sdf, _pose_b, _rotate, _shapes, _sqrt_safe, _to_local, shape_code
+from tric.core.geometry._util import _as, _dot, _first, _half_dims, _last, _local_sdf, _pose_b, _rotate, _shapes, _sqrt_safe, _to_local, broadcast_shape, shape_code
 def sdf_sphere(x: torch.Tensor, pose: torch.Tensor, radius) -> torch.Tensor:
     """Signed distance to a sphere.
 
