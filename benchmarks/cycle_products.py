@@ -1,4 +1,4 @@
-"""Session 23's rewrites of the control cycle's products, each against what it replaced, alternating in one
+"""Sessions 23-24's rewrites of the control cycle's products, each against what it replaced, alternating in one
 process, one torch thread:
 
 * **FK layouts**, per robot (the bundled one, the Panda) and batch size: ``LevelFK._batch_first`` (one ``bmm`` of
@@ -12,9 +12,10 @@ process, one torch thread:
   it (the features' 56 landmark pairs, the 8 landmarks' frame Jacobians; 1 and 15 scenes), and whether the picks
   give the product's bits;
 * **the cycle**: the learned controller (``tests/data/cycle_tric.pt``) on 15 and on 1 validation scene and the
-  teacher on 1, each recorded three times at the same kinematics (both rewrites off, as session 22's code; the
-  FK layout only; both, as now) and replayed alternately; whether the three recordings give the same cycle
-  outputs bit for bit.
+  teacher on 1, each recorded four times at the same kinematics (every rewrite off, as session 22's code; the
+  FK layout only; with the coupling's picks too, as session 23's code; with the merit's kept features from the
+  batch-last candidate poses too, ``tric.core.features.KeptFeatures``, as now) and replayed alternately; whether
+  the four recordings give the same cycle outputs bit for bit.
 
 Usage::
 
@@ -99,13 +100,27 @@ def coupling_rows(runs: int) -> list:
     return rows
 
 
-VARIANTS = (("session 22", False, False), ("FK layout", True, False), ("both (now)", True, True))
-"""The cycle's recordings: (name, batch-last FK from ``BATCH_LAST_MIN``, the coupling's column picks)."""
+VARIANTS = (("session 22", False, False, False), ("FK layout", True, False, False), ("session 23", True, True, False),
+            ("now", True, True, True))
+"""The cycle's recordings: (name, batch-last FK from ``BATCH_LAST_MIN``, the coupling's column picks, the merit's
+kept features from batch-last poses)."""
+
+
+class _PlainKept:
+    """What a learned cost's merit computed before :class:`tric.core.features.KeptFeatures`: every feature, then
+    the preprocessing."""
+
+    def __init__(self, kept):
+        self.kept = kept
+
+    def __call__(self, kin, object_pose):
+        return self.kept.pre.transform(self.kept.features(kin.q, object_pose, kin=kin))
 
 
 def cycle_rows(runs: int) -> list:
-    """Each case's traced cycle recorded with each of :data:`VARIANTS` (``BATCH_LAST_MIN`` and
-    ``Robot.actuated_columns`` patched while recording), replayed alternately at the same kinematics."""
+    """Each case's traced cycle recorded with each of :data:`VARIANTS` (``BATCH_LAST_MIN``,
+    ``Robot.actuated_columns`` and the learned controller's ``kept`` patched while recording), replayed alternately
+    at the same kinematics."""
     import torch
 
     import tric.core.kinematics as kinematics
@@ -131,10 +146,13 @@ def cycle_rows(runs: int) -> list:
         traced = {}
         with torch.inference_mode():
             kin0, _, consts, _ = _start(tasks, q0, robot, clearance, ControllerConfig(steps=MIN_STEPS), merit)
+            own_kept = getattr(method, "kept", None)
             try:
-                for name, layout, picks in VARIANTS:
+                for name, layout, picks, kept in VARIANTS:
                     kinematics.BATCH_LAST_MIN = keep_min if layout else 1 << 62
                     robot.actuated_columns = keep_cols if picks else (lambda device="cpu": None)
+                    if own_kept is not None:
+                        method.kept = own_kept if kept else _PlainKept(own_kept)
                     t = traced_advance(_advance, kin0, consts)
                     if t is None:
                         raise RuntimeError(f"{case}: the cycle was not traced")
@@ -142,6 +160,8 @@ def cycle_rows(runs: int) -> list:
                     traced[name] = t
             finally:
                 kinematics.BATCH_LAST_MIN, robot.actuated_columns = keep_min, keep_cols
+                if own_kept is not None:
+                    method.kept = own_kept
             ref = _outputs(*traced[VARIANTS[0][0]](kin0, 2))
             same = all(_equal(ref, _outputs(*t(kin0, 2))) for t in traced.values())
             times = alternating_medians({k: (lambda t=t: t(kin0, 2)) for k, t in traced.items()}, runs, 100, warm_up=True)
@@ -177,10 +197,13 @@ def main():
               f"{r['picks_s'] / r['product_s']:>15.3f}  {r['same_bits']}")
     cycles = cycle_rows(args.runs)
     names = [v[0] for v in VARIANTS]
-    print(f"\n{'traced cycle':<20}" + "".join(f"{n:>22}" for n in names) + f"{'now/session 22':>16}  same bits")
+    print(f"\n{'traced cycle':<20}" + "".join(f"{n:>22}" for n in names)
+          + f"{'now/session 22':>16}{'now/session 23':>16}  same bits")
     for c in cycles:
         cells = "".join(f"{c['seconds'][n] * 1e3:>10.3f} ms ({c['operators'][n]:>4})" for n in names)
-        print(f"{c['case']:<20}{cells}{c['seconds'][names[-1]] / c['seconds'][names[0]]:>16.3f}  {c['same_bits']}")
+        sec = c["seconds"]
+        print(f"{c['case']:<20}{cells}{sec['now'] / sec['session 22']:>16.3f}{sec['now'] / sec['session 23']:>16.3f}"
+              f"  {c['same_bits']}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"threads": 1, "torch": torch.__version__, "batch_last_min": BATCH_LAST_MIN, "fk": rows,

@@ -101,7 +101,7 @@ def fk_counter(robot, monkeypatch):
 
     calls = []
     inner = robot.expand  # the coupling, applied once per computation
-    level = LevelFK.__call__
+    level = LevelFK.frames  # which LevelFK.__call__ and Robot.kinematics both call
 
     def counted(q):
         calls.append(q.shape[0])
@@ -112,7 +112,7 @@ def fk_counter(robot, monkeypatch):
         return level(self, q)
 
     monkeypatch.setattr(robot, "expand", counted)
-    monkeypatch.setattr(LevelFK, "__call__", counted_level)
+    monkeypatch.setattr(LevelFK, "frames", counted_level)
     return calls
 
 

@@ -1,6 +1,6 @@
-"""benchmarks/cycle_products.py runs, and each of session 23's rewrites gives what it replaced bit for bit: LevelFK's
-two layouts pytorch-kinematics' poses, the coupling's column picks its product, the three recordings of each cycle
-the same outputs."""
+"""benchmarks/cycle_products.py runs, and each of sessions 23-24's rewrites gives what it replaced bit for bit:
+LevelFK's two layouts pytorch-kinematics' poses, the coupling's column picks its product, the four recordings of each
+cycle the same outputs."""
 
 from __future__ import annotations
 
@@ -27,6 +27,8 @@ def test_cycle_products_runs_and_each_rewrite_is_exact(tmp_path):
     assert set(cases) == {"learned, 15 scenes", "learned, 1 scene", "teacher, 1 scene"}
     for c in cases.values():
         assert c["same_bits"] and all(t > 0 for t in c["seconds"].values()), c
-    ops = cases["learned, 15 scenes"]["operators"]  # the three recordings took different paths
-    assert len(set(ops.values())) == 3, ops
+    ops = cases["learned, 15 scenes"]["operators"]  # the four recordings took different paths
+    assert len(set(ops.values())) == 4, ops
+    for case in ("learned, 1 scene", "teacher, 1 scene"):  # below BATCH_LAST_MIN: no batch-last poses for KeptFeatures
+        assert cases[case]["operators"]["session 23"] == cases[case]["operators"]["now"], cases[case]
     assert cases["learned, 1 scene"]["operators"]["session 22"] == cases["learned, 1 scene"]["operators"]["FK layout"]

@@ -337,6 +337,66 @@ def test_preprocessor_refuses_bad_input(fit_data, feats):
         FeaturePreprocessor.from_state_dict({"raw_names": feats.names, "lo": torch.zeros(224)})
 
 
+def test_row_times_rotation_gives_the_small_bmms_bits():
+    """The batch-last ``d^T R`` of :class:`KeptFeatures` gives what ``bmm`` of (1 x 3) by (3 x 3) gives (ATen's
+    plain loop, the one :func:`tric.core.features._pair_vectors` runs), signs of zeros included: entries drawn from
+    ``-0``, ``+0`` and random values, in float64 and float32."""
+    from tric.core.features import _row_times_rotation
+
+    g = torch.Generator().manual_seed(4)
+    for dtype in (torch.float64, torch.float32):
+        N = 4000
+        pick = torch.randint(0, 3, (N, 12), generator=g)
+        v = torch.where(pick == 0, -0.0, torch.where(pick == 1, 0.0, torch.randn(N, 12, generator=g, dtype=torch.float64)))
+        v = v.to(dtype)
+        d, R = v[:, :3], v[:, 3:].reshape(N, 3, 3)
+        ref = torch.bmm(d.unsqueeze(1), R).squeeze(1)                          # (N, 3)
+        out = torch.empty(3, N, dtype=dtype)
+        got = _row_times_rotation(d.T.contiguous(), R.permute(1, 2, 0).contiguous(), out).T
+        assert torch.equal(got, ref) and torch.equal(torch.signbit(got), torch.signbit(ref)), dtype
+        # the case the + 0.0 is for: without it, all-zero terms with a -0 first would sum to -0 (bmm's loop gives +0)
+        without = (d[:, :1] * R[:, 0] + d[:, 1:2] * R[:, 1]) + d[:, 2:] * R[:, 2]
+        assert torch.equal(without, ref) and not torch.equal(torch.signbit(without), torch.signbit(ref))
+
+
+def test_kept_features_give_the_compositions_bits(robot, random_q):
+    """:class:`KeptFeatures` (a learned cost's merit: the kept features from batch-last candidate poses) gives
+    ``pre.transform(features(q, obj, kin))`` bit for bit, signs of zeros included: for the bundled robot and the
+    Panda, float64 and float32, with and without the joint features, for keep sets of every coordinate, of norms
+    only and of one pair, below ``BATCH_LAST_MIN`` (the plain composition) and above (the batch-last path), per
+    configuration and shared object poses. A preprocessing fitted on other names is refused."""
+    from tric.core.features import KeptFeatures
+    from tric.core.kinematics import BATCH_LAST_MIN
+
+    g = torch.Generator().manual_seed(8)
+    for rob in (robot, Robot.load(description="panda")):
+        for joints in (False, True):
+            f = TaskFeatures(rob, joints=joints)
+            P, D = f.n_pairs, f.dim
+            keeps = (torch.randperm(D, generator=g)[:D // 2].sort().values,  # some of every kind
+                     torch.arange(3 * P, 4 * P),                             # the norms only
+                     torch.tensor([5, P + 5, D - 1]))                        # one pair's x and y, the last feature
+            for keep in keeps:
+                lo = torch.randn(D, generator=g, dtype=torch.float64)
+                scale = torch.rand(D, generator=g, dtype=torch.float64) + 0.5
+                kept = KeptFeatures(f, FeaturePreprocessor(f.names, lo, scale, keep))
+                for dtype in (torch.float64, torch.float32):
+                    for n in (8, BATCH_LAST_MIN, 120):
+                        q = random_q(rob, n, 40 + n).to(dtype)
+                        obj = torch.from_numpy(random_object_poses(n, n)).to(dtype)
+                        for o in (obj, obj[0]):
+                            kin = rob.kinematics(q, axes=False)
+                            assert (kin.poses is None) == (n < BATCH_LAST_MIN)
+                            ref = kept.pre.transform(f(q, o, kin=kin))
+                            got = kept(kin, o)
+                            assert got.shape == ref.shape and got.is_contiguous()
+                            assert torch.equal(got, ref), (rob.description.name, joints, keep.numel(), dtype, n)
+                            assert torch.equal(torch.signbit(got), torch.signbit(ref))
+    f = TaskFeatures(robot)
+    with pytest.raises(ValueError, match="fitted on 3 features"):
+        KeptFeatures(f, FeaturePreprocessor(f.names[:3], torch.zeros(3), torch.ones(3), torch.arange(3)))
+
+
 # ---------------------------------------------------------------------------------- large batches
 def test_features_batched_equals_call(robot, random_q):
     """The chunked path (TreeFK, batch last) equals ``__call__`` up to rounding, with a per-config

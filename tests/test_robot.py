@@ -528,7 +528,15 @@ def test_level_fk_equals_the_library_fk(robot, random_q):
                 q = random_q(rob, n, 17 + n).to(dtype)
                 ref = rob.forward_kinematics(q)
                 assert torch.equal(fk(q), ref), (rob.description.name, dtype, n)
-                assert torch.equal(rob.kinematics(q, axes=False).T, ref)
+                kin = rob.kinematics(q, axes=False)
+                assert torch.equal(kin.T, ref)
+                # the batch-last poses where that layout ran: T's rows [R | p], batch last, signs of zeros too
+                assert (kin.poses is None) == (n < BATCH_LAST_MIN)
+                if kin.poses is not None:
+                    top = ref[:, :, :3].permute(0, 2, 3, 1)
+                    assert torch.equal(kin.poses, top) and torch.equal(torch.signbit(kin.poses), torch.signbit(top))
+                    rows = torch.tensor([n - 1, 0, 3])
+                    assert torch.equal(kin.rows(rows).poses, top.index_select(3, rows))
                 if n <= 120:  # the other layout on the same batch
                     other = fk._batch_first(q) if n >= BATCH_LAST_MIN else fk._batch_last(q)
                     assert torch.equal(other, ref) and torch.equal(torch.signbit(other), torch.signbit(fk(q)))

@@ -29,6 +29,11 @@ Large batches (e.g. the 27 x 40 x 60 noisy samples) go through
 poses from :class:`tric.core.treefk.TreeFK` (batch last, only the landmarks and the joints above
 them) and Eq. (18) as a few whole-row operations (:func:`_pair_features_rows`); optionally the
 generic FK ``torch.compile``-d into one fused CPU kernel (see ``BENCHMARKS.md``).
+
+A learned cost's merit (the control cycle's search over step fractions) needs only the kept,
+rescaled features of its candidates: :class:`KeptFeatures` computes them from the candidates'
+batch-last poses (:attr:`tric.core.kinematics.Kinematics.poses`), only for the pairs the
+preprocessing reads, with the numbers of ``pre.transform(features(...))`` to the last bit.
 """
 
 from __future__ import annotations
@@ -537,3 +542,84 @@ class FeaturePreprocessor:
     @classmethod
     def load(cls, path) -> "FeaturePreprocessor":
         return cls.from_state_dict(torch.load(path, weights_only=True))
+
+
+def _row_times_rotation(d: torch.Tensor, R: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """``out[..., j, :] = sum_k d[..., k, :] R[..., k, j, :]`` for batch-last (..., 3, B) and (..., 3, 3, B): the
+    numbers of ``d^T @ R`` by ATen's plain ``bmm`` loop (contractions below 400 multiply-adds), which sums
+    ``0 + d_0 R_0j + d_1 R_1j + d_2 R_2j`` from left to right with one rounding per operation (the ``+ 0.0``
+    gives its sign of zero where the first product is ``-0``)."""
+    torch.mul(d.narrow(-2, 0, 1), R.select(-3, 0), out=out)
+    return out.add_(0.0).add_(d.narrow(-2, 1, 1) * R.select(-3, 1)).add_(d.narrow(-2, 2, 1) * R.select(-3, 2))
+
+
+class KeptFeatures:
+    """``pre.transform(features(q, object_pose, kin))`` from kinematics with batch-last poses, only
+    the pairs that ``pre`` keeps, with the same numbers bit for bit.
+
+    The merit of a learned cost evaluates f o phi at A step fractions of every scene, so it needs
+    the D kept features of A * B configurations, not their Jacobian. Where :class:`LevelFK`
+    computed their poses batch last (:attr:`tric.core.kinematics.Kinematics.poses`), each
+    operation here runs over whole rows of configurations, on the pairs that some kept feature
+    reads: ``p_a - p_b``; ``R_b^T (p_a - p_b)`` as the three products and sums, left to right from
+    zero, of ATen's plain ``bmm`` loop (which :func:`_pair_vectors` runs for its L x 3 by 3 x 3
+    products); the norm by ``torch.linalg.vector_norm`` over a contiguous last dimension of 3, as
+    :func:`_stack_norms` takes it (its rounding: ``torch.sqrt`` of the same sum rounds otherwise);
+    then the kept rows, ``(y - lo) * scale`` and one transposed copy to (B, D). Kinematics without
+    batch-last poses (a batch below ``BATCH_LAST_MIN``, a joint-space system) take the plain composition.
+
+    Parameters
+    ----------
+    features : TaskFeatures
+    pre : FeaturePreprocessor
+        Fitted on ``features``' names (joint features included where ``features.joints``).
+    """
+
+    def __init__(self, features: TaskFeatures, pre: FeaturePreprocessor):
+        if list(pre.raw_names) != list(features.names):
+            raise ValueError(f"the preprocessing was fitted on {len(pre.raw_names)} features, "
+                             f"not on these {features.dim} ({features.names[0]} ...)")
+        self.features, self.pre = features, pre
+        P = features.n_pairs
+        keep = pre.keep
+        on_pairs = keep < 4 * P
+        need = torch.unique(keep[on_pairs] % P)                 # the pairs some kept feature reads
+        slot = torch.full((P,), -1, dtype=torch.long)
+        slot[need] = torch.arange(need.numel())
+        Pn = need.numel()
+        # the kept features as rows of [x; y; z; n of the needed pairs; q^T]
+        self._rows = torch.where(on_pairs, keep // P * Pn + slot[keep % P], 4 * Pn + keep - 4 * P)
+        self._b, self._a = features._pb[need], features._pa[need]
+        self._consts: dict = {}  # (dtype, device) -> the index tensors and lo, scale as columns there
+
+    def _on(self, like: torch.Tensor):
+        key = (like.dtype, like.device)
+        if key not in self._consts:
+            with torch.inference_mode(False):  # normal tensors even when first built in inference mode
+                frames = self.features._indices(like.device)[0]
+                _, lo, scale = self.pre._kept(like)
+                dev = like.device
+                self._consts[key] = (frames, self._a.to(dev), self._b.to(dev), self._rows.to(dev),
+                                     lo.unsqueeze(1), scale.unsqueeze(1))
+        return self._consts[key]
+
+    def __call__(self, kin: Kinematics, object_pose: torch.Tensor) -> torch.Tensor:
+        """(B, D) kept, rescaled features at ``kin`` (with ``object_pose`` (B, 4, 4) or (4, 4))."""
+        W = kin.poses
+        if W is None:
+            return self.pre.transform(self.features(kin.q, object_pose, kin=kin))
+        B = W.shape[-1]
+        obj = TaskFeatures._object_pose(object_pose, B, W)
+        frames, a, b, rows, lo, scale = self._on(W)
+        Pl = torch.cat([obj.narrow(1, 0, 3).permute(1, 2, 0).unsqueeze(0), W.index_select(0, frames)])  # (L, 3, 4, B)
+        p = Pl.select(2, 3)                                                       # (L, 3, B)
+        d = p.index_select(0, a) - p.index_select(0, b)                           # (Pn, 3, B): p_a - p_b
+        Rb = Pl.index_select(0, b)                                                # (Pn, 3k, 4, B)
+        Pn = a.numel()
+        X = torch.empty(4, Pn, B, dtype=W.dtype, device=W.device)
+        _row_times_rotation(d, Rb.narrow(2, 0, 3), X.narrow(0, 0, 3).permute(1, 0, 2))  # R_b^T (p_a - p_b)
+        torch.linalg.vector_norm(torch.stack([X[0], X[1], X[2]], -1), dim=-1, out=X[3])
+        Y = X.view(4 * Pn, B)
+        if self.features.joints:
+            Y = torch.cat([Y, kin.q.T.to(Y)])
+        return ((Y.index_select(0, rows) - lo) * scale).T.contiguous()

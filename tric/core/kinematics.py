@@ -44,6 +44,10 @@ class Kinematics:
         World axis and origin of every chain joint (None where no Jacobian is needed).
     clearance : Clearance or None
         The distances at ``q`` once computed (:meth:`with_clearance`).
+    poses : (F, 3, 4, B) tensor or None
+        ``T``'s top three rows ``[R | p]`` batch last, where :class:`LevelFK` computed them so
+        (``B >= BATCH_LAST_MIN``): the same numbers, for consumers that work over whole rows of
+        configurations (:class:`tric.core.features.KeptFeatures`). None elsewhere.
     """
 
     q: torch.Tensor
@@ -51,6 +55,7 @@ class Kinematics:
     z: torch.Tensor | None = None
     o: torch.Tensor | None = None
     clearance: Clearance | None = None
+    poses: torch.Tensor | None = None
 
     @property
     def batch(self) -> int:
@@ -66,10 +71,11 @@ class Kinematics:
         if cl is not None:
             cl = Clearance(cl.d.index_select(0, index), None if cl.J is None else cl.J.index_select(0, index), cl.kind)
         return Kinematics(self.q.index_select(0, index), _sel(self.T, 1, index), _sel(self.z, 1, index),
-                          _sel(self.o, 1, index), cl)
+                          _sel(self.o, 1, index), cl, _sel(self.poses, 3, index))
 
     def replace_rows(self, index: torch.Tensor, other: "Kinematics") -> "Kinematics":
-        """A copy with rows ``index`` replaced by ``other``'s (every field ``other`` has that this has)."""
+        """A copy with rows ``index`` replaced by ``other``'s (every field ``other`` has that this has;
+        the batch-last :attr:`poses`, a second copy of ``T``, are dropped)."""
         cl = self.clearance
         if cl is not None:
             if other.clearance is None:
@@ -224,9 +230,15 @@ class LevelFK:
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
         """(F, B, 4, 4) world pose of every frame for actuated ``q`` (B, dof), as ``Robot.forward_kinematics``."""
+        return self.frames(q)[0]
+
+    def frames(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """:meth:`__call__`'s poses ``T`` and, where computed batch last (``B >= BATCH_LAST_MIN``), the
+        same ``[R | p]`` as (F, 3, 4, B) (else None)."""
         if q.shape[0] >= BATCH_LAST_MIN:
-            return self._batch_last(q)
-        return self._batch_first(q)
+            W = self._batch_last_poses(q)
+            return self._batch_first_poses(W), W
+        return self._batch_first(q), None
 
     def _batch_first(self, q: torch.Tensor) -> torch.Tensor:
         """:meth:`__call__` with each level's products as one ``bmm`` of (rows, 4, 4) matrices."""
@@ -257,7 +269,11 @@ class LevelFK:
         return W if self.identity_order else W.index_select(0, self.inverse)
 
     def _batch_last(self, q: torch.Tensor) -> torch.Tensor:
-        """:meth:`__call__` batch last: poses as (frames, 3, 4, B), each product as whole-row operations.
+        """:meth:`__call__` batch last (:meth:`_batch_last_poses`, then the (F, B, 4, 4) copy)."""
+        return self._batch_first_poses(self._batch_last_poses(q))
+
+    def _batch_last_poses(self, q: torch.Tensor) -> torch.Tensor:
+        """The poses' ``[R | p]`` batch last, as (frames, 3, 4, B), each product as whole-row operations.
 
         ``bmm`` of 4 x 4 matrices (fewer than 400 multiply-adds each) runs ATen's plain loop, which
         sums ``0 + a_i0 b_0j + a_i1 b_1j + a_i2 b_2j + a_i3 b_3j`` from left to right, one rounding
@@ -305,9 +321,12 @@ class LevelFK:
             torch.mul(P.narrow(2, 0, 1), L.narrow(1, 0, 1), out=dst)               # [R | p] L + [0 | p]
             dst.add_(P.narrow(2, 1, 1) * L.narrow(1, 1, 1)).add_(P.narrow(2, 2, 1) * L.narrow(1, 2, 1))
             dst.select(2, 3).add_(P.select(2, 3))
-        if not self.identity_order:
-            W = W.index_select(0, self.inverse)
-        T = torch.empty(F, B, 4, 4, **opts)
+        return W if self.identity_order else W.index_select(0, self.inverse)
+
+    def _batch_first_poses(self, W: torch.Tensor) -> torch.Tensor:
+        """(F, B, 4, 4) poses from :meth:`_batch_last_poses`' (F, 3, 4, B): a copy, and the rows ``[0 0 0 1]``."""
+        F, B = W.shape[0], W.shape[-1]
+        T = torch.empty(F, B, 4, 4, dtype=W.dtype, device=W.device)
         T.narrow(2, 0, 3).copy_(W.permute(0, 3, 1, 2))
         T.select(2, 3).copy_(self._bl_last_row)
         return T

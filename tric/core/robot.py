@@ -440,6 +440,7 @@ class Robot:
             Also the world joint axes and origins (:meth:`joint_axes_world`), for Jacobians.
         """
         q = self.check_q(q)
+        W = None  # the batch-last poses, where LevelFK computed them so (Kinematics.poses)
         if T is None:
             if q.requires_grad:  # LevelFK writes its levels in place: autograd takes the library's FK
                 T = self.forward_kinematics(q)
@@ -448,9 +449,9 @@ class Robot:
                 if key not in self._level_fk:
                     with torch.inference_mode(False):
                         self._level_fk[key] = LevelFK(self, q.dtype, q.device)
-                T = self._level_fk[key](q)
+                T, W = self._level_fk[key].frames(q)
         z, o = self.joint_axes_world(T) if axes else (None, None)
-        return Kinematics(q, T, z, o)
+        return Kinematics(q, T, z, o, None, W)
 
     def frame_indices(self, names: Sequence[str]) -> list[int]:
         missing = [n for n in names if n not in self.frame_to_idx]

@@ -17,7 +17,7 @@ import torch
 
 from tric.core.control import ControllerConfig, Plan, Task
 from tric.core.kinematics import Kinematics
-from tric.core.features import TaskFeatures
+from tric.core.features import KeptFeatures, TaskFeatures
 from tric.methods.base import frozen_copy
 
 
@@ -48,6 +48,7 @@ class CostController:
         self.delta1, self.delta2, self.name = float(delta1), float(delta2), name
         self.contact_margin = None if contact_margin is None else float(contact_margin)
         self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints
+        self.kept = KeptFeatures(self.features, pre)  # the merit's f o phi from batch-last candidate poses
 
     def control_for(self, ctrl: ControllerConfig) -> ControllerConfig:
         """The controller settings this method's rollouts run with: ``ctrl`` with its own finger prior, if set."""
@@ -120,7 +121,8 @@ class CostController:
 
     def value(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None = None) -> torch.Tensor:
         """(B,) f o phi at ``q`` (B, 14); ``kin``: its kinematics, if computed."""
-        yp = self.pre.transform(self.features(q, object_pose.to(q), kin=kin))
+        obj = object_pose.to(q)
+        yp = self.pre.transform(self.features(q, obj)) if kin is None else self.kept(kin, obj)
         dt = next(self.cost.parameters()).dtype
         with torch.no_grad():
             return self.cost(yp.to(dt)).to(q)
