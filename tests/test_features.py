@@ -393,8 +393,12 @@ def test_kept_features_give_the_compositions_bits(robot, random_q):
                             assert torch.equal(got, ref), (rob.description.name, joints, keep.numel(), dtype, n)
                             assert torch.equal(torch.signbit(got), torch.signbit(ref))
     f = TaskFeatures(robot)
-    with pytest.raises(ValueError, match="fitted on 3 features"):
+    with pytest.raises(ValueError, match="fitted on 3 features, these are 224; the first that differs is #3"):
         KeptFeatures(f, FeaturePreprocessor(f.names[:3], torch.zeros(3), torch.ones(3), torch.arange(3)))
+    other = list(f.names)
+    other[7] = "x:somewhere@else"
+    with pytest.raises(ValueError, match=r"#7 \(x:somewhere@else against"):
+        KeptFeatures(f, FeaturePreprocessor(other, torch.zeros(224), torch.ones(224), torch.arange(224)))
 
 
 # ---------------------------------------------------------------------------------- large batches

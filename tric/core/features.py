@@ -576,9 +576,12 @@ class KeptFeatures:
     """
 
     def __init__(self, features: TaskFeatures, pre: FeaturePreprocessor):
-        if list(pre.raw_names) != list(features.names):
-            raise ValueError(f"the preprocessing was fitted on {len(pre.raw_names)} features, "
-                             f"not on these {features.dim} ({features.names[0]} ...)")
+        ours, theirs = list(features.names), list(pre.raw_names)
+        if theirs != ours:
+            first = next((i for i, (x, y) in enumerate(zip(theirs, ours)) if x != y), min(len(theirs), len(ours)))
+            raise ValueError(f"the preprocessing was fitted on {len(theirs)} features, these are {len(ours)}; "
+                             f"the first that differs is #{first} ({theirs[first] if first < len(theirs) else 'none'} "
+                             f"against {ours[first] if first < len(ours) else 'none'})")
         self.features, self.pre = features, pre
         P = features.n_pairs
         keep = pre.keep
