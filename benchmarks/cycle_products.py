@@ -106,17 +106,6 @@ VARIANTS = (("session 22", False, False, False), ("FK layout", True, False, Fals
 kept features from batch-last poses)."""
 
 
-class _PlainKept:
-    """What a learned cost's merit computed before :class:`tric.core.features.KeptFeatures`: every feature, then
-    the preprocessing."""
-
-    def __init__(self, kept):
-        self.kept = kept
-
-    def __call__(self, kin, object_pose):
-        return self.kept.pre.transform(self.kept.features(kin.q, object_pose, kin=kin))
-
-
 def cycle_rows(runs: int) -> list:
     """Each case's traced cycle recorded with each of :data:`VARIANTS` (``BATCH_LAST_MIN``,
     ``Robot.actuated_columns`` and the learned controller's ``kept`` patched while recording), replayed alternately
@@ -152,7 +141,7 @@ def cycle_rows(runs: int) -> list:
                     kinematics.BATCH_LAST_MIN = keep_min if layout else 1 << 62
                     robot.actuated_columns = keep_cols if picks else (lambda device="cpu": None)
                     if own_kept is not None:
-                        method.kept = own_kept if kept else _PlainKept(own_kept)
+                        method.kept = own_kept if kept else own_kept.composition  # before: every feature, then pre
                     t = traced_advance(_advance, kin0, consts)
                     if t is None:
                         raise RuntimeError(f"{case}: the cycle was not traced")

@@ -81,6 +81,15 @@ def _pair_vectors(p: torch.Tensor, R: torch.Tensor, pair_index: torch.Tensor) ->
     return (d @ R).reshape(B, L * L, 3).index_select(1, pair_index)  # rows (R_b^T (p_a - p_b))^T
 
 
+def _row_times_rotation(d: torch.Tensor, R: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """``out[..., j, :] = sum_k d[..., k, :] R[..., k, j, :]`` for batch-last (..., 3, B) and (..., 3, 3, B): the
+    numbers of ``d^T @ R`` by ATen's plain ``bmm`` loop (contractions below 400 multiply-adds), which sums
+    ``0 + d_0 R_0j + d_1 R_1j + d_2 R_2j`` from left to right with one rounding per operation (the ``+ 0.0``
+    gives its sign of zero where the first product is ``-0``)."""
+    torch.mul(d.narrow(-2, 0, 1), R.select(-3, 0), out=out)
+    return out.add_(0.0).add_(d.narrow(-2, 1, 1) * R.select(-3, 1)).add_(d.narrow(-2, 2, 1) * R.select(-3, 2))
+
+
 def _stack_norms(x: torch.Tensor) -> torch.Tensor:
     """(B, P, 3) pair vectors -> (B, 4 P) features, coordinate-major (x, y, z, norm)."""
     n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)
@@ -544,15 +553,6 @@ class FeaturePreprocessor:
         return cls.from_state_dict(torch.load(path, weights_only=True))
 
 
-def _row_times_rotation(d: torch.Tensor, R: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
-    """``out[..., j, :] = sum_k d[..., k, :] R[..., k, j, :]`` for batch-last (..., 3, B) and (..., 3, 3, B): the
-    numbers of ``d^T @ R`` by ATen's plain ``bmm`` loop (contractions below 400 multiply-adds), which sums
-    ``0 + d_0 R_0j + d_1 R_1j + d_2 R_2j`` from left to right with one rounding per operation (the ``+ 0.0``
-    gives its sign of zero where the first product is ``-0``)."""
-    torch.mul(d.narrow(-2, 0, 1), R.select(-3, 0), out=out)
-    return out.add_(0.0).add_(d.narrow(-2, 1, 1) * R.select(-3, 1)).add_(d.narrow(-2, 2, 1) * R.select(-3, 2))
-
-
 class KeptFeatures:
     """``pre.transform(features(q, object_pose, kin))`` from kinematics with batch-last poses, only
     the pairs that ``pre`` keeps, with the same numbers bit for bit.
@@ -595,6 +595,11 @@ class KeptFeatures:
         self._b, self._a = features._pb[need], features._pa[need]
         self._consts: dict = {}  # (dtype, device) -> the index tensors and lo, scale as columns there
 
+    def composition(self, kin: Kinematics, object_pose: torch.Tensor) -> torch.Tensor:
+        """The same (B, D) as :meth:`__call__`, as the plain composition: every feature from ``kin.T``,
+        then the preprocessing (what kinematics without batch-last poses take)."""
+        return self.pre.transform(self.features(kin.q, object_pose, kin=kin))
+
     def _on(self, like: torch.Tensor):
         key = (like.dtype, like.device)
         if key not in self._consts:
@@ -610,7 +615,7 @@ class KeptFeatures:
         """(B, D) kept, rescaled features at ``kin`` (with ``object_pose`` (B, 4, 4) or (4, 4))."""
         W = kin.poses
         if W is None:
-            return self.pre.transform(self.features(kin.q, object_pose, kin=kin))
+            return self.composition(kin, object_pose)
         B = W.shape[-1]
         obj = TaskFeatures._object_pose(object_pose, B, W)
         frames, a, b, rows, lo, scale = self._on(W)
