@@ -1,5 +1,5 @@
-"""Sessions 23-24's rewrites of the control cycle's products, each against what it replaced, alternating in one
-process, one torch thread:
+"""Sessions 23-25's rewrites of the control cycle, each against what it replaced, alternating in one process, one
+torch thread:
 
 * **FK layouts**, per robot (the bundled one, the Panda) and batch size: ``LevelFK._batch_first`` (one ``bmm`` of
   (rows, 4, 4) matrices per level of the frame tree, what every batch took before) and ``LevelFK._batch_last``
@@ -11,11 +11,16 @@ process, one torch thread:
   coupling's column picks (``ActuatedColumns``, now from ``PICKS_MIN_ROWS`` rows), on the shapes the cycle gives
   it (the features' 56 landmark pairs, the 8 landmarks' frame Jacobians; 1 and 15 scenes), and whether the picks
   give the product's bits;
+* **the collision Jacobian's coupling**, per robot: ``masked_to_actuated`` as the mask's and the coupling's
+  products (before) and as the masked column picks (now from ``MASKED_PICKS_MIN_ROWS`` rows), on one and 15 scenes'
+  185 pairs, and whether the picks give the products' bits;
 * **the cycle**: the learned controller (``tests/data/cycle_tric.pt``) on 15 and on 1 validation scene and the
-  teacher on 1, each recorded four times at the same kinematics (every rewrite off, as session 22's code; the
+  teacher on 1, each recorded six times at the same kinematics (every rewrite off, as session 22's code; the
   FK layout only; with the coupling's picks too, as session 23's code; with the merit's kept features from the
-  batch-last candidate poses too, ``tric.core.features.KeptFeatures``, as now) and replayed alternately; whether
-  the four recordings give the same cycle outputs bit for bit.
+  batch-last candidate poses too, ``tric.core.features.KeptFeatures``, as session 24's code; with the capsule
+  normal's branch kept as a guard too, ``tric.core.branches``; with the collision Jacobian's masked column picks
+  too, ``tric.core.robot.masked_to_actuated``, as now) and replayed alternately; whether the six recordings give
+  the same cycle outputs bit for bit.
 
 Usage::
 
@@ -100,19 +105,55 @@ def coupling_rows(runs: int) -> list:
     return rows
 
 
-VARIANTS = (("session 22", False, False, False), ("FK layout", True, False, False), ("session 23", True, True, False),
-            ("now", True, True, True))
+def masked_rows(runs: int) -> list:
+    """``masked_to_actuated`` (the collision Jacobian's ``(Jc * mask) @ E``) as the two products and as the masked
+    picks, on one and 15 scenes' 185 pairs, with masks of -1, 0 and 1 as the pairs' joint masks are."""
+    import torch
+
+    import tric.core.robot as R
+
+    rows = []
+    g = torch.Generator().manual_seed(1)
+    for name in ("lwa3_sdh", "panda"):
+        robot = R.Robot.load(description=name)
+        E, cols = robot.coupling(), robot.actuated_columns()
+        for B, P in ((1, 185), (15, 185)):
+            v = torch.randn(B, P, E.shape[0], generator=g, dtype=torch.float64)
+            v[:, ::3] = 0.0
+            v[:, 1::4, 1::2] = -0.0
+            mask = torch.randint(-1, 2, (P, E.shape[0]), generator=g).to(v.dtype)
+            keep = R.MASKED_PICKS_MIN_ROWS
+            R.MASKED_PICKS_MIN_ROWS = 1  # the picks at either size
+            try:
+                a, b = R.masked_to_actuated(v, mask, E), R.masked_to_actuated(v, mask, E, cols)
+                t = alternating_medians({"product": lambda: R.masked_to_actuated(v, mask, E),
+                                         "picks": lambda: R.masked_to_actuated(v, mask, E, cols)}, runs, 300,
+                                        warm_up=True)
+            finally:
+                R.MASKED_PICKS_MIN_ROWS = keep
+            same = torch.equal(a, b) and torch.equal(torch.signbit(a), torch.signbit(b))
+            rows.append({"robot": name, "shape": [B, P, E.shape[0]], "product_s": t["product"], "picks_s": t["picks"],
+                         "same_bits": bool(same)})
+    return rows
+
+
+VARIANTS = (("session 22", False, False, False, False, False), ("FK layout", True, False, False, False, False),
+            ("session 23", True, True, False, False, False), ("session 24", True, True, True, False, False),
+            ("guards", True, True, True, True, False), ("now", True, True, True, True, True))
 """The cycle's recordings: (name, batch-last FK from ``BATCH_LAST_MIN``, the coupling's column picks, the merit's
-kept features from batch-last poses)."""
+kept features from batch-last poses, the capsule normal's branch as a guard (``tric.core.branches.GUARDS``), the
+collision Jacobian's masked picks from ``MASKED_PICKS_MIN_ROWS``)."""
 
 
 def cycle_rows(runs: int) -> list:
     """Each case's traced cycle recorded with each of :data:`VARIANTS` (``BATCH_LAST_MIN``,
-    ``Robot.actuated_columns`` and the learned controller's ``kept`` patched while recording), replayed alternately
-    at the same kinematics."""
+    ``Robot.actuated_columns``, the learned controller's ``kept``, ``GUARDS`` and ``MASKED_PICKS_MIN_ROWS`` patched
+    while recording), replayed alternately at the same kinematics."""
     import torch
 
+    import tric.core.branches as branches
     import tric.core.kinematics as kinematics
+    import tric.core.robot as robot_module
     from tric.core.control import ControllerConfig, _advance, _start
     from tric.core.cycle_trace import MIN_STEPS, _equal, _outputs, traced_advance
     from tric.core.robot import Robot
@@ -125,7 +166,7 @@ def cycle_rows(runs: int) -> list:
     world = World(robot)
     learned = controller_from_checkpoint(ROOT / "tests/data/cycle_tric.pt", robot)[0]
     scenes = load_scene_set("validation")
-    keep_min, keep_cols = kinematics.BATCH_LAST_MIN, robot.actuated_columns
+    keep_min, keep_cols, keep_masked = kinematics.BATCH_LAST_MIN, robot.actuated_columns, robot_module.MASKED_PICKS_MIN_ROWS
     out = []
     for case, method, n in (("learned, 15 scenes", learned, 15), ("learned, 1 scene", learned, 1),
                             ("teacher, 1 scene", TeacherMethod(robot), 1)):
@@ -137,9 +178,11 @@ def cycle_rows(runs: int) -> list:
             kin0, _, consts, _ = _start(tasks, q0, robot, clearance, ControllerConfig(steps=MIN_STEPS), merit)
             own_kept = getattr(method, "kept", None)
             try:
-                for name, layout, picks, kept in VARIANTS:
+                for name, layout, picks, kept, guards, masked in VARIANTS:
                     kinematics.BATCH_LAST_MIN = keep_min if layout else 1 << 62
                     robot.actuated_columns = keep_cols if picks else (lambda device="cpu": None)
+                    branches.GUARDS = guards
+                    robot_module.MASKED_PICKS_MIN_ROWS = keep_masked if masked else 1 << 62
                     if own_kept is not None:
                         method.kept = own_kept if kept else own_kept.composition  # before: every feature, then pre
                     t = traced_advance(_advance, kin0, consts)
@@ -149,6 +192,7 @@ def cycle_rows(runs: int) -> list:
                     traced[name] = t
             finally:
                 kinematics.BATCH_LAST_MIN, robot.actuated_columns = keep_min, keep_cols
+                branches.GUARDS, robot_module.MASKED_PICKS_MIN_ROWS = True, keep_masked
                 if own_kept is not None:
                     method.kept = own_kept
             ref = _outputs(*traced[VARIANTS[0][0]](kin0, 2))
@@ -169,6 +213,7 @@ def main():
     import torch
 
     from tric.core.kinematics import BATCH_LAST_MIN
+    from tric.core.robot import MASKED_PICKS_MIN_ROWS
 
     torch.set_num_threads(1)
     rows = fk_rows(args.runs, tuple(args.batches))
@@ -184,19 +229,25 @@ def main():
     for r in coupling:
         print(f"{r['robot']:<10}{str(tuple(r['shape'])):>22}{r['product_s'] * 1e6:>8.1f}us{r['picks_s'] * 1e6:>8.1f}us"
               f"{r['picks_s'] / r['product_s']:>15.3f}  {r['same_bits']}")
+    masked = masked_rows(args.runs)
+    print(f"\n{'robot':<10}{'masked_to_actuated on':>22}{'products':>10}{'picks':>10}{'picks/products':>15}  same bits")
+    for r in masked:
+        print(f"{r['robot']:<10}{str(tuple(r['shape'])):>22}{r['product_s'] * 1e6:>8.1f}us{r['picks_s'] * 1e6:>8.1f}us"
+              f"{r['picks_s'] / r['product_s']:>15.3f}  {r['same_bits']}")
+    print(f"MASKED_PICKS_MIN_ROWS = {MASKED_PICKS_MIN_ROWS}")
     cycles = cycle_rows(args.runs)
     names = [v[0] for v in VARIANTS]
     print(f"\n{'traced cycle':<20}" + "".join(f"{n:>22}" for n in names)
-          + f"{'now/session 22':>16}{'now/session 23':>16}  same bits")
+          + f"{'now/session 22':>16}{'now/session 24':>16}  same bits")
     for c in cycles:
         cells = "".join(f"{c['seconds'][n] * 1e3:>10.3f} ms ({c['operators'][n]:>4})" for n in names)
         sec = c["seconds"]
-        print(f"{c['case']:<20}{cells}{sec['now'] / sec['session 22']:>16.3f}{sec['now'] / sec['session 23']:>16.3f}"
+        print(f"{c['case']:<20}{cells}{sec['now'] / sec['session 22']:>16.3f}{sec['now'] / sec['session 24']:>16.3f}"
               f"  {c['same_bits']}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"threads": 1, "torch": torch.__version__, "batch_last_min": BATCH_LAST_MIN, "fk": rows,
-                       "coupling": coupling, "cycle": cycles}, f, indent=2)
+                       "coupling": coupling, "masked_picks_min_rows": MASKED_PICKS_MIN_ROWS, "masked": masked, "cycle": cycles}, f, indent=2)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
-"""benchmarks/cycle_products.py runs, and each of sessions 23-24's rewrites gives what it replaced bit for bit:
-LevelFK's two layouts pytorch-kinematics' poses, the coupling's column picks its product, the four recordings of each
-cycle the same outputs."""
+"""benchmarks/cycle_products.py runs, and each of sessions 23-25's rewrites gives what it replaced bit for bit:
+LevelFK's two layouts pytorch-kinematics' poses, the coupling's column picks its product, the collision Jacobian's
+masked picks its two products, the six recordings of each cycle the same outputs."""
 
 from __future__ import annotations
 
@@ -27,8 +27,12 @@ def test_cycle_products_runs_and_each_rewrite_is_exact(tmp_path):
     assert set(cases) == {"learned, 15 scenes", "learned, 1 scene", "teacher, 1 scene"}
     for c in cases.values():
         assert c["same_bits"] and all(t > 0 for t in c["seconds"].values()), c
-    ops = cases["learned, 15 scenes"]["operators"]  # the four recordings took different paths
-    assert len(set(ops.values())) == 4, ops
-    for case in ("learned, 1 scene", "teacher, 1 scene"):  # below BATCH_LAST_MIN: no batch-last poses for KeptFeatures
-        assert cases[case]["operators"]["session 23"] == cases[case]["operators"]["now"], cases[case]
+    assert len(res["masked"]) == 4 and all(r["same_bits"] and r["picks_s"] > 0 for r in res["masked"]), res
+    ops = cases["learned, 15 scenes"]["operators"]  # the six recordings took different paths
+    assert len(set(ops.values())) == 6, ops
+    for case in ("learned, 1 scene", "teacher, 1 scene"):
+        o = cases[case]["operators"]
+        assert o["session 23"] == o["session 24"], o  # below BATCH_LAST_MIN: no batch-last poses for KeptFeatures
+        assert o["guards"] < o["session 24"], o  # the capsule normal's fallback is no longer recorded
+        assert o["guards"] == o["now"], o  # 185 pairs of one scene: below MASKED_PICKS_MIN_ROWS
     assert cases["learned, 1 scene"]["operators"]["session 22"] == cases["learned, 1 scene"]["operators"]["FK layout"]

@@ -128,6 +128,82 @@ def test_a_value_branch_is_caught_by_an_audit_and_the_rollout_rerun_eagerly(env,
     assert torch.equal(ro.q, eager.q) and float(eager.q[0, :, 0].max()) < 0.07  # the branch did turn back
 
 
+def _turning_method(world, threshold):
+    """Joint 0 pulled up by 0.01 rad a cycle until it passes ``threshold``, then back: the turn is a branch on a
+    value written with ``any_true`` (the cheap side, all rows up, is right until a row passes)."""
+    from tric.core.branches import any_true
+
+    def r(q):
+        past = q[:, :1] > threshold
+        if any_true(past):
+            return torch.where(past, -0.01, 0.01).to(q.dtype).expand_as(q).clone()
+        return 0.01 * torch.ones_like(q)
+
+    return _joint_task_method(world, r)
+
+
+def test_a_guarded_branch_runs_the_eager_cycle_where_it_is_taken(env, recorded):
+    """``any_true`` in a recorded cycle: the graph takes the cheap side and keeps the test as a guard. The cycles
+    where it is True run eagerly (no audit sees a difference, no rerun); the rollout is the eager one, bit for bit,
+    and the branch did turn back."""
+    robot, world, ctrl, _ = env
+    meth = _turning_method(world, 0.05)
+    cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
+    scenes = load_scene_set("validation")[:2]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # neither a fallback nor a rerun
+        ro = _roll(meth, scenes, world, cfg, True)
+    traced = recorded[0]
+    assert len(recorded) == 1 and traced is not None and traced.guards == 2  # this task's, the capsule normal's
+    assert 0 < traced.eager_cycles < ct.MIN_STEPS
+    eager = _roll(meth, scenes, world, cfg, False)
+    assert torch.equal(ro.q, eager.q) and float(eager.q[0, :, 0].max()) < 0.07  # it turned back
+
+
+def test_a_guard_true_where_the_cycle_is_recorded_runs_every_cycle_eagerly(env, recorded):
+    """Recorded where the branch is already taken: the recording's own results took the cheap side, so not even
+    cycle 0 uses them."""
+    robot, world, ctrl, _ = env
+    meth = _turning_method(world, -10.0)
+    cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
+    scenes = load_scene_set("validation")[:1]
+    ro = _roll(meth, scenes, world, cfg, True)
+    traced = recorded[0]
+    assert traced is not None and traced.eager_cycles == ct.MIN_STEPS
+    eager = _roll(meth, scenes, world, cfg, False)
+    assert torch.equal(ro.q, eager.q) and float(eager.q[0, -1, 0]) < 0.0
+
+
+def test_any_true_eagerly_in_a_foreign_trace_and_in_a_recording(monkeypatch):
+    import tric.core.branches as branches
+
+    assert branches.any_true(torch.tensor([False, True])) is True
+    assert branches.any_true(torch.tensor([False, False])) is False
+
+    def f(x):
+        with branches.guarded() as guards:
+            took = branches.any_true(x > 0)
+        return (torch.full((), float(took)),) + tuple(guards)
+
+    def traced(x):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return torch.jit.trace(f, (x,), check_trace=False)
+
+    x = torch.tensor([-1.0, 2.0])
+    g = traced(x)
+    took, guard = g(x)
+    assert float(took) == 0.0 and bool(guard)  # the cheap side recorded, its guard True for x
+    assert not bool(g(torch.tensor([-1.0, -3.0]))[1])
+    monkeypatch.setattr(branches, "GUARDS", False)
+    assert len(traced(x)(x)) == 1 and float(traced(x)(x)[0]) == 1.0  # the taken side, no guard
+    monkeypatch.setattr(branches, "GUARDS", True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        outside = torch.jit.trace(lambda x: torch.full((), float(branches.any_true(x > 0))), (x,), check_trace=False)
+    assert float(outside(torch.tensor([-1.0, -3.0]))) == 1.0  # a trace that is not a recording holds the side that is right everywhere
+
+
 def test_audited_cycles():
     assert [s for s in range(401) if ct.audited(s)] == [1, 10, 100, 200, 300, 400]
 
@@ -167,6 +243,34 @@ def test_capsule_normal_for_intersecting_axes_survives_a_trace():
     got = g(a1, b1, a2, b2)
     assert torch.equal(got, normal(a1, b1, a2, b2))
     assert torch.allclose(got[:, 1].abs(), torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64))
+
+
+def test_capsule_normal_of_intersecting_axes_is_a_guard_in_a_recording():
+    """Under a recording (``guarded``) the graph keeps diff's own normal and returns the test: True where the axes
+    meet (the replay is then discarded for the eager cycle), False elsewhere, where its normals are the eager ones."""
+    from tric.core.branches import guarded
+    from tric.core.geometry.capsules import _capsule_capsule
+
+    def normal(a1, b1, a2, b2):
+        with guarded() as guards:
+            n = _capsule_capsule(a1, b1, 0.01, a2, b2, 0.02, True)[3]
+        return (n,) + tuple(guards)
+
+    z = torch.zeros(3, 2, dtype=torch.float64)
+    a1, b1 = z.clone(), z.clone()
+    a1[0], b1[0] = -1.0, 1.0
+    a2, b2 = z.clone(), z.clone()
+    a2[1], b2[1] = -1.0, 1.0
+    a2[2], b2[2] = 0.5, 0.5
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = torch.jit.trace(normal, (a1, b1, a2, b2), check_trace=False)
+    ops = {n.kind() for n in g.graph.nodes()}
+    assert "aten::linalg_cross" not in ops and "aten::stack" in ops  # no fallback normal computed
+    n, guard = g(a1, b1, a2 + 0.25, b2 + 0.25)
+    assert not bool(guard) and torch.equal(n, _capsule_capsule(a1, b1, 0.01, a2 + 0.25, b2 + 0.25, 0.02, True)[3])
+    a2[2, 1] = b2[2, 1] = 0.0  # second pair: the axes cross at the origin
+    assert bool(g(a1, b1, a2, b2)[1])
 
 
 def test_a_non_finite_task_is_the_controller_cores_error_not_a_trace_warning(env, recorded):

@@ -15,9 +15,12 @@ same controller.
 What a trace cannot see, and how each is handled:
 
 * Branches on tensor values are frozen as they went during the recording. The cycle's code
-  has none on the common path (the safety check's backtracking stays outside, in Python); the
-  geometry computes both sides where it would branch (``torch.jit.is_tracing()``); a method
-  declares that its tasks and merit have none, and do not use the cycle index, with
+  has none on the common path (the safety check's backtracking stays outside, in Python). Where
+  the geometry branches (the capsule normal of intersecting axes), the test is
+  :func:`tric.core.branches.any_true`: the recording takes the cheap side and keeps the test as
+  a guard, which the graph returns beside the cycle's results; a replay in which a guard is
+  True is discarded for the eager cycle (counted in ``eager_cycles``). A method declares that
+  its tasks and merit have no such branch, and do not use the cycle index, with
   ``traceable = True``.
 * The recording is checked: replayed on the inputs it was recorded from, it must give exactly
   the tensors the eager cycle gave. If it does not, or if recording raises, the rollout runs
@@ -48,6 +51,7 @@ from typing import Callable
 
 import torch
 
+from tric.core.branches import guarded
 from tric.core.kinematics import Clearance, Kinematics
 
 
@@ -137,12 +141,14 @@ class _Traced:
     """``advance(kin, step) -> (dq, checks, new)`` replayed from a recording made at ``kin``;
     ``eager(kin, step)`` is the cycle it replays, run beside it on the :func:`audited` cycles."""
 
-    def __init__(self, graph, pattern_in, pattern_out, kind, checks, first, eager):
+    def __init__(self, graph, pattern_in, pattern_out, kind, checks, first, eager, guards=0):
         self.graph, self.pattern_in, self.pattern_out, self.kind = graph, pattern_in, pattern_out, kind
         self.checks = checks  # the checks' tuple type (tric.core.control.CycleChecks)
         self._n_checks = len(checks._fields)
-        self._first = first  # the recorded cycle's own (eager) results: cycle 0 needs no replay
+        self._first = first  # the recorded cycle's own (eager) results: cycle 0 needs no replay (None: it does)
         self.eager = eager
+        self.guards = guards  # the graph's last outputs: tric.core.branches' guards
+        self.eager_cycles = 0  # replays discarded for the eager cycle because a guard was True
 
     @property
     def operators(self) -> int:
@@ -157,6 +163,11 @@ class _Traced:
             out, self._first = self._first, None
         else:
             out = play(self.graph, tuple(x for x in full if x is not None))
+            if self.guards:
+                out, guards = out[:-self.guards], out[-self.guards:]
+                if any(bool(g) for g in guards):  # the eager cycle takes a branch the recording did not
+                    self.eager_cycles += 1
+                    out = _outputs(*self.eager(kin, step))
         if audited(step) and not _equal(out, _outputs(*self.eager(kin, step))):
             raise TraceMismatch(f"traced control cycle {step} differs from the eager cycle")
         dq, *rest = out
@@ -209,11 +220,14 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
 
     def cycle(*xs):
         it = iter(xs)
-        dq, checks, new = advance(_kinematics([None if p is None else next(it) for p in pattern_in], kind), 0, consts)
+        with guarded() as guards:
+            dq, checks, new = advance(_kinematics([None if p is None else next(it) for p in pattern_in], kind), 0,
+                                      consts)
         seen["pattern"] = tuple(x is not None for x in _flat(new))
         seen["checks"] = type(checks)
         seen["eager"] = _outputs(dq, checks, new)
-        return seen["eager"]
+        seen["guards"] = tuple(guards)
+        return seen["eager"] + seen["guards"]
 
     try:
         graph = record(cycle, args)
@@ -221,10 +235,12 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
     except Exception as exc:  # noqa: BLE001 - any failure to record means: run the eager cycle
         warnings.warn(f"control cycle not traced ({type(exc).__name__}: {exc}); running it eagerly", RuntimeWarning)
         return None
-    eager = seen["eager"]
-    if not _equal(replay, eager):
+    eager, guards = seen["eager"], seen["guards"]
+    if not _equal(replay, eager + guards):
         warnings.warn("control cycle not traced: its replay differs from the eager cycle; running it eagerly",
                       RuntimeWarning)
         return None
-    return _Traced(graph, pattern_in, seen["pattern"], kind, seen["checks"], eager,
-                   lambda k, step: advance(k, step, consts))
+    # a guard True at the recording's own kinematics: its results took the cheap side, so cycle 0 is run eagerly too
+    first = None if any(bool(g) for g in guards) else eager
+    return _Traced(graph, pattern_in, seen["pattern"], kind, seen["checks"], first,
+                   lambda k, step: advance(k, step, consts), len(guards))

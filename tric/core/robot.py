@@ -610,6 +610,7 @@ class ActuatedColumns(NamedTuple):
 
     first: torch.Tensor              # (n,) long: the chain joint of each actuated joint's first one
     second: tuple                    # ((j, k), ...): actuated joint j's second chain joint k
+    runs: tuple = ()                 # ((j, k, length), ...): first[j:j+length] is k, k+1, ... (the picks as slices)
 
     @classmethod
     def of(cls, E: torch.Tensor) -> "ActuatedColumns | None":
@@ -619,8 +620,14 @@ class ActuatedColumns(NamedTuple):
         rows = [torch.nonzero(E[:, j]).flatten().tolist() for j in range(E.shape[1])]
         if any(len(r) not in (1, 2) for r in rows):
             return None
-        return cls(torch.tensor([r[0] for r in rows], dtype=torch.long),
-                   tuple((j, r[1]) for j, r in enumerate(rows) if len(r) == 2))
+        first = [r[0] for r in rows]
+        runs, start = [], 0
+        for j in range(1, len(first) + 1):
+            if j == len(first) or first[j] != first[j - 1] + 1:
+                runs.append((start, first[start], j - start))
+                start = j
+        return cls(torch.tensor(first, dtype=torch.long),
+                   tuple((j, r[1]) for j, r in enumerate(rows) if len(r) == 2), tuple(runs))
 
 
 PICKS_MIN_ROWS = 64
@@ -647,6 +654,32 @@ def _picks(v: torch.Tensor, columns: ActuatedColumns) -> torch.Tensor:
     out = v.transpose(-1, -2).index_select(-1, columns.first)
     for j, k in columns.second:
         out.select(-1, j).add_(v.select(-2, k))
+    return out.add_(0.0)
+
+
+MASKED_PICKS_MIN_ROWS = 1024
+""":func:`masked_to_actuated` takes the column picks from this many rows: below, the mask's product and the
+coupling's (two operations) cost less than the picks' slices (``benchmarks/cycle_products.py``: the collision
+Jacobian of one scene, 185 rows, and of 15 scenes, 2,775)."""
+
+
+def masked_to_actuated(v: torch.Tensor, mask: torch.Tensor, E: torch.Tensor,
+                       columns: ActuatedColumns | None = None) -> torch.Tensor:
+    """``(v * mask) @ E`` for per-chain-joint rows: (B, P, nj) and a mask (P, nj) -> (B, P, n).
+
+    As the mask's product and one (B P, nj) @ (nj, n) product, or, given ``columns`` and at least
+    :data:`MASKED_PICKS_MIN_ROWS` rows ``B P``, as the coupling's column picks: each run of picked columns one
+    product of ``v``'s and the mask's slices written into the output, each mimic column's second masked column
+    added, ``+ 0.0``. The masked products are the same ones, and each output is then a sum of at most two of them
+    and exact zeros (:class:`ActuatedColumns`): the product's numbers, zeros' signs included."""
+    B, P, nj = v.shape
+    if columns is None or not columns.runs or B * P < MASKED_PICKS_MIN_ROWS:
+        return torch.mm((v * mask).view(B * P, nj), E).view(B, P, E.shape[1])
+    out = v.new_empty(B, P, E.shape[1])
+    for j, k, length in columns.runs:
+        torch.mul(v.narrow(-1, k, length), mask.narrow(-1, k, length), out=out.narrow(-1, j, length))
+    for j, k in columns.second:
+        out.select(-1, j).add_(v.select(-1, k) * mask.select(-1, k))
     return out.add_(0.0)
 
 

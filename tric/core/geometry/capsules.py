@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-
 import torch
 
+from tric.core.branches import any_true
 from tric.core.geometry._util import BOX, CYLINDER, SPHERE, _Shapes, _as, _boxcyl_sdf_fast, _cross, _dot, _first, _half_dims, _last, _local_sdf, _pose_b, _rotate, _shapes, _sqrt_safe, _to_local, _unit, broadcast_shape, shape_code
 from tric.core.geometry.sdf import sdf_plane
+
+
 def _argmin0(f: torch.Tensor) -> torch.Tensor:
     """Index of the first minimum along dim 0: the smallest index where ``f`` equals its ``amin``, as
     ``argmin(0)`` gives it for finite ``f`` (a row without a minimum, i.e. with a NaN, gets the last index).
@@ -263,9 +265,10 @@ def _capsule_capsule(a1, b1, r1, a2, b2, r2, witness: bool):
         return d, None, None, None
     with torch.no_grad():
         small = sq <= torch.finfo(sq.dtype).tiny
-        # intersecting axes: the common normal, else any normal of segment 1 (a traced cycle,
-        # tric.core.cycle_trace, computes it always: where the axes do not meet, _unit keeps diff's own normal)
-        if torch.jit.is_tracing() or bool(small.any()):
+        # intersecting axes: the common normal, else any normal of segment 1. Where the axes do not meet, _unit
+        # keeps diff's own normal, so the fallback is right everywhere (a cycle recording keeps the test as a
+        # guard instead: tric.core.branches)
+        if any_true(small):
             one, zero = torch.ones_like(sq), torch.zeros_like(sq)
             e = [torch.stack(v) for v in ((one, zero, zero), (zero, one, zero), (zero, zero, one))]
             d1n = d1.detach()

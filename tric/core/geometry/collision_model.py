@@ -12,6 +12,7 @@ from tric.core.geometry._util import _cross, _half_dims, _shapes, shape_code
 from tric.core.geometry.capsules import _capsule_capsule, _capsule_primitive, capsule_capsule_distance, capsule_primitive_distance
 from tric.core.geometry.scene import CollisionDistances, CollisionScene, PreparedScene, Primitives
 from tric.core.geometry.sdf import sdf_primitive
+from tric.core.robot import masked_to_actuated
 @dataclass(frozen=True)
 class CapsuleFit:
     """How one capsule covers (part of) a URDF collision primitive, in the link frame.
@@ -700,8 +701,7 @@ class RobotCollisionModel:
         s, n = s.detach(), n.detach()
         wrench = torch.cat([_cross(s, n), n], 0).permute(2, 1, 0)                 # (B, P, 6)
         Jc = torch.bmm(wrench.contiguous(), twist.permute(1, 2, 0).contiguous())  # (B, P, n_chain)
-        B, P, nc = Jc.shape
-        return torch.mm((Jc * jmask).view(B * P, nc), k["E"]).view(B, P, -1)    # what `@` folds to
+        return masked_to_actuated(Jc, jmask, k["E"], self.robot.actuated_columns(Jc.device))  # (B, P, 14)
 
     def distances_and_jacobian(self, q: torch.Tensor, scene: CollisionScene | None = None,
                                T: torch.Tensor | None = None):
