@@ -12,8 +12,8 @@ torch thread:
   it (the features' 56 landmark pairs, the 8 landmarks' frame Jacobians; 1 and 15 scenes), and whether the picks
   give the product's bits;
 * **the collision Jacobian's coupling**, per robot: ``masked_to_actuated`` as the mask's and the coupling's
-  products (before) and as the masked column picks (now from ``MASKED_PICKS_MIN_ROWS`` rows), on one and 15 scenes'
-  185 pairs, and whether the picks give the products' bits;
+  products (before) and as the masked column picks (now from ``MASKED_PICKS_MIN_ROWS`` rows), on 1, 4, 8 and 15
+  scenes' 185 pairs, and whether the picks give the products' bits;
 * **the cycle**: the learned controller (``tests/data/cycle_tric.pt``) on 15 and on 1 validation scene and the
   teacher on 1, each recorded six times at the same kinematics (every rewrite off, as session 22's code; the
   FK layout only; with the coupling's picks too, as session 23's code; with the merit's kept features from the
@@ -107,7 +107,8 @@ def coupling_rows(runs: int) -> list:
 
 def masked_rows(runs: int) -> list:
     """``masked_to_actuated`` (the collision Jacobian's ``(Jc * mask) @ E``) as the two products and as the masked
-    picks, on one and 15 scenes' 185 pairs, with masks of -1, 0 and 1 as the pairs' joint masks are."""
+    picks, on 1, 4, 8 and 15 scenes' 185 pairs (740 and 1,480 rows lie either side of ``MASKED_PICKS_MIN_ROWS``),
+    with masks of -1, 0 and 1 as the pairs' joint masks are."""
     import torch
 
     import tric.core.robot as R
@@ -117,7 +118,7 @@ def masked_rows(runs: int) -> list:
     for name in ("lwa3_sdh", "panda"):
         robot = R.Robot.load(description=name)
         E, cols = robot.coupling(), robot.actuated_columns()
-        for B, P in ((1, 185), (15, 185)):
+        for B, P in ((1, 185), (4, 185), (8, 185), (15, 185)):
             v = torch.randn(B, P, E.shape[0], generator=g, dtype=torch.float64)
             v[:, ::3] = 0.0
             v[:, 1::4, 1::2] = -0.0

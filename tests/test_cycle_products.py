@@ -27,7 +27,7 @@ def test_cycle_products_runs_and_each_rewrite_is_exact(tmp_path):
     assert set(cases) == {"learned, 15 scenes", "learned, 1 scene", "teacher, 1 scene"}
     for c in cases.values():
         assert c["same_bits"] and all(t > 0 for t in c["seconds"].values()), c
-    assert len(res["masked"]) == 4 and all(r["same_bits"] and r["picks_s"] > 0 for r in res["masked"]), res
+    assert len(res["masked"]) == 8 and all(r["same_bits"] and r["picks_s"] > 0 for r in res["masked"]), res
     ops = cases["learned, 15 scenes"]["operators"]  # the six recordings took different paths
     assert len(set(ops.values())) == 6, ops
     for case in ("learned, 1 scene", "teacher, 1 scene"):

@@ -659,8 +659,9 @@ def _picks(v: torch.Tensor, columns: ActuatedColumns) -> torch.Tensor:
 
 MASKED_PICKS_MIN_ROWS = 1024
 """:func:`masked_to_actuated` takes the column picks from this many rows: below, the mask's product and the
-coupling's (two operations) cost less than the picks' slices (``benchmarks/cycle_products.py``: the collision
-Jacobian of one scene, 185 rows, and of 15 scenes, 2,775)."""
+coupling's (two operations) cost less than the picks' slices (``benchmarks/cycle_products.py``, the collision
+Jacobian's 185 pairs: picks / products about 2.2 for one scene, 1.1 for 4 (740 rows), 0.7 for 8 (1,480) and 0.5
+for 15; the same bits at every size)."""
 
 
 def masked_to_actuated(v: torch.Tensor, mask: torch.Tensor, E: torch.Tensor,
