@@ -13,6 +13,8 @@ from tric.core.geometry.capsules import _capsule_capsule, _capsule_primitive, ca
 from tric.core.geometry.scene import CollisionDistances, CollisionScene, PreparedScene, Primitives
 from tric.core.geometry.sdf import sdf_primitive
 from tric.core.robot import masked_to_actuated
+
+
 @dataclass(frozen=True)
 class CapsuleFit:
     """How one capsule covers (part of) a URDF collision primitive, in the link frame.
