@@ -596,7 +596,7 @@ def test_actuated_columns_give_the_couplings_product(robot):
     assert ActuatedColumns.of(E[:, :-1].clone().index_fill_(1, torch.tensor([0]), 0.0)) is None  # an empty column
 
 
-def test_masked_picks_give_the_collision_jacobians_products(robot):
+def test_masked_picks_give_the_collision_jacobians_products(robot, monkeypatch):
     """``masked_to_actuated`` (the collision Jacobian's ``(Jc * mask) @ E``) by the coupling's runs of picked
     columns (from ``MASKED_PICKS_MIN_ROWS`` rows; both paths tested here at every batch) gives the two products'
     numbers bit for bit, zeros' signs included, for both robots, with masks of -1, 0 and 1 as the pairs' joint
@@ -604,6 +604,7 @@ def test_masked_picks_give_the_collision_jacobians_products(robot):
     import tric.core.robot as R
 
     g = torch.Generator().manual_seed(5)
+    as_called = R.MASKED_PICKS_MIN_ROWS
     for rob in (robot, R.Robot.load(description="panda")):
         cols = rob.actuated_columns()
         covered = [j + i for j, _, n in cols.runs for i in range(n)]
@@ -618,11 +619,8 @@ def test_masked_picks_give_the_collision_jacobians_products(robot):
                 for mask in (torch.randint(-1, 2, (P, E.shape[0]), generator=g).to(dtype),
                              torch.randn(P, E.shape[0], generator=g, dtype=torch.float64).to(dtype)):
                     ref = torch.mm((v * mask).view(B * P, -1), E).view(B, P, -1)
-                    for MIN in (R.MASKED_PICKS_MIN_ROWS, 1):  # as called, and the picks at every batch
-                        R.MASKED_PICKS_MIN_ROWS, keep = MIN, R.MASKED_PICKS_MIN_ROWS
-                        try:
-                            out = R.masked_to_actuated(v, mask, E, cols)
-                        finally:
-                            R.MASKED_PICKS_MIN_ROWS = keep
+                    for MIN in (as_called, 1):  # and the picks at every batch
+                        monkeypatch.setattr(R, "MASKED_PICKS_MIN_ROWS", MIN)
+                        out = R.masked_to_actuated(v, mask, E, cols)
                         assert torch.equal(out, ref) and torch.equal(torch.signbit(out), torch.signbit(ref)), (B, P)
                     assert torch.equal(R.masked_to_actuated(v, mask, E, None), ref)

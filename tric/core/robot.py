@@ -610,7 +610,7 @@ class ActuatedColumns(NamedTuple):
 
     first: torch.Tensor              # (n,) long: the chain joint of each actuated joint's first one
     second: tuple                    # ((j, k), ...): actuated joint j's second chain joint k
-    runs: tuple = ()                 # ((j, k, length), ...): first[j:j+length] is k, k+1, ... (the picks as slices)
+    runs: tuple                      # ((j, k, length), ...): first[j:j+length] is k, k+1, ... (the picks as slices)
 
     @classmethod
     def of(cls, E: torch.Tensor) -> "ActuatedColumns | None":
@@ -674,7 +674,7 @@ def masked_to_actuated(v: torch.Tensor, mask: torch.Tensor, E: torch.Tensor,
     added, ``+ 0.0``. The masked products are the same ones, and each output is then a sum of at most two of them
     and exact zeros (:class:`ActuatedColumns`): the product's numbers, zeros' signs included."""
     B, P, nj = v.shape
-    if columns is None or not columns.runs or B * P < MASKED_PICKS_MIN_ROWS:
+    if columns is None or B * P < MASKED_PICKS_MIN_ROWS:
         return torch.mm((v * mask).view(B * P, nj), E).view(B, P, E.shape[1])
     out = v.new_empty(B, P, E.shape[1])
     for j, k, length in columns.runs:
