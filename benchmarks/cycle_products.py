@@ -1,4 +1,4 @@
-"""Sessions 23-25's rewrites of the control cycle, each against what it replaced, alternating in one process, one
+"""Sessions 23-26's rewrites of the control cycle, each against what it replaced, alternating in one process, one
 torch thread:
 
 * **FK layouts**, per robot (the bundled one, the Panda) and batch size: ``LevelFK._batch_first`` (one ``bmm`` of
@@ -15,12 +15,13 @@ torch thread:
   products (before) and as the masked column picks (now from ``MASKED_PICKS_MIN_ROWS`` rows), on 1, 4, 8 and 15
   scenes' 185 pairs, and whether the picks give the products' bits;
 * **the cycle**: the learned controller (``tests/data/cycle_tric.pt``) on 15 and on 1 validation scene and the
-  teacher on 1, each recorded six times at the same kinematics (every rewrite off, as session 22's code; the
+  teacher on 1, each recorded seven times at the same kinematics (every rewrite off, as session 22's code; the
   FK layout only; with the coupling's picks too, as session 23's code; with the merit's kept features from the
   batch-last candidate poses too, ``tric.core.features.KeptFeatures``, as session 24's code; with the capsule
   normal's branch kept as a guard too, ``tric.core.branches``; with the collision Jacobian's masked column picks
-  too, ``tric.core.robot.masked_to_actuated``, as now) and replayed alternately; whether the six recordings give
-  the same cycle outputs bit for bit.
+  too, ``tric.core.robot.masked_to_actuated``, as session 25's code; with the gradient's kept Jacobian rows too,
+  ``KeptFeatures.with_jacobian``, as now) and replayed alternately; whether the seven recordings give the same
+  cycle outputs bit for bit.
 
 Usage::
 
@@ -138,17 +139,39 @@ def masked_rows(runs: int) -> list:
     return rows
 
 
-VARIANTS = (("session 22", False, False, False, False, False), ("FK layout", True, False, False, False, False),
-            ("session 23", True, True, False, False, False), ("session 24", True, True, True, False, False),
-            ("guards", True, True, True, True, False), ("now", True, True, True, True, True))
+VARIANTS = (("session 22", False, False, False, False, False, False),
+            ("FK layout", True, False, False, False, False, False),
+            ("session 23", True, True, False, False, False, False),
+            ("session 24", True, True, True, False, False, False),
+            ("guards", True, True, True, True, False, False),
+            ("session 25", True, True, True, True, True, False),
+            ("now", True, True, True, True, True, True))
 """The cycle's recordings: (name, batch-last FK from ``BATCH_LAST_MIN``, the coupling's column picks, the merit's
 kept features from batch-last poses, the capsule normal's branch as a guard (``tric.core.branches.GUARDS``), the
-collision Jacobian's masked picks from ``MASKED_PICKS_MIN_ROWS``)."""
+collision Jacobian's masked picks from ``MASKED_PICKS_MIN_ROWS``, the gradient's kept Jacobian rows)."""
+
+
+class _Kept:
+    """A learned controller's ``kept`` (:class:`tric.core.features.KeptFeatures`) with sessions 24 and 26's rewrites
+    each on or off: the merit's features from batch-last poses (else the plain composition) and the gradient's
+    kept Jacobian rows (else every row of ``features_and_jacobian``, then the preprocessing's rows)."""
+
+    def __init__(self, kept, values: bool, jacobian: bool):
+        self.kept, self.values, self.jacobian = kept, values, jacobian
+
+    def __call__(self, kin, object_pose):
+        return self.kept(kin, object_pose) if self.values else self.kept.composition(kin, object_pose)
+
+    def with_jacobian(self, q, object_pose, kin=None):
+        if self.jacobian:
+            return self.kept.with_jacobian(q, object_pose, kin=kin)
+        y, J = self.kept.features.features_and_jacobian(q, object_pose, kin=kin)
+        return self.kept.pre.transform(y), self.kept.pre.transform_jacobian(J)
 
 
 def cycle_rows(runs: int) -> list:
     """Each case's traced cycle recorded with each of :data:`VARIANTS` (``BATCH_LAST_MIN``,
-    ``Robot.actuated_columns``, the learned controller's ``kept``, ``GUARDS`` and ``MASKED_PICKS_MIN_ROWS`` patched
+    ``Robot.actuated_columns``, the learned controller's ``kept`` (:class:`_Kept`), ``GUARDS`` and ``MASKED_PICKS_MIN_ROWS`` patched
     while recording), replayed alternately at the same kinematics."""
     import torch
 
@@ -179,13 +202,13 @@ def cycle_rows(runs: int) -> list:
             kin0, _, consts, _ = _start(tasks, q0, robot, clearance, ControllerConfig(steps=MIN_STEPS), merit)
             own_kept = getattr(method, "kept", None)
             try:
-                for name, layout, picks, kept, guards, masked in VARIANTS:
+                for name, layout, picks, kept, guards, masked, jacobian in VARIANTS:
                     kinematics.BATCH_LAST_MIN = keep_min if layout else 1 << 62
                     robot.actuated_columns = keep_cols if picks else (lambda device="cpu": None)
                     branches.GUARDS = guards
                     robot_module.MASKED_PICKS_MIN_ROWS = keep_masked if masked else 1 << 62
                     if own_kept is not None:
-                        method.kept = own_kept if kept else own_kept.composition  # before: every feature, then pre
+                        method.kept = _Kept(own_kept, kept, jacobian)
                     t = traced_advance(_advance, kin0, consts)
                     if t is None:
                         raise RuntimeError(f"{case}: the cycle was not traced")
@@ -239,11 +262,11 @@ def main():
     cycles = cycle_rows(args.runs)
     names = [v[0] for v in VARIANTS]
     print(f"\n{'traced cycle':<20}" + "".join(f"{n:>22}" for n in names)
-          + f"{'now/session 22':>16}{'now/session 24':>16}  same bits")
+          + f"{'now/session 22':>16}{'now/session 25':>16}  same bits")
     for c in cycles:
         cells = "".join(f"{c['seconds'][n] * 1e3:>10.3f} ms ({c['operators'][n]:>4})" for n in names)
         sec = c["seconds"]
-        print(f"{c['case']:<20}{cells}{sec['now'] / sec['session 22']:>16.3f}{sec['now'] / sec['session 24']:>16.3f}"
+        print(f"{c['case']:<20}{cells}{sec['now'] / sec['session 22']:>16.3f}{sec['now'] / sec['session 25']:>16.3f}"
               f"  {c['same_bits']}")
     if args.json:
         with open(args.json, "w") as f:

@@ -1,6 +1,6 @@
-"""benchmarks/cycle_products.py runs, and each of sessions 23-25's rewrites gives what it replaced bit for bit:
+"""benchmarks/cycle_products.py runs, and each of sessions 23-26's rewrites gives what it replaced bit for bit:
 LevelFK's two layouts pytorch-kinematics' poses, the coupling's column picks its product, the collision Jacobian's
-masked picks its two products, the six recordings of each cycle the same outputs."""
+masked picks its two products, the seven recordings of each cycle the same outputs."""
 
 from __future__ import annotations
 
@@ -28,11 +28,13 @@ def test_cycle_products_runs_and_each_rewrite_is_exact(tmp_path):
     for c in cases.values():
         assert c["same_bits"] and all(t > 0 for t in c["seconds"].values()), c
     assert len(res["masked"]) == 8 and all(r["same_bits"] and r["picks_s"] > 0 for r in res["masked"]), res
-    ops = cases["learned, 15 scenes"]["operators"]  # the six recordings took different paths
-    assert len(set(ops.values())) == 6, ops
+    ops = cases["learned, 15 scenes"]["operators"]  # the seven recordings took different paths
+    assert len(set(ops.values())) == 7, ops
     for case in ("learned, 1 scene", "teacher, 1 scene"):
         o = cases[case]["operators"]
         assert o["session 23"] == o["session 24"], o  # below BATCH_LAST_MIN: no batch-last poses for KeptFeatures
         assert o["guards"] < o["session 24"], o  # the capsule normal's fallback is no longer recorded
-        assert o["guards"] == o["now"], o  # 185 pairs of one scene: below MASKED_PICKS_MIN_ROWS
+        assert o["guards"] == o["session 25"], o  # 185 pairs of one scene: below MASKED_PICKS_MIN_ROWS
+    assert cases["teacher, 1 scene"]["operators"]["session 25"] == cases["teacher, 1 scene"]["operators"]["now"]
+    assert cases["learned, 1 scene"]["operators"]["session 25"] != cases["learned, 1 scene"]["operators"]["now"]
     assert cases["learned, 1 scene"]["operators"]["session 22"] == cases["learned, 1 scene"]["operators"]["FK layout"]

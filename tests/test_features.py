@@ -401,6 +401,48 @@ def test_kept_features_give_the_compositions_bits(robot, random_q):
         KeptFeatures(f, FeaturePreprocessor(other, torch.zeros(224), torch.ones(224), torch.arange(224)))
 
 
+def test_kept_jacobian_gives_the_full_jacobians_bits(robot, random_q):
+    """:meth:`KeptFeatures.with_jacobian` (the learned controller's gradient: the kept Jacobian rows only) gives
+    ``pre.transform(y)`` and ``pre.transform_jacobian(J)`` of ``features_and_jacobian`` bit for bit, signs of
+    zeros included: for the bundled robot and the Panda, float64 and float32, with and without the joint
+    features, for keep sets of every kind, without norms, of norms only and of one pair, 1 and 15 configurations,
+    given kinematics and without; the kinematics must carry the joint axes."""
+    from tric.core.features import KeptFeatures
+
+    g = torch.Generator().manual_seed(9)
+    for rob in (robot, Robot.load(description="panda")):
+        for joints in (False, True):
+            f = TaskFeatures(rob, joints=joints)
+            P, D = f.n_pairs, f.dim
+            keeps = (torch.randperm(D, generator=g)[:D // 2].sort().values,  # some of every kind
+                     torch.randperm(3 * P, generator=g)[:P].sort().values,   # no norms
+                     torch.arange(3 * P, 4 * P),                             # the norms only
+                     torch.tensor([5, P + 5, 3 * P + 5, D - 1]))             # one pair's x, y and norm, the last feature
+            for keep in keeps:
+                lo = torch.randn(D, generator=g, dtype=torch.float64)
+                scale = torch.rand(D, generator=g, dtype=torch.float64) + 0.5
+                kept = KeptFeatures(f, FeaturePreprocessor(f.names, lo, scale, keep))
+                for dtype in (torch.float64, torch.float32):
+                    for n in (1, 15):
+                        q = random_q(rob, n, 60 + n).to(dtype)
+                        q[:, ::4] = 0.0  # joints at zero: exact zeros in the levers' products
+                        obj = torch.from_numpy(random_object_poses(n, n)).to(dtype)
+                        for o in (obj, obj[0]):
+                            for kin in (rob.kinematics(q), None):
+                                y, J = f.features_and_jacobian(q, o, kin=kin)
+                                yp, Jp = kept.with_jacobian(q, o, kin=kin)
+                                ref_y, ref_J = kept.pre.transform(y), kept.pre.transform_jacobian(J)
+                                assert yp.shape == ref_y.shape and Jp.shape == ref_J.shape
+                                case = (rob.description.name, joints, keep.numel(), dtype, n)
+                                assert torch.equal(yp, ref_y) and torch.equal(Jp, ref_J), case
+                                assert torch.equal(torch.signbit(Jp), torch.signbit(ref_J)), case
+    f = TaskFeatures(robot)
+    kept = KeptFeatures(f, FeaturePreprocessor(f.names, torch.zeros(224), torch.ones(224), torch.arange(224)))
+    q = random_q(robot, 2, 3)
+    with pytest.raises(ValueError, match="joint axes"):
+        kept.with_jacobian(q, torch.eye(4, dtype=q.dtype), kin=robot.kinematics(q, axes=False))
+
+
 # ---------------------------------------------------------------------------------- large batches
 def test_features_batched_equals_call(robot, random_q):
     """The chunked path (TreeFK, batch last) equals ``__call__`` up to rounding, with a per-config

@@ -388,29 +388,12 @@ class TaskFeatures:
         y : (B, 224) tensor
         J : (B, 224, 14) tensor
         """
-        robot = self.robot
-        if kin is None:
-            kin = robot.kinematics(q)
-        elif not kin.has_axes:
-            raise ValueError("features_and_jacobian needs kinematics with the joint axes (robot.kinematics(q, axes=True))")
+        x, u, kin = self._pair_levers(q, object_pose, kin)
         T = kin.T
         B = T.shape[1]
-        p, R = self._landmark_poses(T, object_pose)
-        L = p.shape[1]
-        pidx = self._indices(T.device)[1]
-        x = _pair_vectors(p, R, pidx)
-        z, o = kin.z, kin.o  # (n_chain, B, 3)
-        nj = z.shape[0]
-        # d(p_a - p_b)/dth_j + (p_a - p_b) x w_b = (m_aj - m_bj) z_j x (p_a - o_j): one lever per landmark
-        lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3), the object included
-        u = torch.linalg.cross(z.transpose(0, 1).unsqueeze(1), lever)  # (B, L, nj, 3)
-        if robot.has_prismatic:  # a prismatic joint translates along z_j and turns nothing: (m_aj - m_bj) z_j
-            u = torch.where(robot.prismatic_mask(T.dtype, T.device).view(1, 1, -1, 1),
-                            z.transpose(0, 1).unsqueeze(1).expand_as(u), u)
-        u = (u.reshape(B, 1, L * nj, 3) @ R).reshape(B, L * L, nj, 3)  # rows (R_b^T u_aj)^T, pair grid b * L + a
-        dx = u.index_select(1, pidx) * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
+        dx = u.index_select(1, self._indices(T.device)[1]) * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
         P = dx.shape[1]
-        dx = robot.to_actuated(dx)  # (B, P, 3, 14)
+        dx = self.robot.to_actuated(dx)  # (B, P, 3, 14)
         n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
         # d n = (x / n) . d x, per pair: one batch of (1 x 3) @ (3 x 14) products
         dn = row_times_jacobian(x / n.clamp_min(1e-12), dx)  # (B, P, 14)
@@ -420,6 +403,29 @@ class TaskFeatures:
             J = torch.cat([J, torch.eye(J.shape[-1], dtype=J.dtype, device=J.device).expand(B, -1, -1)], dim=1)
             y = self._append_q(y, q)
         return y, J
+
+    def _pair_levers(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None):
+        """What :meth:`features_and_jacobian` and :meth:`KeptFeatures.with_jacobian` share: the pair vectors
+        x (B, P, 3), the rotated levers ``u`` (B, L * L, n_chain, 3) on the pair grid ``b * L + a`` (rows
+        ``(R_b^T z_j x (p_a - o_j))^T``, before the pairs' signs ``m_aj - m_bj``) and the kinematics used."""
+        if kin is None:
+            kin = self.robot.kinematics(q)
+        elif not kin.has_axes:
+            raise ValueError("features_and_jacobian needs kinematics with the joint axes (robot.kinematics(q, axes=True))")
+        T = kin.T
+        B = T.shape[1]
+        p, R = self._landmark_poses(T, object_pose)
+        L = p.shape[1]
+        x = _pair_vectors(p, R, self._indices(T.device)[1])
+        z, o = kin.z, kin.o  # (n_chain, B, 3)
+        nj = z.shape[0]
+        # d(p_a - p_b)/dth_j + (p_a - p_b) x w_b = (m_aj - m_bj) z_j x (p_a - o_j): one lever per landmark
+        lever = p.unsqueeze(2) - o.transpose(0, 1).unsqueeze(1)  # (B, L, nj, 3), the object included
+        u = torch.linalg.cross(z.transpose(0, 1).unsqueeze(1), lever)  # (B, L, nj, 3)
+        if self.robot.has_prismatic:  # a prismatic joint translates along z_j and turns nothing: (m_aj - m_bj) z_j
+            u = torch.where(self.robot.prismatic_mask(T.dtype, T.device).view(1, 1, -1, 1),
+                            z.transpose(0, 1).unsqueeze(1).expand_as(u), u)
+        return x, (u.reshape(B, 1, L * nj, 3) @ R).reshape(B, L * L, nj, 3), kin
 
     def _pair_signs(self, dtype, device) -> torch.Tensor:
         """(P, n_chain, 1) tensor m_aj - m_bj, with m the ancestor mask (joint j moves landmark
@@ -594,6 +600,18 @@ class KeptFeatures:
         self._rows = torch.where(on_pairs, keep // P * Pn + slot[keep % P], 4 * Pn + keep - 4 * P)
         self._b, self._a = features._pb[need], features._pa[need]
         self._consts: dict = {}  # (dtype, device) -> the index tensors and lo, scale as columns there
+        # with_jacobian: the needed pairs' d x, those with a kept norm first (their d n reads the first rows)
+        coord, pair = keep // P, keep % P
+        normed = torch.unique(pair[on_pairs & (coord == 3)])
+        jpairs = torch.cat([normed, need[~torch.isin(need, normed)]])
+        jslot = torch.full((P,), -1, dtype=torch.long)
+        jslot[jpairs] = torch.arange(jpairs.numel())
+        Pj, Pd = jpairs.numel(), normed.numel()
+        # the kept features as rows of [d x of jpairs (3 rows each); d n of the normed pairs; I of q]
+        self._jrows = torch.where(on_pairs, torch.where(coord < 3, jslot[pair] * 3 + coord, 3 * Pj + jslot[pair]),
+                                  3 * Pj + Pd + keep - 4 * P)
+        self._jpairs, self._normed = jpairs, normed
+        self._jconsts: dict = {}  # (dtype, device) -> with_jacobian's index tensors and pair signs there
 
     def composition(self, kin: Kinematics, object_pose: torch.Tensor) -> torch.Tensor:
         """The same (B, D) as :meth:`__call__`, as the plain composition: every feature from ``kin.T``,
@@ -610,6 +628,54 @@ class KeptFeatures:
                 self._consts[key] = (frames, self._a.to(dev), self._b.to(dev), self._rows.to(dev),
                                      lo.unsqueeze(1), scale.unsqueeze(1))
         return self._consts[key]
+
+    def _on_jac(self, like: torch.Tensor):
+        key = (like.dtype, like.device)
+        if key not in self._jconsts:
+            with torch.inference_mode(False):  # normal tensors even when first built in inference mode
+                f, dev = self.features, like.device
+                pidx = f._indices(dev)[1]
+                jp = self._jpairs.to(dev)
+                self._jconsts[key] = (pidx.index_select(0, jp), f._pair_signs(like.dtype, dev).index_select(0, jp),
+                                      self._normed.to(dev), self._jrows.to(dev))
+        return self._jconsts[key]
+
+    def with_jacobian(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None = None):
+        """``pre.transform(y)`` and ``pre.transform_jacobian(J)`` of :meth:`TaskFeatures.features_and_jacobian`
+        (the learned controller's gradient, Eq. (10)), with the same numbers bit for bit: the Jacobian's rows
+        only for the kept features. Every row is computed as there (the pairs' ``d x`` through the coupling,
+        ``d n`` by the same (1 x 3) @ (3 x 14) products), for the pairs some kept feature reads and, for
+        ``d n``, those whose norm is kept; then the kept rows times ``scale``.
+
+        Parameters
+        ----------
+        q : (B, dof) tensor
+        object_pose : (B, 4, 4) or (4, 4) tensor
+        kin : Kinematics or None
+            The kinematics of ``q`` with the joint axes, if computed.
+
+        Returns
+        -------
+        yp : (B, D) tensor, Jp : (B, D, dof) tensor
+        """
+        f = self.features
+        x, u, kin = f._pair_levers(q, object_pose, kin)
+        B = kin.T.shape[1]
+        pidx, signs, normed, jrows = self._on_jac(x)
+        dx = f.robot.to_actuated(u.index_select(1, pidx) * signs)  # (B, Pj, 3, dof)
+        n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
+        parts = [dx.reshape(B, -1, dx.shape[-1])]
+        Pd = normed.numel()
+        if Pd:
+            xn = x.index_select(1, normed) / n.index_select(1, normed).clamp_min(1e-12)
+            parts.append(row_times_jacobian(xn, dx.narrow(1, 0, Pd)))  # (B, Pd, dof)
+        y = torch.cat([x, n], dim=-1).transpose(1, 2).reshape(B, -1)
+        if f.joints:
+            parts.append(torch.eye(dx.shape[-1], dtype=dx.dtype, device=dx.device).expand(B, -1, -1))
+            y = f._append_q(y, q)
+        J = torch.cat(parts, dim=1) if len(parts) > 1 else parts[0]
+        k, lo, scale = self.pre._kept(y)
+        return (y.index_select(-1, k) - lo) * scale, J.index_select(1, jrows) * scale.unsqueeze(-1)
 
     def __call__(self, kin: Kinematics, object_pose: torch.Tensor) -> torch.Tensor:
         """(B, D) kept, rescaled features at ``kin`` (with ``object_pose`` (B, 4, 4) or (4, 4))."""

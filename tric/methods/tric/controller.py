@@ -48,7 +48,7 @@ class CostController:
         self.delta1, self.delta2, self.name = float(delta1), float(delta2), name
         self.contact_margin = None if contact_margin is None else float(contact_margin)
         self.features = TaskFeatures(robot, joints=TaskFeatures.has_joints(pre.raw_names))  # features.joints
-        self.kept = KeptFeatures(self.features, pre)  # the merit's f o phi from batch-last candidate poses
+        self.kept = KeptFeatures(self.features, pre)  # the merit's f o phi, the gradient's kept Jacobian rows
 
     def control_for(self, ctrl: ControllerConfig) -> ControllerConfig:
         """The controller settings this method's rollouts run with: ``ctrl`` with its own finger prior, if set."""
@@ -69,10 +69,9 @@ class CostController:
         -------
         f : (B,) tensor, J : (B, 14) tensor
         """
-        y, Jy = self.features.features_and_jacobian(q, object_pose.to(q), kin=kin)
+        yp, Jp = self.kept.with_jacobian(q, object_pose.to(q), kin=kin)  # the kept features' rows only
         dt = next(self.cost.parameters()).dtype
-        yp = self.pre.transform(y).to(dt)
-        Jp = self.pre.transform_jacobian(Jy).to(dt)
+        yp, Jp = yp.to(dt), Jp.to(dt)
         with torch.no_grad():
             f = self.cost(yp)
             J = self.cost.grad_q(yp, Jp)
