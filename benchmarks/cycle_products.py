@@ -19,9 +19,10 @@ torch thread:
   FK layout only; with the coupling's picks too, as session 23's code; with the merit's kept features from the
   batch-last candidate poses too, ``tric.core.features.KeptFeatures``, as session 24's code; with the capsule
   normal's branch kept as a guard too, ``tric.core.branches``; with the collision Jacobian's masked column picks
-  too, ``tric.core.robot.masked_to_actuated``, as session 25's code; with the gradient's kept Jacobian rows too,
-  ``KeptFeatures.with_jacobian``, as now) and replayed alternately; whether the seven recordings give the same
-  cycle outputs bit for bit.
+  too, ``tric.core.robot.masked_to_actuated``, as session 25's code; with session 26's two too, as now: the
+  learned controller's gradient from the kept features' Jacobian rows, ``KeptFeatures.with_jacobian``, and the
+  teacher's cylinder tasks only in batches with a cylinder) and replayed alternately; whether the seven recordings
+  give the same cycle outputs bit for bit.
 
 Usage::
 
@@ -148,7 +149,8 @@ VARIANTS = (("session 22", False, False, False, False, False, False),
             ("now", True, True, True, True, True, True))
 """The cycle's recordings: (name, batch-last FK from ``BATCH_LAST_MIN``, the coupling's column picks, the merit's
 kept features from batch-last poses, the capsule normal's branch as a guard (``tric.core.branches.GUARDS``), the
-collision Jacobian's masked picks from ``MASKED_PICKS_MIN_ROWS``, the gradient's kept Jacobian rows)."""
+collision Jacobian's masked picks from ``MASKED_PICKS_MIN_ROWS``, session 26's: the gradient's kept Jacobian rows and
+the teacher's cylinder tasks left out of batches without a cylinder)."""
 
 
 class _Kept:
@@ -167,6 +169,29 @@ class _Kept:
             return self.kept.with_jacobian(q, object_pose, kin=kin)
         y, J = self.kept.features.features_and_jacobian(q, object_pose, kin=kin)
         return self.kept.pre.transform(y), self.kept.pre.transform_jacobian(J)
+
+
+class _EveryTask:
+    """The teacher as before session 26: its cylinder tasks (precision 0 where the target is not a cylinder) in
+    every batch."""
+
+    def __init__(self, method):
+        self.method = method
+
+    def teacher_for(self, sb, world):
+        import torch
+
+        teacher = self.method.teacher_for(sb, world)
+        if teacher.target_axis is None:
+            teacher.target_axis = torch.zeros(sb.target_pose.shape[0], 3, dtype=torch.float64)
+            teacher.target_center = sb.target_pose[:, :3, 3]
+        return teacher
+
+    def tasks_for(self, sb, world):
+        return self.teacher_for(sb, world).tasks
+
+    def merit_for(self, sb, world):
+        return self.teacher_for(sb, world).merit
 
 
 def cycle_rows(runs: int) -> list:
@@ -202,14 +227,18 @@ def cycle_rows(runs: int) -> list:
             kin0, _, consts, _ = _start(tasks, q0, robot, clearance, ControllerConfig(steps=MIN_STEPS), merit)
             own_kept = getattr(method, "kept", None)
             try:
-                for name, layout, picks, kept, guards, masked, jacobian in VARIANTS:
+                for name, layout, picks, kept, guards, masked, s26 in VARIANTS:
                     kinematics.BATCH_LAST_MIN = keep_min if layout else 1 << 62
                     robot.actuated_columns = keep_cols if picks else (lambda device="cpu": None)
                     branches.GUARDS = guards
                     robot_module.MASKED_PICKS_MIN_ROWS = keep_masked if masked else 1 << 62
+                    c = consts
                     if own_kept is not None:
-                        method.kept = _Kept(own_kept, kept, jacobian)
-                    t = traced_advance(_advance, kin0, consts)
+                        method.kept = _Kept(own_kept, kept, s26)
+                    elif not s26:  # the teacher before session 26: its cylinder tasks in every batch
+                        every = _EveryTask(method)
+                        c = consts._replace(tasks_fn=every.tasks_for(sb, world), merit=every.merit_for(sb, world))
+                    t = traced_advance(_advance, kin0, c)
                     if t is None:
                         raise RuntimeError(f"{case}: the cycle was not traced")
                     t(kin0, 0)  # the recorded cycle's own results

@@ -35,6 +35,7 @@ def test_cycle_products_runs_and_each_rewrite_is_exact(tmp_path):
         assert o["session 23"] == o["session 24"], o  # below BATCH_LAST_MIN: no batch-last poses for KeptFeatures
         assert o["guards"] < o["session 24"], o  # the capsule normal's fallback is no longer recorded
         assert o["guards"] == o["session 25"], o  # 185 pairs of one scene: below MASKED_PICKS_MIN_ROWS
-    assert cases["teacher, 1 scene"]["operators"]["session 25"] == cases["teacher, 1 scene"]["operators"]["now"]
-    assert cases["learned, 1 scene"]["operators"]["session 25"] != cases["learned, 1 scene"]["operators"]["now"]
+    for case in cases.values():  # session 26: the kept Jacobian rows (learned), the cylinder tasks left out (teacher)
+        assert case["operators"]["session 25"] != case["operators"]["now"], case
+    assert cases["teacher, 1 scene"]["operators"]["now"] < cases["teacher, 1 scene"]["operators"]["session 25"]
     assert cases["learned, 1 scene"]["operators"]["session 22"] == cases["learned, 1 scene"]["operators"]["FK layout"]

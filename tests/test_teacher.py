@@ -341,3 +341,31 @@ def test_teacher_merit_matches_its_tasks(robot, one_scene):
     m = teacher.merit(robot.kinematics(cand, axes=False), kin, plan.state)  # (3, 2)
     torch.testing.assert_close(m[0], at_q, rtol=1e-12, atol=0)
     torch.testing.assert_close((m[1] - m[2]) / (2 * h), slope, rtol=1e-5, atol=1e-9)
+
+
+def test_cylinder_tasks_left_out_of_cylinder_free_batches(robot):
+    """``TeacherMethod.teacher_for`` leaves the cylinder tasks out of a batch without a cylinder (their precision
+    is 0 in every scene there), and the rollout is the one with them, bit for bit, signs of zeros included (three
+    obstacle scenes, with the collision priors' rows); a batch with a cylinder keeps them."""
+    from tric.core.control import ControllerConfig, rollout
+    from tric.core.scenes import batch, load_scene_set
+    from tric.core.world import World
+
+    world = World(robot)
+    method = TeacherMethod(robot)
+    sb = batch(load_scene_set("obstacle")[:3])
+    teacher = method.teacher_for(sb, world)
+    assert teacher.target_axis is None and teacher.target_center is None
+    every = method.teacher_for(sb, world)
+    every.target_axis, every.target_center = torch.zeros(3, 3, dtype=f64), sb.target_pose[:, :3, 3]
+    q0 = home_posture().expand(3, -1).clone()
+    cfg = ControllerConfig(steps=60)
+    runs = [rollout(t.tasks, q0, robot, world.clearance_fn(sb), cfg, t.merit) for t in (teacher, every)]
+    assert len(teacher.terms(q0)) == len(every.terms(q0)) - 2
+    for name in ("q", "min_clearance", "limit_margin", "step_fraction", "safety"):
+        a, b = getattr(runs[0], name), getattr(runs[1], name)
+        assert torch.equal(a, b), name
+        if a.is_floating_point():
+            assert torch.equal(torch.signbit(a), torch.signbit(b)), name
+    mixed = batch(load_scene_set("validation")[:1] + load_scene_set("cylinder_test")[:1])
+    assert method.teacher_for(mixed, world).target_axis is not None

@@ -168,10 +168,12 @@ def method_cost(method, sb, world):
         tc = teacher.cfg
         weights = (tc.opposition, tc.zero_level, tc.tip_alignment, tc.digit_alignment)
 
+        grasp = 1 + len(weights) - (not teacher.has_digits)  # terms 1-4, or 1-3 for a hand without lower digits
+
         def cost(q):
             c = q.new_zeros(q.shape[0])
             terms = teacher.terms(q, jacobian=False)
-            for (y, _, tgt, _), w in zip(terms[1:5], weights):
+            for (y, _, tgt, _), w in zip(terms[1:grasp], weights):
                 r = (tgt - y) / tc.gain  # goal - y
                 c = c + w * (r * r).sum(-1)
             return c

@@ -172,6 +172,11 @@ class Teacher:
         self._scenes = None if posture_target is None else posture_target.shape[0]  # the batch's scenes, if known
         self._precision = {robot.joint_names.index(j): w for j, w in desc.pre_shape_precision.items()}
 
+    @property
+    def has_digits(self) -> bool:
+        """Whether the hand has lower digits (the digit alignment task, the 5th of :meth:`terms`)."""
+        return self._nd > 0
+
     def _target_sdf(self, p: torch.Tensor, B: int):
         """The batch's target SDF at points ``p`` (A * B, k, 3) of A stacked copies of the batch of B scenes."""
         if p.shape[0] == B:
@@ -338,16 +343,23 @@ class TeacherMethod:
         self.robot, self.cfg = robot, cfg
 
     def teacher_for(self, sb, world) -> Teacher:
-        """The :class:`Teacher` of a scene batch."""
+        """The :class:`Teacher` of a scene batch.
+
+        The cylinder tasks are left out of a batch without a cylinder: there their precision is 0 in
+        every scene, so their rows add exact zeros to the step's normal equations and to the merit, and
+        the rollout is the same to the last bit without them (``benchmarks/rollout_arrays.py``)."""
         from tric.core.scenes import CYLINDER
 
         c = self.cfg
         home = torch.tensor(self.robot.description.home if c.home is None else c.home, dtype=torch.float64)
         target, _ = pre_shape(self.robot, sb.target_code, home)
-        axis = sb.target_pose[:, :3, 2] * (sb.target_code == CYLINDER).to(torch.float64).unsqueeze(-1)
-        teacher = Teacher(self.robot, world.target_sdf(sb), c, posture_target=target, target_axis=axis,
-                          target_center=sb.target_pose[:, :3, 3])
-        return teacher
+        cyl = sb.target_code == CYLINDER
+        if bool(cyl.any()):
+            axis, center = sb.target_pose[:, :3, 2] * cyl.to(torch.float64).unsqueeze(-1), sb.target_pose[:, :3, 3]
+        else:
+            axis = center = None
+        return Teacher(self.robot, world.target_sdf(sb), c, posture_target=target, target_axis=axis,
+                       target_center=center)
 
     def tasks_for(self, sb, world):
         return self.teacher_for(sb, world).tasks
