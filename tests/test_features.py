@@ -405,8 +405,8 @@ def test_kept_jacobian_gives_the_full_jacobians_bits(robot, random_q):
     """:meth:`KeptFeatures.with_jacobian` (the learned controller's gradient: the kept Jacobian rows only) gives
     ``pre.transform(y)`` and ``pre.transform_jacobian(J)`` of ``features_and_jacobian`` bit for bit, signs of
     zeros included: for the bundled robot and the Panda, float64 and float32, with and without the joint
-    features, for keep sets of every kind, without norms, of norms only and of one pair, 1 and 15 configurations,
-    given kinematics and without; the kinematics must carry the joint axes."""
+    features, for keep sets of every kind, without norms, of norms only, of one pair and of the last feature alone,
+    1 and 15 configurations, given kinematics and without; the kinematics must carry the joint axes."""
     from tric.core.features import KeptFeatures
 
     g = torch.Generator().manual_seed(9)
@@ -417,7 +417,8 @@ def test_kept_jacobian_gives_the_full_jacobians_bits(robot, random_q):
             keeps = (torch.randperm(D, generator=g)[:D // 2].sort().values,  # some of every kind
                      torch.randperm(3 * P, generator=g)[:P].sort().values,   # no norms
                      torch.arange(3 * P, 4 * P),                             # the norms only
-                     torch.tensor([5, P + 5, 3 * P + 5, D - 1]))             # one pair's x, y and norm, the last feature
+                     torch.tensor([5, P + 5, 3 * P + 5, D - 1]),             # one pair's x, y and norm, the last feature
+                     torch.tensor([D - 1]))                                  # the last only (a joint, with joints)
             for keep in keeps:
                 lo = torch.randn(D, generator=g, dtype=torch.float64)
                 scale = torch.rand(D, generator=g, dtype=torch.float64) + 0.5

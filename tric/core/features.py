@@ -411,7 +411,7 @@ class TaskFeatures:
         if kin is None:
             kin = self.robot.kinematics(q)
         elif not kin.has_axes:
-            raise ValueError("features_and_jacobian needs kinematics with the joint axes (robot.kinematics(q, axes=True))")
+            raise ValueError("the features' Jacobian needs kinematics with the joint axes (robot.kinematics(q, axes=True))")
         T = kin.T
         B = T.shape[1]
         p, R = self._landmark_poses(T, object_pose)
