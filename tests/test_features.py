@@ -359,6 +359,26 @@ def test_row_times_rotation_gives_the_small_bmms_bits():
         assert torch.equal(without, ref) and not torch.equal(torch.signbit(without), torch.signbit(ref))
 
 
+def _kept_cases(robot, seed: int, extra=()):
+    """``(robot, joints, TaskFeatures, KeptFeatures)`` for the bundled robot and the Panda, with and without the
+    joint features, with random ``lo`` and ``scale`` and keep sets of some of every kind, of the norms only, of one
+    pair's x and y with the last feature, and ``extra``'s (callables ``(P, D, generator) -> keep``)."""
+    from tric.core.features import KeptFeatures
+
+    g = torch.Generator().manual_seed(seed)
+    for rob in (robot, Robot.load(description="panda")):
+        for joints in (False, True):
+            f = TaskFeatures(rob, joints=joints)
+            P, D = f.n_pairs, f.dim
+            keeps = [torch.randperm(D, generator=g)[:D // 2].sort().values,  # some of every kind
+                     torch.arange(3 * P, 4 * P),                             # the norms only
+                     torch.tensor([5, P + 5, D - 1])]                        # one pair's x and y, the last feature
+            for keep in keeps + [make(P, D, g) for make in extra]:
+                lo = torch.randn(D, generator=g, dtype=torch.float64)
+                scale = torch.rand(D, generator=g, dtype=torch.float64) + 0.5
+                yield rob, joints, f, KeptFeatures(f, FeaturePreprocessor(f.names, lo, scale, keep))
+
+
 def test_kept_features_give_the_compositions_bits(robot, random_q):
     """:class:`KeptFeatures` (a learned cost's merit: the kept features from batch-last candidate poses) gives
     ``pre.transform(features(q, obj, kin))`` bit for bit, signs of zeros included: for the bundled robot and the
@@ -368,30 +388,19 @@ def test_kept_features_give_the_compositions_bits(robot, random_q):
     from tric.core.features import KeptFeatures
     from tric.core.kinematics import BATCH_LAST_MIN
 
-    g = torch.Generator().manual_seed(8)
-    for rob in (robot, Robot.load(description="panda")):
-        for joints in (False, True):
-            f = TaskFeatures(rob, joints=joints)
-            P, D = f.n_pairs, f.dim
-            keeps = (torch.randperm(D, generator=g)[:D // 2].sort().values,  # some of every kind
-                     torch.arange(3 * P, 4 * P),                             # the norms only
-                     torch.tensor([5, P + 5, D - 1]))                        # one pair's x and y, the last feature
-            for keep in keeps:
-                lo = torch.randn(D, generator=g, dtype=torch.float64)
-                scale = torch.rand(D, generator=g, dtype=torch.float64) + 0.5
-                kept = KeptFeatures(f, FeaturePreprocessor(f.names, lo, scale, keep))
-                for dtype in (torch.float64, torch.float32):
-                    for n in (8, BATCH_LAST_MIN, 120):
-                        q = random_q(rob, n, 40 + n).to(dtype)
-                        obj = torch.from_numpy(random_object_poses(n, n)).to(dtype)
-                        for o in (obj, obj[0]):
-                            kin = rob.kinematics(q, axes=False)
-                            assert (kin.poses is None) == (n < BATCH_LAST_MIN)
-                            ref = kept.pre.transform(f(q, o, kin=kin))
-                            got = kept(kin, o)
-                            assert got.shape == ref.shape and got.is_contiguous()
-                            assert torch.equal(got, ref), (rob.description.name, joints, keep.numel(), dtype, n)
-                            assert torch.equal(torch.signbit(got), torch.signbit(ref))
+    for rob, joints, f, kept in _kept_cases(robot, 8):
+        for dtype in (torch.float64, torch.float32):
+            for n in (8, BATCH_LAST_MIN, 120):
+                q = random_q(rob, n, 40 + n).to(dtype)
+                obj = torch.from_numpy(random_object_poses(n, n)).to(dtype)
+                for o in (obj, obj[0]):
+                    kin = rob.kinematics(q, axes=False)
+                    assert (kin.poses is None) == (n < BATCH_LAST_MIN)
+                    ref = kept.pre.transform(f(q, o, kin=kin))
+                    got = kept(kin, o)
+                    assert got.shape == ref.shape and got.is_contiguous()
+                    assert torch.equal(got, ref), (rob.description.name, joints, kept.pre.keep.numel(), dtype, n)
+                    assert torch.equal(torch.signbit(got), torch.signbit(ref))
     f = TaskFeatures(robot)
     with pytest.raises(ValueError, match="fitted on 3 features, these are 224; the first that differs is #3"):
         KeptFeatures(f, FeaturePreprocessor(f.names[:3], torch.zeros(3), torch.ones(3), torch.arange(3)))
@@ -405,38 +414,28 @@ def test_kept_jacobian_gives_the_full_jacobians_bits(robot, random_q):
     """:meth:`KeptFeatures.with_jacobian` (the learned controller's gradient: the kept Jacobian rows only) gives
     ``pre.transform(y)`` and ``pre.transform_jacobian(J)`` of ``features_and_jacobian`` bit for bit, signs of
     zeros included: for the bundled robot and the Panda, float64 and float32, with and without the joint
-    features, for keep sets of every kind, without norms, of norms only, of one pair and of the last feature alone,
-    1 and 15 configurations, given kinematics and without; the kinematics must carry the joint axes."""
+    features, for keep sets of every kind, without norms, of norms only, of one norm, of one pair and of the last
+    feature alone, 1 and 15 configurations, given kinematics and without; the kinematics must carry the joint axes."""
     from tric.core.features import KeptFeatures
 
-    g = torch.Generator().manual_seed(9)
-    for rob in (robot, Robot.load(description="panda")):
-        for joints in (False, True):
-            f = TaskFeatures(rob, joints=joints)
-            P, D = f.n_pairs, f.dim
-            keeps = (torch.randperm(D, generator=g)[:D // 2].sort().values,  # some of every kind
-                     torch.randperm(3 * P, generator=g)[:P].sort().values,   # no norms
-                     torch.arange(3 * P, 4 * P),                             # the norms only
-                     torch.tensor([5, P + 5, 3 * P + 5, D - 1]),             # one pair's x, y and norm, the last feature
-                     torch.tensor([D - 1]))                                  # the last only (a joint, with joints)
-            for keep in keeps:
-                lo = torch.randn(D, generator=g, dtype=torch.float64)
-                scale = torch.rand(D, generator=g, dtype=torch.float64) + 0.5
-                kept = KeptFeatures(f, FeaturePreprocessor(f.names, lo, scale, keep))
-                for dtype in (torch.float64, torch.float32):
-                    for n in (1, 15):
-                        q = random_q(rob, n, 60 + n).to(dtype)
-                        q[:, ::4] = 0.0  # joints at zero: exact zeros in the levers' products
-                        obj = torch.from_numpy(random_object_poses(n, n)).to(dtype)
-                        for o in (obj, obj[0]):
-                            for kin in (rob.kinematics(q), None):
-                                y, J = f.features_and_jacobian(q, o, kin=kin)
-                                yp, Jp = kept.with_jacobian(q, o, kin=kin)
-                                ref_y, ref_J = kept.pre.transform(y), kept.pre.transform_jacobian(J)
-                                assert yp.shape == ref_y.shape and Jp.shape == ref_J.shape
-                                case = (rob.description.name, joints, keep.numel(), dtype, n)
-                                assert torch.equal(yp, ref_y) and torch.equal(Jp, ref_J), case
-                                assert torch.equal(torch.signbit(Jp), torch.signbit(ref_J)), case
+    extra = (lambda P, D, g: torch.randperm(3 * P, generator=g)[:P].sort().values,  # no norms
+             lambda P, D, g: torch.tensor([3 * P + 5]),                           # one norm
+             lambda P, D, g: torch.tensor([D - 1]))                               # the last alone (a joint, with joints)
+    for rob, joints, f, kept in _kept_cases(robot, 9, extra):
+        for dtype in (torch.float64, torch.float32):
+            for n in (1, 15):
+                q = random_q(rob, n, 60 + n).to(dtype)
+                q[:, ::4] = 0.0  # joints at zero: exact zeros in the levers' products
+                obj = torch.from_numpy(random_object_poses(n, n)).to(dtype)
+                for o in (obj, obj[0]):
+                    for kin in (rob.kinematics(q), None):
+                        y, J = f.features_and_jacobian(q, o, kin=kin)
+                        yp, Jp = kept.with_jacobian(q, o, kin=kin)
+                        ref_y, ref_J = kept.pre.transform(y), kept.pre.transform_jacobian(J)
+                        assert yp.shape == ref_y.shape and Jp.shape == ref_J.shape
+                        case = (rob.description.name, joints, kept.pre.keep.numel(), dtype, n)
+                        assert torch.equal(yp, ref_y) and torch.equal(Jp, ref_J), case
+                        assert torch.equal(torch.signbit(Jp), torch.signbit(ref_J)), case
     f = TaskFeatures(robot)
     kept = KeptFeatures(f, FeaturePreprocessor(f.names, torch.zeros(224), torch.ones(224), torch.arange(224)))
     q = random_q(robot, 2, 3)
