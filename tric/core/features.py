@@ -90,10 +90,15 @@ def _row_times_rotation(d: torch.Tensor, R: torch.Tensor, out: torch.Tensor) -> 
     return out.add_(0.0).add_(d.narrow(-2, 1, 1) * R.select(-3, 1)).add_(d.narrow(-2, 2, 1) * R.select(-3, 2))
 
 
+def _norms_and_stack(x: torch.Tensor):
+    """(B, P, 3) pair vectors -> their norms (B, P, 1) and the (B, 4 P) features, coordinate-major (x, y, z, norm)."""
+    n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)
+    return n, torch.cat([x, n], dim=-1).transpose(1, 2).reshape(x.shape[0], -1)
+
+
 def _stack_norms(x: torch.Tensor) -> torch.Tensor:
     """(B, P, 3) pair vectors -> (B, 4 P) features, coordinate-major (x, y, z, norm)."""
-    n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)
-    return torch.cat([x, n], dim=-1).transpose(1, 2).reshape(x.shape[0], -1)
+    return _norms_and_stack(x)[1]
 
 
 def _features_kernel(q, object_pose, frames, pair_index, *fk_inputs):
@@ -394,15 +399,13 @@ class TaskFeatures:
         dx = u.index_select(1, self._indices(T.device)[1]) * self._pair_signs(T.dtype, T.device)  # (B, P, nj, 3)
         P = dx.shape[1]
         dx = self.robot.to_actuated(dx)  # (B, P, 3, 14)
-        n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
+        n, y = _norms_and_stack(x)  # (B, P, 1), (B, 224)
         # d n = (x / n) . d x, per pair: one batch of (1 x 3) @ (3 x 14) products
         dn = row_times_jacobian(x / n.clamp_min(1e-12), dx)  # (B, P, 14)
         J = torch.cat([dx.transpose(1, 2), dn.unsqueeze(1)], dim=1).reshape(B, 4 * P, -1)
-        y = torch.cat([x, n], dim=-1).transpose(1, 2).reshape(B, -1)
         if self.joints:  # d q / d q = I
             J = torch.cat([J, torch.eye(J.shape[-1], dtype=J.dtype, device=J.device).expand(B, -1, -1)], dim=1)
-            y = self._append_q(y, q)
-        return y, J
+        return self._append_q(y, q), J
 
     def _pair_levers(self, q: torch.Tensor, object_pose: torch.Tensor, kin: Kinematics | None):
         """What :meth:`features_and_jacobian` and :meth:`KeptFeatures.with_jacobian` share: the pair vectors
@@ -659,20 +662,19 @@ class KeptFeatures:
         yp : (B, D) tensor, Jp : (B, D, dof) tensor
         """
         f = self.features
-        x, u, kin = f._pair_levers(q, object_pose, kin)
-        B = kin.T.shape[1]
+        x, u, _ = f._pair_levers(q, object_pose, kin)
+        B = x.shape[0]
         pidx, signs, normed, jrows = self._on_jac(x)
         dx = f.robot.to_actuated(u.index_select(1, pidx) * signs)  # (B, Pj, 3, dof)
-        n = torch.linalg.vector_norm(x, dim=-1, keepdim=True)  # (B, P, 1)
+        n, y = _norms_and_stack(x)  # (B, P, 1), (B, 4 P)
+        y = f._append_q(y, q)
         parts = [dx.reshape(B, -1, dx.shape[-1])]
         Pd = normed.numel()
         if Pd:
             xn = x.index_select(1, normed) / n.index_select(1, normed).clamp_min(1e-12)
             parts.append(row_times_jacobian(xn, dx.narrow(1, 0, Pd)))  # (B, Pd, dof)
-        y = torch.cat([x, n], dim=-1).transpose(1, 2).reshape(B, -1)
         if f.joints:
             parts.append(torch.eye(dx.shape[-1], dtype=dx.dtype, device=dx.device).expand(B, -1, -1))
-            y = f._append_q(y, q)
         J = torch.cat(parts, dim=1) if len(parts) > 1 else parts[0]
         k, lo, scale = self.pre._kept(y)
         return (y.index_select(-1, k) - lo) * scale, J.index_select(1, jrows) * scale.unsqueeze(-1)

@@ -168,7 +168,7 @@ def method_cost(method, sb, world):
         tc = teacher.cfg
         weights = (tc.opposition, tc.zero_level, tc.tip_alignment, tc.digit_alignment)
 
-        grasp = 1 + len(weights) - (not teacher.has_digits)  # terms 1-4, or 1-3 for a hand without lower digits
+        grasp = 5 if teacher.has_digits else 4  # terms 1-4, or 1-3 for a hand without lower digits
 
         def cost(q):
             c = q.new_zeros(q.shape[0])
