@@ -1,4 +1,4 @@
-"""Sessions 23-26's rewrites of the control cycle, each against what it replaced, alternating in one process, one
+"""Sessions 23-27's rewrites of the control cycle, each against what it replaced, alternating in one process, one
 torch thread:
 
 * **FK layouts**, per robot (the bundled one, the Panda) and batch size: ``LevelFK._batch_first`` (one ``bmm`` of
@@ -15,14 +15,15 @@ torch thread:
   products (before) and as the masked column picks (now from ``MASKED_PICKS_MIN_ROWS`` rows), on 1, 4, 8 and 15
   scenes' 185 pairs, and whether the picks give the products' bits;
 * **the cycle**: the learned controller (``tests/data/cycle_tric.pt``) on 15 and on 1 validation scene and the
-  teacher on 1, each recorded seven times at the same kinematics (every rewrite off, as session 22's code; the
+  teacher on 1, each recorded eight times at the same kinematics (every rewrite off, as session 22's code; the
   FK layout only; with the coupling's picks too, as session 23's code; with the merit's kept features from the
   batch-last candidate poses too, ``tric.core.features.KeptFeatures``, as session 24's code; with the capsule
   normal's branch kept as a guard too, ``tric.core.branches``; with the collision Jacobian's masked column picks
-  too, ``tric.core.robot.masked_to_actuated``, as session 25's code; with session 26's two too, as now: the
-  learned controller's gradient from the kept features' Jacobian rows, ``KeptFeatures.with_jacobian``, and the
-  teacher's cylinder tasks only in batches with a cylinder) and replayed alternately; whether the seven recordings
-  give the same cycle outputs bit for bit.
+  too, ``tric.core.robot.masked_to_actuated``, as session 25's code; with session 26's two too, as session 26's
+  code: the learned controller's gradient from the kept features' Jacobian rows, ``KeptFeatures.with_jacobian``,
+  and the teacher's cylinder tasks only in batches with a cylinder; with session 27's too, as now: the small
+  intermediates written into a preallocated arena, ``tric.core.cycle_trace.buffered``) and replayed alternately;
+  whether the eight recordings give the same cycle outputs bit for bit.
 
 Usage::
 
@@ -140,17 +141,19 @@ def masked_rows(runs: int) -> list:
     return rows
 
 
-VARIANTS = (("session 22", False, False, False, False, False, False),
-            ("FK layout", True, False, False, False, False, False),
-            ("session 23", True, True, False, False, False, False),
-            ("session 24", True, True, True, False, False, False),
-            ("guards", True, True, True, True, False, False),
-            ("session 25", True, True, True, True, True, False),
-            ("now", True, True, True, True, True, True))
+VARIANTS = (("session 22", False, False, False, False, False, False, False),
+            ("FK layout", True, False, False, False, False, False, False),
+            ("session 23", True, True, False, False, False, False, False),
+            ("session 24", True, True, True, False, False, False, False),
+            ("guards", True, True, True, True, False, False, False),
+            ("session 25", True, True, True, True, True, False, False),
+            ("session 26", True, True, True, True, True, True, False),
+            ("now", True, True, True, True, True, True, True))
 """The cycle's recordings: (name, batch-last FK from ``BATCH_LAST_MIN``, the coupling's column picks, the merit's
 kept features from batch-last poses, the capsule normal's branch as a guard (``tric.core.branches.GUARDS``), the
 collision Jacobian's masked picks from ``MASKED_PICKS_MIN_ROWS``, session 26's: the gradient's kept Jacobian rows and
-the teacher's cylinder tasks left out of batches without a cylinder)."""
+the teacher's cylinder tasks left out of batches without a cylinder, session 27's: the small intermediates written
+into a preallocated arena, ``tric.core.cycle_trace.buffered``; off: ``cycle_trace.BUFFERS = False``)."""
 
 
 class _Kept:
@@ -201,6 +204,7 @@ def cycle_rows(runs: int) -> list:
     import torch
 
     import tric.core.branches as branches
+    import tric.core.cycle_trace as cycle_trace
     import tric.core.kinematics as kinematics
     import tric.core.robot as robot_module
     from tric.core.control import ControllerConfig, _advance, _start
@@ -227,11 +231,12 @@ def cycle_rows(runs: int) -> list:
             kin0, _, consts, _ = _start(tasks, q0, robot, clearance, ControllerConfig(steps=MIN_STEPS), merit)
             own_kept = getattr(method, "kept", None)
             try:
-                for name, layout, picks, kept, guards, masked, s26 in VARIANTS:
+                for name, layout, picks, kept, guards, masked, s26, buffers in VARIANTS:
                     kinematics.BATCH_LAST_MIN = keep_min if layout else 1 << 62
                     robot.actuated_columns = keep_cols if picks else (lambda device="cpu": None)
                     branches.GUARDS = guards
                     robot_module.MASKED_PICKS_MIN_ROWS = keep_masked if masked else 1 << 62
+                    cycle_trace.BUFFERS = buffers
                     c = consts
                     if own_kept is not None:
                         method.kept = _Kept(own_kept, kept, s26)
@@ -246,13 +251,14 @@ def cycle_rows(runs: int) -> list:
             finally:
                 kinematics.BATCH_LAST_MIN, robot.actuated_columns = keep_min, keep_cols
                 branches.GUARDS, robot_module.MASKED_PICKS_MIN_ROWS = True, keep_masked
+                cycle_trace.BUFFERS = True
                 if own_kept is not None:
                     method.kept = own_kept
             ref = _outputs(*traced[VARIANTS[0][0]](kin0, 2))
             same = all(_equal(ref, _outputs(*t(kin0, 2))) for t in traced.values())
             times = alternating_medians({k: (lambda t=t: t(kin0, 2)) for k, t in traced.items()}, runs, 100, warm_up=True)
         out.append({"case": case, "seconds": times, "operators": {k: t.operators for k, t in traced.items()},
-                    "same_bits": bool(same)})
+                    "buffered": {k: t.buffered for k, t in traced.items()}, "same_bits": bool(same)})
     return out
 
 
@@ -291,11 +297,11 @@ def main():
     cycles = cycle_rows(args.runs)
     names = [v[0] for v in VARIANTS]
     print(f"\n{'traced cycle':<20}" + "".join(f"{n:>22}" for n in names)
-          + f"{'now/session 22':>16}{'now/session 25':>16}  same bits")
+          + f"{'now/session 22':>16}{'now/session 26':>16}  same bits")
     for c in cycles:
         cells = "".join(f"{c['seconds'][n] * 1e3:>10.3f} ms ({c['operators'][n]:>4})" for n in names)
         sec = c["seconds"]
-        print(f"{c['case']:<20}{cells}{sec['now'] / sec['session 22']:>16.3f}{sec['now'] / sec['session 25']:>16.3f}"
+        print(f"{c['case']:<20}{cells}{sec['now'] / sec['session 22']:>16.3f}{sec['now'] / sec['session 26']:>16.3f}"
               f"  {c['same_bits']}")
     if args.json:
         with open(args.json, "w") as f:

@@ -1,6 +1,6 @@
-"""benchmarks/cycle_products.py runs, and each of sessions 23-26's rewrites gives what it replaced bit for bit:
+"""benchmarks/cycle_products.py runs, and each of sessions 23-27's rewrites gives what it replaced bit for bit:
 LevelFK's two layouts pytorch-kinematics' poses, the coupling's column picks its product, the collision Jacobian's
-masked picks its two products, the seven recordings of each cycle the same outputs."""
+masked picks its two products, the eight recordings of each cycle the same outputs."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def test_cycle_products_runs_and_each_rewrite_is_exact(tmp_path):
     for c in cases.values():
         assert c["same_bits"] and all(t > 0 for t in c["seconds"].values()), c
     assert len(res["masked"]) == 8 and all(r["same_bits"] and r["picks_s"] > 0 for r in res["masked"]), res
-    ops = cases["learned, 15 scenes"]["operators"]  # the seven recordings took different paths
+    ops = cases["learned, 15 scenes"]["operators"]  # the first seven recordings took different paths
     assert len(set(ops.values())) == 7, ops
     for case in ("learned, 1 scene", "teacher, 1 scene"):
         o = cases[case]["operators"]
@@ -36,6 +36,9 @@ def test_cycle_products_runs_and_each_rewrite_is_exact(tmp_path):
         assert o["guards"] < o["session 24"], o  # the capsule normal's fallback is no longer recorded
         assert o["guards"] == o["session 25"], o  # 185 pairs of one scene: below MASKED_PICKS_MIN_ROWS
     for case in cases.values():  # session 26: the kept Jacobian rows (learned), the cylinder tasks left out (teacher)
-        assert case["operators"]["session 25"] != case["operators"]["now"], case
-    assert cases["teacher, 1 scene"]["operators"]["now"] < cases["teacher, 1 scene"]["operators"]["session 25"]
+        assert case["operators"]["session 25"] != case["operators"]["session 26"], case
+        # session 27: the same operators (an allocation becomes its buffer), many of them writing into the arena
+        assert case["operators"]["now"] <= case["operators"]["session 26"] <= case["operators"]["now"] + 5, case
+        assert case["buffered"]["now"] >= 100 and case["buffered"]["session 26"] == 0, case
+    assert cases["teacher, 1 scene"]["operators"]["session 26"] < cases["teacher, 1 scene"]["operators"]["session 25"]
     assert cases["learned, 1 scene"]["operators"]["session 22"] == cases["learned, 1 scene"]["operators"]["FK layout"]

@@ -9,6 +9,8 @@ import warnings
 
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tric.core.cycle_trace as ct
 from tric.core.control import Task, rollout
@@ -62,6 +64,7 @@ def test_traced_rollout_is_the_eager_rollout(env, recorded, name):
         warnings.simplefilter("error", RuntimeWarning)  # no fallback to the eager cycle
         traced = _roll(meth, scenes, world, cfg, True)
     assert len(recorded) == 1 and recorded[0] is not None
+    assert recorded[0].buffered > 0  # the replay wrote its small intermediates into its arena (ct.buffered)
     eager = _roll(meth, scenes, world, cfg, False)
     for f in ("q", "min_clearance", "limit_margin", "step_fraction", "safety"):
         assert torch.equal(getattr(traced, f), getattr(eager, f)), f
@@ -319,7 +322,7 @@ def test_recordings_in_two_threads_keep_the_tracers_warnings_silenced(env, monke
     import time
 
     robot, world, ctrl, method = env
-    real = torch.jit.trace
+    real = torch._C._create_graph_by_tracing
     order = []
 
     def slow_trace(*a, **k):  # a long trace that warns at its end, as a real one warns on its way
@@ -328,7 +331,7 @@ def test_recordings_in_two_threads_keep_the_tracers_warnings_silenced(env, monke
         warnings.warn("a shape check frozen by the trace", torch.jit.TracerWarning)
         return real(*a, **k)
 
-    monkeypatch.setattr(torch.jit, "trace", slow_trace)
+    monkeypatch.setattr(torch._C, "_create_graph_by_tracing", slow_trace)
     meth = method("teacher", robot)
     scenes = load_scene_set("validation")[:1]
     cfg = dataclasses.replace(ctrl, steps=ct.MIN_STEPS)
@@ -353,3 +356,80 @@ def test_recordings_in_two_threads_keep_the_tracers_warnings_silenced(env, monke
     assert len(order) == 2  # both recorded
     leaked = [str(w.message) for w in caught if issubclass(w.category, torch.jit.TracerWarning)]
     assert leaked == []
+
+
+def _intermediates(x, y):
+    """Fresh results read through views and after in-place writes, an ``empty`` written by an ``out=`` operator,
+    and outputs that are fresh results, views of them and an ``empty``: what :func:`ct.buffered` must tell apart."""
+    a = x * y
+    c = (a + 1.0).transpose(0, 1)
+    c.mul_(2.0)  # in place on a fresh result, read below
+    e = torch.empty(4, 3, dtype=x.dtype)
+    torch.mul(x, 3.0, out=e)
+    chain = e
+    for k in range(6):  # results that die at once: their bytes are reused
+        chain = torch.sin(chain) * (k + 1.0)
+    kept = torch.empty(4, 3, dtype=x.dtype)
+    torch.add(x, y, out=kept)  # an empty that is returned
+    view = (x - y)[1:]  # a view of a fresh result, returned
+    return (c * a.sum(1)).sum() + chain.sum(), torch.cat([a.sum(1), a.sum(1)]), view, kept, a.amax()
+
+
+def test_buffered_graph_gives_the_recordings_results_and_keeps_none_of_them():
+    """Replayed with new inputs, the buffered graph gives the eager results bit for bit; no output lies in its
+    arena (an earlier call's results are unchanged by later calls); the arena reuses the bytes of dead results."""
+    g = torch.Generator().manual_seed(0)
+    x, y = torch.rand(4, 3, generator=g, dtype=torch.float64), torch.rand(4, 3, generator=g, dtype=torch.float64)
+    graph = ct.record(_intermediates, (x, y))
+    fast, converted, arena = ct.buffered(graph.graph)
+    kinds = [n.kind() for n in fast.graph.nodes()]
+    assert converted >= 10 and "aten::empty" in kinds and kinds.count("aten::empty") == 1  # the returned one kept
+    buffers = [v.toIValue() for n in fast.graph.nodes() if n.kind() == "prim::Constant" for v in n.outputs()
+               if isinstance(v.type(), torch._C.TensorType)]
+    buffers = [t for t in buffers if isinstance(t, torch.Tensor) and t.untyped_storage().data_ptr() == arena.data_ptr()]
+    sizes = sum(-(-t.numel() * t.element_size() // 64) * 64 for t in buffers)
+    assert 0 < arena.nbytes() < sizes  # dead results' bytes taken again
+    results = []
+    for _ in range(4):
+        x, y = torch.rand(4, 3, generator=g, dtype=torch.float64), torch.rand(4, 3, generator=g, dtype=torch.float64)
+        out = ct.play(fast, (x, y))
+        ref = _intermediates(x, y)
+        assert ct._equal(out, ref)
+        assert not any(t.untyped_storage().data_ptr() == arena.data_ptr() for t in out)
+        results.append((out, tuple(t.clone() for t in ref)))
+    for out, ref in results:  # nothing written over by the calls after it
+        assert ct._equal(out, ref)
+
+
+@given(st.lists(st.tuples(st.integers(0, 30), st.integers(0, 8), st.integers(1, 5)), min_size=1, max_size=40))
+@settings(max_examples=200, deadline=None)
+def test_plan_never_overlaps_buffers_that_are_alive_together(spans):
+    """Buffers alive at a common node (the one where one is written and another read counts) get disjoint bytes."""
+    starts = [s for s, _, _ in spans]
+    ends = [s + d for s, d, _ in spans]
+    sizes = [64 * k for _, _, k in spans]
+    offsets, top = ct._plan(sizes, starts, ends)
+    for i in range(len(spans)):
+        assert offsets[i] % 64 == 0 and offsets[i] + sizes[i] <= top
+        for j in range(i):
+            if starts[i] <= ends[j] and starts[j] <= ends[i]:
+                assert offsets[i] + sizes[i] <= offsets[j] or offsets[j] + sizes[j] <= offsets[i], (i, j)
+    assert top <= sum(sizes)
+
+
+def test_a_recording_stays_out_of_torchscripts_global_compilation_unit(env, recorded):
+    """``torch.jit.trace`` of a function keeps it, with the recording's constants (megabytes a rollout), in the
+    global compilation unit for the life of the process; the rollouts' recordings are freed with them."""
+    import gc
+    import weakref
+
+    robot, world, ctrl, method = env
+    functions = len(torch.jit._state._python_cu.get_functions())
+    _roll(method("teacher", robot), load_scene_set("validation")[:1], world,
+          dataclasses.replace(ctrl, steps=ct.MIN_STEPS), True)
+    assert recorded[0] is not None
+    assert len(torch.jit._state._python_cu.get_functions()) == functions
+    graph = weakref.ref(recorded[0].graph)
+    recorded.clear()
+    gc.collect()
+    assert graph() is None

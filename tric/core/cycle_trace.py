@@ -83,6 +83,29 @@ operator on the same inputs computed twice), operators whose inputs are all cons
 once, by the same kernels), and dead code. None of them reorders or fuses arithmetic, as the
 executor's own optimisations (off) and inductor would."""
 
+_FRESH = frozenset("aten::" + k for k in (
+    "abs", "add", "addcmul", "addmm", "addmv", "amax", "amin", "argmin", "bitwise_not", "bmm", "cat", "clamp",
+    "clamp_min", "cos", "cross", "div", "eq", "exp", "gather", "ge", "gt", "index", "index_select", "le",
+    "linalg_cross", "linalg_vector_norm", "lt", "mean", "minimum", "mm", "mul", "ne", "neg", "pow", "reciprocal",
+    "rsub", "sigmoid", "sin", "sqrt", "stack", "sub", "sum", "where"))
+"""Operators whose result is always a new tensor (never a view of an input, never an input itself) and whose
+``out=`` overload is the same kernel (ATen's structured kernels share one implementation): those that
+:func:`buffered` gives preallocated outputs."""
+
+_EMPTY = frozenset(("aten::empty", "aten::new_empty"))
+"""Operators that only allocate (their contents undefined until written): :func:`buffered` replaces them by a buffer."""
+
+BUFFER_MAX_BYTES = 32768
+"""The largest intermediate that :func:`buffered` preallocates. Below it, allocating costs a sizeable part of an
+operator (about 0.2 us of 0.5-0.7 us for a few hundred values, ``benchmarks/cycle_products.py``); above it the
+kernel dominates, and the allocator's recently freed (cache-warm) memory serves large tensors better than a
+planned arena of them."""
+
+BUFFERS = True
+"""Whether :func:`traced_advance` replays :func:`buffered` graphs (``benchmarks/cycle_products.py`` compares both)."""
+
+_ALIGN = 64  # bytes: the CPU allocator's alignment (c10's), so every buffer starts where an allocation would
+
 MIN_STEPS = 100
 """Rollouts of fewer cycles run eagerly: recording would cost more than it saves."""
 
@@ -141,8 +164,9 @@ class _Traced:
     """``advance(kin, step) -> (dq, checks, new)`` replayed from a recording made at ``kin``;
     ``eager(kin, step)`` is the cycle it replays, run beside it on the :func:`audited` cycles."""
 
-    def __init__(self, graph, pattern_in, pattern_out, kind, checks, first, eager, guards=0):
+    def __init__(self, graph, pattern_in, pattern_out, kind, checks, first, eager, guards=0, buffered=0):
         self.graph, self.pattern_in, self.pattern_out, self.kind = graph, pattern_in, pattern_out, kind
+        self.buffered = buffered  # the graph's operators that write into its arena (:func:`buffered`; 0: none)
         self.checks = checks  # the checks' tuple type (tric.core.control.CycleChecks)
         self._n_checks = len(checks._fields)
         self._first = first  # the recorded cycle's own (eager) results: cycle 0 needs no replay (None: it does)
@@ -177,24 +201,153 @@ class _Traced:
 
 
 def record(fn: Callable, args: tuple):
-    """``fn(*args)`` recorded by :func:`torch.jit.trace`, its shapes fixed (:func:`_fix_shapes`) and
+    """``fn(*args)`` recorded by TorchScript's tracer, its shapes fixed (:func:`_fix_shapes`) and
     :data:`_PASSES` run: a graph that :func:`play` replays with the same kernels and arguments.
+
+    The recording is :func:`torch.jit.trace`'s graph, taken from the tracer directly
+    (``torch._C._create_graph_by_tracing``, as ``torch.jit._get_trace_graph`` does) and held by a function
+    of its own: ``torch.jit.trace`` of a function would also keep it, with its constants (the scene batch,
+    a cost's weights; about 5 MB a recording of one scene), in TorchScript's global compilation unit for
+    the life of the process. This one is freed with the rollout.
 
     The shape checks on the way (``x.shape == (4, 4)``, ``len(pairs)``) hold for the inputs'
     shapes, which a replay keeps, so the tracer's warnings about them are silenced.
     """
+    from torch.jit._trace import _create_interpreter_name_lookup_fn
+
     # one recording at a time: catch_warnings swaps the process's filters, so two threads' recordings
     # (train.workers) would restore each other's and let the tracer's warnings through
     with _RECORDING, warnings.catch_warnings():
         warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        warnings.filterwarnings("ignore", message=r".*torch\.jit\.trace. is deprecated", category=DeprecationWarning)
-        graph = torch.jit.trace(fn, args, check_trace=False)
-    _fix_shapes(graph.graph)
+        graph, _ = torch._C._create_graph_by_tracing(fn, args, _create_interpreter_name_lookup_fn(0), True, False)
+    _fix_shapes(graph)
     for name in _PASSES:  # before the first call: the executor plans the graph then
         pass_ = getattr(torch._C, name, None)
         if pass_ is not None:
-            pass_(graph.graph)
-    return graph
+            pass_(graph)
+    return torch._C._create_function_from_graph("cycle", graph)
+
+
+def _fresh(node) -> bool:
+    """Whether ``node``'s result is a new tensor: a :data:`_FRESH` operator, not already its ``out=`` overload
+    (whose result is its ``out`` argument)."""
+    return node.kind() in _FRESH and not _out_overload(node)
+
+
+def _escaping(graph) -> set:
+    """The values that the graph's outputs may be or alias: the outputs, and transitively every input of an
+    operator whose result is not :func:`_fresh` and escapes (views, in-place and ``out=`` operators, lists, ``to``)."""
+    seen: set = set()
+    todo = list(graph.outputs())
+    while todo:
+        v = todo.pop()
+        if v.unique() in seen:
+            continue
+        seen.add(v.unique())
+        if not _fresh(v.node()):
+            todo.extend(v.node().inputs())
+    return seen
+
+
+def _plan(sizes: list, starts: list, ends: list) -> tuple[list, int]:
+    """Byte offsets for buffers of ``sizes`` live from node ``starts[k]`` to node ``ends[k]`` (first fit: a
+    buffer takes the lowest offset that no live buffer overlaps), and the arena's size. A buffer is free for
+    reuse only after the last node that reads it, so no operator writes where one of its inputs lies."""
+    offsets, live, top = [0] * len(sizes), [], 0
+    for k in sorted(range(len(sizes)), key=lambda k: starts[k]):
+        live = sorted(x for x in live if x[2] >= starts[k])
+        pos = 0
+        for off, size, _ in live:
+            if pos + sizes[k] <= off:
+                break
+            pos = max(pos, off + size)
+        offsets[k] = pos
+        live.append((pos, sizes[k], ends[k]))
+        top = max(top, pos + sizes[k])
+    return offsets, top
+
+
+def _out_overload(node) -> bool:
+    """Whether ``node``'s operator resolved to an ``out=`` overload (``aten::mul.out``, ``aten::sum.IntList_out``)."""
+    try:
+        name = str(node.schema()).split("(", 1)[0]
+    except RuntimeError:
+        return False
+    overload = name.partition(".")[2]
+    return overload == "out" or overload.endswith("_out")
+
+
+def buffered(graph, max_bytes: int = BUFFER_MAX_BYTES):
+    """A copy of the :func:`record`-ed ``graph`` (of a cycle on the CPU) whose intermediates of at most
+    ``max_bytes`` are written into one preallocated arena: ``(function, operators converted, arena)``, or
+    ``(None, 0, None)`` where there is nothing to convert.
+
+    Each :data:`_FRESH` operator whose result does not reach the graph's outputs (:func:`_escaping`) calls
+    its ``out=`` overload, writing into a slice of the arena with the result's recorded sizes and strides;
+    ``empty`` becomes the slice itself. Slices are reused once every value that may alias them has been read
+    (:func:`_plan`), so the arena stays a few times smaller than the intermediates. The kernels and their
+    arguments' layouts are those of the recording, so the numbers are the same (:func:`traced_advance`
+    checks them as it checks the recording); what is saved is allocating and freeing each result. An arena
+    belongs to one graph, which is why a graph must not be replayed by two threads at once (a rollout's is not).
+    """
+    g = graph.copy()
+    nodes = list(g.nodes())
+    if any(list(n.blocks()) for n in nodes):
+        return None, 0, None
+    escaping = _escaping(g)
+    fresh = [_fresh(n) for n in nodes]
+    picked = []  # (node index, node, output type)
+    for i, n in enumerate(nodes):
+        if not fresh[i] and n.kind() not in _EMPTY:
+            continue
+        outs = list(n.outputs())
+        if len(outs) != 1 or outs[0].unique() in escaping:
+            continue
+        ty = outs[0].type()
+        if not isinstance(ty, torch._C.TensorType) or ty.sizes() is None or ty.strides() is None or ty.dtype() is None:
+            continue  # (not TensorType.device(): in torch 2.13 each call leaks its device object)
+        if torch.empty_strided(ty.sizes(), ty.strides(), dtype=ty.dtype(), device="meta").untyped_storage().nbytes() > max_bytes:
+            continue
+        picked.append((i, n, ty))
+    if not picked:
+        return None, 0, None
+    index = {n.output().unique(): k for k, (_, n, _) in enumerate(picked)}
+    ends = [i for i, _, _ in picked]
+    roots: dict = {}  # value -> the picked buffers it may be a view of
+    for i, n in enumerate(nodes):
+        read = set().union(*(roots.get(v.unique(), ()) for v in n.inputs()))
+        for k in read:
+            ends[k] = max(ends[k], i)
+        for o in n.outputs():
+            if o.unique() in index:
+                roots[o.unique()] = {index[o.unique()]}
+            elif read and not fresh[i]:
+                roots[o.unique()] = read
+    sizes = [-(-max(1, torch.empty_strided(ty.sizes(), ty.strides(), dtype=ty.dtype(), device="meta")
+                    .untyped_storage().nbytes()) // _ALIGN) * _ALIGN for _, _, ty in picked]
+    offsets, top = _plan(sizes, [i for i, _, _ in picked], ends)
+    arena = torch.empty(top, dtype=torch.uint8).untyped_storage()
+    converted = 0
+    for (_, n, ty), off in zip(picked, offsets):
+        dtype = ty.dtype()
+        buf = torch.empty(0, dtype=dtype).set_(arena, off // torch.empty(0, dtype=dtype).element_size(),
+                                               ty.sizes(), ty.strides())
+        with g.insert_point_guard(n):
+            const = g.insertConstant(buf)
+            if n.kind() in _EMPTY:
+                new = const.node()
+            else:
+                new = g.create(n.kind(), list(n.inputs()) + [const])
+                g.insertNode(new)
+                new.output().setType(ty)
+                if not _out_overload(new):
+                    new.destroy()
+                    const.node().destroy()
+                    continue
+        n.output().replaceAllUsesWith(new.output())
+        n.destroy()
+        converted += 1
+    return torch._C._create_function_from_graph("buffered_cycle", g), converted, arena
 
 
 def play(graph, args: tuple):
@@ -240,7 +393,19 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
         warnings.warn("control cycle not traced: its replay differs from the eager cycle; running it eagerly",
                       RuntimeWarning)
         return None
+    converted = 0
+    if BUFFERS and all(x.device.type == "cpu" for x in args):  # the small intermediates in one arena
+        try:
+            fast, converted, arena = buffered(graph.graph)
+        except Exception:  # noqa: BLE001 - an operator the conversion does not know: replay the plain graph
+            fast, converted = None, 0
+        if fast is not None and all(_equal(out := play(fast, args), eager + guards)
+                                    and not any(x.untyped_storage().data_ptr() == arena.data_ptr() for x in out)
+                                    for _ in range(2)):  # the same results, none of them in the arena
+            graph = fast
+        else:
+            converted = 0
     # a guard True at the recording's own kinematics: its results took the cheap side, so cycle 0 is run eagerly too
     first = None if any(bool(g) for g in guards) else eager
     return _Traced(graph, pattern_in, seen["pattern"], kind, seen["checks"], first,
-                   lambda k, step: advance(k, step, consts), len(guards))
+                   lambda k, step: advance(k, step, consts), len(guards), converted)
