@@ -433,3 +433,22 @@ def test_a_recording_stays_out_of_torchscripts_global_compilation_unit(env, reco
     recorded.clear()
     gc.collect()
     assert graph() is None
+
+
+def _doubled_rows(x):
+    return (x * 2.0)[1:] + 0.0, (x * 3.0)[1:]
+
+
+def test_a_buffered_graph_whose_results_lie_in_its_arena_is_not_replayed(monkeypatch):
+    """The check behind the conversion: taken for a new tensor, ``slice`` (a view) lets the returned view of a fresh
+    result into the arena, where the next replay would write over it. The same values twice do not show that; the
+    results' storage does, and the plain graph is replayed instead."""
+    args = (torch.rand(4, 3, generator=torch.Generator().manual_seed(1), dtype=torch.float64),)
+    expected = _doubled_rows(*args)
+    graph = ct.record(_doubled_rows, args)
+    chosen, converted = ct._checked(graph, args, expected)
+    assert chosen is not graph and converted == 1  # x * 2.0: its slice is read by a new tensor, + 0.0
+    monkeypatch.setattr(ct, "_FRESH", ct._FRESH | {"aten::slice"})
+    fast, converted, _ = ct.buffered(graph.graph)
+    assert converted == 2 and ct._equal(ct.play(fast, args), expected)  # the values alone look right
+    assert ct._checked(graph, args, expected) == (graph, 0)

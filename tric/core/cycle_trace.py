@@ -4,13 +4,16 @@ A cycle of :func:`tric.core.control.rollout` up to its safety check (the method'
 step, the merit over the step fractions, FK and the distances of the chosen candidate:
 :func:`tric.core.control._advance`) is about 700 small tensor operations for one scene. Run
 eagerly, each costs its Python call as well as its kernel. :func:`traced_advance` records the
-cycle once per rollout with :func:`torch.jit.trace`, drops the operators that recompute what is
-already computed or known (:data:`_PASSES`), and replays the graph in TorchScript's interpreter
-with its graph optimisations off (:func:`torch.jit.optimized_execution`). So every cycle calls
-the same ATen kernels with the same arguments as the eager code, which gives the same numbers to
-the last bit, not merely close ones. A rollout is discontinuous in
+cycle once per rollout with TorchScript's tracer (:func:`record`), drops the operators that recompute
+what is already computed or known (:data:`_PASSES`), and replays the graph in TorchScript's
+interpreter with its graph optimisations off (:func:`torch.jit.optimized_execution`). So every cycle
+calls the same ATen kernels with the same arguments as the eager code, which gives the same numbers
+to the last bit, not merely close ones. A rollout is discontinuous in
 rounding-size changes (``benchmarks/cycle_sensitivity.py``), so anything less would not be the
-same controller.
+same controller. Where the replay gives the same bits with them, the graph's small intermediates
+are written into one preallocated arena instead of allocated per operator (:func:`buffered`): the
+same kernels through their ``out=`` overloads, without the allocations, which for one scene were
+about a quarter of each operator's cost.
 
 What a trace cannot see, and how each is handled:
 
@@ -228,27 +231,6 @@ def record(fn: Callable, args: tuple):
     return torch._C._create_function_from_graph("cycle", graph)
 
 
-def _fresh(node) -> bool:
-    """Whether ``node``'s result is a new tensor: a :data:`_FRESH` operator, not already its ``out=`` overload
-    (whose result is its ``out`` argument)."""
-    return node.kind() in _FRESH and not _out_overload(node)
-
-
-def _escaping(graph) -> set:
-    """The values that the graph's outputs may be or alias: the outputs, and transitively every input of an
-    operator whose result is not :func:`_fresh` and escapes (views, in-place and ``out=`` operators, lists, ``to``)."""
-    seen: set = set()
-    todo = list(graph.outputs())
-    while todo:
-        v = todo.pop()
-        if v.unique() in seen:
-            continue
-        seen.add(v.unique())
-        if not _fresh(v.node()):
-            todo.extend(v.node().inputs())
-    return seen
-
-
 def _plan(sizes: list, starts: list, ends: list) -> tuple[list, int]:
     """Byte offsets for buffers of ``sizes`` live from node ``starts[k]`` to node ``ends[k]`` (first fit: a
     buffer takes the lowest offset that no live buffer overlaps), and the arena's size. A buffer is free for
@@ -282,7 +264,8 @@ def buffered(graph, max_bytes: int = BUFFER_MAX_BYTES):
     ``max_bytes`` are written into one preallocated arena: ``(function, operators converted, arena)``, or
     ``(None, 0, None)`` where there is nothing to convert.
 
-    Each :data:`_FRESH` operator whose result does not reach the graph's outputs (:func:`_escaping`) calls
+    Each :data:`_FRESH` operator whose result does not reach the graph's outputs (through views, in-place and
+    ``out=`` operators, lists, anything not known to give a new tensor) calls
     its ``out=`` overload, writing into a slice of the arena with the result's recorded sizes and strides;
     ``empty`` becomes the slice itself. Slices are reused once every value that may alias them has been read
     (:func:`_plan`), so the arena stays a few times smaller than the intermediates. The kernels and their
@@ -291,61 +274,72 @@ def buffered(graph, max_bytes: int = BUFFER_MAX_BYTES):
     belongs to one graph, which is why a graph must not be replayed by two threads at once (a rollout's is not).
     """
     g = graph.copy()
-    nodes = list(g.nodes())
-    if any(list(n.blocks()) for n in nodes):
-        return None, 0, None
-    escaping = _escaping(g)
-    fresh = [_fresh(n) for n in nodes]
-    picked = []  # (node index, node, output type)
+    nodes = list(g.nodes())  # a trace has no blocks: one straight line of nodes
+    kinds = [n.kind() for n in nodes]  # (inputsAt and outputsAt: list(node.inputs()) costs about 10 us a node)
+    reads = [[n.inputsAt(j).unique() for j in range(n.inputsSize())] for n in nodes]
+    outs = [[n.outputsAt(j) for j in range(n.outputsSize())] for n in nodes]
+    # a new tensor: a _FRESH operator, not already its out= overload (whose result is its out argument)
+    fresh = [k in _FRESH and not _out_overload(n) for k, n in zip(kinds, nodes)]
+    made_by = {o.unique(): i for i, os in enumerate(outs) for o in os}
+    escaping: set = set()  # what the outputs may be or alias: through every operator whose result is not fresh
+    todo = [v.unique() for v in g.outputs()]
+    while todo:
+        u = todo.pop()
+        if u not in escaping:
+            escaping.add(u)
+            i = made_by.get(u)
+            if i is not None and not fresh[i]:
+                todo.extend(reads[i])
+    picked, sizes = [], []  # (node index, output type), its buffer's bytes
     for i, n in enumerate(nodes):
-        if not fresh[i] and n.kind() not in _EMPTY:
+        if not (fresh[i] or kinds[i] in _EMPTY) or len(outs[i]) != 1 or outs[i][0].unique() in escaping:
             continue
-        outs = list(n.outputs())
-        if len(outs) != 1 or outs[0].unique() in escaping:
+        ty = outs[i][0].type()
+        if not isinstance(ty, torch._C.TensorType):
             continue
-        ty = outs[0].type()
-        if not isinstance(ty, torch._C.TensorType) or ty.sizes() is None or ty.strides() is None or ty.dtype() is None:
-            continue  # (not TensorType.device(): in torch 2.13 each call leaks its device object)
-        if torch.empty_strided(ty.sizes(), ty.strides(), dtype=ty.dtype(), device="meta").untyped_storage().nbytes() > max_bytes:
+        shape, strides, dtype = ty.sizes(), ty.strides(), ty.dtype()  # (not ty.device(): it leaks in torch 2.13)
+        if shape is None or strides is None or dtype is None:
             continue
-        picked.append((i, n, ty))
+        nbytes = 0 if 0 in shape else (1 + sum((a - 1) * b for a, b in zip(shape, strides))) * dtype.itemsize
+        if nbytes <= max_bytes:
+            picked.append((i, ty))
+            sizes.append(-(-max(1, nbytes) // _ALIGN) * _ALIGN)
     if not picked:
         return None, 0, None
-    index = {n.output().unique(): k for k, (_, n, _) in enumerate(picked)}
-    ends = [i for i, _, _ in picked]
+    index = {outs[i][0].unique(): k for k, (i, _) in enumerate(picked)}
+    ends = [i for i, _ in picked]  # the last node that reads each buffer, through any view of it
     roots: dict = {}  # value -> the picked buffers it may be a view of
-    for i, n in enumerate(nodes):
-        read = set().union(*(roots.get(v.unique(), ()) for v in n.inputs()))
+    for i in range(len(nodes)):
+        read = set()
+        for u in reads[i]:
+            r = roots.get(u)
+            if r:
+                read |= r
         for k in read:
-            ends[k] = max(ends[k], i)
-        for o in n.outputs():
-            if o.unique() in index:
-                roots[o.unique()] = {index[o.unique()]}
+            ends[k] = i
+        for o in outs[i]:
+            u = o.unique()
+            if u in index:
+                roots[u] = {index[u]}
             elif read and not fresh[i]:
-                roots[o.unique()] = read
-    sizes = [-(-max(1, torch.empty_strided(ty.sizes(), ty.strides(), dtype=ty.dtype(), device="meta")
-                    .untyped_storage().nbytes()) // _ALIGN) * _ALIGN for _, _, ty in picked]
-    offsets, top = _plan(sizes, [i for i, _, _ in picked], ends)
+                roots[u] = read
+    offsets, top = _plan(sizes, [i for i, _ in picked], ends)
     arena = torch.empty(top, dtype=torch.uint8).untyped_storage()
     converted = 0
-    for (_, n, ty), off in zip(picked, offsets):
-        dtype = ty.dtype()
-        buf = torch.empty(0, dtype=dtype).set_(arena, off // torch.empty(0, dtype=dtype).element_size(),
-                                               ty.sizes(), ty.strides())
+    for (i, ty), off in zip(picked, offsets):
+        n, dtype = nodes[i], ty.dtype()
+        buf = torch.empty(0, dtype=dtype).set_(arena, off // dtype.itemsize, ty.sizes(), ty.strides())
         with g.insert_point_guard(n):
             const = g.insertConstant(buf)
-            if n.kind() in _EMPTY:
-                new = const.node()
-            else:
-                new = g.create(n.kind(), list(n.inputs()) + [const])
-                g.insertNode(new)
-                new.output().setType(ty)
-                if not _out_overload(new):
-                    new.destroy()
-                    const.node().destroy()
-                    continue
-        n.output().replaceAllUsesWith(new.output())
-        n.destroy()
+        if kinds[i] in _EMPTY:  # the allocation is the buffer
+            outs[i][0].replaceAllUsesWith(const)
+            n.destroy()
+        else:  # the operator with its out= argument (the node then resolves to its out= overload)
+            n.addInput(const)
+            if not _out_overload(n):
+                n.removeInput(n.inputsSize() - 1)
+                const.node().destroy()
+                continue
         converted += 1
     return torch._C._create_function_from_graph("buffered_cycle", g), converted, arena
 
@@ -354,6 +348,22 @@ def play(graph, args: tuple):
     """A :func:`record`-ed graph on ``args``, with the executor's graph optimisations off."""
     with torch.jit.optimized_execution(False):
         return graph(*args)
+
+
+def _checked(graph, args: tuple, expected: tuple):
+    """The recording to replay, and how many of its operators write into an arena: :func:`buffered`'s copy where
+    it gives ``expected`` on ``args`` (twice, and none of its results in its arena), else ``graph`` where it
+    gives ``expected``, else None."""
+    if BUFFERS and all(x.device.type == "cpu" for x in args):
+        try:
+            fast, converted, arena = buffered(graph.graph)
+            if fast is not None and all(_equal(out := play(fast, args), expected)
+                                        and not any(x.untyped_storage().data_ptr() == arena.data_ptr() for x in out)
+                                        for _ in range(2)):
+                return fast, converted
+        except Exception:  # noqa: BLE001 - an operator the conversion does not know: the plain graph
+            pass
+    return (graph if _equal(play(graph, args), expected) else None), 0
 
 
 def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | None:
@@ -384,27 +394,15 @@ def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | Non
 
     try:
         graph = record(cycle, args)
-        replay = play(graph, args)
+        graph, converted = _checked(graph, args, seen["eager"] + seen["guards"])
     except Exception as exc:  # noqa: BLE001 - any failure to record means: run the eager cycle
         warnings.warn(f"control cycle not traced ({type(exc).__name__}: {exc}); running it eagerly", RuntimeWarning)
         return None
-    eager, guards = seen["eager"], seen["guards"]
-    if not _equal(replay, eager + guards):
+    if graph is None:
         warnings.warn("control cycle not traced: its replay differs from the eager cycle; running it eagerly",
                       RuntimeWarning)
         return None
-    converted = 0
-    if BUFFERS and all(x.device.type == "cpu" for x in args):  # the small intermediates in one arena
-        try:
-            fast, converted, arena = buffered(graph.graph)
-        except Exception:  # noqa: BLE001 - an operator the conversion does not know: replay the plain graph
-            fast, converted = None, 0
-        if fast is not None and all(_equal(out := play(fast, args), eager + guards)
-                                    and not any(x.untyped_storage().data_ptr() == arena.data_ptr() for x in out)
-                                    for _ in range(2)):  # the same results, none of them in the arena
-            graph = fast
-        else:
-            converted = 0
+    eager, guards = seen["eager"], seen["guards"]
     # a guard True at the recording's own kinematics: its results took the cheap side, so cycle 0 is run eagerly too
     first = None if any(bool(g) for g in guards) else eager
     return _Traced(graph, pattern_in, seen["pattern"], kind, seen["checks"], first,
