@@ -12,8 +12,8 @@ to the last bit, not merely close ones. A rollout is discontinuous in
 rounding-size changes (``benchmarks/cycle_sensitivity.py``), so anything less would not be the
 same controller. Where the replay gives the same bits with them, the graph's small intermediates
 are written into one preallocated arena instead of allocated per operator (:func:`buffered`): the
-same kernels through their ``out=`` overloads, without the allocations, which for one scene were
-about a quarter of each operator's cost.
+same kernels through their ``out=`` overloads, without the allocations (about 0.2 us of an
+operator's 0.5-0.7 us on small tensors).
 
 What a trace cannot see, and how each is handled:
 
@@ -99,10 +99,9 @@ _EMPTY = frozenset(("aten::empty", "aten::new_empty"))
 """Operators that only allocate (their contents undefined until written): :func:`buffered` replaces them by a buffer."""
 
 BUFFER_MAX_BYTES = 32768
-"""The largest intermediate that :func:`buffered` preallocates. Below it, allocating costs a sizeable part of an
-operator (about 0.2 us of 0.5-0.7 us for a few hundred values, ``benchmarks/cycle_products.py``); above it the
-kernel dominates, and the allocator's recently freed (cache-warm) memory serves large tensors better than a
-planned arena of them."""
+"""The largest intermediate that :func:`buffered` preallocates. For small tensors allocating is a sizeable part of
+an operator (about 0.2 us of 0.5-0.7 us in the interpreter; BENCHMARKS.md, session 27); for large ones the kernel
+dominates, and the allocator's recently freed (cache-warm) memory serves them as well as a planned arena would."""
 
 BUFFERS = True
 """Whether :func:`traced_advance` replays :func:`buffered` graphs (``benchmarks/cycle_products.py`` compares both)."""
@@ -298,7 +297,7 @@ def buffered(graph, max_bytes: int = BUFFER_MAX_BYTES):
         if not isinstance(ty, torch._C.TensorType):
             continue
         shape, strides, dtype = ty.sizes(), ty.strides(), ty.dtype()  # (not ty.device(): it leaks in torch 2.13)
-        if shape is None or strides is None or dtype is None:
+        if shape is None or strides is None or dtype is None or None in shape or None in strides:
             continue
         nbytes = 0 if 0 in shape else (1 + sum((a - 1) * b for a, b in zip(shape, strides))) * dtype.itemsize
         if nbytes <= max_bytes:
