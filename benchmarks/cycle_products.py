@@ -14,6 +14,8 @@ torch thread:
 * **the collision Jacobian's coupling**, per robot: ``masked_to_actuated`` as the mask's and the coupling's
   products (before) and as the masked column picks (now from ``MASKED_PICKS_MIN_ROWS`` rows), on 1, 4, 8 and 15
   scenes' 185 pairs, and whether the picks give the products' bits;
+* **the arena** (``tric.core.cycle_trace.buffered``): an operator's cost with its result allocated, in a planned
+  arena and in a buffer of its own, on chains of 72 B to 240 kB tensors, and whether all three give the same bits;
 * **the cycle**: the learned controller (``tests/data/cycle_tric.pt``) on 15 and on 1 validation scene and the
   teacher on 1, each recorded eight times at the same kinematics (every rewrite off, as session 22's code; the
   FK layout only; with the coupling's picks too, as session 23's code; with the merit's kept features from the
@@ -138,6 +140,50 @@ def masked_rows(runs: int) -> list:
             same = torch.equal(a, b) and torch.equal(torch.signbit(a), torch.signbit(b))
             rows.append({"robot": name, "shape": [B, P, E.shape[0]], "product_s": t["product"], "picks_s": t["picks"],
                          "same_bits": bool(same)})
+    return rows
+
+
+ARENA_SIZES = (9, 300, 3000, 30000)
+"""The chains' tensor sizes (float64 elements: 72 B to 240 kB) in :func:`arena_rows`."""
+
+
+def arena_rows(runs: int, sizes=ARENA_SIZES, length: int = 400) -> list:
+    """What :func:`tric.core.cycle_trace.buffered` saves an operator, and why only small intermediates: a chain of
+    ``length`` multiplications ``x = x * y`` recorded (``record``) and replayed three ways: as recorded (each result
+    allocated), with the ``buffered`` graph (the results in its planned arena; a chain's results die at once, so two
+    slots serve it) and with every result in a buffer of its own (``out=`` into ``length`` distinct tensors, no
+    reuse: what ``BUFFER_MAX_BYTES``' limit is about). Microseconds per operator, and whether all three give the
+    same bits."""
+    import torch
+
+    from tric.core.cycle_trace import buffered, play, record
+
+    rows = []
+    for n in sizes:
+        y = torch.rand(n, dtype=torch.float64, generator=torch.Generator().manual_seed(n)) + 0.5
+        bufs = [torch.empty(n, dtype=torch.float64) for _ in range(length)]
+
+        def chain(x):
+            for _ in range(length):
+                x = x * y
+            return x + 0.0
+
+        def distinct(x):
+            for b in bufs:
+                x = torch.mul(x, y, out=b)
+            return x + 0.0
+
+        x = torch.ones(n, dtype=torch.float64)
+        with torch.inference_mode():
+            plain, own = record(chain, (x,)), record(distinct, (x,))
+            arena, converted, _ = buffered(plain.graph, max_bytes=1 << 40)
+            outs = [play(g, (x,)) for g in (plain, arena, own)]
+            same = converted == length and all(torch.equal(outs[0], o) for o in outs[1:])
+            t = alternating_medians({k: (lambda g=g: play(g, (x,))) for k, g in
+                                     (("allocated", plain), ("arena", arena), ("distinct", own))},
+                                    runs, max(3, 200000 // (n + 500)), warm_up=True)
+        rows.append({"elements": n, "bytes": 8 * n, **{f"{k}_s": v / length for k, v in t.items()},
+                     "same_bits": bool(same)})
     return rows
 
 
@@ -272,6 +318,7 @@ def main():
     import torch
 
     from tric.core.kinematics import BATCH_LAST_MIN
+    from tric.core.cycle_trace import BUFFER_MAX_BYTES
     from tric.core.robot import MASKED_PICKS_MIN_ROWS
 
     torch.set_num_threads(1)
@@ -294,6 +341,12 @@ def main():
         print(f"{r['robot']:<10}{str(tuple(r['shape'])):>22}{r['product_s'] * 1e6:>8.1f}us{r['picks_s'] * 1e6:>8.1f}us"
               f"{r['picks_s'] / r['product_s']:>15.3f}  {r['same_bits']}")
     print(f"MASKED_PICKS_MIN_ROWS = {MASKED_PICKS_MIN_ROWS}")
+    arena = arena_rows(args.runs)
+    print(f"\n{'chain of x * y':<16}{'allocated':>12}{'arena':>10}{'distinct':>11}{'arena/allocated':>17}  same bits")
+    for r in arena:
+        print(f"{r['bytes']:>8} bytes {r['allocated_s'] * 1e6:>10.3f}us{r['arena_s'] * 1e6:>8.3f}us"
+              f"{r['distinct_s'] * 1e6:>9.3f}us{r['arena_s'] / r['allocated_s']:>17.3f}  {r['same_bits']}")
+    print(f"BUFFER_MAX_BYTES = {BUFFER_MAX_BYTES}")
     cycles = cycle_rows(args.runs)
     names = [v[0] for v in VARIANTS]
     print(f"\n{'traced cycle':<20}" + "".join(f"{n:>22}" for n in names)
@@ -306,7 +359,8 @@ def main():
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"threads": 1, "torch": torch.__version__, "batch_last_min": BATCH_LAST_MIN, "fk": rows,
-                       "coupling": coupling, "masked_picks_min_rows": MASKED_PICKS_MIN_ROWS, "masked": masked, "cycle": cycles}, f, indent=2)
+                       "coupling": coupling, "masked_picks_min_rows": MASKED_PICKS_MIN_ROWS, "masked": masked, "buffer_max_bytes": BUFFER_MAX_BYTES,
+                       "arena": arena, "cycle": cycles}, f, indent=2)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """benchmarks/cycle_products.py runs, and each of sessions 23-27's rewrites gives what it replaced bit for bit:
 LevelFK's two layouts pytorch-kinematics' poses, the coupling's column picks its product, the collision Jacobian's
-masked picks its two products, the eight recordings of each cycle the same outputs."""
+masked picks its two products, the arena's chains the allocated ones', the eight recordings of each cycle the same
+outputs."""
 
 from __future__ import annotations
 
@@ -28,6 +29,8 @@ def test_cycle_products_runs_and_each_rewrite_is_exact(tmp_path):
     for c in cases.values():
         assert c["same_bits"] and all(t > 0 for t in c["seconds"].values()), c
     assert len(res["masked"]) == 8 and all(r["same_bits"] and r["picks_s"] > 0 for r in res["masked"]), res
+    assert [r["bytes"] for r in res["arena"]] == [72, 2400, 24000, 240000], res["arena"]
+    assert all(r["same_bits"] and min(r["allocated_s"], r["arena_s"], r["distinct_s"]) > 0 for r in res["arena"])
     ops = cases["learned, 15 scenes"]["operators"]  # the first seven recordings took different paths
     assert len(set(ops.values())) == 7, ops
     for case in ("learned, 1 scene", "teacher, 1 scene"):

@@ -100,8 +100,9 @@ _EMPTY = frozenset(("aten::empty", "aten::new_empty"))
 
 BUFFER_MAX_BYTES = 32768
 """The largest intermediate that :func:`buffered` preallocates. For small tensors allocating is a sizeable part of
-an operator (about 0.2 us of 0.5-0.7 us in the interpreter; BENCHMARKS.md, session 27); for large ones the kernel
-dominates, and the allocator's recently freed (cache-warm) memory serves them as well as a planned arena would."""
+an operator (about 0.2 us of 0.5-0.7 us in the interpreter: ``benchmarks/cycle_products.py``'s arena rows); for
+large ones the kernel dominates, and the allocator's recently freed (cache-warm) memory serves them as well as a
+planned arena of many would (a buffer apiece, out of cache, costs several times an allocation there)."""
 
 BUFFERS = True
 """Whether :func:`traced_advance` replays :func:`buffered` graphs (``benchmarks/cycle_products.py`` compares both)."""
