@@ -259,6 +259,44 @@ def _out_overload(node) -> bool:
     return overload == "out" or overload.endswith("_out")
 
 
+def _escaping(outputs: list, reads: list, outs: list, fresh: list) -> set:
+    """The values (``unique()`` numbers) that the graph's ``outputs`` may be or alias: from each, back through
+    every node whose result is not ``fresh`` (views, in-place and ``out=`` operators, lists, ``to``) to its inputs.
+    ``reads[i]``, ``outs[i]``: node i's input numbers and output values."""
+    made_by = {o.unique(): i for i, os in enumerate(outs) for o in os}
+    escaping: set = set()
+    todo = list(outputs)
+    while todo:
+        u = todo.pop()
+        if u not in escaping:
+            escaping.add(u)
+            i = made_by.get(u)
+            if i is not None and not fresh[i]:
+                todo.extend(reads[i])
+    return escaping
+
+
+def _last_reads(starts: list, reads: list, outs: list, fresh: list) -> list:
+    """For the results of nodes ``starts``, the last node that reads each, directly or through any value that
+    may be a view of it (the result of a node that is not ``fresh`` aliases all its inputs)."""
+    index = {outs[i][0].unique(): k for k, i in enumerate(starts)}
+    ends = list(starts)
+    roots: dict = {}  # value -> the results it may be a view of
+    for i in range(len(reads)):
+        read = set()
+        for u in reads[i]:
+            read |= roots.get(u, set())
+        for k in read:
+            ends[k] = i
+        for o in outs[i]:
+            u = o.unique()
+            if u in index:
+                roots[u] = {index[u]}
+            elif read and not fresh[i]:
+                roots[u] = read
+    return ends
+
+
 def buffered(graph, max_bytes: int = BUFFER_MAX_BYTES):
     """A copy of the :func:`record`-ed ``graph`` (of a cycle on the CPU) whose intermediates of at most
     ``max_bytes`` are written into one preallocated arena: ``(function, operators converted, arena)``, or
@@ -280,16 +318,7 @@ def buffered(graph, max_bytes: int = BUFFER_MAX_BYTES):
     outs = [[n.outputsAt(j) for j in range(n.outputsSize())] for n in nodes]
     # a new tensor: a _FRESH operator, not already its out= overload (whose result is its out argument)
     fresh = [k in _FRESH and not _out_overload(n) for k, n in zip(kinds, nodes)]
-    made_by = {o.unique(): i for i, os in enumerate(outs) for o in os}
-    escaping: set = set()  # what the outputs may be or alias: through every operator whose result is not fresh
-    todo = [v.unique() for v in g.outputs()]
-    while todo:
-        u = todo.pop()
-        if u not in escaping:
-            escaping.add(u)
-            i = made_by.get(u)
-            if i is not None and not fresh[i]:
-                todo.extend(reads[i])
+    escaping = _escaping([v.unique() for v in g.outputs()], reads, outs, fresh)
     picked, sizes = [], []  # (node index, output type), its buffer's bytes
     for i, n in enumerate(nodes):
         if not (fresh[i] or kinds[i] in _EMPTY) or len(outs[i]) != 1 or outs[i][0].unique() in escaping:
@@ -306,24 +335,8 @@ def buffered(graph, max_bytes: int = BUFFER_MAX_BYTES):
             sizes.append(-(-max(1, nbytes) // _ALIGN) * _ALIGN)
     if not picked:
         return None, 0, None
-    index = {outs[i][0].unique(): k for k, (i, _) in enumerate(picked)}
-    ends = [i for i, _ in picked]  # the last node that reads each buffer, through any view of it
-    roots: dict = {}  # value -> the picked buffers it may be a view of
-    for i in range(len(nodes)):
-        read = set()
-        for u in reads[i]:
-            r = roots.get(u)
-            if r:
-                read |= r
-        for k in read:
-            ends[k] = i
-        for o in outs[i]:
-            u = o.unique()
-            if u in index:
-                roots[u] = {index[u]}
-            elif read and not fresh[i]:
-                roots[u] = read
-    offsets, top = _plan(sizes, [i for i, _ in picked], ends)
+    starts = [i for i, _ in picked]
+    offsets, top = _plan(sizes, starts, _last_reads(starts, reads, outs, fresh))
     arena = torch.empty(top, dtype=torch.uint8).untyped_storage()
     converted = 0
     for (i, ty), off in zip(picked, offsets):
@@ -350,20 +363,24 @@ def play(graph, args: tuple):
         return graph(*args)
 
 
+def _replays(graph, args: tuple, expected: tuple, arena=None) -> bool:
+    """Whether ``graph`` gives ``expected`` on ``args``, none of its results in ``arena`` (where given)."""
+    out = play(graph, args)
+    return _equal(out, expected) and (arena is None or all(x.untyped_storage().data_ptr() != arena.data_ptr()
+                                                           for x in out))
+
+
 def _checked(graph, args: tuple, expected: tuple):
     """The recording to replay, and how many of its operators write into an arena: :func:`buffered`'s copy where
-    it gives ``expected`` on ``args`` (twice, and none of its results in its arena), else ``graph`` where it
-    gives ``expected``, else None."""
+    it :func:`_replays` ``expected`` twice, else ``graph`` where it gives ``expected``, else None."""
     if BUFFERS and all(x.device.type == "cpu" for x in args):
         try:
             fast, converted, arena = buffered(graph.graph)
-            if fast is not None and all(_equal(out := play(fast, args), expected)
-                                        and not any(x.untyped_storage().data_ptr() == arena.data_ptr() for x in out)
-                                        for _ in range(2)):
+            if fast is not None and all(_replays(fast, args, expected, arena) for _ in range(2)):
                 return fast, converted
         except Exception:  # noqa: BLE001 - an operator the conversion does not know: the plain graph
             pass
-    return (graph if _equal(play(graph, args), expected) else None), 0
+    return (graph if _replays(graph, args, expected) else None), 0
 
 
 def traced_advance(advance: Callable, kin: Kinematics, consts) -> Callable | None:
