@@ -108,6 +108,55 @@ def test_forward_backward_gradcheck():
     assert gradcheck(fn, (y.detach(), *params))  # no gradient in y requested (the L_n hot path)
 
 
+def _values_and_grads(cost, y):
+    params = list(cost.parameters())
+    f = cost(y)
+    grads = torch.autograd.grad((f * torch.linspace(-1.0, 2.0, f.numel(), dtype=f.dtype)).sum(), params)
+    return [f.detach(), *grads]
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("N", [3 * 2304 + 16 * 63, 3 * 2304 + 1000, 3 * 2304 + 13, 2304 + 1])
+def test_sample_blocks_give_the_whole_products_bits(monkeypatch, dtype, N):
+    """Above SAMPLE_BLOCK rows the forward and backward run block by block (element-wise steps inside the
+    blocks only where N is a whole number of vector steps): the value and every weight gradient keep the
+    bits of the whole products (SAMPLE_BLOCK raised above N), on the fit's shapes (D = 96, K = 30)."""
+    import tric.methods.tric.cost as cost_module
+
+    cost = Cost(96, 30, seed=7, dtype=dtype)
+    y = torch.rand(N, 96, generator=torch.Generator().manual_seed(N), dtype=torch.float64).to(dtype)
+    calls = []
+    blocks = cost_module._blocks
+    monkeypatch.setattr(cost_module, "_blocks", lambda n: calls.append(n) or blocks(n))
+    blocked = _values_and_grads(cost, y)
+    assert calls == [N, N]  # forward and backward ran by blocks
+    assert [b.stop - b.start for b in blocks(N)] == {7920: [2304] * 3 + [1008], 7912: [2304] * 3 + [1000],
+                                                     6925: [2304] * 2 + [2317], 2305: [2305]}[N]
+    monkeypatch.setattr(cost_module, "SAMPLE_BLOCK", 10 ** 9)
+    whole = _values_and_grads(cost, y)
+    for name, a, b in zip(["f", "W1", "b", "W2", "W3"], blocked, whole):
+        assert torch.equal(a, b), name
+
+
+def test_sample_blocks_gradcheck(monkeypatch):
+    """The blocked backward (blocks of 48 rows here, with and without block-wise element-wise steps)."""
+    import tric.methods.tric.cost as cost_module
+
+    monkeypatch.setattr(cost_module, "SAMPLE_BLOCK", 48)
+    for N in (160, 157):
+        cost = Cost(5, 3, seed=4)
+        y = torch.rand(N, 5, dtype=f64, generator=torch.Generator().manual_seed(N), requires_grad=True)
+        params = tuple(p.detach().clone().requires_grad_(True) for p in cost.parameters())
+        names = [n for n, _ in cost.named_parameters()]
+        wrap = Wrapper(cost, lambda c, z: c(z))
+
+        def fn(yy, *ps):
+            return torch.func.functional_call(wrap, {f"cost.{k}": p for k, p in zip(names, ps)}, (yy,))
+
+        assert gradcheck(fn, (y, *params))
+        assert gradcheck(fn, (y.detach(), *params))
+
+
 def test_scores_and_l1_parameters():
     cost = Cost(6, 4, seed=7)
     s = cost.scores()

@@ -39,14 +39,74 @@ L1_PARAMETER_NAMES = ("W1", "W2", "W3")
 """The parameters that enter ``||w||_1`` of Eq. (11) (the bias ``b`` does not)."""
 
 
+SAMPLE_BLOCK = 2304
+"""Samples per block of :class:`_SigmoidLinear`'s products when ``y`` has more rows than this.
+
+Each block's rows of ``y`` (1.8 MB in float64 at ``D = 96``) stay in cache while the block's units are
+computed from them, passed through the sigmoid and summed, and again while their part of the weight
+gradient is added up in the backward pass: one evaluation of the default fit took 46-53 ms against 82-106 ms
+for the whole products (BENCHMARKS.md, session 28; ``benchmarks/fit_products.py``).
+
+The results are the whole products' to the last bit (one thread; ``tests/test_cost_losses.py``):
+
+* the units: a block starts at a multiple of 2304, so each output column is computed by the BLAS
+  micro-kernel that computes it in the whole product. On this project's machines MKL's double-precision
+  kernel covers 24 samples (a block starting off a multiple of 24 gives other bits); 2304 is also a
+  multiple of 8, 12, 16, 32 and 48;
+* the weight gradient: the blocks are added into one accumulator in sample order (``addmm_``), which gives
+  the whole product's sums;
+* the element-wise steps run block by block only where every row of a block is a whole number of vector
+  steps (:func:`_lanes`), so no element moves between a vectorised loop and its scalar remainder (whose
+  ``exp`` can differ in the last bit); otherwise they run on the whole tensors, as before.
+"""
+
+
+def _lanes(t: torch.Tensor) -> int:
+    """Elements of two 512-bit vectors of ``t``'s dtype: the step of ATen's widest vectorised CPU loops."""
+    return 128 // t.element_size()
+
+
+def _blocks(N: int) -> list:
+    """Row blocks of ``N`` samples: starts at multiples of :data:`SAMPLE_BLOCK`, a short last block joined to the one
+    before (MKL gives a product over fewer than 12 samples other kernels, and other bits)."""
+    starts = list(range(0, N, SAMPLE_BLOCK))
+    if len(starts) > 1 and N - starts[-1] < SAMPLE_BLOCK // 4:
+        starts.pop()
+    return [slice(a, b) for a, b in zip(starts, starts[1:] + [N])]
+
+
 def _sigmoid_linear(y, W1, b, W2, W3):
     """:class:`_SigmoidLinear`'s forward: ``f`` (N,), the units ``z`` (K, N) and ``[W1; W3]`` (K+1, D)."""
-    K = W1.shape[0]
+    K, N = W1.shape[0], y.shape[0]
     Wc = torch.cat([W1, W3.unsqueeze(0)])  # (K+1, D)
-    h = Wc @ y.T  # (K+1, N): the unit rows form one contiguous block
+    if N <= SAMPLE_BLOCK:  # one block (the control cycle's calls, which a traced cycle records)
+        h = Wc @ y.T  # (K+1, N): the unit rows form one contiguous block
+        z = h[:K]
+        z.add_(b.unsqueeze(1)).sigmoid_()
+        return torch.addmv(h[K], z.T, W2), z, Wc
+    h, f = y.new_empty((K + 1, N)), y.new_empty(N)
+    bias = b.unsqueeze(1)
+    by_block = N % _lanes(y) == 0
+    for s in _blocks(N):
+        torch.mm(Wc, y[s].T, out=h[:, s])
+        if by_block:
+            zs = h[:K, s]
+            zs.add_(bias).sigmoid_()
+            torch.addmv(h[K, s], zs.T, W2, out=f[s])
     z = h[:K]
-    z.add_(b.unsqueeze(1)).sigmoid_()
-    return torch.addmv(h[K], z.T, W2), z, Wc
+    if not by_block:
+        z.add_(bias).sigmoid_()
+        torch.addmv(h[K], z.T, W2, out=f)
+    return f, z, Wc
+
+
+def _unit_gradient(G, z, W2, gf):
+    """``G[:K] = z (1 - z) W2 gf^T`` and ``G[K] = gf``, the backward pass's gradient of the product's rows."""
+    K = z.shape[0]
+    Gk = G[:K]
+    torch.addcmul(z, z, z, value=-1.0, out=Gk)  # z (1 - z)
+    Gk.mul_(torch.outer(W2, gf))
+    G[K] = gf
 
 
 class _SigmoidLinear(torch.autograd.Function):
@@ -71,10 +131,18 @@ class _SigmoidLinear(torch.autograd.Function):
         K, N = z.shape
         G = torch.empty((K + 1, N), dtype=z.dtype, device=z.device)
         Gk = G[:K]
-        torch.addcmul(z, z, z, value=-1.0, out=Gk)  # z (1 - z)
-        Gk.mul_(torch.outer(W2, gf))
-        G[K] = gf
-        gWc = G @ y
+        if N <= SAMPLE_BLOCK:
+            _unit_gradient(G, z, W2, gf)
+            gWc = G @ y
+        else:  # by blocks of samples (SAMPLE_BLOCK): one accumulator, the samples in order
+            by_block = N % _lanes(z) == 0
+            if not by_block:
+                _unit_gradient(G, z, W2, gf)
+            gWc = y.new_zeros((K + 1, y.shape[1]))
+            for s in _blocks(N):
+                if by_block:
+                    _unit_gradient(G[:, s], z[:, s], W2, gf[s])
+                gWc.addmm_(G[:, s], y[s])
         gy = G.T @ Wc if ctx.needs_input_grad[0] else None
         return gy, gWc[:K], Gk.sum(1), z @ gf, gWc[K]
 
