@@ -1,4 +1,5 @@
-"""benchmarks/fit_products.py runs, and its reference row is the fit's own products (the same bits as themselves)."""
+"""benchmarks/fit_products.py runs: its reference rows are the whole products (the same bits as themselves), and the
+fit's blocks give their bits (products, and the cost's whole forward and backward pass)."""
 
 from __future__ import annotations
 
@@ -10,13 +11,19 @@ SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "fit_products.py"
 
 
 def test_fit_products_runs_and_compares_bits():
-    out = subprocess.run([sys.executable, str(SCRIPT), "--runs", "1", "--samples", "3000", "--restarts", "2"],
+    out = subprocess.run([sys.executable, str(SCRIPT), "--runs", "1", "--samples", "5000", "--restarts", "2"],
                          capture_output=True, text=True, check=True).stdout
-    rows = {line[:40].strip(): line[40:].split() for line in out.splitlines()[2:]}
-    assert set(rows) == {"as the fit makes them (per restart)", "y stored transposed (per restart)",
-                         "the 2 restarts as one product"}, out
-    ref = rows["as the fit makes them (per restart)"]
+    products, passes = out.split("\n\n")
+    rows = {line[:40].strip(): line[40:].split() for line in products.splitlines()[2:]}
+    assert set(rows) == {"whole products (per restart)", "by blocks of 2304 (the fit's)",
+                         "y stored transposed (per restart)", "the 2 restarts as one product"}, out
+    ref = rows["whole products (per restart)"]
     assert ref[1] == "1.00" and ref[2:4] == ["True,", "True"] and ref[-1] == "0)", out
+    assert rows["by blocks of 2304 (the fit's)"][2:4] == ["True,", "True"], out
     for k, r in rows.items():
         float(r[0])  # median ms
         assert r[2] in ("True,", "False,") and r[3] in ("True", "False"), (k, out)
+    rows = {line[:40].strip(): line[40:].split() for line in passes.strip().splitlines()[2:]}
+    assert set(rows) == {"whole products", "by blocks of 2304 (the fit's)"}, out
+    assert rows["whole products"][1:] == ["1.00", "True"], out
+    assert rows["by blocks of 2304 (the fit's)"][2] == "True", out
