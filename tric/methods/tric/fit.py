@@ -26,7 +26,8 @@ Measured on the 2-core development machine (shared with other jobs, so wall time
 one torch thread, S = 1080, M = 60, D = 100, 100 iterations, ~105-120 evaluations): ``K = 30``
 5.0-5.4 s CPU in float64 (2.5-2.9 s in float32), ``K = 0`` 2.4-2.8 s (0.8-1.1 s). float32 (``dtype=``)
 reached the same losses to 4 digits there. The cost's forward/backward on the ``S * M`` noisy
-samples (one matrix product each way, :class:`tric.methods.tric.cost.Cost`) dominates.
+samples (one matrix product each way, :class:`tric.methods.tric.cost.Cost`, by blocks of
+:data:`tric.methods.tric.cost.SAMPLE_BLOCK` samples since session 28) dominates.
 """
 
 from __future__ import annotations
