@@ -114,8 +114,9 @@ class _SigmoidLinear(torch.autograd.Function):
     """``f = W2^T sigmoid(W1 y + b) + W3^T y`` for ``y`` (N, D) with a hand-written backward.
 
     The hot path of Eq. (15) (``N = S * M`` noisy samples): one matrix product over ``y`` for
-    the units and the linear term together in the forward pass and one in the backward pass,
-    without the zero-filled slice gradients autograd would build. First derivatives only
+    the units and the linear term together in the forward pass and one in the backward pass
+    (above :data:`SAMPLE_BLOCK` samples by blocks of rows, with the same bits), without the
+    zero-filled slice gradients autograd would build. First derivatives only
     (``once_differentiable``); ``Cost.grad_y`` is the differentiable gradient in ``y``.
     """
 
