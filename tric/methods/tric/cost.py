@@ -76,29 +76,39 @@ def _blocks(N: int) -> list:
     return [slice(a, b) for a, b in zip(starts, starts[1:] + [N])]
 
 
+def _block_plan(t: torch.Tensor, N: int):
+    """``(blocks, by_block)`` for ``N`` samples: ``(None, False)`` up to :data:`SAMPLE_BLOCK` (the whole products);
+    else the row blocks (:func:`_blocks`) and whether the element-wise steps run in them too (each block's rows a
+    whole number of vector steps, :func:`_lanes`)."""
+    if N <= SAMPLE_BLOCK:
+        return None, False
+    return _blocks(N), N % _lanes(t) == 0
+
+
+def _units(h, b, W2, out=None):
+    """``z = sigmoid(h[:K] + b)`` in place and ``f = h[K] + z^T W2`` for the product's rows ``h`` (K+1, n)."""
+    K = h.shape[0] - 1
+    z = h[:K]
+    z.add_(b.unsqueeze(1)).sigmoid_()
+    return torch.addmv(h[K], z.T, W2, out=out), z
+
+
 def _sigmoid_linear(y, W1, b, W2, W3):
     """:class:`_SigmoidLinear`'s forward: ``f`` (N,), the units ``z`` (K, N) and ``[W1; W3]`` (K+1, D)."""
     K, N = W1.shape[0], y.shape[0]
     Wc = torch.cat([W1, W3.unsqueeze(0)])  # (K+1, D)
-    if N <= SAMPLE_BLOCK:  # one block (the control cycle's calls, which a traced cycle records)
+    blocks, by_block = _block_plan(y, N)
+    if blocks is None:  # one product (the control cycle's calls, which a traced cycle records)
         h = Wc @ y.T  # (K+1, N): the unit rows form one contiguous block
-        z = h[:K]
-        z.add_(b.unsqueeze(1)).sigmoid_()
-        return torch.addmv(h[K], z.T, W2), z, Wc
-    h, f = y.new_empty((K + 1, N)), y.new_empty(N)
-    bias = b.unsqueeze(1)
-    by_block = N % _lanes(y) == 0
-    for s in _blocks(N):
-        torch.mm(Wc, y[s].T, out=h[:, s])
-        if by_block:
-            zs = h[:K, s]
-            zs.add_(bias).sigmoid_()
-            torch.addmv(h[K, s], zs.T, W2, out=f[s])
-    z = h[:K]
+    else:
+        h, f = y.new_empty((K + 1, N)), y.new_empty(N)
+        for s in blocks:
+            torch.mm(Wc, y[s].T, out=h[:, s])
+            if by_block:
+                _units(h[:, s], b, W2, out=f[s])
     if not by_block:
-        z.add_(bias).sigmoid_()
-        torch.addmv(h[K], z.T, W2, out=f)
-    return f, z, Wc
+        return (*_units(h, b, W2), Wc)
+    return f, h[:K], Wc
 
 
 def _unit_gradient(G, z, W2, gf):
@@ -133,15 +143,14 @@ class _SigmoidLinear(torch.autograd.Function):
         K, N = z.shape
         G = torch.empty((K + 1, N), dtype=z.dtype, device=z.device)
         Gk = G[:K]
-        if N <= SAMPLE_BLOCK:
+        blocks, by_block = _block_plan(z, N)
+        if not by_block:
             _unit_gradient(G, z, W2, gf)
+        if blocks is None:
             gWc = G @ y
-        else:  # by blocks of samples (SAMPLE_BLOCK): one accumulator, the samples in order
-            by_block = N % _lanes(z) == 0
-            if not by_block:
-                _unit_gradient(G, z, W2, gf)
+        else:  # one accumulator, the blocks in sample order
             gWc = y.new_zeros((K + 1, y.shape[1]))
-            for s in _blocks(N):
+            for s in blocks:
                 if by_block:
                     _unit_gradient(G[:, s], z[:, s], W2, gf[s])
                 gWc.addmm_(G[:, s], y[s])
