@@ -17,14 +17,17 @@ and says whether each gives the same bits as the whole products, restart by rest
 differ changes the L-BFGS path, so the fits and every result after them. A second table times the whole
 forward and backward pass of the cost (``Cost`` through ``_SigmoidLinear``, the element-wise steps
 included) with its blocks (the fit's) and as whole products (``SAMPLE_BLOCK`` raised above the sample
-count), and compares the value and the weight gradients bit for bit. Usage::
+count), and compares the value and the weight gradients bit for bit. With ``--fit``, a third times the default
+job's loss evaluation (Eq. (11) and its gradient, on the data set ``python train.py`` builds, in a temporary
+cache) and one whole fit of it, both ways, and compares the evaluation's bits and the fitted weights. Usage::
 
-    python benchmarks/fit_products.py [--runs 15]
+    python benchmarks/fit_products.py [--runs 15] [--fit [--fit-runs 3] [--seed 2] [--iterations N]]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 
 import torch
 from timing import alternating_medians  # benchmarks/timing.py, beside this script
@@ -79,6 +82,17 @@ def _products_table(args, y, W, G) -> None:
         print(f"{k:40s} {m * 1e3:10.1f} {m / base:6.2f}  {same_f}, {same_b} (largest difference {dev:.2g})")
 
 
+@contextlib.contextmanager
+def _whole_products():
+    """``SAMPLE_BLOCK`` raised above any sample count: the cost's products whole, as before session 28."""
+    block = cost_module.SAMPLE_BLOCK
+    cost_module.SAMPLE_BLOCK = 10 ** 12
+    try:
+        yield
+    finally:
+        cost_module.SAMPLE_BLOCK = block
+
+
 def _pass_table(args, y) -> None:
     cost = Cost(args.features, args.rows - 1, seed=0)
     params = list(cost.parameters())
@@ -88,16 +102,11 @@ def _pass_table(args, y) -> None:
         f = cost(y)
         return [f.detach(), *torch.autograd.grad((f * weights).sum(), params)]
 
-    block = cost_module.SAMPLE_BLOCK
-
     def whole():
-        cost_module.SAMPLE_BLOCK = 10 ** 12
-        try:
+        with _whole_products():
             return one_pass()
-        finally:
-            cost_module.SAMPLE_BLOCK = block
 
-    variants = {"whole products": whole, f"by blocks of {block} (the fit's)": one_pass}
+    variants = {"whole products": whole, f"by blocks of {cost_module.SAMPLE_BLOCK} (the fit's)": one_pass}
     times = alternating_medians(variants, args.runs)
     ref = whole()
     base = times["whole products"]
@@ -110,6 +119,70 @@ def _pass_table(args, y) -> None:
         print(f"{k:40s} {m * 1e3:10.1f} {m / base:6.2f}  {same}")
 
 
+def _default_steps():
+    """The default job's training steps (``python train.py``: its data set, built in a temporary cache, and its
+    preprocessing, as ``tric.runs.fitting.fit_method`` fits it) and its settings."""
+    import tempfile
+
+    from hydra import compose, initialize_config_dir
+
+    from tric.core.features import FeaturePreprocessor
+    from tric.core.paths import conf_dir
+    from tric.runs.settings import as_settings
+    from tric.runs.setup import setup
+    from tric.runs.training_data import data_spec, dataset
+
+    with tempfile.TemporaryDirectory() as cache, initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        s = as_settings(compose("config", overrides=[f"data.cache_dir={cache}"]), "train")
+        robot, world = setup(s)
+        ds_all, used, dcfg = dataset(s, robot, world, False, data_spec(s, robot))
+    ds = ds_all.subset(used)
+    pre = FeaturePreprocessor.fit(ds.raw_training_features(dcfg.M), ds.feature_names, float(s.model.prune_threshold),
+                                  range_floor=float(s.model.range_floor))
+    return ds.steps(pre, dcfg.M, dtype=torch.float64), s
+
+
+def _fit_table(args) -> None:
+    """The default data set's loss evaluation (Eq. (11) and its gradient) and one whole fit, whole and by blocks."""
+    from tric.methods.tric.fit import train_cost
+    from tric.methods.tric.loss import tric_loss
+
+    steps, s = _default_steps()
+    L = s.loss
+    kw = dict(alpha_n=float(L.alpha_n), alpha_g=float(L.alpha_g), alpha_w=float(L.alpha_w), reduction=str(L.reduction))
+    cost = Cost(steps.D, int(s.model.K), seed=args.seed)
+    params = list(cost.parameters())
+
+    def evaluation():
+        obj = tric_loss(cost, steps, **kw, l1_smoothing=1e-3)["objective"]
+        return [obj.detach(), *torch.autograd.grad(obj, params)]
+
+    def whole_evaluation():
+        with _whole_products():
+            return evaluation()
+
+    def fit():
+        iterations = int(s.train.iterations) if args.iterations is None else args.iterations
+        return train_cost(steps, int(s.model.K), iterations=iterations, seed=args.seed, **kw)
+
+    def whole_fit():
+        with _whole_products():
+            return fit()
+
+    block = f"by blocks of {cost_module.SAMPLE_BLOCK} (the fit's)"
+    evals = alternating_medians({"whole products": whole_evaluation, block: evaluation}, args.runs, warm_up=True)
+    same_eval = all(torch.equal(a, b) for a, b in zip(evaluation(), whole_evaluation()))
+    fits = alternating_medians({"whole products": whole_fit, block: fit}, args.fit_runs)
+    (c1, h1), (c2, h2) = whole_fit(), fit()
+    same_fit = all(torch.equal(a, b) for a, b in zip(c1.state_dict().values(), c2.state_dict().values()))
+    print(f"the default data set ({steps.S} steps x {steps.M} samples, D = {steps.D}, K = {s.model.K}), seed "
+          f"{args.seed}: one loss evaluation (median of {args.runs}) and one fit ({h2['func_evals'][-1]} evaluations, "
+          f"median of {args.fit_runs})")
+    print(f"{'':40s} {'evaluation ms':>14s} {'fit s':>8s}  same bits (evaluation; the fit's weights)")
+    for k in evals:
+        print(f"{k:40s} {evals[k] * 1e3:14.1f} {fits[k]:8.2f}  {same_eval}; {same_fit}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=15)
@@ -117,6 +190,10 @@ def main(argv=None) -> None:
     ap.add_argument("--features", type=int, default=96)
     ap.add_argument("--rows", type=int, default=31, help="K + 1")
     ap.add_argument("--restarts", type=int, default=4)
+    ap.add_argument("--fit", action="store_true", help="also time the default data set's loss evaluation and one fit")
+    ap.add_argument("--fit-runs", type=int, default=3, help="fits of each kind with --fit")
+    ap.add_argument("--seed", type=int, default=2, help="the fit's seed with --fit (2: the default job's kept restart)")
+    ap.add_argument("--iterations", type=int, default=None, help="L-BFGS iterations with --fit (default: train.iterations)")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     tune()  # glibc keeps the freed temporaries, as in train.py (tric.core.allocator)
@@ -128,6 +205,9 @@ def main(argv=None) -> None:
     _products_table(args, y, W, G)
     print()
     _pass_table(args, y)
+    if args.fit:
+        print()
+        _fit_table(args)
 
 
 if __name__ == "__main__":

@@ -27,3 +27,16 @@ def test_fit_products_runs_and_compares_bits():
     assert set(rows) == {"whole products", "by blocks of 2304 (the fit's)"}, out
     assert rows["whole products"][1:] == ["1.00", "True"], out
     assert rows["by blocks of 2304 (the fit's)"][2] == "True", out
+
+
+def test_fit_products_default_data_set_fit():
+    """--fit: the default data set's loss evaluation and a (short) fit, whole and by blocks, the same bits."""
+    out = subprocess.run([sys.executable, str(SCRIPT), "--runs", "1", "--samples", "3000", "--restarts", "1", "--fit",
+                          "--fit-runs", "1", "--iterations", "2"], capture_output=True, text=True, check=True).stdout
+    table = out.split("\n\n")[2].strip().splitlines()
+    assert table[0].startswith("the default data set (1080 steps x 60 samples, D = 96, K = 30), seed 2"), out
+    rows = {line[:40].strip(): line[40:].split() for line in table[2:]}
+    assert set(rows) == {"whole products", "by blocks of 2304 (the fit's)"}, out
+    for r in rows.values():
+        float(r[0]), float(r[1])  # ms, s
+        assert r[2:] == ["True;", "True"], out
