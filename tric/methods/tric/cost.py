@@ -44,9 +44,9 @@ SAMPLE_BLOCK = 2304
 
 Each block's rows of ``y`` (1.8 MB in float64 at ``D = 96``) stay in cache while the block's units are
 computed from them, passed through the sigmoid and summed, and again while their part of the weight
-gradient is added up in the backward pass: one loss evaluation of the default fit takes 0.55-0.8x the time it
-took with the whole products (46-76 ms against 82-106 ms at different hours; one fit 0.70-0.74x; BENCHMARKS.md,
-session 28, and ``benchmarks/fit_products.py``).
+gradient is added up in the backward pass: one loss evaluation of the default fit takes 0.77x the time it took
+with the whole products, one fit 0.71-0.82x (``python benchmarks/fit_products.py --fit``; BENCHMARKS.md,
+session 28).
 
 The results are the whole products' to the last bit (one thread; ``tests/test_cost_losses.py``):
 
