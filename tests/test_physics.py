@@ -28,6 +28,37 @@ def teacher_run(robot, world):
     return res, ro, sb
 
 
+@pytest.mark.parametrize("criterion", ["geometric", "physics", "both"])
+def test_score_tells_the_labels_before_the_rest(teacher_run, world, criterion, monkeypatch):
+    """score's on_labels (the run's grasp pictures start there): once, with each row's name, grasp error and
+    success as the results have them (the criterion's: the first scene's hold is made to fail), before the
+    motion's penetration is computed."""
+    import tric.core.physics as ph
+    import tric.runs.evaluation as evaluation
+
+    _, ro, sb = teacher_run
+    seen = []
+    real_pen, real_assess = evaluation.motion_penetration, ph.assess
+
+    def penetration(*a, **k):
+        seen.append("penetration")
+        return real_pen(*a, **k)
+
+    def assess(*a, **k):
+        out = real_assess(*a, **k)
+        out[0]["physics_success"] = False
+        return out
+
+    monkeypatch.setattr(ph, "assess", assess)
+    monkeypatch.setattr(evaluation, "motion_penetration", penetration)
+    rows = evaluation.score(ro, sb, world, PhysicsConfig(), criterion, on_labels=seen.append)
+    assert len(seen) == 2 and seen[1] == "penetration"
+    assert seen[0] == [{k: r[k] for k in ("name", "grasp_error", "success")} for r in rows]
+    assert [r["success"] for r in rows] == [criterion == "geometric", True, True]
+    monkeypatch.setattr(evaluation, "motion_penetration", real_pen)
+    assert rows == evaluation.score(ro, sb, world, PhysicsConfig(), criterion)  # the same rows without it
+
+
 def test_teacher_grasps_hold(teacher_run):
     res, _, _ = teacher_run
     for row in res["scenes"]:

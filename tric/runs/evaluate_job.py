@@ -12,11 +12,13 @@ from tric.runs.settings import as_settings, eval_settings, planner_config
 from tric.runs.setup import checkpoint_robot, log, output_dir, say, setup
 
 
-def evaluate_method(s, method, scenes, world, ctrl):
+def evaluate_method(s, method, scenes, world, ctrl, on_labels=None):
     """The one evaluator, through the global planner when ``planner=ompl`` (:mod:`tric.runs.planning`), or through
     several descents when ``planner=starts`` (:mod:`tric.runs.multistart`).
 
     ``s``: :class:`tric.runs.settings.RunSettings`, or a raw config (its ``planner`` and ``eval`` groups).
+    ``on_labels(ro, sb, rows)``: called by the evaluator without a planner once the scenes' grasp errors and
+    successes are known (:func:`tric.runs.evaluation.score`); the planners do not call it.
     """
     from tric.runs.settings import RunSettings
 
@@ -25,7 +27,7 @@ def evaluate_method(s, method, scenes, world, ctrl):
     else:
         pcfg, ev = planner_config(s.get("planner")), eval_settings(s.get("eval") or {})
     if pcfg.name == "none":
-        return run_evaluation(method, scenes, world, ctrl, **ev.physics_kwargs())
+        return run_evaluation(method, scenes, world, ctrl, **ev.physics_kwargs(), on_labels=on_labels)
     if pcfg.name == "starts":  # several descents, the lowest cost kept (tric.runs.multistart; beyond the paper)
         from tric.runs.multistart import evaluate_multistart
 
@@ -61,11 +63,15 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
         method = s.method.build(robot, s.method.parse(s.raw.get(s.method.group)))
     scenes = eval_scenes(s, default=s.scene, robot=robot)
     log.info("evaluating %s on %d scenes (%d control cycles)", method.name, len(scenes), s.control.steps)
-    results, ro, sb = evaluate_method(s, method, scenes, world, s.control)
-    write_json(results, out / "results.json")
     logger = RunLogger(out, enabled=s.tensorboard)
     try:
+        def grasp_pictures(ro, sb, rows):  # drawn beside the rest of the scoring and the rollout file
+            logger.start_grasp_pictures(robot, ro, scenes, rows, method.name, pictures=s.eval.pictures)
+
+        results, ro, sb = evaluate_method(s, method, scenes, world, s.control, on_labels=grasp_pictures)
+        write_json(results, out / "results.json")
         logger.log_config(s.config_yaml)
+        grasp_pictures(ro, sb, results["scenes"])  # unless started above (a planner, another success criterion)
         write_rollout(method, results, ro, sb, world, scenes, out, logger)
         logger.log_evaluation(method, results, ro, sb, robot, scenes, pictures=s.eval.pictures, cfg=s.raw)
     finally:

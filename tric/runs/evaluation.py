@@ -83,7 +83,7 @@ def motion_penetration(q: torch.Tensor, sb, world, chunk: int = 2048) -> dict:
     return {k: torch.cat([p[k] for p in parts]).reshape(B, T).amax(1) for k in parts[0]}
 
 
-def score(ro, sb, world, physics=None, success_criterion: str = "geometric") -> list[dict]:
+def score(ro, sb, world, physics=None, success_criterion: str = "geometric", on_labels=None) -> list[dict]:
     """Per-scene results of a rollout (see the module docstring).
 
     Parameters
@@ -91,6 +91,10 @@ def score(ro, sb, world, physics=None, success_criterion: str = "geometric") -> 
     physics : tric.core.physics.PhysicsConfig or None
         Run the MuJoCo hold test (None: only the epsilon quality).
     success_criterion : ``"geometric"``, ``"physics"`` or ``"both"``
+    on_labels : callable, optional
+        Called with the rows' ``name``, ``grasp_error`` and ``success`` (dicts of the three keys, the values the
+        results get) as soon as they are known, before the motion's penetration is computed: the run starts its
+        grasp pictures there (:meth:`tric.runs.tblog.RunLogger.start_grasp_pictures`).
     """
     from tric.core import physics as ph
 
@@ -103,22 +107,34 @@ def score(ro, sb, world, physics=None, success_criterion: str = "geometric") -> 
     lo, hi = robot.lower.to(ro.q), robot.upper.to(ro.q)
     within = ((ro.q >= lo - 1e-9) & (ro.q <= hi + 1e-9)).all(-1).all(-1)
     min_clear = ro.min_clearance.min(-1).values
-    pen = motion_penetration(ro.q, sb, world)
-    safety = ro.safety.sum(-1) if ro.safety is not None else None
     # clamp the final posture into the limits for the physics (the safety clamp keeps it there; 1e-9 tolerance)
     qf = torch.minimum(torch.maximum(ro.q[:, -1], lo), hi)
     phys = ph.assess(robot, qf, sb, physics or ph.PhysicsConfig(), physics=physics is not None)
+    geometric, success = [], []
+    for i in range(len(sb.names)):
+        geometric.append(bool(float(g["grasp_error"][i]) < SUCCESS_THRESHOLD and float(min_clear[i]) >= 0.0
+                              and bool(within[i])))
+        if success_criterion == "physics":
+            success.append(bool(phys[i]["physics_success"] and bool(within[i])))
+        elif success_criterion == "both":
+            success.append(bool(phys[i]["physics_success"] and geometric[i]))
+        else:
+            success.append(geometric[i])
+    if on_labels is not None:
+        on_labels([{"name": name, "grasp_error": float(g["grasp_error"][i]), "success": success[i]}
+                   for i, name in enumerate(sb.names)])
+    pen = motion_penetration(ro.q, sb, world)
+    safety = ro.safety.sum(-1) if ro.safety is not None else None
     out = []
     for i, name in enumerate(sb.names):
         err = float(g["grasp_error"][i])
         clear = float(min_clear[i])
         ok_lim = bool(within[i])
-        geometric = bool(err < SUCCESS_THRESHOLD and clear >= 0.0 and ok_lim)
         row = {
             "name": name,
             "grasp_error": err,
-            "success": geometric,
-            "geometric_success": geometric,
+            "success": success[i],
+            "geometric_success": geometric[i],
             "clearance_with_pad_allowance_m": clear,
             "max_penetration_m": float(max(pen["target"][i], pen["obstacles"][i])),
             "penetration_m": {k: float(v[i]) for k, v in pen.items()},
@@ -133,10 +149,6 @@ def score(ro, sb, world, physics=None, success_criterion: str = "geometric") -> 
             row["physics_success"] = bool(phys[i]["physics_success"])
             row["physics_drift_m"] = float(phys[i]["physics_drift_m"])
             row["physics_initial_penetration_m"] = float(phys[i]["physics_initial_penetration_m"])
-            if success_criterion == "physics":
-                row["success"] = bool(row["physics_success"] and ok_lim)
-            elif success_criterion == "both":
-                row["success"] = bool(row["physics_success"] and geometric)
         out.append(row)
     return out
 
@@ -182,8 +194,9 @@ def summarize(method_name: str, rows: list[dict]) -> dict:
 
 
 def evaluate(method, scenes, world, ctrl: ControllerConfig, physics=None,
-             success_criterion: str = "geometric", home=None) -> tuple[dict, object, object]:
-    """Run and score a method (``physics``, ``success_criterion``: :func:`score`; ``home``: :func:`run_method`).
+             success_criterion: str = "geometric", home=None, on_labels=None) -> tuple[dict, object, object]:
+    """Run and score a method (``physics``, ``success_criterion``: :func:`score`; ``home``: :func:`run_method`;
+    ``on_labels(ro, sb, rows)``: :func:`score`'s ``on_labels`` with the rollout and its scene batch).
 
     Returns
     -------
@@ -193,7 +206,8 @@ def evaluate(method, scenes, world, ctrl: ControllerConfig, physics=None,
     scene_batch : SceneBatch
     """
     ro, sb = run_method(method, scenes, world, ctrl, home=home)
-    rows = score(ro, sb, world, physics, success_criterion)
+    labels = None if on_labels is None else (lambda rows: on_labels(ro, sb, rows))
+    rows = score(ro, sb, world, physics, success_criterion, labels)
     return {"summary": summarize(method.name, rows), "scenes": rows}, ro, sb
 
 

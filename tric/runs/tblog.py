@@ -22,11 +22,14 @@ The same scalars go to ``log.json`` so scripts can aggregate sweeps without Tens
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 from pathlib import Path
 
 import torch
 
+from tric.runs.background import Background, cancel_unread
 from tric.runs.evaluation import write_json
 
 GRASP_PANELS = 15  # scenes per grasp picture
@@ -68,6 +71,7 @@ class RunLogger:
         self.writer = None
         self._restart_writers: dict[int, tuple] = {}  # r -> (writer, folder)
         self._live_main = False  # the kept training's curves were written live into the run itself
+        self._pending: dict[str, Background] = {}  # "cost", "grasps" -> pictures being drawn (start_*_pictures)
         if enabled:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -81,15 +85,26 @@ class RunLogger:
             self.writer.add_scalar(tag, float(value), int(step))
 
     def figure(self, tag: str, fig, png_name: str | None = None, step: int = 0) -> None:
-        from tric.viz.render import figure_to_image
+        """Draw ``fig`` once into ``<run>/<png_name>`` and the event file's image ``tag`` (:meth:`add_pictures`)."""
+        if png_name or self.writer is not None:
+            self.add_pictures([picture(tag, fig, png_name, step)])
+        else:
+            import matplotlib.pyplot as plt
 
-        if png_name or self.writer is not None:  # one drawing for the PNG and the event file
-            image = figure_to_image(fig, self.out / png_name if png_name else None)
+            plt.close(fig)
+
+    def add_pictures(self, pictures) -> None:
+        """Write drawn :class:`Picture` s: each one's PNG bytes into ``<run>/<png_name>`` (when it has one) and, as they
+        are, as the event file's image ``tag`` (one encoding for both)."""
+        for p in pictures:
+            if p.png_name:
+                (self.out / p.png_name).write_bytes(p.png)
             if self.writer is not None:
-                self.writer.add_image(tag, image, int(step), dataformats="HWC")
-        import matplotlib.pyplot as plt
+                from tensorboard.compat.proto.summary_pb2 import Summary
 
-        plt.close(fig)
+                image = Summary.Image(height=p.height, width=p.width, colorspace=4, encoded_image_string=p.png)
+                self.writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=p.tag, image=image)]),
+                                                           int(p.step))
 
     def text(self, tag: str, markdown: str) -> None:
         if self.writer is not None:
@@ -209,41 +224,50 @@ class RunLogger:
 
         self.figure("pictures/rollout_curves", rollout_curves_figure(curves, names), "rollout_curves.png")
 
-    def _grasps(self, robot, ro, sb, scenes, results, pictures: bool, name: str):
-        if not pictures:
+    # ----------------------------------------------------------------- pictures beside the run
+    def start_cost_pictures(self, method, parts) -> None:
+        """Start drawing a learned cost's feature pictures (Figs. 9-10; :func:`cost_pictures`) beside what the run does
+        next (:class:`tric.runs.background.Background`); :meth:`log_run` writes them. Methods without feature
+        scores have none."""
+        cost = getattr(method, "cost", None)
+        if cost is not None and hasattr(cost, "scores") and "cost" not in self._pending:
+            self._pending["cost"] = Background(functools.partial(cost_pictures, cost, parts["pre"]),
+                                               "the feature pictures")
+
+    def start_grasp_pictures(self, robot, ro, scenes, rows, name: str, pictures: bool = True) -> None:
+        """Start drawing the final grasps' picture and glTF scene (:func:`grasp_pictures`) of an evaluation beside
+        what the run does next; :meth:`log_run` or :meth:`log_evaluation` writes them. ``rows``: the results'
+        per-scene rows (their ``name``, ``grasp_error`` and ``success``); a second call does nothing."""
+        if not pictures or "grasps" in self._pending:
             return
-        from tric.viz.render import grasp_figure
+        job = functools.partial(grasp_pictures, robot, ro.q[:, -1].clone(), list(scenes), [r["name"] for r in rows],
+                                [r["grasp_error"] for r in rows], [r["success"] for r in rows], name)
+        self._pending["grasps"] = Background(job, "the grasp pictures")
 
-        rows = results["scenes"]
-        n = min(GRASP_PANELS, len(rows))
-        fig = grasp_figure(robot, ro.q[:n, -1], list(scenes)[:n], titles=[r["name"] for r in rows[:n]],
-                           errors=[r["grasp_error"] for r in rows[:n]], success=[r["success"] for r in rows[:n]])
-        self.figure(f"pictures/{name}_grasps", fig, f"grasps_{name}.png")
-        from tric.viz.render import grasp_scene, save_glb
+    def _grasps(self, robot, ro, scenes, results, pictures: bool, name: str):
+        """The grasp pictures, started here unless :meth:`start_grasp_pictures` was called, written."""
+        self.start_grasp_pictures(robot, ro, scenes, results["scenes"], name, pictures)
+        if "grasps" in self._pending:
+            pics, glb = self._pending.pop("grasps").result()
+            self.add_pictures(pics)
+            from tric.core.fileio import atomic_write
 
-        save_glb(grasp_scene(robot, ro.q[:, -1], list(scenes)), self.out / f"grasps_{name}.glb")
+            atomic_write(self.out / f"grasps_{name}.glb", lambda tmp: Path(tmp).write_bytes(glb))
 
     def log_run(self, cfg, method, parts, results, ro, sb, robot, scenes, pictures: bool = True) -> None:
-        """Everything after training: weights, feature figures, grasps, eval metrics, hparams."""
+        """Everything after training: weights, feature figures, grasps, eval metrics, hparams (the pictures that
+        :meth:`start_cost_pictures` and :meth:`start_grasp_pictures` started, or drawn now)."""
         metrics = self._eval_scalars(results)
         cost = getattr(method, "cost", None)  # a learned cost (TRIC): its weights and feature scores
         if cost is not None and hasattr(cost, "scores"):
             if self.writer is not None:
                 for pname, p in cost.named_parameters():
                     self.writer.add_histogram(f"weights/{pname}", p.detach().cpu(), 0)
-            from tric.viz.plots import feature_scores_figure, landmark_pair_maps_figure, landmarks_of
-            from tric.methods.tric.fit import active_features
-
-            scores = cost.scores().detach().cpu()
-            names = parts["pre"].names
-            self.figure("pictures/feature_scores", feature_scores_figure(scores, names), "feature_scores.png")
-            self.figure("pictures/feature_pair_maps", landmark_pair_maps_figure(
-                scores, names, landmarks_of(parts["pre"].raw_names)), "feature_pair_maps.png")
-            act = active_features(scores)
-            results.setdefault("features", {})["active_95"] = int(act.to(torch.int64).sum())
-            order = scores.argsort(descending=True)[:20].tolist()
-            results["features"]["top"] = [[names[i], float(scores[i])] for i in order]
-        self._grasps(robot, ro, sb, scenes, results, pictures, parts["method"])
+            self.start_cost_pictures(method, parts)
+            pics, features = self._pending.pop("cost").result()
+            self.add_pictures(pics)
+            results.setdefault("features", {}).update(features)
+        self._grasps(robot, ro, scenes, results, pictures, parts["method"])
         self.hparams(cfg, parts["method"], metrics)
 
     def hparams(self, cfg, method_name: str, metrics: dict) -> None:
@@ -259,11 +283,15 @@ class RunLogger:
 
     def log_evaluation(self, method, results, ro, sb, robot, scenes, pictures: bool = True, cfg=None) -> None:
         metrics = self._eval_scalars(results)
-        self._grasps(robot, ro, sb, scenes, results, pictures, method.name)
+        self._grasps(robot, ro, scenes, results, pictures, method.name)
         if cfg is not None:
             self.hparams(cfg, method.name, metrics)
 
     def close(self) -> None:
+        """Write ``log.json`` and close the event files; pictures started and never written are dropped (a run
+        that failed after starting them: their child processes are stopped)."""
+        cancel_unread(self._pending.values())
+        self._pending.clear()
         write_json({"scalars": self.scalars}, self.out / "log.json")
         if self.writer is not None:
             self.writer.close()
@@ -272,6 +300,61 @@ class RunLogger:
 class _NullWriter:
     def add_scalar(self, *a, **k):
         pass
+
+
+@dataclasses.dataclass(frozen=True)
+class Picture:
+    """A drawn figure: its PNG bytes (:func:`tric.viz.render.figure_png`), and where :meth:`RunLogger.add_pictures`
+    puts them: the event file's image ``tag`` at ``step`` and, when named, ``<run>/<png_name>``."""
+
+    tag: str
+    png: bytes
+    height: int
+    width: int
+    png_name: str | None = None
+    step: int = 0
+
+
+def picture(tag: str, fig, png_name: str | None = None, step: int = 0) -> Picture:
+    """Draw and encode ``fig`` once (:func:`tric.viz.render.figure_png`), then close it."""
+    import matplotlib.pyplot as plt
+
+    from tric.viz.render import figure_png
+
+    try:
+        png, height, width = figure_png(fig)
+    finally:
+        plt.close(fig)
+    return Picture(tag, png, height, width, png_name, step)
+
+
+def cost_pictures(cost, pre) -> tuple[list, dict]:
+    """A learned cost's feature scores (Fig. 9) and landmark-pair maps (Fig. 10) as :class:`Picture` s, and the
+    numbers ``results.json`` keeps of them (``active_95``, the ``top`` 20 features and their scores)."""
+    from tric.methods.tric.fit import active_features
+    from tric.viz.plots import feature_scores_figure, landmark_pair_maps_figure, landmarks_of
+
+    scores = cost.scores().detach().cpu()
+    names = pre.names
+    pics = [picture("pictures/feature_scores", feature_scores_figure(scores, names), "feature_scores.png"),
+            picture("pictures/feature_pair_maps", landmark_pair_maps_figure(scores, names, landmarks_of(pre.raw_names)),
+                    "feature_pair_maps.png")]
+    order = scores.argsort(descending=True)[:20].tolist()
+    return pics, {"active_95": int(active_features(scores).to(torch.int64).sum()),
+                  "top": [[names[i], float(scores[i])] for i in order]}
+
+
+def grasp_pictures(robot, q_final, scenes, titles, errors, success, name: str) -> tuple[list, bytes]:
+    """The final grasps of the first :data:`GRASP_PANELS` scenes (each marked success or failure) as a
+    :class:`Picture` (``pictures/<name>_grasps``, ``grasps_<name>.png``), and every scene's final posture as a
+    binary glTF scene (:func:`tric.viz.render.grasp_scene`)."""
+    from tric.viz.render import glb_bytes, grasp_figure, grasp_scene
+
+    n = min(GRASP_PANELS, len(titles))
+    fig = grasp_figure(robot, q_final[:n], list(scenes)[:n], titles=list(titles[:n]), errors=list(errors[:n]),
+                       success=list(success[:n]))
+    return [picture(f"pictures/{name}_grasps", fig, f"grasps_{name}.png")], glb_bytes(grasp_scene(robot, q_final,
+                                                                                                  list(scenes)))
 
 
 def hparam_dict(cfg, method_name: str) -> dict:

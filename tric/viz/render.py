@@ -719,6 +719,31 @@ def trajectory_figure(robot, q_traj, scene, every: int | None = None, views: Seq
     return fig
 
 
+def _draw(fig) -> np.ndarray:
+    """Draw ``fig`` once on an Agg canvas: its (H, W, 4) uint8 RGBA pixels (a view of the canvas)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())
+
+
+def figure_png(fig) -> tuple[bytes, int, int]:
+    """Draw ``fig`` once and encode it: ``(png, height, width)``, ``png`` the bytes ``fig.savefig(path,
+    dpi=fig.dpi)`` writes (:func:`figure_to_image`'s encoding). A run's pictures are these bytes, in the PNG
+    file beside the event file and, as they are, in TensorBoard (:meth:`tric.runs.tblog.RunLogger.add_pictures`):
+    one drawing and one encoding per picture.
+    """
+    import io
+
+    import matplotlib.image as mimage
+
+    rgba = _draw(fig)
+    buf = io.BytesIO()
+    mimage.imsave(buf, rgba, format="png", dpi=fig.dpi)  # what savefig's print_png does with the drawn canvas
+    return buf.getvalue(), int(rgba.shape[0]), int(rgba.shape[1])
+
+
 def figure_to_image(fig, png=None) -> np.ndarray:
     """Render a figure to an RGB array for ``SummaryWriter.add_image(..., dataformats="HWC")``.
 
@@ -735,11 +760,7 @@ def figure_to_image(fig, png=None) -> np.ndarray:
     -------
     (H, W, 3) uint8 ndarray
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
-    canvas.draw()
-    rgba = np.asarray(canvas.buffer_rgba())
+    rgba = _draw(fig)
     if png is not None:
         import matplotlib.image as mimage
 
@@ -811,5 +832,10 @@ def save_glb(scene, path) -> None:
 
     from tric.core.fileio import atomic_write
 
-    data = scene.export(file_type="glb")
+    data = glb_bytes(scene)
     atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
+
+
+def glb_bytes(scene) -> bytes:
+    """A :class:`trimesh.Scene` as binary glTF (the bytes :func:`save_glb` writes)."""
+    return scene.export(file_type="glb")
