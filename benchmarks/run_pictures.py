@@ -1,0 +1,148 @@
+"""A run's work after the training, with its pictures drawn in forked child processes (the default since session 29,
+``tric.runs.background``) and in the run itself (``TRIC_FORK=0``, as before), in fresh processes, alternating:
+
+* ``python train.py`` on the default job with the data set and the fit taken from the cache (``train.cache=true``,
+  both built once first in a temporary folder), so that what is timed is the start-up and everything after the
+  fit: the evaluation (rollouts, scores, MuJoCo hold test), ``rollout.npz``, the curves, the feature and grasp
+  pictures, the glTF scene and the table. Per run: the wall time of the process, and the seconds from the log's
+  "trained model from the fit cache" line to its result table (the part the pictures were moved beside);
+* ``python evaluate.py checkpoint=THAT_RUN``: the same evaluation and its grasp pictures.
+
+Then it checks that both ways wrote the same files: every PNG, the ``.glb`` and ``rollout.npz`` byte for byte, and
+``results.json`` but for its timings. A third table times, on one and on two threads at once, an in-cache matrix
+product and a pass over a 64 MB array: how far this machine's second core adds to the first (BENCHMARKS.md,
+session 29: on platform C two threads of products do about 1.1x the work of one). Usage::
+
+    python benchmarks/run_pictures.py [--runs 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(script: str, overrides: list, out: Path, fork: bool) -> float:
+    env = dict(os.environ, TRIC_FORK="1" if fork else "0")
+    t = time.perf_counter()
+    subprocess.run([sys.executable, str(ROOT / script), *overrides, f"hydra.run.dir={out}"], cwd=ROOT, env=env,
+                   check=True, capture_output=True, text=True)
+    return time.perf_counter() - t
+
+
+def _stamp(line: str) -> datetime.datetime:
+    return datetime.datetime.strptime(line[1:24], "%Y-%m-%d %H:%M:%S,%f")
+
+
+def _after_fit(run: Path) -> float:
+    """Seconds from the log's fit-cache line to its result table."""
+    lines = (run / "train.log").read_text().splitlines()
+    start = next(ln for ln in lines if "trained model from the fit cache" in ln)
+    table = next(ln for ln in lines if "grasp error  success" in ln)
+    return (_stamp(table) - _stamp(start)).total_seconds()
+
+
+def _results(run: Path) -> dict:
+    r = json.loads((run / "results.json").read_text())
+    r.pop("seconds", None)
+    if "training" in r:
+        r["training"].pop("seconds", None)
+    return r
+
+
+def _same_files(a: Path, b: Path) -> bool:
+    names = sorted(p.name for p in a.iterdir() if p.suffix in (".png", ".glb", ".npz"))
+    if names != sorted(p.name for p in b.iterdir() if p.suffix in (".png", ".glb", ".npz")) or not names:
+        return False
+    return all((a / n).read_bytes() == (b / n).read_bytes() for n in names) and _results(a) == _results(b)
+
+
+def _threads_table(runs: int) -> list:
+    import torch
+
+    torch.set_num_threads(1)
+    a, b = torch.randn(256, 256, dtype=torch.float64), torch.randn(256, 256, dtype=torch.float64)
+    big = [torch.randn(8_000_000, dtype=torch.float64) for _ in range(2)]
+
+    def products(_k):
+        for _ in range(400):
+            torch.mm(a, b)
+
+    def stream(k):
+        for _ in range(20):
+            big[k].mul_(1.0)
+
+    def on_threads(fn, n):
+        ths = [threading.Thread(target=fn, args=(k,)) for k in range(n)]
+        t = time.perf_counter()
+        for th in ths:
+            th.start()
+        for th in ths:
+            th.join()
+        return time.perf_counter() - t
+
+    rows = []
+    for name, fn in (("400 products of 256 x 256 float64 matrices (in cache)", products),
+                     ("20 passes of mul_ over 64 MB of float64 (from memory)", stream)):
+        one, two = [], []
+        for _ in range(runs):
+            one.append(on_threads(fn, 1))
+            two.append(on_threads(fn, 2))
+        m1, m2 = statistics.median(one), statistics.median(two)
+        rows.append((name, m1, m2, 2 * m1 / m2))
+    return rows
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5)
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="tric-run-pictures-") as tmp:
+        tmp = Path(tmp)
+        common = [f"data.cache_dir={tmp / 'cache'}", "train.cache=true"]
+        _run("train.py", common, tmp / "build", True)  # the data set and the fit, into the cache
+        walls = {True: [], False: []}
+        after = {True: [], False: []}
+        evals = {True: [], False: []}
+        for r in range(args.runs):
+            for fork in (True, False):
+                run = tmp / f"train_{int(fork)}_{r}"
+                walls[fork].append(_run("train.py", common, run, fork))
+                after[fork].append(_after_fit(run))
+                evals[fork].append(_run("evaluate.py", [f"checkpoint={tmp / 'build'}"], tmp / f"eval_{int(fork)}_{r}",
+                                        fork))
+        same_train = all(_same_files(tmp / f"train_1_{r}", tmp / f"train_0_{r}") for r in range(args.runs))
+        same_eval = all(_same_files(tmp / f"eval_1_{r}", tmp / f"eval_0_{r}") for r in range(args.runs))
+    med = {k: {f: statistics.median(v[f]) for f in v} for k, v in
+           (("wall", walls), ("after", after), ("eval", evals))}
+    print(f"{'python ... (fresh processes, median of ' + str(args.runs) + ')':<64}{'in the run s':>14}{'forked s':>10}"
+          f"{'forked/in':>11}")
+    for key, name in (("wall", "train.py, data set and fit cached: the process"),
+                      ("after", "train.py: from the cached fit to the table"),
+                      ("eval", "evaluate.py checkpoint=RUN: the process")):
+        print(f"{name:<64}{med[key][False]:>14.2f}{med[key][True]:>10.2f}{med[key][True] / med[key][False]:>11.2f}")
+    for key, vals in (("wall", walls), ("after", after), ("eval", evals)):
+        print(f"  runs, {key}: in the run " + ", ".join(f"{v:.2f}" for v in vals[False])
+              + "; forked " + ", ".join(f"{v:.2f}" for v in vals[True]))
+    print(f"same files (PNGs, .glb, rollout.npz, results.json but its timings): train.py {same_train}, "
+          f"evaluate.py {same_eval}")
+    print()
+    print(f"{'one thread, then two threads at once (median of ' + str(args.runs) + ')':<60}{'1 thread s':>12}"
+          f"{'2 threads s':>13}{'work done by 2 / by 1':>23}")
+    for name, one, two, ratio in _threads_table(args.runs):
+        print(f"{name:<60}{one:>12.3f}{two:>13.3f}{ratio:>23.2f}")
+
+
+if __name__ == "__main__":
+    main()
