@@ -86,6 +86,25 @@ def test_cancel_stops_the_child():
     job.cancel()  # again: nothing to do
 
 
+@linux_only
+def test_a_dropped_handle_stops_its_child_and_a_failed_fork_runs_inline(monkeypatch):
+    import gc
+    import time
+
+    job = Background(lambda: time.sleep(60), "a sleeper")
+    pid = job._pid
+    del job
+    gc.collect()
+    assert _gone(pid)
+
+    def no_fork():
+        raise OSError(12, "Cannot allocate memory")
+
+    monkeypatch.setattr(os, "fork", no_fork)
+    job = Background(lambda: os.getpid(), "a test")
+    assert not job.forked and job.result() == os.getpid()
+
+
 @pytest.fixture(scope="module")
 def grasp_inputs(robot):
     import torch

@@ -14,7 +14,8 @@ writes no file and touches no TensorBoard writer, so everything the run writes i
 The pictures are the same bytes either way (``tests/test_background.py``): the same code on the same numbers.
 
 A child is forked only on Linux (fork is unsafe on macOS with some system frameworks, absent on Windows) and unless
-``TRIC_FORK=0`` (or false, no, off) is set; otherwise ``fn()`` runs inline when its result is asked for.
+``TRIC_FORK=0`` (or false, no, off) is set; otherwise, and when the fork itself fails (no memory or processes left),
+``fn()`` runs inline when its result is asked for.
 """
 
 from __future__ import annotations
@@ -61,10 +62,18 @@ class Background:
         self._fn, self._pid, self._fd = fn, None, None
         self._done, self._value = False, None
         if fork_enabled():
+            for stream in (sys.stdout, sys.stderr):  # nothing buffered twice
+                try:
+                    stream.flush()
+                except (AttributeError, OSError, ValueError):
+                    pass
             read, write = os.pipe()
-            sys.stdout.flush()
-            sys.stderr.flush()
-            pid = os.fork()
+            try:
+                pid = os.fork()
+            except OSError:  # no memory or processes left for a child: the work runs inline, in result()
+                os.close(read)
+                os.close(write)
+                return
             if pid == 0:  # the child: never returns
                 os.close(read)
                 _child(fn, write)
@@ -97,6 +106,12 @@ class Background:
             self._value = payload
         self._done = True
         return self._value
+
+    def __del__(self):  # a handle dropped unread: its child is not left running
+        try:
+            self.cancel()
+        except Exception:  # noqa: BLE001 - at interpreter exit os may be half torn down
+            pass
 
     def cancel(self) -> None:
         """Kill the child if one runs (its result is dropped); a handle already read is left as it is."""
