@@ -81,6 +81,8 @@ def test_cancel_stops_the_child():
 
     job = Background(lambda: time.sleep(60), "a sleeper")
     pid = job._pid
+    other = Background(lambda: (job.cancel(), _gone(pid)), "a copy of the sleeper's handle")
+    assert other.result() == (None, False)  # another process's copy of the handle leaves the child alone
     cancel_unread([job, None])
     assert _gone(pid) and not job.forked
     job.cancel()  # again: nothing to do

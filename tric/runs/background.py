@@ -59,6 +59,7 @@ class Background:
 
     def __init__(self, fn: Callable[[], object], what: str):
         self.what = what
+        self._owner = os.getpid()  # a forked child's copy of this handle leaves the child alone (cancel)
         self._fn, self._pid, self._fd = fn, None, None
         self._done, self._value = False, None
         if fork_enabled():
@@ -114,7 +115,10 @@ class Background:
             pass
 
     def cancel(self) -> None:
-        """Kill the child if one runs (its result is dropped); a handle already read is left as it is."""
+        """Kill the child if one runs (its result is dropped); a handle already read is left as it is. In another
+        process than the one that made the handle (a later child's copy of it) it does nothing."""
+        if os.getpid() != self._owner:
+            return
         if self._pid is not None:
             try:
                 os.kill(self._pid, signal.SIGKILL)
