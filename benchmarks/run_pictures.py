@@ -9,7 +9,8 @@
 * ``python evaluate.py checkpoint=THAT_RUN``: the same evaluation and its grasp pictures.
 
 Then it checks that both ways wrote the same files: every PNG, the ``.glb`` and ``rollout.npz`` byte for byte, and
-``results.json`` but for its timings. A third table times, on one and on two threads at once, an in-cache matrix
+``results.json`` but for its timings. A third column runs both without pictures (``eval.pictures=false``, as the
+Fig. 5-7 sweeps of the reproduction do) and checks that their ``rollout.npz`` and ``results.json`` are the same. A third table times, on one and on two threads at once, an in-cache matrix
 product and a pass over a 64 MB array: how far this machine's second core adds to the first (BENCHMARKS.md,
 session 29: on platform C two threads of products do about 1.1x the work of one). Usage::
 
@@ -33,8 +34,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run(script: str, overrides: list, out: Path, fork: bool) -> float:
-    env = dict(os.environ, TRIC_FORK="1" if fork else "0")
+MODES = ("inline", "fork", "none")  # pictures drawn in the run (TRIC_FORK=0), forked, none (eval.pictures=false)
+
+
+def _run(script: str, overrides: list, out: Path, mode: str) -> float:
+    env = dict(os.environ, TRIC_FORK="0" if mode == "inline" else "1")
+    if mode == "none":
+        overrides = [*overrides, "eval.pictures=false"]
     t = time.perf_counter()
     subprocess.run([sys.executable, str(ROOT / script), *overrides, f"hydra.run.dir={out}"], cwd=ROOT, env=env,
                    check=True, capture_output=True, text=True)
@@ -61,9 +67,9 @@ def _results(run: Path) -> dict:
     return r
 
 
-def _same_files(a: Path, b: Path) -> bool:
-    names = sorted(p.name for p in a.iterdir() if p.suffix in (".png", ".glb", ".npz"))
-    if names != sorted(p.name for p in b.iterdir() if p.suffix in (".png", ".glb", ".npz")) or not names:
+def _same_files(a: Path, b: Path, suffixes=(".png", ".glb", ".npz")) -> bool:
+    names = sorted(p.name for p in a.iterdir() if p.suffix in suffixes)
+    if names != sorted(p.name for p in b.iterdir() if p.suffix in suffixes) or not names:
         return False
     return all((a / n).read_bytes() == (b / n).read_bytes() for n in names) and _results(a) == _results(b)
 
@@ -111,32 +117,36 @@ def main(argv=None) -> None:
     with tempfile.TemporaryDirectory(prefix="tric-run-pictures-") as tmp:
         tmp = Path(tmp)
         common = [f"data.cache_dir={tmp / 'cache'}", "train.cache=true"]
-        _run("train.py", common, tmp / "build", True)  # the data set and the fit, into the cache
-        walls = {True: [], False: []}
-        after = {True: [], False: []}
-        evals = {True: [], False: []}
+        _run("train.py", common, tmp / "build", "fork")  # the data set and the fit, into the cache
+        walls, after, evals = ({m: [] for m in MODES} for _ in range(3))
         for r in range(args.runs):
-            for fork in (True, False):
-                run = tmp / f"train_{int(fork)}_{r}"
-                walls[fork].append(_run("train.py", common, run, fork))
-                after[fork].append(_after_fit(run))
-                evals[fork].append(_run("evaluate.py", [f"checkpoint={tmp / 'build'}"], tmp / f"eval_{int(fork)}_{r}",
-                                        fork))
-        same_train = all(_same_files(tmp / f"train_1_{r}", tmp / f"train_0_{r}") for r in range(args.runs))
-        same_eval = all(_same_files(tmp / f"eval_1_{r}", tmp / f"eval_0_{r}") for r in range(args.runs))
-    med = {k: {f: statistics.median(v[f]) for f in v} for k, v in
+            for mode in MODES:
+                run = tmp / f"train_{mode}_{r}"
+                walls[mode].append(_run("train.py", common, run, mode))
+                after[mode].append(_after_fit(run))
+                evals[mode].append(_run("evaluate.py", [f"checkpoint={tmp / 'build'}"], tmp / f"eval_{mode}_{r}", mode))
+        same = {what: all(_same_files(tmp / f"{what}_fork_{r}", tmp / f"{what}_inline_{r}") for r in range(args.runs))
+                for what in ("train", "eval")}
+        same_none = {what: all(_same_files(tmp / f"{what}_none_{r}", tmp / f"{what}_inline_{r}", (".npz",))
+                               and not list((tmp / f"{what}_none_{r}").glob("*.png")) for r in range(args.runs))
+                     for what in ("train", "eval")}
+    med = {k: {m: statistics.median(v[m]) for m in MODES} for k, v in
            (("wall", walls), ("after", after), ("eval", evals))}
     print(f"{'python ... (fresh processes, median of ' + str(args.runs) + ')':<64}{'in the run s':>14}{'forked s':>10}"
-          f"{'forked/in':>11}")
+          f"{'forked/in':>11}{'no pictures s':>15}")
     for key, name in (("wall", "train.py, data set and fit cached: the process"),
                       ("after", "train.py: from the cached fit to the table"),
                       ("eval", "evaluate.py checkpoint=RUN: the process")):
-        print(f"{name:<64}{med[key][False]:>14.2f}{med[key][True]:>10.2f}{med[key][True] / med[key][False]:>11.2f}")
+        m = med[key]
+        print(f"{name:<64}{m['inline']:>14.2f}{m['fork']:>10.2f}{m['fork'] / m['inline']:>11.2f}{m['none']:>15.2f}")
     for key, vals in (("wall", walls), ("after", after), ("eval", evals)):
-        print(f"  runs, {key}: in the run " + ", ".join(f"{v:.2f}" for v in vals[False])
-              + "; forked " + ", ".join(f"{v:.2f}" for v in vals[True]))
-    print(f"same files (PNGs, .glb, rollout.npz, results.json but its timings): train.py {same_train}, "
-          f"evaluate.py {same_eval}")
+        print(f"  runs, {key}: in the run " + ", ".join(f"{v:.2f}" for v in vals["inline"])
+              + "; forked " + ", ".join(f"{v:.2f}" for v in vals["fork"])
+              + "; no pictures " + ", ".join(f"{v:.2f}" for v in vals["none"]))
+    print(f"same files (PNGs, .glb, rollout.npz, results.json but its timings): train.py {same['train']}, "
+          f"evaluate.py {same['eval']}")
+    print(f"no pictures: no PNG, the same rollout.npz and results.json but its timings: train.py {same_none['train']}, "
+          f"evaluate.py {same_none['eval']}")
     print()
     print(f"{'one thread, then two threads at once (median of ' + str(args.runs) + ')':<60}{'1 thread s':>12}"
           f"{'2 threads s':>13}{'work done by 2 / by 1':>23}")

@@ -133,10 +133,10 @@ def test_train_writes_run_directory(work, tric_run):
     import yaml
 
     out, ret = tric_run
-    for name in ("checkpoint.pt", "results.json", "log.json", "feature_scores.png"):
+    for name in ("checkpoint.pt", "results.json", "log.json"):
         assert (out / name).is_file(), name
     assert list(out.glob("events.out.tfevents.*")), "no TensorBoard event file"
-    assert not list(out.glob("grasps_*.png")) and not list(out.glob("grasps_*.glb"))  # eval.pictures=false
+    assert not list(out.glob("*.png")) and not list(out.glob("*.glb"))  # eval.pictures=false: none drawn
     res = _results(out)
     _check_results(res, "tric", ["e0", "e1"])
     assert ret == res["summary"]["grasp_error_mean"]
@@ -371,6 +371,11 @@ def test_fit_cache_reuses_an_identical_fit_only(work, tric_run, tmp_path):
     b = _results(tmp_path / "b")
     assert b["training"]["from_cache"] and b["training"]["history"] == a["training"]["history"]
     assert [r["grasp_error"] for r in b["scenes"]] == [r["grasp_error"] for r in a["scenes"]]
+    # eval.pictures=true draws the run's pictures; the feature numbers are the same as without them
+    assert not list((tmp_path / "a").glob("*.png"))
+    assert {p.name for p in (tmp_path / "b").glob("*.png")} == {
+        "feature_scores.png", "feature_pair_maps.png", "rollout_curves.png", "grasps_tric.png"}
+    assert b["features"] == a["features"] and a["features"]["active_95"] >= 1 and len(a["features"]["top"]) >= 1
     ca, cb = (torch.load(tmp_path / d / "checkpoint.pt", weights_only=True) for d in "ab")
     assert all(torch.equal(ca["state_dict"][k], cb["state_dict"][k]) for k in ca["state_dict"])
     log = json.loads((tmp_path / "b" / "log.json").read_text())["scalars"]

@@ -1,6 +1,7 @@
 """benchmarks/run_pictures.py runs, and a run whose pictures are drawn in forked child processes writes the files
 of one that draws them itself: every PNG, the .glb, rollout.npz and results.json (but its timings), for
-``python train.py`` and ``python evaluate.py``."""
+``python train.py`` and ``python evaluate.py``; one without pictures (eval.pictures=false) writes no PNG and the
+same rollout.npz and results.json."""
 
 from __future__ import annotations
 
@@ -20,6 +21,8 @@ def test_run_pictures_runs_and_forked_runs_write_the_same_files():
                          check=True).stdout
     assert "same files (PNGs, .glb, rollout.npz, results.json but its timings): train.py True, evaluate.py True" \
         in out, out
+    assert ("no pictures: no PNG, the same rollout.npz and results.json but its timings: train.py True, "
+            "evaluate.py True") in out, out
     rows = [line for line in out.splitlines() if line.startswith(("train.py", "evaluate.py", "400 ", "20 "))]
     assert len(rows) == 5, out
     for line in rows:

@@ -63,17 +63,17 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
         method = s.method.build(robot, s.method.parse(s.raw.get(s.method.group)))
     scenes = eval_scenes(s, default=s.scene, robot=robot)
     log.info("evaluating %s on %d scenes (%d control cycles)", method.name, len(scenes), s.control.steps)
-    logger = RunLogger(out, enabled=s.tensorboard)
+    logger = RunLogger(out, enabled=s.tensorboard, pictures=s.eval.pictures)
     try:
         def grasp_pictures(ro, sb, rows):  # drawn beside the rest of the scoring and the rollout file
-            logger.start_grasp_pictures(robot, ro, scenes, rows, method.name, pictures=s.eval.pictures)
+            logger.start_grasp_pictures(robot, ro, scenes, rows, method.name)
 
         results, ro, sb = evaluate_method(s, method, scenes, world, s.control, on_labels=grasp_pictures)
         write_json(results, out / "results.json")
         logger.log_config(s.config_yaml)
-        grasp_pictures(ro, sb, results["scenes"])  # unless started above (a planner, another success criterion)
+        grasp_pictures(ro, sb, results["scenes"])  # unless started above (the planners do not call on_labels)
         write_rollout(method, results, ro, sb, world, scenes, out, logger)
-        logger.log_evaluation(method, results, ro, sb, robot, scenes, pictures=s.eval.pictures, cfg=s.raw)
+        logger.log_evaluation(method, results, ro, sb, robot, scenes, cfg=s.raw)
     finally:
         logger.close()
     say(format_table(results))

@@ -63,10 +63,15 @@ class RunLogger:
         The run directory.
     enabled : bool
         Write TensorBoard event files (the JSON log and PNGs are written regardless).
+    pictures : bool
+        Draw the run's pictures (``eval.pictures``): the feature scores and landmark-pair maps, the final grasps and
+        their glTF scene, the rollout curves. Without them the scalars, histograms and ``results.json``'s numbers
+        are the same; a large sweep saves the drawing.
     """
 
-    def __init__(self, out_dir, enabled: bool = True):
+    def __init__(self, out_dir, enabled: bool = True, pictures: bool = True):
         self.out = Path(out_dir)
+        self.pictures = bool(pictures)
         self.scalars: dict[str, list] = {}
         self.writer = None
         self._restart_writers: dict[int, tuple] = {}  # r -> (writer, folder)
@@ -220,33 +225,35 @@ class RunLogger:
             for t in range(0, a.shape[1], stride):
                 self.scalar(f"rollout/{key}_mean", mean[t], t)
                 self.scalar(f"rollout/{key}_{'min' if key == 'clearance' else 'max'}", worst[t], t)
-        from tric.viz.plots import rollout_curves_figure
+        if self.pictures:
+            from tric.viz.plots import rollout_curves_figure
 
-        self.figure("pictures/rollout_curves", rollout_curves_figure(curves, names), "rollout_curves.png")
+            self.figure("pictures/rollout_curves", rollout_curves_figure(curves, names), "rollout_curves.png")
 
     # ----------------------------------------------------------------- pictures beside the run
     def start_cost_pictures(self, method, parts) -> None:
         """Start drawing a learned cost's feature pictures (Figs. 9-10; :func:`cost_pictures`) beside what the run does
         next (:class:`tric.runs.background.Background`); :meth:`log_run` writes them. Methods without feature
-        scores have none."""
+        scores have none, nor a logger without pictures."""
         cost = getattr(method, "cost", None)
-        if cost is not None and hasattr(cost, "scores") and "cost" not in self._pending:
+        if self.pictures and cost is not None and hasattr(cost, "scores") and "cost" not in self._pending:
             self._pending["cost"] = Background(functools.partial(cost_pictures, cost, parts["pre"]),
                                                "the feature pictures")
 
-    def start_grasp_pictures(self, robot, ro, scenes, rows, name: str, pictures: bool = True) -> None:
+    def start_grasp_pictures(self, robot, ro, scenes, rows, name: str) -> None:
         """Start drawing the final grasps' picture and glTF scene (:func:`grasp_pictures`) of an evaluation beside
         what the run does next; :meth:`log_run` or :meth:`log_evaluation` writes them. ``rows``: the results'
-        per-scene rows (their ``name``, ``grasp_error`` and ``success``); a second call does nothing."""
-        if not pictures or "grasps" in self._pending:
+        per-scene rows (their ``name``, ``grasp_error`` and ``success``); a second call does nothing, nor a call
+        on a logger without pictures."""
+        if not self.pictures or "grasps" in self._pending:
             return
         job = functools.partial(grasp_pictures, robot, ro.q[:, -1].clone(), list(scenes), [r["name"] for r in rows],
                                 [r["grasp_error"] for r in rows], [r["success"] for r in rows], name)
         self._pending["grasps"] = Background(job, "the grasp pictures")
 
-    def _grasps(self, robot, ro, scenes, results, pictures: bool, name: str):
+    def _grasps(self, robot, ro, scenes, results, name: str):
         """The grasp pictures, started here unless :meth:`start_grasp_pictures` was called, written."""
-        self.start_grasp_pictures(robot, ro, scenes, results["scenes"], name, pictures)
+        self.start_grasp_pictures(robot, ro, scenes, results["scenes"], name)
         if "grasps" in self._pending:
             pics, glb = self._pending.pop("grasps").result()
             self.add_pictures(pics)
@@ -254,7 +261,7 @@ class RunLogger:
 
             atomic_write(self.out / f"grasps_{name}.glb", lambda tmp: Path(tmp).write_bytes(glb))
 
-    def log_run(self, cfg, method, parts, results, ro, sb, robot, scenes, pictures: bool = True) -> None:
+    def log_run(self, cfg, method, parts, results, ro, sb, robot, scenes) -> None:
         """Everything after training: weights, feature figures, grasps, eval metrics, hparams (the pictures that
         :meth:`start_cost_pictures` and :meth:`start_grasp_pictures` started, or drawn now)."""
         metrics = self._eval_scalars(results)
@@ -263,11 +270,14 @@ class RunLogger:
             if self.writer is not None:
                 for pname, p in cost.named_parameters():
                     self.writer.add_histogram(f"weights/{pname}", p.detach().cpu(), 0)
-            self.start_cost_pictures(method, parts)
-            pics, features = self._pending.pop("cost").result()
-            self.add_pictures(pics)
+            if self.pictures:
+                self.start_cost_pictures(method, parts)
+                pics, features = self._pending.pop("cost").result()
+                self.add_pictures(pics)
+            else:
+                features = feature_numbers(cost.scores().detach().cpu(), parts["pre"].names)
             results.setdefault("features", {}).update(features)
-        self._grasps(robot, ro, scenes, results, pictures, parts["method"])
+        self._grasps(robot, ro, scenes, results, parts["method"])
         self.hparams(cfg, parts["method"], metrics)
 
     def hparams(self, cfg, method_name: str, metrics: dict) -> None:
@@ -281,9 +291,9 @@ class RunLogger:
         for summ in (exp, ssi, sei):
             fw.add_summary(summ)
 
-    def log_evaluation(self, method, results, ro, sb, robot, scenes, pictures: bool = True, cfg=None) -> None:
+    def log_evaluation(self, method, results, ro, sb, robot, scenes, cfg=None) -> None:
         metrics = self._eval_scalars(results)
-        self._grasps(robot, ro, scenes, results, pictures, method.name)
+        self._grasps(robot, ro, scenes, results, method.name)
         if cfg is not None:
             self.hparams(cfg, method.name, metrics)
 
@@ -330,8 +340,7 @@ def picture(tag: str, fig, png_name: str | None = None, step: int = 0) -> Pictur
 
 def cost_pictures(cost, pre) -> tuple[list, dict]:
     """A learned cost's feature scores (Fig. 9) and landmark-pair maps (Fig. 10) as :class:`Picture` s, and the
-    numbers ``results.json`` keeps of them (``active_95``, the ``top`` 20 features and their scores)."""
-    from tric.methods.tric.fit import active_features
+    numbers ``results.json`` keeps of them (:func:`feature_numbers`)."""
     from tric.viz.plots import feature_scores_figure, landmark_pair_maps_figure, landmarks_of
 
     scores = cost.scores().detach().cpu()
@@ -339,9 +348,18 @@ def cost_pictures(cost, pre) -> tuple[list, dict]:
     pics = [picture("pictures/feature_scores", feature_scores_figure(scores, names), "feature_scores.png"),
             picture("pictures/feature_pair_maps", landmark_pair_maps_figure(scores, names, landmarks_of(pre.raw_names)),
                     "feature_pair_maps.png")]
+    return pics, feature_numbers(scores, names)
+
+
+def feature_numbers(scores: torch.Tensor, names) -> dict:
+    """What ``results.json``'s ``features`` keeps of a learned cost's feature scores: ``active_95`` (how many
+    features hold 95 % of the score, :func:`tric.methods.tric.fit.active_features`) and the ``top`` 20 features
+    with their scores."""
+    from tric.methods.tric.fit import active_features
+
     order = scores.argsort(descending=True)[:20].tolist()
-    return pics, {"active_95": int(active_features(scores).to(torch.int64).sum()),
-                  "top": [[names[i], float(scores[i])] for i in order]}
+    return {"active_95": int(active_features(scores).to(torch.int64).sum()),
+            "top": [[names[i], float(scores[i])] for i in order]}
 
 
 def grasp_pictures(robot, q_final, scenes, titles, errors, success, name: str) -> tuple[list, bytes]:

@@ -41,7 +41,7 @@ def train(cfg, out_dir=None, progress=True) -> float:
     ds = ds_all.subset(used)
     if s.feature_joints:  # features.joints: q appended (tric.core.features.TaskFeatures)
         ds = ds.with_joints(robot.joint_names)
-    logger = RunLogger(out, enabled=s.tensorboard)
+    logger = RunLogger(out, enabled=s.tensorboard, pictures=s.eval.pictures)
     fit_lock = contextlib.ExitStack()
     try:
         logger.log_config(s.config_yaml)
@@ -68,16 +68,16 @@ def train(cfg, out_dir=None, progress=True) -> float:
         logger.start_cost_pictures(method, parts)  # drawn beside the evaluation (tric.runs.background)
         log.info("evaluating on %d scenes (%d control cycles)", len(scenes_eval), s.control.steps)
         def grasp_pictures(ro, sb, rows):  # drawn beside the rest of the scoring, the rollout file and the curves
-            logger.start_grasp_pictures(robot, ro, scenes_eval, rows, parts["method"], pictures=s.eval.pictures)
+            logger.start_grasp_pictures(robot, ro, scenes_eval, rows, parts["method"])
 
         results, ro, sb = evaluate_method(s, method, scenes_eval, world, s.control, on_labels=grasp_pictures)
-        grasp_pictures(ro, sb, results["scenes"])  # unless started above (a planner, another success criterion)
+        grasp_pictures(ro, sb, results["scenes"])  # unless started above (the planners do not call on_labels)
         write_rollout(method, results, ro, sb, world, scenes_eval, out, logger)
         results["training"] = {"seconds": t_train, "demonstrations": ds.N, "M": dcfg.M,
                                "features": parts["pre"].dim, "history": hist, "from_cache": hit is not None}
         results["seconds"] = time.perf_counter() - t0
         try:  # logging adds the feature analysis to the results; they are written even if it fails
-            logger.log_run(s.raw, method, parts, results, ro, sb, robot, scenes_eval, pictures=s.eval.pictures)
+            logger.log_run(s.raw, method, parts, results, ro, sb, robot, scenes_eval)
         finally:
             write_json(results, out / "results.json")
     finally:
