@@ -17,8 +17,9 @@ def evaluate_method(s, method, scenes, world, ctrl, on_labels=None):
     several descents when ``planner=starts`` (:mod:`tric.runs.multistart`).
 
     ``s``: :class:`tric.runs.settings.RunSettings`, or a raw config (its ``planner`` and ``eval`` groups).
-    ``on_labels(ro, sb, rows)``: called by the evaluator without a planner once the scenes' grasp errors and
-    successes are known (:func:`tric.runs.evaluation.score`); the planners do not call it.
+    ``on_labels(ro, sb, rows)``: called once the scenes' grasp errors and successes are known: by
+    :func:`tric.runs.evaluation.score` (no planner, and the descents, whose scores are final there), or with the
+    planner's results (which set ``success`` after the scores).
     """
     from tric.runs.settings import RunSettings
 
@@ -31,10 +32,13 @@ def evaluate_method(s, method, scenes, world, ctrl, on_labels=None):
     if pcfg.name == "starts":  # several descents, the lowest cost kept (tric.runs.multistart; beyond the paper)
         from tric.runs.multistart import evaluate_multistart
 
-        return evaluate_multistart(method, scenes, world, ctrl, pcfg, **ev.physics_kwargs())
+        return evaluate_multistart(method, scenes, world, ctrl, pcfg, **ev.physics_kwargs(), on_labels=on_labels)
     from tric.runs.planning import evaluate_planned
 
-    return evaluate_planned(method, scenes, world, ctrl, pcfg, **ev.physics_kwargs())
+    results, ro, sb = evaluate_planned(method, scenes, world, ctrl, pcfg, **ev.physics_kwargs())
+    if on_labels is not None:
+        on_labels(ro, sb, results["scenes"])
+    return results, ro, sb
 
 
 def evaluate(cfg, out_dir=None, progress=True) -> float:
@@ -65,13 +69,10 @@ def evaluate(cfg, out_dir=None, progress=True) -> float:
     log.info("evaluating %s on %d scenes (%d control cycles)", method.name, len(scenes), s.control.steps)
     logger = RunLogger(out, enabled=s.tensorboard, pictures=s.eval.pictures)
     try:
-        def grasp_pictures(ro, sb, rows):  # drawn beside the rest of the scoring and the rollout file
-            logger.start_grasp_pictures(robot, ro, scenes, rows, method.name)
-
-        results, ro, sb = evaluate_method(s, method, scenes, world, s.control, on_labels=grasp_pictures)
+        results, ro, sb = evaluate_method(s, method, scenes, world, s.control,
+                                          on_labels=logger.grasp_pictures_hook(robot, scenes, method.name))
         write_json(results, out / "results.json")
         logger.log_config(s.config_yaml)
-        grasp_pictures(ro, sb, results["scenes"])  # unless started above (the planners do not call on_labels)
         write_rollout(method, results, ro, sb, world, scenes, out, logger)
         logger.log_evaluation(method, results, ro, sb, robot, scenes, cfg=s.raw)
     finally:

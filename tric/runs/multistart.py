@@ -93,14 +93,16 @@ def run_multistart(method, scenes, world, ctrl: ControllerConfig, cfg, dtype=tor
 
 
 def evaluate_multistart(method, scenes, world, ctrl: ControllerConfig, cfg, physics=None,
-                        success_criterion: str = "geometric"):
+                        success_criterion: str = "geometric", on_labels=None):
     """:func:`tric.runs.evaluation.evaluate` through :func:`run_multistart`: the same scores, plus ``starts`` per
-    scene (the kept candidate, 0 being the descent from home, and every candidate's final cost)."""
+    scene (the kept candidate, 0 being the descent from home, and every candidate's final cost); ``on_labels(ro,
+    sb, rows)`` as there."""
     from tric.runs.evaluation import score, summarize
 
     t0 = time.perf_counter()
     ro, sb, info = run_multistart(method, scenes, world, ctrl, cfg)
-    rows = score(ro, sb, world, physics, success_criterion)
+    rows = score(ro, sb, world, physics, success_criterion,
+                 None if on_labels is None else (lambda labels: on_labels(ro, sb, labels)))
     kept, costs = info["kept"].tolist(), info["costs"].T.tolist()
     for r, k, c in zip(rows, kept, costs):
         r["starts"] = {"kept": int(k), "costs": [float(v) for v in c]}

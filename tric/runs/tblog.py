@@ -251,6 +251,12 @@ class RunLogger:
                                 [r["grasp_error"] for r in rows], [r["success"] for r in rows], name)
         self._pending["grasps"] = Background(job, "the grasp pictures")
 
+    def grasp_pictures_hook(self, robot, scenes, name: str):
+        """An evaluator's ``on_labels(ro, sb, rows)`` (:func:`tric.runs.evaluate_job.evaluate_method`) that starts
+        the grasp pictures (:meth:`start_grasp_pictures`) as soon as the labels are known, beside the rest of the
+        scoring, the rollout file and the curves."""
+        return lambda ro, sb, rows: self.start_grasp_pictures(robot, ro, scenes, rows, name)
+
     def _grasps(self, robot, ro, scenes, results, name: str):
         """The grasp pictures, started here unless :meth:`start_grasp_pictures` was called, written."""
         self.start_grasp_pictures(robot, ro, scenes, results["scenes"], name)

@@ -67,11 +67,8 @@ def train(cfg, out_dir=None, progress=True) -> float:
                         parts["pre"], robot, s.config_yaml)
         logger.start_cost_pictures(method, parts)  # drawn beside the evaluation (tric.runs.background)
         log.info("evaluating on %d scenes (%d control cycles)", len(scenes_eval), s.control.steps)
-        def grasp_pictures(ro, sb, rows):  # drawn beside the rest of the scoring, the rollout file and the curves
-            logger.start_grasp_pictures(robot, ro, scenes_eval, rows, parts["method"])
-
-        results, ro, sb = evaluate_method(s, method, scenes_eval, world, s.control, on_labels=grasp_pictures)
-        grasp_pictures(ro, sb, results["scenes"])  # unless started above (the planners do not call on_labels)
+        results, ro, sb = evaluate_method(s, method, scenes_eval, world, s.control,
+                                          on_labels=logger.grasp_pictures_hook(robot, scenes_eval, parts["method"]))
         write_rollout(method, results, ro, sb, world, scenes_eval, out, logger)
         results["training"] = {"seconds": t_train, "demonstrations": ds.N, "M": dcfg.M,
                                "features": parts["pre"].dim, "history": hist, "from_cache": hit is not None}
