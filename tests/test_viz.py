@@ -236,8 +236,8 @@ def test_figure_to_image_shape(robot, sphere_scene):
 
 
 def test_figure_to_image_png_is_what_savefig_writes(robot, sphere_scene, tmp_path):
-    """One drawing serves the run's PNG and its TensorBoard image (tric.runs.tblog.RunLogger.figure):
-    the PNG has savefig's bytes at the figure's dpi, and the returned image is the PNG's pixels."""
+    """One drawing serves a PNG and a TensorBoard image array (``add_image``; a run's pictures use figure_png, the
+    same encoding): the PNG has savefig's bytes at the figure's dpi, and the returned image is the PNG's pixels."""
     import matplotlib.image as mimage
 
     def fig():

@@ -39,6 +39,7 @@ import math
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -559,8 +560,6 @@ def _new_figure(width: float, height: float):
 
 def _save(fig, path, dpi) -> None:
     if path is not None:
-        from pathlib import Path
-
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=dpi)
 
@@ -734,14 +733,19 @@ def figure_png(fig) -> tuple[bytes, int, int]:
     file beside the event file and, as they are, in TensorBoard (:meth:`tric.runs.tblog.RunLogger.add_pictures`):
     one drawing and one encoding per picture.
     """
+    rgba = _draw(fig)
+    return _png(rgba, fig.dpi), int(rgba.shape[0]), int(rgba.shape[1])
+
+
+def _png(rgba: np.ndarray, dpi) -> bytes:
+    """Drawn pixels as PNG bytes: what savefig's ``print_png`` writes for the drawn canvas at ``dpi``."""
     import io
 
     import matplotlib.image as mimage
 
-    rgba = _draw(fig)
     buf = io.BytesIO()
-    mimage.imsave(buf, rgba, format="png", dpi=fig.dpi)  # what savefig's print_png does with the drawn canvas
-    return buf.getvalue(), int(rgba.shape[0]), int(rgba.shape[1])
+    mimage.imsave(buf, rgba, format="png", dpi=dpi)
+    return buf.getvalue()
 
 
 def figure_to_image(fig, png=None) -> np.ndarray:
@@ -762,9 +766,7 @@ def figure_to_image(fig, png=None) -> np.ndarray:
     """
     rgba = _draw(fig)
     if png is not None:
-        import matplotlib.image as mimage
-
-        mimage.imsave(png, rgba, format="png", dpi=fig.dpi)  # what savefig's print_png does with the drawn canvas
+        Path(png).write_bytes(_png(rgba, fig.dpi))
     return rgba[..., :3].copy()
 
 
@@ -828,8 +830,6 @@ def grasp_scene(robot, qs, scenes, spacing: float = 1.5, ncols: int | None = Non
 
 def save_glb(scene, path) -> None:
     """Write a :class:`trimesh.Scene` as binary glTF, atomically (:func:`tric.core.fileio.atomic_write`)."""
-    from pathlib import Path
-
     from tric.core.fileio import atomic_write
 
     data = glb_bytes(scene)
