@@ -126,8 +126,8 @@ def _default_steps():
 
     from hydra import compose, initialize_config_dir
 
-    from tric.core.features import FeaturePreprocessor
     from tric.core.paths import conf_dir
+    from tric.runs.fitting import fit_preprocessor
     from tric.runs.settings import as_settings
     from tric.runs.setup import setup
     from tric.runs.training_data import data_spec, dataset
@@ -137,19 +137,17 @@ def _default_steps():
         robot, world = setup(s)
         ds_all, used, dcfg = dataset(s, robot, world, False, data_spec(s, robot))
     ds = ds_all.subset(used)
-    pre = FeaturePreprocessor.fit(ds.raw_training_features(dcfg.M), ds.feature_names, float(s.model.prune_threshold),
-                                  range_floor=float(s.model.range_floor))
-    return ds.steps(pre, dcfg.M, dtype=torch.float64), s
+    return ds.steps(fit_preprocessor(ds, dcfg.M, s.model), dcfg.M, dtype=torch.float64), s
 
 
 def _fit_table(args) -> None:
     """The default data set's loss evaluation (Eq. (11) and its gradient) and one whole fit, whole and by blocks."""
     from tric.methods.tric.fit import train_cost
     from tric.methods.tric.loss import tric_loss
+    from tric.methods.tric.method import loss_weights
 
     steps, s = _default_steps()
-    L = s.loss
-    kw = dict(alpha_n=float(L.alpha_n), alpha_g=float(L.alpha_g), alpha_w=float(L.alpha_w), reduction=str(L.reduction))
+    kw = loss_weights(s.loss)
     cost = Cost(steps.D, int(s.model.K), seed=args.seed)
     params = list(cost.parameters())
 

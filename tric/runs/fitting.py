@@ -46,6 +46,13 @@ def _import_optimiser_machinery() -> None:
         threading.Thread(target=__import__, args=("torch._dynamo",), name="import-torch._dynamo", daemon=True).start()
 
 
+def fit_preprocessor(ds, M: int, model) -> FeaturePreprocessor:
+    """The feature scaling and pruning every restart shares: :meth:`FeaturePreprocessor.fit` on the data set's
+    training features (``M`` noisy samples per step) with ``model.prune_threshold`` and ``model.range_floor``."""
+    return FeaturePreprocessor.fit(ds.raw_training_features(M), ds.feature_names, float(model.prune_threshold),
+                                   range_floor=float(model.range_floor))
+
+
 def fit_method(s, robot, world, ds, dcfg=None, progress=False, logger=None):
     """Fit preprocessing and the method on the data set, over ``train.restarts`` initialisations.
 
@@ -78,8 +85,7 @@ def fit_method(s, robot, world, ds, dcfg=None, progress=False, logger=None):
     dcfg = dcfg if dcfg is not None else s.data
     spec, m, ctrl, restarts = s.method, s.model, s.control, s.train.restarts
     _import_optimiser_machinery()
-    pre = FeaturePreprocessor.fit(ds.raw_training_features(dcfg.M), ds.feature_names, float(m.prune_threshold),
-                                  range_floor=float(m.range_floor))
+    pre = fit_preprocessor(ds, dcfg.M, m)
     best, table = None, []
     iters = spec.iterations(m, s.train) if spec.iterations is not None else None
     log.info("training %s: %d restart(s), %d features after preprocessing", spec.name, restarts, pre.dim)

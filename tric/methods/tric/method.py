@@ -42,6 +42,13 @@ def _controller(robot, cost, pre, s):
                           contact_margin=s.get("contact_margin"))
 
 
+def loss_weights(loss) -> dict:
+    """The ``loss`` group as :func:`tric.methods.tric.fit.train_cost`'s keywords: Eq. (16)'s weights ``alpha_n``,
+    ``alpha_g``, ``alpha_w`` and the ``reduction``."""
+    return dict(alpha_n=float(loss.alpha_n), alpha_g=float(loss.alpha_g), alpha_w=float(loss.alpha_w),
+                reduction=str(loss.reduction))
+
+
 def fit(ctx: FitContext) -> Fit:
     """One training (one seed) of the cost on ``ctx.ds``; the offending rounds roll out through ``ctx.rollout``."""
     from tric.core.features import TaskFeatures
@@ -56,9 +63,7 @@ def fit(ctx: FitContext) -> Fit:
     if s.contact_margin is not None:  # only when set: a default checkpoint stays as it was
         hp_ctrl["contact_margin"] = float(s.contact_margin)
     steps = ctx.ds.steps(ctx.pre, ctx.M, dtype=torch.float64)
-    L = ctx.loss
-    kw = dict(alpha_n=float(L.alpha_n), alpha_g=float(L.alpha_g), alpha_w=float(L.alpha_w),
-              iterations=int(ctx.train.iterations), seed=ctx.seed, reduction=str(L.reduction))
+    kw = dict(loss_weights(ctx.loss), iterations=int(ctx.train.iterations), seed=ctx.seed)
     rounds = int(ctx.train.offending_rounds)
     threads = ctx.train.threads  # the L-BFGS products only; the offending rollouts keep the run's threads
     with intra_op_threads(threads):
