@@ -6,7 +6,9 @@ Reads every ``results.json`` under ``OUT`` (``bash benchmarks/reproduce.sh OUT``
 ``OUT/<sweep>/<job>/`` and the teacher's ``OUT/teacher_<set>/``) and prints the number of jobs, the
 sum of their own seconds (``seconds``: the job after start-up), and the sum of ``training.seconds``
 (L-BFGS and the restarts' selection rollouts) over the fits not served by the cache
-(``training.from_cache``). With ``--against``, it also counts the jobs whose ``summary`` (timings
+(``training.from_cache``), and, over the training jobs, the sum of the spans from each ``train.log``'s
+"evaluating on" line to its last line (the evaluation, the run's files and pictures, the table: the part after the
+fit, which ``seconds`` does not wholly hold, as it ends before the pictures are written). With ``--against``, it also counts the jobs whose ``summary`` (timings
 left out, at any depth) equals that of the same folder under ``OTHER_OUT``, and lists the others.
 ``--sweeps`` keeps the folders whose names start with one of the prefixes (e.g. ``obstacle_starts``:
 that experiment's three sweeps).
@@ -15,6 +17,7 @@ that experiment's three sweeps).
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 from pathlib import Path
 
@@ -26,6 +29,17 @@ def _untimed(x):
     if isinstance(x, dict):
         return {k: _untimed(v) for k, v in x.items() if not any(t in k for t in _TIMING)}
     return x
+
+
+def _stamp(line: str) -> datetime.datetime:
+    return datetime.datetime.strptime(line[1:24], "%Y-%m-%d %H:%M:%S,%f")
+
+
+def _after_fit(log: Path):
+    """Seconds from a job's "evaluating on" log line to its last log line, or None (no such line)."""
+    lines = [ln for ln in log.read_text().splitlines() if ln.startswith("[20")]
+    start = next((ln for ln in lines if "evaluating on" in ln), None)
+    return None if start is None else (_stamp(lines[-1]) - _stamp(start)).total_seconds()
 
 
 def _summary(path: Path) -> dict:
@@ -42,18 +56,23 @@ def main():
     files = sorted(args.out.glob("*/*/results.json")) + sorted(args.out.glob("teacher_*/results.json"))
     if args.sweeps:
         files = [f for f in files if f.relative_to(args.out).parts[0].startswith(tuple(args.sweeps))]
-    jobs = fits = 0
-    job_s = fit_s = 0.0
+    jobs = fits = spans = 0
+    job_s = fit_s = span_s = 0.0
     for f in files:
         r = json.loads(f.read_text())
         jobs += 1
         job_s += float(r.get("seconds") or 0.0)
+        span = _after_fit(f.parent / "train.log") if (f.parent / "train.log").is_file() else None
+        if span is not None:
+            spans += 1
+            span_s += span
         t = r.get("training") or {}
         if t and not t.get("from_cache") and t.get("seconds") is not None:
             fits += 1
             fit_s += float(t["seconds"])
     print(f"{jobs} jobs under {args.out}: their own seconds sum to {job_s:.0f} s; "
           f"{fits} fits not from the cache take {fit_s:.0f} s of it")
+    print(f"{spans} training jobs: from \"evaluating on\" to the end of their logs {span_s:.1f} s")
     if args.against is not None:
         same, other = 0, []
         for f in files:
