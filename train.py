@@ -6,11 +6,15 @@
     python train.py -m experiment=fig5_samples
 """
 
-import hydra
-from omegaconf import DictConfig
+from tric.core.collector import pause
 
-from tric.runs.guard import main_guard, run_app
-from tric.runs.jobs import train
+pause()  # no garbage collection through the start-up's imports: frozen after them (tric.core.collector)
+
+import hydra  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from tric.runs.guard import main_guard, run_app  # noqa: E402
+from tric.runs.jobs import train  # noqa: E402
 
 
 @hydra.main(config_path="conf", config_name="config", version_base="1.3")

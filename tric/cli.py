@@ -7,39 +7,50 @@
 The Hydra mains read the configs from :func:`tric.core.paths.conf_dir` (``tric/conf`` of a wheel,
 ``conf/`` of a checkout), so they work from any folder; run and sweep directories are made
 below the current folder, as with the scripts. They run through :func:`tric.runs.guard.run_app`, as the
-scripts do: Hydra's refusals in one line with exit code 2, and the fast exit.
+scripts do: Hydra's refusals in one line with exit code 2, and the fast exit; and, as the scripts do, with the
+garbage collector paused through the imports (:mod:`tric.core.collector`).
 """
 
 from __future__ import annotations
 
-import hydra
-from omegaconf import DictConfig
-
-from tric.core.paths import conf_dir
-from tric.runs.guard import run_app
-from tric.runs.jobs import evaluate, main_guard, train
-
-_CONF = str(conf_dir())
+from tric.core.collector import pause
 
 
-@hydra.main(config_path=_CONF, config_name="config", version_base="1.3")
-def _train(cfg: DictConfig) -> float:
-    return main_guard(train, cfg)
+def _apps():
+    """The two Hydra apps (imported here, after :func:`tric.core.collector.pause`, as ``train.py`` does)."""
+    import hydra
+    from omegaconf import DictConfig
 
+    from tric.core.paths import conf_dir
+    from tric.runs.jobs import evaluate, main_guard, train
 
-@hydra.main(config_path=_CONF, config_name="evaluate", version_base="1.3")
-def _evaluate(cfg: DictConfig) -> float:
-    return main_guard(evaluate, cfg)
+    conf = str(conf_dir())
+
+    @hydra.main(config_path=conf, config_name="config", version_base="1.3")
+    def _train(cfg: DictConfig) -> float:
+        return main_guard(train, cfg)
+
+    @hydra.main(config_path=conf, config_name="evaluate", version_base="1.3")
+    def _evaluate(cfg: DictConfig) -> float:
+        return main_guard(evaluate, cfg)
+
+    return _train, _evaluate
 
 
 def train_main() -> None:
     """``tric-train``: train a method, evaluate it, print the table (see ``train.py``)."""
-    run_app(_train)
+    from tric.runs.guard import run_app
+
+    pause()  # no garbage collection through the start-up's imports (tric.core.collector)
+    run_app(_apps()[0])
 
 
 def evaluate_main() -> None:
     """``tric-evaluate``: score the teacher or a checkpoint (see ``evaluate.py``)."""
-    run_app(_evaluate)
+    from tric.runs.guard import run_app
+
+    pause()
+    run_app(_apps()[1])
 
 
 def report_main(argv=None) -> None:

@@ -27,6 +27,8 @@ import sys
 import traceback
 from typing import Callable
 
+from tric.core.collector import in_child
+
 ENV = "TRIC_FORK"
 
 
@@ -149,6 +151,7 @@ def _child(fn, fd: int) -> None:
     (no interpreter teardown, no ``atexit`` handler, no flush of the parent's buffered files)."""
     code = 0
     try:
+        in_child()  # the inherited objects out of the child's garbage collections (tric.core.collector)
         signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C ends the child; the parent reports it
         torch = sys.modules.get("torch")
         if torch is not None:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import torch
 
+from tric.core.collector import freeze
 from tric.core.robot import Robot
 from tric.core.world import World
 
@@ -44,7 +45,9 @@ def setup(s, description=None):
         threads, desc = int(plain(s).get("threads", 1)), robot_settings(s.robot if hasattr(s, "robot") else s["robot"])
     torch.set_num_threads(threads)
     robot = Robot.load(description=desc if description is None else description)
-    return robot, World(robot)
+    world = World(robot)
+    freeze()  # the start-up's objects out of later garbage collections, in a process started by train.py / evaluate.py
+    return robot, world
 
 
 def checkpoint_robot(s):

@@ -1,0 +1,110 @@
+"""tric.core.collector: the collector paused through an entry point's imports, the start-up's objects frozen after the
+job's setup (a sweep's later job freeing the earlier one's cycles first), a forked child freezing what it inherited;
+nothing at all in a process whose entry point did not pause, or with TRIC_GC=0."""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# run in a fresh interpreter: pause() and freeze() change the whole process's collector
+PROBE = r"""
+import gc, json, sys, weakref
+from tric.core import collector
+
+class Node:
+    pass
+
+def cycle():
+    a, b = Node(), Node()
+    a.other, b.other = b, a
+    return weakref.ref(a)
+
+out = {"paused": collector.pause(), "enabled_after_pause": gc.isenabled()}
+kept = cycle()  # garbage before the first freeze: frozen with the start-up (never collected)
+out["froze"] = collector.freeze()
+out["enabled_after_freeze"] = gc.isenabled()
+out["frozen"] = gc.get_freeze_count()
+gc.collect()
+out["first_cycle_kept"] = kept() is not None
+later = cycle()  # a sweep's earlier job's cycle: the next freeze collects it first
+out["froze_again"] = collector.freeze()
+out["later_cycle_freed"] = later() is None
+print(json.dumps(out))
+"""
+
+
+def _probe(env_extra=None, pre=""):
+    env = {k: v for k, v in os.environ.items() if k != "TRIC_GC"}
+    env.update(env_extra or {})
+    out = subprocess.run([sys.executable, "-c", pre + PROBE], capture_output=True, text=True, env=env, cwd=ROOT,
+                         check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_pause_then_freeze():
+    r = _probe()
+    assert r["paused"] and not r["enabled_after_pause"]
+    assert r["froze"] and r["enabled_after_freeze"] and r["frozen"] > 0
+    assert r["first_cycle_kept"]  # frozen: later collections skip it
+    assert r["froze_again"] and r["later_cycle_freed"]  # collected before the second freeze, not frozen
+
+
+def test_off_with_the_environment_switch():
+    r = _probe({"TRIC_GC": "0"})
+    assert not r["paused"] and r["enabled_after_pause"]
+    assert not r["froze"] and not r["froze_again"] and r["frozen"] == 0
+    assert not r["first_cycle_kept"]  # collected as usual
+
+
+def test_a_collector_turned_off_already_stays_off():
+    """A process that turned the collector off itself: pause() does nothing and freeze() neither freezes nor turns
+    it on."""
+    r = _probe(pre="import gc; gc.disable()\n")
+    assert not r["paused"] and not r["froze"] and not r["enabled_after_freeze"] and r["frozen"] == 0
+
+
+def test_nothing_without_pause():
+    """A library user's process (and this test process): freeze() leaves the collector alone."""
+    import gc
+
+    from tric.core import collector
+
+    before = gc.get_freeze_count()
+    assert not collector.freeze()
+    assert gc.get_freeze_count() == before and gc.isenabled()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Background forks on Linux only")
+def test_forked_child_freezes_what_it_inherited(monkeypatch):
+    import gc
+
+    from tric.runs.background import Background
+
+    monkeypatch.delenv("TRIC_FORK", raising=False)
+    monkeypatch.delenv("TRIC_GC", raising=False)
+    job = Background(gc.get_freeze_count, "a freeze count")
+    assert job.forked
+    assert job.result() > gc.get_freeze_count()
+    monkeypatch.setenv("TRIC_GC", "0")
+    assert Background(gc.get_freeze_count, "a freeze count").result() == gc.get_freeze_count()
+
+
+@pytest.mark.parametrize("script", ["train.py", "evaluate.py"])
+def test_entry_points_pause_before_their_imports(script):
+    """The scripts' first statement after the docstring is the import of pause, their second its call: every
+    other import (hydra, torch through tric.runs) comes after it."""
+    body = ast.parse((ROOT / script).read_text()).body
+    assert isinstance(body[0], ast.Expr)  # the docstring
+    first, second = body[1], body[2]
+    assert isinstance(first, ast.ImportFrom) and first.module == "tric.core.collector"
+    assert [a.name for a in first.names] == ["pause"]
+    assert isinstance(second, ast.Expr) and isinstance(second.value, ast.Call) and second.value.func.id == "pause"
