@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import os
 import statistics
 import subprocess
@@ -30,6 +29,8 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+
+from timing import same_run_files  # benchmarks/timing.py, beside this script
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,21 +58,6 @@ def _after_fit(run: Path) -> float:
     start = next(ln for ln in lines if "trained model from the fit cache" in ln)
     table = next(ln for ln in lines if "grasp error  success" in ln)
     return (_stamp(table) - _stamp(start)).total_seconds()
-
-
-def _results(run: Path) -> dict:
-    r = json.loads((run / "results.json").read_text())
-    r.pop("seconds", None)
-    if "training" in r:
-        r["training"].pop("seconds", None)
-    return r
-
-
-def _same_files(a: Path, b: Path, suffixes=(".png", ".glb", ".npz")) -> bool:
-    names = sorted(p.name for p in a.iterdir() if p.suffix in suffixes)
-    if names != sorted(p.name for p in b.iterdir() if p.suffix in suffixes) or not names:
-        return False
-    return all((a / n).read_bytes() == (b / n).read_bytes() for n in names) and _results(a) == _results(b)
 
 
 def _threads_table(runs: int) -> list:
@@ -125,9 +111,9 @@ def main(argv=None) -> None:
                 walls[mode].append(_run("train.py", common, run, mode))
                 after[mode].append(_after_fit(run))
                 evals[mode].append(_run("evaluate.py", [f"checkpoint={tmp / 'build'}"], tmp / f"eval_{mode}_{r}", mode))
-        same = {what: all(_same_files(tmp / f"{what}_fork_{r}", tmp / f"{what}_inline_{r}") for r in range(args.runs))
+        same = {what: all(same_run_files(tmp / f"{what}_fork_{r}", tmp / f"{what}_inline_{r}") for r in range(args.runs))
                 for what in ("train", "eval")}
-        same_none = {what: all(_same_files(tmp / f"{what}_none_{r}", tmp / f"{what}_inline_{r}", (".npz",))
+        same_none = {what: all(same_run_files(tmp / f"{what}_none_{r}", tmp / f"{what}_inline_{r}", (".npz",))
                                and not list((tmp / f"{what}_none_{r}").glob("*.png")) for r in range(args.runs))
                      for what in ("train", "eval")}
     med = {k: {m: statistics.median(v[m]) for m in MODES} for k, v in

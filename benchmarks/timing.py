@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import statistics
 import time
+from pathlib import Path
 
 
 def alternating_medians(fns: dict, runs: int, reps: int = 1, warm_up: bool = False) -> dict:
@@ -20,3 +22,23 @@ def alternating_medians(fns: dict, runs: int, reps: int = 1, warm_up: bool = Fal
                 fn()
             out[k].append((time.perf_counter() - t) / reps)
     return {k: statistics.median(v) for k, v in out.items()}
+
+
+def untimed(x):
+    """``x`` (a run's ``results.json``, parsed) without its ``seconds`` keys at any depth (the run's and the fit's
+    timings, the L-BFGS history's ``seconds``)."""
+    if isinstance(x, dict):
+        return {k: untimed(v) for k, v in x.items() if k != "seconds"}
+    if isinstance(x, list):
+        return [untimed(v) for v in x]
+    return x
+
+
+def same_run_files(a: Path, b: Path, suffixes=(".png", ".glb", ".npz")) -> bool:
+    """Whether run folders ``a`` and ``b`` hold the same files of ``suffixes`` (at least one), byte for byte, and the
+    same ``results.json`` but for its timings (:func:`untimed`)."""
+    names = sorted(p.name for p in a.iterdir() if p.suffix in suffixes)
+    if names != sorted(p.name for p in b.iterdir() if p.suffix in suffixes) or not names:
+        return False
+    results = [untimed(json.loads((d / "results.json").read_text())) for d in (a, b)]
+    return all((a / n).read_bytes() == (b / n).read_bytes() for n in names) and results[0] == results[1]

@@ -1,0 +1,107 @@
+"""A run with the garbage collector as before (``TRIC_GC=0``) and with the start-up's objects frozen out of it (the
+default since session 30, :mod:`tric.core.collector`), in fresh processes, alternating:
+
+* ``python train.py`` on the default job from an empty cache (each run its own): the data set, the 4 restarts,
+  the evaluation, the pictures and the table;
+* ``python evaluate.py checkpoint=RUN`` on the first run's checkpoint.
+
+``--train-overrides`` makes the job smaller (the test's).
+
+Per run: the wall time of the process, and, in the run's own process (not its forked picture children), the
+seconds the collector took, its full collections and the objects frozen at the end (``gc.callbacks``, installed by a two-line bootstrap that then
+runs the script with ``runpy``, so the script's own first line still comes first). Then it checks that both ways
+wrote the same files: every PNG, the ``.glb`` and ``rollout.npz`` byte for byte, and ``results.json`` but for its
+timings. Usage::
+
+    python benchmarks/run_gc.py [--runs 3] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from timing import same_run_files  # benchmarks/timing.py, beside this script
+
+ROOT = Path(__file__).resolve().parents[1]
+
+MODES = ("off", "frozen")  # TRIC_GC=0 (the collector as before), the default
+
+# the collector's seconds, its collections (all, full) in this process and the objects frozen, written at exit (the
+# scripts' fast exit runs atexit)
+BOOT = r"""
+import atexit, gc, json, os, runpy, sys, time
+_t, _s = {"s": 0.0, "full": 0, "all": 0}, {}
+def _cb(phase, info):
+    if phase == "start":
+        _s["t"] = time.perf_counter()
+    else:
+        _t["s"] += time.perf_counter() - _s["t"]; _t["all"] += 1; _t["full"] += info["generation"] == 2
+gc.callbacks.append(_cb)
+_pid = os.getpid()
+atexit.register(lambda: os.getpid() == _pid and open(os.environ["TRIC_GC_PROBE"], "w").write(
+    json.dumps({**_t, "frozen": gc.get_freeze_count()})))
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def _run(script: str, overrides: list, out: Path, mode: str) -> dict:
+    probe = out.with_suffix(".gc.json")
+    env = dict(os.environ, TRIC_GC="0" if mode == "off" else "1", TRIC_GC_PROBE=str(probe))
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-c", BOOT, str(ROOT / script), *overrides, f"hydra.run.dir={out}"], cwd=ROOT,
+                   env=env, check=True, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    return {"wall": wall, **json.loads(probe.read_text())}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--json", default=None, help="write the figures there")
+    ap.add_argument("--train-overrides", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="more overrides for train.py (a smaller job; default: none, the default job)")
+    args = ap.parse_args(argv)
+    rows = {what: {m: [] for m in MODES} for what in ("train", "eval")}
+    with tempfile.TemporaryDirectory(prefix="tric-run-gc-") as tmp:
+        tmp = Path(tmp)
+        for r in range(args.runs):
+            for mode in MODES:
+                run = tmp / f"train_{mode}_{r}"
+                rows["train"][mode].append(_run("train.py", [f"data.cache_dir={tmp / f'cache_{mode}_{r}'}",
+                                                             *args.train_overrides], run, mode))
+        for r in range(args.runs):
+            for mode in MODES:
+                rows["eval"][mode].append(_run("evaluate.py", [f"checkpoint={tmp / 'train_off_0'}"],
+                                               tmp / f"eval_{mode}_{r}", mode))
+        same = {what: all(same_run_files(tmp / f"{what}_frozen_{r}", tmp / f"{what}_off_{r}") for r in range(args.runs))
+                for what in ("train", "eval")}
+    med = {what: {m: {k: statistics.median(x[k] for x in v[m]) for k in ("wall", "s", "full")} for m in MODES}
+           for what, v in rows.items()}
+    print(f"{'fresh processes, median of ' + str(args.runs):<52}{'TRIC_GC=0 s':>12}{'frozen s':>10}{'ratio':>7}"
+          f"{'GC s (full): TRIC_GC=0':>25}{'frozen':>15}")
+    for what, name in (("train", "python train.py from an empty cache"), ("eval", "python evaluate.py checkpoint=RUN")):
+        o, f = med[what]["off"], med[what]["frozen"]
+        print(f"{name:<52}{o['wall']:>12.2f}{f['wall']:>10.2f}{f['wall'] / o['wall']:>7.2f}"
+              f"{o['s']:>17.3f} ({o['full']:.0f}){f['s']:>9.3f} ({f['full']:.0f})")
+        for mode in MODES:
+            print(f"  {mode}: wall " + ", ".join(f"{x['wall']:.2f}" for x in rows[what][mode])
+                  + "; GC s " + ", ".join(f"{x['s']:.3f}" for x in rows[what][mode]))
+    print("objects frozen at the end of each process: " + "; ".join(
+        f"{what} {mode} " + ", ".join(str(x["frozen"]) for x in rows[what][mode]) for what in rows for mode in MODES))
+    print(f"same files (PNGs, .glb, rollout.npz, results.json but its timings): train.py {same['train']}, "
+          f"evaluate.py {same['eval']}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"runs": rows, "medians": med, "same_files": same}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
