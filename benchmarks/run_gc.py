@@ -3,7 +3,12 @@ default since session 30, :mod:`tric.core.collector`), in fresh processes, alter
 
 * ``python train.py`` on the default job from an empty cache (each run its own): the data set, the 4 restarts,
   the evaluation, the pictures and the table;
-* ``python evaluate.py checkpoint=RUN`` on the first run's checkpoint.
+* ``python evaluate.py checkpoint=RUN`` on the first run's checkpoint;
+* in this process, with a run's modules loaded, the first run's grasp pictures (``tric.runs.tblog.grasp_pictures``:
+  the figure, its PNG and the glTF scene) drawn in a forked child (``tric.runs.background.Background``), the
+  child's collector as before and with what it inherited frozen (``TRIC_GC`` read by the child): the wall time
+  of the handle, the child's own seconds for the pictures and its collector's seconds and full collections, and
+  whether the pictures are the same bytes.
 
 ``--train-overrides`` makes the job smaller (the test's).
 
@@ -63,6 +68,61 @@ def _run(script: str, overrides: list, out: Path, mode: str) -> dict:
     return {"wall": wall, **json.loads(probe.read_text())}
 
 
+def _child_table(run: Path, runs: int) -> dict:
+    """The grasp pictures of ``run`` drawn in forked children, alternating ``TRIC_GC=0`` and the default."""
+    import gc
+
+    import numpy as np
+    import torch
+    import torch._dynamo  # noqa: F401 - what the first L-BFGS optimiser of a training run imports
+
+    import tric.runs.jobs  # noqa: F401 - a run's modules (torch, Hydra, the jobs), so the child inherits a run's heap
+    import tric.viz.render  # noqa: F401 - matplotlib, as the run has it
+    from tric.core.robot import Robot
+    from tric.core.scenes import load_scene_set
+    from tric.runs.background import Background
+    from tric.runs.tblog import grasp_pictures
+
+    robot, scenes = Robot.load(), load_scene_set("validation")
+    q = torch.from_numpy(np.load(run / "rollout.npz")["q"][:, -1])
+    names = [sc.name for sc in scenes]
+
+    def job():
+        started, acc = {}, {"s": 0.0, "full": 0}
+
+        def cb(phase, info):
+            if phase == "start":
+                started["t"] = time.perf_counter()
+            else:
+                acc["s"] += time.perf_counter() - started["t"]
+                acc["full"] += info["generation"] == 2
+
+        gc.callbacks.append(cb)
+        t = time.perf_counter()
+        pics, glb = grasp_pictures(robot, q, scenes, names, [0.05] * len(names), [True] * len(names), "tric")
+        return {"child": time.perf_counter() - t, "s": acc["s"], "full": acc["full"],
+                "bytes": [p.png for p in pics] + [glb]}
+
+    rows, before = {m: [] for m in MODES}, os.environ.get("TRIC_GC")
+    try:
+        for _ in range(runs):
+            for mode in MODES:
+                os.environ["TRIC_GC"] = "0" if mode == "off" else "1"
+                t = time.perf_counter()
+                r = Background(job, "the grasp pictures").result()
+                rows[mode].append({"wall": time.perf_counter() - t, **r})
+    finally:
+        if before is None:
+            os.environ.pop("TRIC_GC", None)
+        else:
+            os.environ["TRIC_GC"] = before
+    same = all(x["bytes"] == rows["off"][0]["bytes"] for m in MODES for x in rows[m])
+    for m in MODES:
+        for x in rows[m]:
+            del x["bytes"]
+    return {"rows": rows, "same": same, "objects": len(gc.get_objects())}
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
@@ -84,6 +144,7 @@ def main(argv=None) -> None:
                                                tmp / f"eval_{mode}_{r}", mode))
         same = {what: all(same_run_files(tmp / f"{what}_frozen_{r}", tmp / f"{what}_off_{r}") for r in range(args.runs))
                 for what in ("train", "eval")}
+        child = _child_table(tmp / "train_off_0", args.runs)
     med = {what: {m: {k: statistics.median(x[k] for x in v[m]) for k in ("wall", "s", "full")} for m in MODES}
            for what, v in rows.items()}
     print(f"{'fresh processes, median of ' + str(args.runs):<52}{'TRIC_GC=0 s':>12}{'frozen s':>10}{'ratio':>7}"
@@ -99,8 +160,17 @@ def main(argv=None) -> None:
         f"{what} {mode} " + ", ".join(str(x["frozen"]) for x in rows[what][mode]) for what in rows for mode in MODES))
     print(f"same files (PNGs, .glb, rollout.npz, results.json but its timings): train.py {same['train']}, "
           f"evaluate.py {same['eval']}")
+    print()
+    print(f"{'the grasp pictures in a forked child, median of ' + str(args.runs):<52}{'TRIC_GC=0 s':>12}{'frozen s':>10}"
+          f"{'ratio':>7}  (this process tracks {child['objects']:,} objects)")
+    for key, name in (("wall", "the handle: fork to result"), ("child", "the child's pictures"),
+                      ("s", "the child's collector"), ("full", "the child's full collections")):
+        o, f = (statistics.median(x[key] for x in child["rows"][m]) for m in MODES)
+        print(f"  {name:<50}{o:>12.3f}{f:>10.3f}{(f / o if o else float('nan')):>7.2f}")
+    print(f"the same pictures (PNG and .glb bytes) in every child: {child['same']}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"runs": rows, "medians": med, "same_files": same}, indent=1))
+        Path(args.json).write_text(json.dumps({"runs": rows, "medians": med, "same_files": same, "child": child},
+                                              indent=1))
 
 
 if __name__ == "__main__":

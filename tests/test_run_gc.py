@@ -1,7 +1,8 @@
 """benchmarks/run_gc.py runs: a job with the start-up's objects frozen out of the garbage collector writes the files
 of one with the collector as before (TRIC_GC=0), every PNG, the .glb, rollout.npz and results.json (but its
 timings), for ``python train.py`` and ``python evaluate.py``; and only the frozen runs' processes froze objects (so
-the entry point's pause and the job's setup took effect in the real scripts)."""
+the entry point's pause and the job's setup took effect in the real scripts); grasp pictures drawn in forked
+children are the same bytes with and without the child's freeze."""
 
 from __future__ import annotations
 
@@ -26,3 +27,4 @@ def test_run_gc_frozen_runs_write_the_same_files():
                              .splitlines()[0]))
     assert frozen["train off"] == "0" and frozen["eval off"] == "0", out
     assert int(frozen["train frozen"]) > 100_000 and int(frozen["eval frozen"]) > 100_000, out
+    assert "the same pictures (PNG and .glb bytes) in every child: True" in out, out
