@@ -3,22 +3,21 @@ default since session 30, :mod:`tric.core.collector`), in fresh processes, alter
 
 * ``python train.py`` on the default job from an empty cache (each run its own): the data set, the 4 restarts,
   the evaluation, the pictures and the table;
-* ``python evaluate.py checkpoint=RUN`` on the first run's checkpoint;
-* in this process, with a run's modules loaded, the first run's grasp pictures (``tric.runs.tblog.grasp_pictures``:
-  the figure, its PNG and the glTF scene) drawn in a forked child (``tric.runs.background.Background``), the
-  child's collector as before and with what it inherited frozen (``TRIC_GC`` read by the child): the wall time
-  of the handle, the child's own seconds for the pictures and its collector's seconds and full collections, and
-  whether the pictures are the same bytes.
-
-``--train-overrides`` makes the job smaller (the test's).
+* ``python evaluate.py checkpoint=RUN`` on the first run's checkpoint.
 
 Per run: the wall time of the process, and, in the run's own process (not its forked picture children), the
-seconds the collector took, its full collections and the objects frozen at the end (``gc.callbacks``, installed by a two-line bootstrap that then
-runs the script with ``runpy``, so the script's own first line still comes first). Then it checks that both ways
-wrote the same files: every PNG, the ``.glb`` and ``rollout.npz`` byte for byte, and ``results.json`` but for its
-timings. Usage::
+seconds the collector took, its full collections, the objects frozen at the end and the peak resident memory
+(``gc.callbacks`` and ``getrusage``, installed by a bootstrap that then runs the script with ``runpy``, so the
+script's own first line still comes first). Then it checks that both ways wrote the same files: every PNG, the
+``.glb`` and ``rollout.npz`` byte for byte, and ``results.json`` but for its timings.
 
-    python benchmarks/run_gc.py [--runs 3] [--json OUT]
+Last, in this process with a run's modules loaded, the first run's grasp pictures (``tric.runs.tblog.grasp_pictures``:
+the figure, its PNG and the glTF scene) drawn in forked children (``tric.runs.background.Background``), alternating
+the child's collector as before and with what it inherited frozen (``TRIC_GC``, read by the child): the handle's
+wall time, the child's own seconds for the pictures, its collector's seconds and full collections, and whether the
+pictures are the same bytes. Usage::
+
+    python benchmarks/run_gc.py [--runs 3] [--json OUT] [--train-overrides KEY=VALUE ...]   # a smaller job: the test's
 """
 
 from __future__ import annotations
@@ -39,10 +38,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 MODES = ("off", "frozen")  # TRIC_GC=0 (the collector as before), the default
 
-# the collector's seconds, its collections (all, full) in this process and the objects frozen, written at exit (the
-# scripts' fast exit runs atexit)
+# the collector's seconds, its collections (all, full) in this process, the objects frozen and the peak resident
+# memory (MB), written at exit (the scripts' fast exit runs atexit)
 BOOT = r"""
-import atexit, gc, json, os, runpy, sys, time
+import atexit, gc, json, os, resource, runpy, sys, time
 _t, _s = {"s": 0.0, "full": 0, "all": 0}, {}
 def _cb(phase, info):
     if phase == "start":
@@ -52,7 +51,8 @@ def _cb(phase, info):
 gc.callbacks.append(_cb)
 _pid = os.getpid()
 atexit.register(lambda: os.getpid() == _pid and open(os.environ["TRIC_GC_PROBE"], "w").write(
-    json.dumps({**_t, "frozen": gc.get_freeze_count()})))
+    json.dumps({**_t, "frozen": gc.get_freeze_count(),
+                "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})))
 sys.argv = sys.argv[1:]
 runpy.run_path(sys.argv[0], run_name="__main__")
 """
@@ -145,14 +145,15 @@ def main(argv=None) -> None:
         same = {what: all(same_run_files(tmp / f"{what}_frozen_{r}", tmp / f"{what}_off_{r}") for r in range(args.runs))
                 for what in ("train", "eval")}
         child = _child_table(tmp / "train_off_0", args.runs)
-    med = {what: {m: {k: statistics.median(x[k] for x in v[m]) for k in ("wall", "s", "full")} for m in MODES}
+    med = {what: {m: {k: statistics.median(x[k] for x in v[m]) for k in ("wall", "s", "full", "rss")} for m in MODES}
            for what, v in rows.items()}
     print(f"{'fresh processes, median of ' + str(args.runs):<52}{'TRIC_GC=0 s':>12}{'frozen s':>10}{'ratio':>7}"
-          f"{'GC s (full): TRIC_GC=0':>25}{'frozen':>15}")
+          f"{'GC s (full): TRIC_GC=0':>25}{'frozen':>15}{'peak MB: off':>13}{'frozen':>8}")
     for what, name in (("train", "python train.py from an empty cache"), ("eval", "python evaluate.py checkpoint=RUN")):
         o, f = med[what]["off"], med[what]["frozen"]
         print(f"{name:<52}{o['wall']:>12.2f}{f['wall']:>10.2f}{f['wall'] / o['wall']:>7.2f}"
-              f"{o['s']:>17.3f} ({o['full']:.0f}){f['s']:>9.3f} ({f['full']:.0f})")
+              f"{o['s']:>17.3f} ({o['full']:.0f}){f['s']:>9.3f} ({f['full']:.0f})"
+              f"{o['rss']:>12.0f}{f['rss']:>9.0f}")
         for mode in MODES:
             print(f"  {mode}: wall " + ", ".join(f"{x['wall']:.2f}" for x in rows[what][mode])
                   + "; GC s " + ", ".join(f"{x['s']:.3f}" for x in rows[what][mode]))
