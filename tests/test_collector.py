@@ -1,6 +1,6 @@
 """tric.core.collector: the collector paused through an entry point's imports, the start-up's objects frozen after the
-job's setup (a sweep's later job freeing the earlier one's cycles first), a forked child freezing what it inherited;
-nothing at all in a process whose entry point did not pause, or with TRIC_GC=0."""
+job's setup, once per process (a sweep's later job collecting its own cycles as usual), a forked child freezing what
+it inherited; nothing at all in a process whose entry point did not pause, or with TRIC_GC=0."""
 
 from __future__ import annotations
 
@@ -35,8 +35,10 @@ out["enabled_after_freeze"] = gc.isenabled()
 out["frozen"] = gc.get_freeze_count()
 gc.collect()
 out["first_cycle_kept"] = kept() is not None
-later = cycle()  # a sweep's earlier job's cycle: the next freeze collects it first
+later = cycle()  # a cycle made after the freeze (a sweep's later job's config): collected as usual
 out["froze_again"] = collector.freeze()
+out["frozen_after_second"] = gc.get_freeze_count()
+gc.collect()
 out["later_cycle_freed"] = later() is None
 print(json.dumps(out))
 """
@@ -55,7 +57,8 @@ def test_pause_then_freeze():
     assert r["paused"] and not r["enabled_after_pause"]
     assert r["froze"] and r["enabled_after_freeze"] and r["frozen"] > 0
     assert r["first_cycle_kept"]  # frozen: later collections skip it
-    assert r["froze_again"] and r["later_cycle_freed"]  # collected before the second freeze, not frozen
+    assert not r["froze_again"] and r["frozen_after_second"] == r["frozen"]  # once per process
+    assert r["later_cycle_freed"]  # what a later job makes is collected as usual
 
 
 def test_off_with_the_environment_switch():

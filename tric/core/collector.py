@@ -12,10 +12,12 @@ None of those objects is garbage: they live as long as the process.
   collector off;
 * :func:`freeze` (after a job's robot and world are loaded, :func:`tric.runs.setup.setup`) moves every object
   alive then into the permanent generation, which later collections skip (:func:`gc.freeze`), and turns the
-  collector back on. In a process that froze before (the jobs of a ``-m`` sweep run one after another in one
-  process) it first collects, so the cycles left by the job before are freed, not kept. It does nothing in a
-  process whose entry point did not :func:`pause` (a library user's, the tests'): there it would keep for the
-  life of the process objects that might later become garbage;
+  collector back on. Objects freed by their reference counts are freed as before; only reference cycles among
+  the frozen objects are never collected. So it freezes once per process: in a ``-m`` sweep whose jobs run one
+  after another in one process, the first job's setup freezes the modules and that job's own cycles (its composed
+  config: about 5,000 objects, 0.8 MB), and a later job's freeze would keep each job's config for the life of the
+  process, so later jobs do not freeze. It does nothing in a process whose entry point did not :func:`pause` (a
+  library user's, the tests');
 * :func:`in_child` (a forked child's first step) freezes what the child inherited, so its collections neither
   walk nor write the parent's objects (the use :func:`gc.freeze` documents).
 
@@ -31,7 +33,7 @@ import os
 
 ENV = "TRIC_GC"
 
-_paused = False  # pause() turned the collector off in this process (and freeze() acts)
+_paused = False  # pause() turned the collector off in this process and freeze() has not run since
 
 
 def enabled() -> bool:
@@ -51,12 +53,12 @@ def pause() -> bool:
 
 
 def freeze() -> bool:
-    """The objects alive now left out of later collections, and the collector on again, in a process whose entry
-    point called :func:`pause` (else nothing). Returns whether it froze."""
+    """The objects alive now left out of later collections, and the collector on again, the first time it is called
+    in a process whose entry point called :func:`pause` (else nothing). Returns whether it froze."""
+    global _paused
     if not _paused or not enabled():
         return False
-    if gc.get_freeze_count():  # a sweep's later job: the earlier job's cycles freed first, not frozen
-        gc.collect()
+    _paused = False  # once per process: a sweep's later jobs keep collecting their own cycles
     gc.freeze()
     gc.enable()
     return True
