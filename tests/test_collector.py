@@ -1,6 +1,7 @@
-"""tric.core.collector: the collector paused through an entry point's imports, the start-up's objects frozen after the
-job's setup, once per process (a sweep's later job collecting its own cycles as usual), a forked child freezing what
-it inherited; nothing at all in a process whose entry point did not pause, or with TRIC_GC=0."""
+"""tric.core.collector: the collector paused through an entry point's imports, the objects alive frozen after the
+scripts' imports and after the first job's setup, not after a later job's (a sweep's later job collecting its own
+cycles as usual), a forked child freezing what it inherited; nothing at all in a process whose entry point did not
+pause, or with TRIC_GC=0."""
 
 from __future__ import annotations
 
@@ -29,15 +30,20 @@ def cycle():
     return weakref.ref(a)
 
 out = {"paused": collector.pause(), "enabled_after_pause": gc.isenabled()}
-kept = cycle()  # garbage before the first freeze: frozen with the start-up (never collected)
-out["froze"] = collector.freeze()
+kept = cycle()  # garbage before the first freeze (the imports'): frozen, never collected
+out["froze"] = collector.freeze()  # after the imports
 out["enabled_after_freeze"] = gc.isenabled()
 out["frozen"] = gc.get_freeze_count()
 gc.collect()
 out["first_cycle_kept"] = kept() is not None
-later = cycle()  # a cycle made after the freeze (a sweep's later job's config): collected as usual
+job = cycle()  # the first job's config: frozen with its setup
+out["froze_setup"] = collector.freeze()
+out["frozen_setup"] = gc.get_freeze_count()
+gc.collect()
+out["job_cycle_kept"] = job() is not None
+later = cycle()  # a later job's config: collected as usual
 out["froze_again"] = collector.freeze()
-out["frozen_after_second"] = gc.get_freeze_count()
+out["frozen_after_third"] = gc.get_freeze_count()
 gc.collect()
 out["later_cycle_freed"] = later() is None
 print(json.dumps(out))
@@ -57,14 +63,15 @@ def test_pause_then_freeze():
     assert r["paused"] and not r["enabled_after_pause"]
     assert r["froze"] and r["enabled_after_freeze"] and r["frozen"] > 0
     assert r["first_cycle_kept"]  # frozen: later collections skip it
-    assert not r["froze_again"] and r["frozen_after_second"] == r["frozen"]  # once per process
+    assert r["froze_setup"] and r["frozen_setup"] > r["frozen"] and r["job_cycle_kept"]
+    assert not r["froze_again"] and r["frozen_after_third"] == r["frozen_setup"]  # twice per process
     assert r["later_cycle_freed"]  # what a later job makes is collected as usual
 
 
 def test_off_with_the_environment_switch():
     r = _probe({"TRIC_GC": "0"})
     assert not r["paused"] and r["enabled_after_pause"]
-    assert not r["froze"] and not r["froze_again"] and r["frozen"] == 0
+    assert not r["froze"] and not r["froze_setup"] and not r["froze_again"] and r["frozen"] == 0
     assert not r["first_cycle_kept"]  # collected as usual
 
 
@@ -111,3 +118,13 @@ def test_entry_points_pause_before_their_imports(script):
     assert isinstance(first, ast.ImportFrom) and first.module == "tric.core.collector"
     assert [a.name for a in first.names] == ["pause"]
     assert isinstance(second, ast.Expr) and isinstance(second.value, ast.Call) and second.value.func.id == "pause"
+
+
+def test_the_collector_is_back_on_when_the_app_starts():
+    """run_app freezes the scripts' imports and turns the collector on before Hydra runs anything: a sweep that
+    launches its jobs in worker processes never calls setup in its own process, which must collect as usual."""
+    code = ("from tric.core.collector import pause; pause(); import gc; from tric.runs.guard import _run_app; "
+            "_run_app(lambda: print(gc.isenabled(), gc.get_freeze_count() > 0))")
+    env = {k: v for k, v in os.environ.items() if k != "TRIC_GC"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, check=True)
+    assert out.stdout.split() == ["True", "True"], out

@@ -2,22 +2,25 @@
 
 Once torch, Hydra, pytorch-kinematics, matplotlib, MuJoCo and the robot are loaded, a run's process holds about
 half a million objects that the collector tracks (modules, functions, classes, dicts), and every full collection
-walks all of them. A default ``python train.py`` made 7-8 full collections of 0.02-0.24 s each, most of them
-while its imports grew the heap, about 1 s of its wall time with the interpreter lock held (so the restarts'
-threads waited too); a forked picture child (:mod:`tric.runs.background`) that made one walked, and so copied on
-write, the whole inherited heap: 0.3-0.4 s of its 0.6-0.7 s grasp figure (BENCHMARKS.md, session 30).
+walks all of them. A default ``python train.py`` made 7 full collections of 0.02-0.24 s each, most of them while
+its imports grew the heap: 1.2-1.6 s of collector time, the interpreter lock held (so the restarts' threads waited
+too). A forked picture child (:mod:`tric.runs.background`) that made one walked, and so wrote to and copied, the
+whole inherited heap: 0.25-0.33 s of its 1.1-1.3 s of grasp pictures (BENCHMARKS.md, session 30).
 None of those objects is garbage: they live as long as the process.
 
 * :func:`pause` (the entry points' first line, before their imports: ``train.py``, ``evaluate.py``) turns the
   collector off;
-* :func:`freeze` (after a job's robot and world are loaded, :func:`tric.runs.setup.setup`) moves every object
-  alive then into the permanent generation, which later collections skip (:func:`gc.freeze`), and turns the
-  collector back on. Objects freed by their reference counts are freed as before; only reference cycles among
-  the frozen objects are never collected. So it freezes once per process: in a ``-m`` sweep whose jobs run one
-  after another in one process, the first job's setup freezes the modules and that job's own cycles (its composed
-  config: about 5,000 objects, 0.8 MB), and a later job's freeze would keep each job's config for the life of the
-  process, so later jobs do not freeze. It does nothing in a process whose entry point did not :func:`pause` (a
-  library user's, the tests');
+* :func:`freeze` moves every object alive then into the permanent generation, which later collections skip
+  (:func:`gc.freeze`), and turns the collector back on. Objects freed by their reference counts are freed as
+  before; only reference cycles among the frozen objects are never collected. So it acts twice at most after a
+  :func:`pause`: after the entry point's imports (:func:`tric.runs.guard.run_app`, before Hydra composes
+  anything), and after the first job's robot and world are loaded (:func:`tric.runs.setup.setup`: the libraries
+  the robot loads, pytorch-kinematics, yourdfpy, trimesh, matplotlib and MuJoCo, and that job's own cycles, its
+  composed config: about 5,000 objects, 0.8 MB). In a ``-m`` sweep whose jobs run one after another in one
+  process a later job's freeze would keep each job's config for the life of the process, so later jobs do not
+  freeze; a sweep whose jobs run in worker processes has the collector back on in its launching process from the
+  first freeze. It does nothing in a process whose entry point did not :func:`pause` (a library user's, the
+  tests');
 * :func:`in_child` (a forked child's first step) freezes what the child inherited, so its collections neither
   walk nor write the parent's objects (the use :func:`gc.freeze` documents).
 
@@ -33,7 +36,7 @@ import os
 
 ENV = "TRIC_GC"
 
-_paused = False  # pause() turned the collector off in this process and freeze() has not run since
+_left = 0  # the freezes still to make in this process: 2 after pause(), one fewer after each freeze()
 
 
 def enabled() -> bool:
@@ -44,21 +47,21 @@ def enabled() -> bool:
 def pause() -> bool:
     """Turn the collector off until :func:`freeze` (an entry point, before its imports). Returns whether it did:
     not with ``TRIC_GC=0``, nor when the collector was off already (then :func:`freeze` leaves it off)."""
-    global _paused
+    global _left
     if not enabled() or not gc.isenabled():
         return False
     gc.disable()
-    _paused = True
+    _left = 2
     return True
 
 
 def freeze() -> bool:
-    """The objects alive now left out of later collections, and the collector on again, the first time it is called
-    in a process whose entry point called :func:`pause` (else nothing). Returns whether it froze."""
-    global _paused
-    if not _paused or not enabled():
+    """The objects alive now left out of later collections, and the collector on again, the first two times it is
+    called in a process whose entry point called :func:`pause` (else nothing). Returns whether it froze."""
+    global _left
+    if _left <= 0 or not enabled():
         return False
-    _paused = False  # once per process: a sweep's later jobs keep collecting their own cycles
+    _left -= 1  # after the imports, after the first job's setup; a sweep's later jobs keep collecting their cycles
     gc.freeze()
     gc.enable()
     return True

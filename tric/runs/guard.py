@@ -204,6 +204,9 @@ def run_app(main) -> None:
 
 
 def _run_app(main) -> None:
+    from tric.core.collector import freeze
+
+    freeze()  # the scripts' imports out of later garbage collections, the collector on again (tric.core.collector)
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")  # Hydra raises instead of printing its own report
     try:
         main()

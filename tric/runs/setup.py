@@ -46,7 +46,7 @@ def setup(s, description=None):
     torch.set_num_threads(threads)
     robot = Robot.load(description=desc if description is None else description)
     world = World(robot)
-    freeze()  # the start-up's objects out of later garbage collections, in a process started by train.py / evaluate.py
+    freeze()  # the robot's libraries out of later garbage collections: the first job of a train.py / evaluate.py process
     return robot, world
 
 
