@@ -1,5 +1,5 @@
 """tric.core.collector: the collector paused through an entry point's imports, the objects alive frozen after the
-scripts' imports and after the first job's setup, not after a later job's (a sweep's later job collecting its own
+scripts' imports, after the first job's setup and after the first job, not for a later job (a sweep's later job collecting its own
 cycles as usual), a forked child freezing what it inherited; nothing at all in a process whose entry point did not
 pause, or with TRIC_GC=0."""
 
@@ -41,9 +41,14 @@ out["froze_setup"] = collector.freeze()
 out["frozen_setup"] = gc.get_freeze_count()
 gc.collect()
 out["job_cycle_kept"] = job() is not None
+imported = cycle()  # what the first job imports on the way (its optimiser's modules): frozen after it
+out["froze_job"] = collector.freeze()  # after the first job
+out["frozen_job"] = gc.get_freeze_count()
+gc.collect()
+out["imported_kept"] = imported() is not None
 later = cycle()  # a later job's config: collected as usual
 out["froze_again"] = collector.freeze()
-out["frozen_after_third"] = gc.get_freeze_count()
+out["frozen_after_fourth"] = gc.get_freeze_count()
 gc.collect()
 out["later_cycle_freed"] = later() is None
 print(json.dumps(out))
@@ -64,7 +69,8 @@ def test_pause_then_freeze():
     assert r["froze"] and r["enabled_after_freeze"] and r["frozen"] > 0
     assert r["first_cycle_kept"]  # frozen: later collections skip it
     assert r["froze_setup"] and r["frozen_setup"] > r["frozen"] and r["job_cycle_kept"]
-    assert not r["froze_again"] and r["frozen_after_third"] == r["frozen_setup"]  # twice per process
+    assert r["froze_job"] and r["frozen_job"] > r["frozen_setup"] and r["imported_kept"]
+    assert not r["froze_again"] and r["frozen_after_fourth"] == r["frozen_job"]  # three times per process
     assert r["later_cycle_freed"]  # what a later job makes is collected as usual
 
 

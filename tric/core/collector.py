@@ -12,12 +12,14 @@ None of those objects is garbage: they live as long as the process.
   collector off;
 * :func:`freeze` moves every object alive then into the permanent generation, which later collections skip
   (:func:`gc.freeze`), and turns the collector back on. Objects freed by their reference counts are freed as
-  before; only reference cycles among the frozen objects are never collected. So it acts twice at most after a
-  :func:`pause`: after the entry point's imports (:func:`tric.runs.guard.run_app`, before Hydra composes
-  anything), and after the first job's robot and world are loaded (:func:`tric.runs.setup.setup`: the libraries
-  the robot loads, pytorch-kinematics, yourdfpy, trimesh, matplotlib and MuJoCo, and that job's own cycles, its
-  composed config: about 5,000 objects, 0.8 MB). In a ``-m`` sweep whose jobs run one after another in one
-  process a later job's freeze would keep each job's config for the life of the process, so later jobs do not
+  before; only reference cycles among the frozen objects are never collected. So it acts three times at most after
+  a :func:`pause`: after the entry point's imports (:func:`tric.runs.guard.run_app`, before Hydra composes
+  anything), after the first job's robot and world are loaded (:func:`tric.runs.setup.setup`: the libraries the
+  robot loads, pytorch-kinematics, yourdfpy, trimesh, matplotlib and MuJoCo) and after the first job
+  (:func:`tric.runs.guard.main_guard`: what it imported on the way, ``torch._dynamo`` for the optimiser, the
+  pictures' and TensorBoard's modules, about 125,000 objects). The last two also keep the first job's own cycles,
+  its composed config (about 5,000 objects, 0.8 MB). In a ``-m`` sweep whose jobs run one after another in one
+  process, a later job's freeze would keep each job's config for the life of the process, so later jobs do not
   freeze; a sweep whose jobs run in worker processes has the collector back on in its launching process from the
   first freeze. It does nothing in a process whose entry point did not :func:`pause` (a library user's, the
   tests');
@@ -36,7 +38,7 @@ import os
 
 ENV = "TRIC_GC"
 
-_left = 0  # the freezes still to make in this process: 2 after pause(), one fewer after each freeze()
+_left = 0  # the freezes still to make in this process: 3 after pause(), one fewer after each freeze()
 
 
 def enabled() -> bool:
@@ -51,17 +53,17 @@ def pause() -> bool:
     if not enabled() or not gc.isenabled():
         return False
     gc.disable()
-    _left = 2
+    _left = 3
     return True
 
 
 def freeze() -> bool:
-    """The objects alive now left out of later collections, and the collector on again, the first two times it is
+    """The objects alive now left out of later collections, and the collector on again, the first three times it is
     called in a process whose entry point called :func:`pause` (else nothing). Returns whether it froze."""
     global _left
     if _left <= 0 or not enabled():
         return False
-    _left -= 1  # after the imports, after the first job's setup; a sweep's later jobs keep collecting their cycles
+    _left -= 1  # the imports, the first job's setup, the first job; a sweep's later jobs keep collecting their cycles
     gc.freeze()
     gc.enable()
     return True

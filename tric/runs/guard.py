@@ -161,6 +161,7 @@ def main_guard(fn, cfg, app: str | None = None, out_dir=None):
     interrupted; the run directory then holds ``FAILED``.
     """
     from tric.core.allocator import tune
+    from tric.core.collector import freeze
     from tric.runs.schema import validate
 
     tune()  # freed large buffers kept for reuse: the same results with fewer page faults (tric.core.allocator)
@@ -169,7 +170,9 @@ def main_guard(fn, cfg, app: str | None = None, out_dir=None):
     try:
         validate(cfg, app)
         clean_for(cfg, out)
-        return fn(cfg)
+        value = fn(cfg)
+        freeze()  # the first job's imports out of a sweep's later collections (tric.core.collector)
+        return value
     except KeyboardInterrupt:
         mark_failed(out, "interrupted")
         print("error: interrupted", file=sys.stderr)
