@@ -4,10 +4,12 @@
 function is ``main_guard(fn, cfg)``:
 
 * :func:`run_app` turns Hydra's own refusals (an override that does not parse, a key that is
-  not in the config, an unknown config choice) into ``error: <one line>`` and exit code 2;
+  not in the config, an unknown config choice) into ``error: <one line>`` and exit code 2 (and first freezes
+  the scripts' imports out of later garbage collections, :mod:`tric.core.collector`);
 * :func:`main_guard` validates the composed config (:func:`tric.runs.schema.validate`) before any
   work, removes the temporary files of killed writes (:func:`tric.core.fileio.clean_stale_temps`),
-  tunes the allocator (:func:`tric.core.allocator.tune`), runs the job and turns every error into
+  tunes the allocator (:func:`tric.core.allocator.tune`), runs the job (and, after a process's first job, freezes
+  what it imported, :func:`tric.core.collector.freeze`) and turns every error into
   ``error: <one line>`` on stderr and exit code 2 (bad input: the project's errors name the file
   or key and the problem) or 1 (anything else: a bug, reported as ``internal error``). A failed
   run writes ``FAILED`` (the message) into its run directory; nothing written earlier is touched.
