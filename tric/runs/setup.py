@@ -5,7 +5,9 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import pytorch_kinematics  # noqa: F401 - the robot's libraries (Robot.load imports them) loaded with the scripts'
 import torch
+import yourdfpy  # noqa: F401 - imports, while the collector is paused, and frozen with them (tric.core.collector)
 
 from tric.core.collector import freeze
 from tric.core.robot import Robot
@@ -46,7 +48,7 @@ def setup(s, description=None):
     torch.set_num_threads(threads)
     robot = Robot.load(description=desc if description is None else description)
     world = World(robot)
-    freeze()  # the robot's libraries out of later garbage collections: the first job of a train.py / evaluate.py process
+    freeze()  # what loading the robot made, out of later garbage collections (tric.core.collector)
     return robot, world
 
 
