@@ -1,7 +1,7 @@
 """tric.core.collector: the collector paused through an entry point's imports, the objects alive frozen after the
-scripts' imports, after the first job's setup and after the first job, not for a later job (a sweep's later job collecting its own
-cycles as usual), a forked child freezing what it inherited; nothing at all in a process whose entry point did not
-pause, or with TRIC_GC=0."""
+scripts' imports, after the first job's setup and after the first job, not for a later job (a sweep's later job
+collecting its own cycles as usual), a forked child freezing what it inherited; nothing at all in a process whose
+entry point did not pause, or with TRIC_GC=0."""
 
 from __future__ import annotations
 

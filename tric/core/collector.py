@@ -1,15 +1,15 @@
-"""Python's cyclic garbage collector kept off the objects a run loads at start-up: the same results, less time collecting.
+"""Python's garbage collector kept off the objects a run loads at start-up: the same results, less time collecting.
 
 Once torch, Hydra, pytorch-kinematics, matplotlib, MuJoCo and the robot are loaded, a run's process holds about
-half a million objects that the collector tracks (modules, functions, classes, dicts), and every full collection
+400,000-600,000 objects that the collector tracks (modules, functions, classes, dicts), and every full collection
 walks all of them. A default ``python train.py`` made 7 full collections of 0.02-0.24 s each, most of them while
-its imports grew the heap: 1.2-1.6 s of collector time, the interpreter lock held (so the restarts' threads waited
+its imports grew the heap: 1.2-1.8 s of collector time, the interpreter lock held (so the restarts' threads waited
 too). A forked picture child (:mod:`tric.runs.background`) that made one walked, and so wrote to and copied, the
-whole inherited heap: 0.25-0.33 s of its 1.1-1.3 s of grasp pictures (BENCHMARKS.md, session 30).
+whole inherited heap: 0.35-0.38 s of its 1.3-1.4 s of grasp pictures (BENCHMARKS.md, session 30).
 None of those objects is garbage: they live as long as the process.
 
 * :func:`pause` (the entry points' first line, before their imports: ``train.py``, ``evaluate.py``) turns the
-  collector off;
+  collector off (:mod:`tric.runs.setup` imports the robot's libraries with theirs);
 * :func:`freeze` moves every object alive then into the permanent generation, which later collections skip
   (:func:`gc.freeze`), and turns the collector back on. Objects freed by their reference counts are freed as
   before; only reference cycles among the frozen objects are never collected. So it acts three times at most after
