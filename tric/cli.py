@@ -37,20 +37,22 @@ def _apps():
     return _train, _evaluate
 
 
-def train_main() -> None:
-    """``tric-train``: train a method, evaluate it, print the table (see ``train.py``)."""
+def _run(app: int) -> None:
+    """Run Hydra app ``app`` of :func:`_apps` as the scripts run theirs: the collector paused through the imports."""
+    pause()  # no garbage collection through the start-up's imports (tric.core.collector)
     from tric.runs.guard import run_app
 
-    pause()  # no garbage collection through the start-up's imports (tric.core.collector)
-    run_app(_apps()[0])
+    run_app(_apps()[app])
+
+
+def train_main() -> None:
+    """``tric-train``: train a method, evaluate it, print the table (see ``train.py``)."""
+    _run(0)
 
 
 def evaluate_main() -> None:
     """``tric-evaluate``: score the teacher or a checkpoint (see ``evaluate.py``)."""
-    from tric.runs.guard import run_app
-
-    pause()
-    run_app(_apps()[1])
+    _run(1)
 
 
 def report_main(argv=None) -> None:

@@ -61,7 +61,7 @@ def freeze() -> bool:
     """The objects alive now left out of later collections, and the collector on again, the first three times it is
     called in a process whose entry point called :func:`pause` (else nothing). Returns whether it froze."""
     global _left
-    if _left <= 0 or not enabled():
+    if _left <= 0:  # no pause (or TRIC_GC=0 at it), or the three freezes made
         return False
     _left -= 1  # the imports, the first job's setup, the first job; a sweep's later jobs keep collecting their cycles
     gc.freeze()
