@@ -32,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from timing import same_run_files  # benchmarks/timing.py, beside this script
+from timing import collector_clock, same_run_files  # benchmarks/timing.py, beside this script
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,15 +41,10 @@ MODES = ("off", "frozen")  # TRIC_GC=0 (the collector as before), the default
 # the collector's seconds, its collections (all, full) in this process, the objects frozen and the peak resident
 # memory (MB), written at exit (the scripts' fast exit runs atexit)
 BOOT = r"""
-import atexit, gc, json, os, resource, runpy, sys, time
-_t, _s = {"s": 0.0, "full": 0, "all": 0}, {}
-def _cb(phase, info):
-    if phase == "start":
-        _s["t"] = time.perf_counter()
-    else:
-        _t["s"] += time.perf_counter() - _s["t"]; _t["all"] += 1; _t["full"] += info["generation"] == 2
-gc.callbacks.append(_cb)
-_pid = os.getpid()
+import atexit, gc, json, os, resource, runpy, sys
+sys.path.insert(0, os.environ["TRIC_GC_BENCH"])
+from timing import collector_clock  # benchmarks/timing.py: stdlib only, so the script's first line still comes first
+_t, _pid = collector_clock(), os.getpid()
 atexit.register(lambda: os.getpid() == _pid and open(os.environ["TRIC_GC_PROBE"], "w").write(
     json.dumps({**_t, "frozen": gc.get_freeze_count(),
                 "rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})))
@@ -60,7 +55,8 @@ runpy.run_path(sys.argv[0], run_name="__main__")
 
 def _run(script: str, overrides: list, out: Path, mode: str) -> dict:
     probe = out.with_suffix(".gc.json")
-    env = dict(os.environ, TRIC_GC="0" if mode == "off" else "1", TRIC_GC_PROBE=str(probe))
+    env = dict(os.environ, TRIC_GC="0" if mode == "off" else "1", TRIC_GC_PROBE=str(probe),
+               TRIC_GC_BENCH=str(Path(__file__).resolve().parent))
     t = time.perf_counter()
     subprocess.run([sys.executable, "-c", BOOT, str(ROOT / script), *overrides, f"hydra.run.dir={out}"], cwd=ROOT,
                    env=env, check=True, capture_output=True, text=True)
@@ -88,16 +84,7 @@ def _child_table(run: Path, runs: int) -> dict:
     names = [sc.name for sc in scenes]
 
     def job():
-        started, acc = {}, {"s": 0.0, "full": 0}
-
-        def cb(phase, info):
-            if phase == "start":
-                started["t"] = time.perf_counter()
-            else:
-                acc["s"] += time.perf_counter() - started["t"]
-                acc["full"] += info["generation"] == 2
-
-        gc.callbacks.append(cb)
+        acc = collector_clock()
         t = time.perf_counter()
         pics, glb = grasp_pictures(robot, q, scenes, names, [0.05] * len(names), [True] * len(names), "tric")
         return {"child": time.perf_counter() - t, "s": acc["s"], "full": acc["full"],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import statistics
 import time
@@ -22,6 +23,23 @@ def alternating_medians(fns: dict, runs: int, reps: int = 1, warm_up: bool = Fal
                 fn()
             out[k].append((time.perf_counter() - t) / reps)
     return {k: statistics.median(v) for k, v in out.items()}
+
+
+def collector_clock() -> dict:
+    """A dict the garbage collector keeps up to date from now on (``gc.callbacks``): ``s``, its seconds; ``all``
+    and ``full``, its collections and its full (oldest generation) ones."""
+    clock, started = {"s": 0.0, "all": 0, "full": 0}, {}
+
+    def tick(phase, info):
+        if phase == "start":
+            started["t"] = time.perf_counter()
+        else:
+            clock["s"] += time.perf_counter() - started["t"]
+            clock["all"] += 1
+            clock["full"] += info["generation"] == 2
+
+    gc.callbacks.append(tick)
+    return clock
 
 
 def untimed(x):
