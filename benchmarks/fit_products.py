@@ -12,6 +12,9 @@ times them, on random data of the same shapes, alternating in one process, one t
   the rows' slice, the blocks' weight gradients added into one accumulator);
 * with ``y`` stored transposed (``yT = y.T.contiguous()`` once per fit): ``Wc @ yT`` and ``G @ yT.T``;
 * with the four restarts of ``python train.py`` as one product each way (``(4 * 31, D)`` weights);
+* by the fit's blocks, through numpy's ``matmul`` on the same memory: numpy's own BLAS (OpenBLAS in numpy's
+  wheels; the table's first line names it), the BLAS a faster kernel would come from, since the torch CPU build
+  links MKL (whose kernels on the AMD EPYC of BENCHMARKS.md's platform C run at 14-22 GFLOP/s on these shapes);
 
 and says whether each gives the same bits as the whole products, restart by restart. A layout whose bits
 differ changes the L-BFGS path, so the fits and every result after them. A second table times the whole
@@ -28,8 +31,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 
-import torch
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # numpy's BLAS on one thread, as torch's (before numpy loads)
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
 from timing import alternating_medians  # benchmarks/timing.py, beside this script
 
 import tric.methods.tric.cost as cost_module
@@ -64,22 +71,55 @@ def _products_table(args, y, W, G) -> None:
         f, b = W @ y.T, G @ y
         return [f[s] for s in parts], [b[s] for s in parts]
 
+    yn, Wn, Gn = y.numpy(), W.numpy(), G.numpy()
+
+    def numpy_blocks():  # the fit's blocks and accumulation order, in numpy's BLAS
+        f, b = [], []
+        for s in parts:
+            h, acc = np.empty((R, N)), np.zeros((R, y.shape[1]))
+            for blk in blocks:
+                h[:, blk] = Wn[s] @ yn[blk].T
+                acc += Gn[s, blk] @ yn[blk]
+            f.append(torch.from_numpy(h))
+            b.append(torch.from_numpy(acc))
+        return f, b
+
     reference = "whole products (per restart)"
     variants = {reference: whole, f"by blocks of {cost_module.SAMPLE_BLOCK} (the fit's)": by_blocks,
-                "y stored transposed (per restart)": transposed, f"the {P} restarts as one product": one_product}
+                "y stored transposed (per restart)": transposed, f"the {P} restarts as one product": one_product,
+                "numpy's BLAS, by the fit's blocks": numpy_blocks}
     ref_f, ref_b = whole()
     times = alternating_medians(variants, args.runs)
     base = times[reference]
+    flops = 2 * 2 * P * R * N * args.features  # each restart's two products
     print(f"{P} restarts x (units + weight gradient), {N} x {args.features} samples, {R} rows each; median of "
-          f"{args.runs} runs, 1 thread")
-    print(f"{'products':40s} {'median ms':>10s} {'ratio':>6s}  same bits (forward, backward) as the whole products")
+          f"{args.runs} runs, 1 thread; torch's BLAS: {_torch_blas()}, numpy's: {_numpy_blas()}")
+    print(f"{'products':40s} {'median ms':>10s} {'ratio':>6s}  same bits (forward, backward) as the whole products; "
+          f"GFLOP/s")
     for k, fn in variants.items():
         f, b = fn()
         same_f = all(torch.equal(x, r) for x, r in zip(f, ref_f))
         same_b = all(torch.equal(x, r) for x, r in zip(b, ref_b))
         dev = max(float((x - r).abs().max()) for x, r in zip(f + b, ref_f + ref_b))
         m = times[k]
-        print(f"{k:40s} {m * 1e3:10.1f} {m / base:6.2f}  {same_f}, {same_b} (largest difference {dev:.2g})")
+        print(f"{k:40s} {m * 1e3:10.1f} {m / base:6.2f}  {same_f}, {same_b} (largest difference {dev:.2g}); "
+              f"{flops / m / 1e9:.1f}")
+
+
+def _torch_blas() -> str:
+    """torch's BLAS as its build names it (``BLAS_INFO`` of ``torch.__config__.show()``)."""
+    info = torch.__config__.show()
+    return next((part.split("=", 1)[1] for part in info.replace(",", " ").split() if part.startswith("BLAS_INFO=")),
+                "unknown")
+
+
+def _numpy_blas() -> str:
+    """numpy's BLAS as its build configuration names it."""
+    try:
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        return f"{blas.get('name', 'unknown')} {blas.get('version', '')}".strip()
+    except Exception:  # noqa: BLE001 - an older numpy without mode="dicts"
+        return "unknown"
 
 
 @contextlib.contextmanager

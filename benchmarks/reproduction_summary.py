@@ -1,6 +1,6 @@
 """Where a reproduction's time went, and which of its runs equal another reproduction's (not a timing run).
 
-    python benchmarks/reproduction_summary.py OUT [--against OTHER_OUT] [--sweeps PREFIX ...]
+    python benchmarks/reproduction_summary.py OUT [--against OTHER_OUT] [--sweeps PREFIX ...] [--cores N]
 
 Reads every ``results.json`` under ``OUT`` (``bash benchmarks/reproduce.sh OUT``: sweep folders
 ``OUT/<sweep>/<job>/`` and the teacher's ``OUT/teacher_<set>/``) and prints the number of jobs, the
@@ -8,7 +8,11 @@ sum of their own seconds (``seconds``: the job after start-up), and the sum of `
 (L-BFGS and the restarts' selection rollouts) over the fits not served by the cache
 (``training.from_cache``), and, over the training jobs, the sum of the spans from each ``train.log``'s
 "evaluating on" line to its last line (the evaluation, the run's files and pictures, the table: the part after the
-fit, which ``seconds`` does not wholly hold, as it ends before the pictures are written). With ``--against``, it also counts the jobs whose ``summary`` (timings
+fit, which ``seconds`` does not wholly hold, as it ends before the pictures are written). It then divides the two
+sums by ``--cores`` (default: ``os.cpu_count()``): the wall time below which that reproduction could not have run on
+that many cores, one job per core, with its jobs computing what they computed at the speed they ran, and the part
+of it the fits alone take (the floor issue #15's 10-minute target is measured against in BENCHMARKS.md). With
+``--against``, it also counts the jobs whose ``summary`` (timings
 left out, at any depth) equals that of the same folder under ``OTHER_OUT``, and lists the others.
 ``--sweeps`` keeps the folders whose names start with one of the prefixes (e.g. ``obstacle_starts``:
 that experiment's three sweeps).
@@ -19,6 +23,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 from pathlib import Path
 
 _TIMING = ("second", "time", "cpu")
@@ -51,7 +56,10 @@ def main():
     ap.add_argument("out", type=Path)
     ap.add_argument("--against", type=Path, default=None)
     ap.add_argument("--sweeps", nargs="+", default=None, metavar="PREFIX", help="only folders OUT/PREFIX*")
+    ap.add_argument("--cores", type=int, default=os.cpu_count() or 1, help="cores for the wall-time floor")
     args = ap.parse_args()
+    if args.cores < 1:
+        ap.error(f"--cores must be >= 1, got {args.cores}")
 
     files = sorted(args.out.glob("*/*/results.json")) + sorted(args.out.glob("teacher_*/results.json"))
     if args.sweeps:
@@ -73,6 +81,8 @@ def main():
     print(f"{jobs} jobs under {args.out}: their own seconds sum to {job_s:.0f} s; "
           f"{fits} fits not from the cache take {fit_s:.0f} s of it")
     print(f"{spans} training jobs: from \"evaluating on\" to the end of their logs {span_s:.1f} s")
+    print(f"on {args.cores} core(s), one job per core, at these jobs' speed: at least {job_s / args.cores:.0f} s of wall, "
+          f"of which the fits alone {fit_s / args.cores:.0f} s")
     if args.against is not None:
         same, other = 0, []
         for f in files:

@@ -16,13 +16,15 @@ def test_fit_products_runs_and_compares_bits():
     products, passes = out.split("\n\n")
     rows = {line[:40].strip(): line[40:].split() for line in products.splitlines()[2:]}
     assert set(rows) == {"whole products (per restart)", "by blocks of 2304 (the fit's)",
-                         "y stored transposed (per restart)", "the 2 restarts as one product"}, out
+                         "y stored transposed (per restart)", "the 2 restarts as one product",
+                         "numpy's BLAS, by the fit's blocks"}, out
     ref = rows["whole products (per restart)"]
-    assert ref[1] == "1.00" and ref[2:4] == ["True,", "True"] and ref[-1] == "0)", out
+    assert ref[1] == "1.00" and ref[2:4] == ["True,", "True"] and ref[-2] == "0);", out
     assert rows["by blocks of 2304 (the fit's)"][2:4] == ["True,", "True"], out
     for k, r in rows.items():
-        float(r[0])  # median ms
+        float(r[0]), float(r[-1])  # median ms, GFLOP/s
         assert r[2] in ("True,", "False,") and r[3] in ("True", "False"), (k, out)
+    assert "torch's BLAS: mkl" in products.splitlines()[0], out  # the torch CPU build this project installs
     rows = {line[:40].strip(): line[40:].split() for line in passes.strip().splitlines()[2:]}
     assert set(rows) == {"whole products", "by blocks of 2304 (the fit's)"}, out
     assert rows["whole products"][1:] == ["1.00", "True"], out

@@ -44,10 +44,12 @@ def _run(*args) -> str:
 
 def test_reproduction_summary_sums_and_compares(tmp_path):
     a, b = _out(tmp_path, "a", 0.05), _out(tmp_path, "b", 0.06)
-    out = _run(a).splitlines()
+    out = _run(a, "--cores", "2").splitlines()
     assert out[0] == f"3 jobs under {a}: their own seconds sum to 16 s; 1 fits not from the cache take 6 s of it"
     assert out[1] == '2 training jobs: from "evaluating on" to the end of their logs 4.2 s'  # 3.5 + 0.75
+    assert out[2] == "on 2 core(s), one job per core, at these jobs' speed: at least 8 s of wall, of which the fits alone 3 s"
+    assert _run(a, "--cores", "3").splitlines()[2].endswith("at least 5 s of wall, of which the fits alone 2 s")
     assert _run(a, "--sweeps", "teacher").splitlines()[1] == \
         '0 training jobs: from "evaluating on" to the end of their logs 0.0 s'
     cmp = _run(a, "--against", b).splitlines()
-    assert cmp[2] == f"2 of 3 jobs have the same summary as under {b}; the others:" and cmp[3:] == ["  sweep/0_K=0"]
+    assert cmp[3] == f"2 of 3 jobs have the same summary as under {b}; the others:" and cmp[4:] == ["  sweep/0_K=0"]
