@@ -13,8 +13,9 @@ times them, on random data of the same shapes, alternating in one process, one t
 * with ``y`` stored transposed (``yT = y.T.contiguous()`` once per fit): ``Wc @ yT`` and ``G @ yT.T``;
 * with the four restarts of ``python train.py`` as one product each way (``(4 * 31, D)`` weights);
 * by the fit's blocks, through numpy's ``matmul`` on the same memory: numpy's own BLAS (OpenBLAS in numpy's
-  wheels; the table's first line names it), the BLAS a faster kernel would come from, since the torch CPU build
-  links MKL (whose kernels on the AMD EPYC of BENCHMARKS.md's platform C run at 14-22 GFLOP/s on these shapes);
+  wheels; the table's first line names both libraries), the other BLAS an environment with torch's CPU build
+  has (which links MKL; on the AMD EPYC of BENCHMARKS.md's platform C its kernels do these products at 13-23
+  GFLOP/s);
 
 and says whether each gives the same bits as the whole products, restart by restart. A layout whose bits
 differ changes the L-BFGS path, so the fits and every result after them. A second table times the whole

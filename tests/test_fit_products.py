@@ -24,7 +24,7 @@ def test_fit_products_runs_and_compares_bits():
     for k, r in rows.items():
         float(r[0]), float(r[-1])  # median ms, GFLOP/s
         assert r[2] in ("True,", "False,") and r[3] in ("True", "False"), (k, out)
-    assert "torch's BLAS: mkl" in products.splitlines()[0], out  # the torch CPU build this project installs
+    assert "; torch's BLAS: " in products.splitlines()[0] and ", numpy's: " in products.splitlines()[0], out
     rows = {line[:40].strip(): line[40:].split() for line in passes.strip().splitlines()[2:]}
     assert set(rows) == {"whole products", "by blocks of 2304 (the fit's)"}, out
     assert rows["whole products"][1:] == ["1.00", "True"], out
