@@ -21,34 +21,29 @@ that experiment's three sweeps).
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
 from pathlib import Path
 
+from timing import log_stamp, untimed  # benchmarks/timing.py, beside this script
+
 _TIMING = ("second", "time", "cpu")
 
 
-def _untimed(x):
-    """``x`` without the keys (at any depth) that hold timings."""
-    if isinstance(x, dict):
-        return {k: _untimed(v) for k, v in x.items() if not any(t in k for t in _TIMING)}
-    return x
-
-
-def _stamp(line: str) -> datetime.datetime:
-    return datetime.datetime.strptime(line[1:24], "%Y-%m-%d %H:%M:%S,%f")
+def _is_timing(key: str) -> bool:
+    """A summary key that holds a timing (``seconds``, ``time_s``, ``cpu_s``, ...)."""
+    return any(t in key for t in _TIMING)
 
 
 def _after_fit(log: Path):
     """Seconds from a job's "evaluating on" log line to its last log line, or None (no such line)."""
     lines = [ln for ln in log.read_text().splitlines() if ln.startswith("[20")]
     start = next((ln for ln in lines if "evaluating on" in ln), None)
-    return None if start is None else (_stamp(lines[-1]) - _stamp(start)).total_seconds()
+    return None if start is None else (log_stamp(lines[-1]) - log_stamp(start)).total_seconds()
 
 
 def _summary(path: Path) -> dict:
-    return _untimed(json.loads(path.read_text())["summary"])
+    return untimed(json.loads(path.read_text())["summary"], _is_timing)
 
 
 def main():

@@ -20,7 +20,6 @@ session 29: on platform C two threads of products do about 1.1x the work of one)
 from __future__ import annotations
 
 import argparse
-import datetime
 import os
 import statistics
 import subprocess
@@ -30,7 +29,7 @@ import threading
 import time
 from pathlib import Path
 
-from timing import same_run_files  # benchmarks/timing.py, beside this script
+from timing import log_stamp, same_run_files  # benchmarks/timing.py, beside this script
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,16 +47,12 @@ def _run(script: str, overrides: list, out: Path, mode: str) -> float:
     return time.perf_counter() - t
 
 
-def _stamp(line: str) -> datetime.datetime:
-    return datetime.datetime.strptime(line[1:24], "%Y-%m-%d %H:%M:%S,%f")
-
-
 def _after_fit(run: Path) -> float:
     """Seconds from the log's fit-cache line to its result table."""
     lines = (run / "train.log").read_text().splitlines()
     start = next(ln for ln in lines if "trained model from the fit cache" in ln)
     table = next(ln for ln in lines if "grasp error  success" in ln)
-    return (_stamp(table) - _stamp(start)).total_seconds()
+    return (log_stamp(table) - log_stamp(start)).total_seconds()
 
 
 def _threads_table(runs: int) -> list:

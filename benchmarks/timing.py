@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import gc
 import json
 import statistics
@@ -42,14 +43,20 @@ def collector_clock() -> dict:
     return clock
 
 
-def untimed(x):
-    """``x`` (a run's ``results.json``, parsed) without its ``seconds`` keys at any depth (the run's and the fit's
-    timings, the L-BFGS history's ``seconds``)."""
+def untimed(x, timing=lambda key: key == "seconds"):
+    """``x`` (a run's ``results.json``, or a part of it, parsed) without the keys, at any depth, for which
+    ``timing(key)`` holds; by default its ``seconds`` keys (the run's and the fit's timings, the L-BFGS history's
+    ``seconds``)."""
     if isinstance(x, dict):
-        return {k: untimed(v) for k, v in x.items() if k != "seconds"}
+        return {k: untimed(v, timing) for k, v in x.items() if not timing(k)}
     if isinstance(x, list):
-        return [untimed(v) for v in x]
+        return [untimed(v, timing) for v in x]
     return x
+
+
+def log_stamp(line: str) -> datetime.datetime:
+    """The time stamp that opens a line of a run's ``train.log`` (``[2026-12-25 12:00:06,000][...``)."""
+    return datetime.datetime.strptime(line[1:24], "%Y-%m-%d %H:%M:%S,%f")
 
 
 def same_run_files(a: Path, b: Path, suffixes=(".png", ".glb", ".npz")) -> bool:
