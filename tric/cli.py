@@ -16,8 +16,8 @@ from __future__ import annotations
 from tric.core.collector import pause
 
 
-def _apps():
-    """The two Hydra apps (imported here, after :func:`tric.core.collector.pause`, as ``train.py`` does)."""
+def _apps() -> dict:
+    """The two Hydra apps by name (imported here, after :func:`tric.core.collector.pause`, as ``train.py`` does)."""
     import hydra
     from omegaconf import DictConfig
 
@@ -34,11 +34,12 @@ def _apps():
     def _evaluate(cfg: DictConfig) -> float:
         return main_guard(evaluate, cfg)
 
-    return _train, _evaluate
+    return {"train": _train, "evaluate": _evaluate}
 
 
-def _run(app: int) -> None:
-    """Run Hydra app ``app`` of :func:`_apps` as the scripts run theirs: the collector paused through the imports."""
+def _run(app: str) -> None:
+    """Run the Hydra app named ``app`` (:func:`_apps`) as the scripts run theirs: the collector paused through the
+    imports."""
     pause()  # no garbage collection through the start-up's imports (tric.core.collector)
     from tric.runs.guard import run_app
 
@@ -47,12 +48,12 @@ def _run(app: int) -> None:
 
 def train_main() -> None:
     """``tric-train``: train a method, evaluate it, print the table (see ``train.py``)."""
-    _run(0)
+    _run("train")
 
 
 def evaluate_main() -> None:
     """``tric-evaluate``: score the teacher or a checkpoint (see ``evaluate.py``)."""
-    _run(1)
+    _run("evaluate")
 
 
 def report_main(argv=None) -> None:
